@@ -1,0 +1,96 @@
+"""The flat-output sample: what a trajectory gives the controller at one instant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True, eq=False)
+class FlatOutput:
+    """Position and yaw with their derivatives at one time, NED world frame, SI units.
+
+    Position derivatives go up to snap (4th), which the torque-level flatness map needs;
+    yaw goes up to its 2nd derivative.
+    """
+
+    t_s: float
+    pos_ned_m: FloatArray
+    vel_ned_m_s: FloatArray
+    acc_ned_m_s2: FloatArray
+    jerk_ned_m_s3: FloatArray
+    snap_ned_m_s4: FloatArray
+    yaw_rad: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+    yaw_acc_rad_s2: float = 0.0
+
+    def derivative(self, order: int) -> FloatArray:
+        """Position derivative of the given order (0 = position ... 4 = snap)."""
+        return (
+            self.pos_ned_m,
+            self.vel_ned_m_s,
+            self.acc_ned_m_s2,
+            self.jerk_ned_m_s3,
+            self.snap_ned_m_s4,
+        )[order]
+
+    @staticmethod
+    def hover(pos_ned_m: FloatArray, yaw_rad: float = 0.0, t_s: float = 0.0) -> FlatOutput:
+        """A stationary reference at `pos_ned_m` (all derivatives zero)."""
+        z = np.zeros(3)
+        return FlatOutput(t_s, np.asarray(pos_ned_m, dtype=float), z, z, z, z, yaw_rad, 0.0, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class FlatOutputBatch:
+    """Flat outputs sampled at many times: arrays of shape (n,) for times/yaw, (n, 3) for vectors."""
+
+    t_s: FloatArray
+    pos_ned_m: FloatArray
+    vel_ned_m_s: FloatArray
+    acc_ned_m_s2: FloatArray
+    jerk_ned_m_s3: FloatArray
+    snap_ned_m_s4: FloatArray
+    yaw_rad: FloatArray
+    yaw_rate_rad_s: FloatArray
+    yaw_acc_rad_s2: FloatArray
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+    def at(self, i: int) -> FlatOutput:
+        """The i-th sample as a single FlatOutput."""
+        return FlatOutput(
+            float(self.t_s[i]),
+            self.pos_ned_m[i],
+            self.vel_ned_m_s[i],
+            self.acc_ned_m_s2[i],
+            self.jerk_ned_m_s3[i],
+            self.snap_ned_m_s4[i],
+            float(self.yaw_rad[i]),
+            float(self.yaw_rate_rad_s[i]),
+            float(self.yaw_acc_rad_s2[i]),
+        )
+
+
+class Trajectory(Protocol):
+    """Anything that yields flat outputs over `[t0_s, t0_s + duration_s]`.
+
+    Outside that interval a trajectory holds its end state (zero derivatives), so a controller
+    that outlives the plan keeps hovering at the last point.
+    """
+
+    @property
+    def t0_s(self) -> float: ...
+
+    @property
+    def duration_s(self) -> float: ...
+
+    def sample(self, t_s: float) -> FlatOutput: ...
+
+    def sample_many(self, t_s: FloatArray) -> FlatOutputBatch: ...
