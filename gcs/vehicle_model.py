@@ -1,0 +1,100 @@
+"""The controller's nominal vehicle model, read from the `[vehicle]` table of a vehicle TOML.
+
+The emulator reads the same file for its truth model (and may perturb it); the controller only
+ever sees these nominal values, as on a real vehicle.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs.errors import UserError
+from gcs.types import FloatArray
+
+BUNDLED_VEHICLES_DIR = Path(__file__).resolve().parents[1] / "vehicles"
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerModel:
+    """Nominal physical parameters the control laws use (SI units, FRD body axes)."""
+
+    name: str
+    mass_kg: float
+    gravity_m_s2: float
+    arm_length_m: float
+    inertia_kg_m2: FloatArray  # principal moments [Ixx, Iyy, Izz]
+    max_collective_thrust_n: float
+    thrust_model_factor: float  # PX4 THR_MDL_FAC convention
+    max_torque_frd_nm: FloatArray
+    max_tilt_deg: float
+    max_body_rate_rad_s: float
+
+    @property
+    def hover_thrust_n(self) -> float:
+        return self.mass_kg * self.gravity_m_s2
+
+    @property
+    def hover_thrust_norm(self) -> float:
+        """Normalised throttle that hovers, by inverting the thrust curve at m g."""
+        return thrust_norm_from_force(self.hover_thrust_n, self.max_collective_thrust_n,
+                                      self.thrust_model_factor)
+
+
+def thrust_norm_from_force(thrust_n: float, max_thrust_n: float, model_factor: float) -> float:
+    """Invert F/F_max = (1-k) t + k t^2 (PX4's THR_MDL_FAC model) for t in [0, 1]."""
+    ratio = thrust_n / max_thrust_n
+    k = model_factor
+    if k <= 1e-9:
+        return ratio
+    # k t^2 + (1-k) t - ratio = 0, positive root
+    return (-(1.0 - k) + math.sqrt((1.0 - k) ** 2 + 4.0 * k * max(ratio, 0.0))) / (2.0 * k)
+
+
+_VECTOR_KEYS = {"inertia_kg_m2", "max_torque_frd_nm"}
+
+
+def load_controller_model(name_or_path: str | Path) -> ControllerModel:
+    """Load `[vehicle]` from a TOML path, or from a bundled vehicle by name (e.g. "ardrone")."""
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = BUNDLED_VEHICLES_DIR / f"{name_or_path}.toml"
+    try:
+        with path.open("rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise UserError(f"{path}: vehicle file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: invalid TOML: {exc}") from None
+    table: dict[str, Any] = doc.get("vehicle", {})
+    wanted = {f.name for f in fields(ControllerModel)}
+    values: dict[str, Any] = {}
+    for key in sorted(wanted):
+        if key not in table:
+            raise UserError(f"{path}: [vehicle].{key} is missing")
+        value = table[key]
+        if key == "name":
+            values[key] = str(value)
+            continue
+        arr = np.asarray(value, dtype=float)
+        if key in _VECTOR_KEYS:
+            if arr.shape != (3,):
+                raise UserError(f"{path}: [vehicle].{key} = {value!r}: expected 3 numbers")
+        elif arr.shape != ():
+            raise UserError(f"{path}: [vehicle].{key} = {value!r}: expected a number")
+        if not np.all(np.isfinite(arr)):
+            raise UserError(f"{path}: [vehicle].{key} = {value!r}: not finite")
+        if key != "thrust_model_factor" and np.any(arr <= 0):
+            raise UserError(f"{path}: [vehicle].{key} = {value!r}: must be positive")
+        values[key] = arr if key in _VECTOR_KEYS else float(arr)
+    if not 0.0 <= values["thrust_model_factor"] <= 1.0:
+        raise UserError(
+            f"{path}: [vehicle].thrust_model_factor = {values['thrust_model_factor']}: "
+            "must be in [0, 1]"
+        )
+    return ControllerModel(**values)
