@@ -36,7 +36,11 @@ class LawDiagnostics:
 
 @dataclass(frozen=True, eq=False)
 class LawStep:
+    """One controller step: the validated setpoint to send, the law's raw output before
+    validation/clamping, the next law state and the diagnostics."""
+
     setpoint: Setpoint
+    raw_setpoint: Setpoint
     law_state: Any
     diagnostics: LawDiagnostics
 

@@ -1,0 +1,137 @@
+"""Rotation maths shared by the controller and the emulator (numpy only, pure).
+
+Quaternions are scalar-first `[w, x, y, z]`, unit length, and named for the rotation they
+describe: `q_ned_frd` rotates a vector from FRD body axes into NED world axes, so
+`v_ned = R(q_ned_frd) @ v_frd`. Euler angles are the aerospace ZYX sequence (yaw, pitch, roll).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Hamilton product a * b (apply b first, then a)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+def quat_conjugate(q: FloatArray) -> FloatArray:
+    """Inverse of a unit quaternion."""
+    return np.array([q[0], -q[1], -q[2], -q[3]])
+
+
+def quat_normalize(q: FloatArray) -> FloatArray:
+    """Unit quaternion with non-negative scalar part (one representative of +-q)."""
+    n = float(np.linalg.norm(q))
+    if not math.isfinite(n) or n < 1e-12:
+        raise ValueError(f"cannot normalise quaternion {q!r}")
+    out = np.asarray(q, dtype=float) / n
+    return out if out[0] >= 0.0 else -out
+
+
+def rotmat_from_quat(q: FloatArray) -> FloatArray:
+    """3x3 rotation matrix R with v_ned = R @ v_frd for q = q_ned_frd."""
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def quat_from_rotmat(R: FloatArray) -> FloatArray:
+    """Unit quaternion (w >= 0) of a rotation matrix (Shepperd's method, numerically safe)."""
+    m = np.asarray(R, dtype=float)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = np.array(
+            [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+        )
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = np.array(
+            [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+        )
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = np.array(
+            [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
+        )
+    else:
+        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = np.array(
+            [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+        )
+    return quat_normalize(q)
+
+
+def quat_rotate(q: FloatArray, v: FloatArray) -> FloatArray:
+    """Rotate vector v by q (v_ned = quat_rotate(q_ned_frd, v_frd))."""
+    return rotmat_from_quat(q) @ np.asarray(v, dtype=float)
+
+
+def quat_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatArray:
+    """q_ned_frd from aerospace ZYX Euler angles."""
+    cr, sr = math.cos(roll_rad / 2), math.sin(roll_rad / 2)
+    cp, sp = math.cos(pitch_rad / 2), math.sin(pitch_rad / 2)
+    cy, sy = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
+    return quat_normalize(
+        np.array(
+            [
+                cr * cp * cy + sr * sp * sy,
+                sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy,
+            ]
+        )
+    )
+
+
+def euler_from_quat(q: FloatArray) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) in rad, aerospace ZYX, from q_ned_frd. Pitch is clipped at +-90 deg."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def quat_from_axis_angle(axis: FloatArray, angle_rad: float) -> FloatArray:
+    """Rotation by `angle_rad` about unit `axis`."""
+    a = np.asarray(axis, dtype=float)
+    n = float(np.linalg.norm(a))
+    if n < 1e-12:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    half = 0.5 * angle_rad
+    return np.concatenate(([math.cos(half)], math.sin(half) * a / n))
+
+
+def quat_integrate(q: FloatArray, omega_body_rad_s: FloatArray, dt_s: float) -> FloatArray:
+    """Advance q by a constant body rate over dt (exact for constant rate)."""
+    w = np.asarray(omega_body_rad_s, dtype=float)
+    angle = float(np.linalg.norm(w)) * dt_s
+    return quat_normalize(quat_multiply(q, quat_from_axis_angle(w, angle)))
+
+
+def tilt_angle_rad(q: FloatArray) -> float:
+    """Angle between body down (FRD z) and world down (NED z)."""
+    w, x, y, z = q
+    cos_tilt = 1.0 - 2.0 * (x * x + y * y)
+    return math.acos(max(-1.0, min(1.0, cos_tilt)))
