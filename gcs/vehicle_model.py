@@ -42,8 +42,9 @@ class ControllerModel:
     @property
     def hover_thrust_norm(self) -> float:
         """Normalised throttle that hovers, by inverting the thrust curve at m g."""
-        return thrust_norm_from_force(self.hover_thrust_n, self.max_collective_thrust_n,
-                                      self.thrust_model_factor)
+        return thrust_norm_from_force(
+            self.hover_thrust_n, self.max_collective_thrust_n, self.thrust_model_factor
+        )
 
 
 def thrust_norm_from_force(thrust_n: float, max_thrust_n: float, model_factor: float) -> float:

@@ -48,7 +48,7 @@ class FlatOutput:
 
 @dataclass(frozen=True, eq=False)
 class FlatOutputBatch:
-    """Flat outputs sampled at many times: arrays of shape (n,) for times/yaw, (n, 3) for vectors."""
+    """Flat outputs at many times: shape (n,) for times and yaw, (n, 3) for vectors."""
 
     t_s: FloatArray
     pos_ned_m: FloatArray

@@ -132,6 +132,6 @@ def quat_integrate(q: FloatArray, omega_body_rad_s: FloatArray, dt_s: float) -> 
 
 def tilt_angle_rad(q: FloatArray) -> float:
     """Angle between body down (FRD z) and world down (NED z)."""
-    w, x, y, z = q
+    x, y = q[1], q[2]
     cos_tilt = 1.0 - 2.0 * (x * x + y * y)
     return math.acos(max(-1.0, min(1.0, cos_tilt)))
