@@ -1,0 +1,5 @@
+"""placeholder"""
+
+from benchmarks.harness import Bench
+
+BENCHES: list[Bench] = []
