@@ -31,7 +31,7 @@ _DURATION_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-
 Op = Literal["<=", "<", ">=", ">"]
 
 
-class Skip(Exception):
+class Skip(Exception):  # noqa: N818 (a control-flow signal, like pytest's skip)
     """Raised by a benchmark whose piece of the product is missing or cannot run here."""
 
 
@@ -376,16 +376,29 @@ def format_table(rows: Sequence[Row]) -> str:
         met = "" if row.met is None else ("yes" if row.met else "NO")
         ratio = "" if row.ratio_to_limit is None else f"{_fmt(row.ratio_to_limit)}x"
         lines.append(
-            (row.spec.name, median, _fmt(s.p10), _fmt(s.p90), row.spec.unit, str(s.n), ratio)
-            + (target, met)
+            (
+                row.spec.name,
+                median,
+                _fmt(s.p10),
+                _fmt(s.p90),
+                row.spec.unit,
+                str(s.n),
+                ratio,
+                target,
+                met,
+            )
         )
-    widths = [max(len(line[i]) for line in lines if len(line) > 2 and i < len(line)) for i in range(9)]
+    widths = [
+        max(len(line[i]) for line in lines if len(line) > 2 and i < len(line)) for i in range(9)
+    ]
     out: list[str] = []
     for line in lines:
         if len(line) == 2:
             out.append(f"{line[0]:<{widths[0]}}  {line[1]}")
         else:
-            cells = [line[0].ljust(widths[0])] + [c.rjust(w) for c, w in zip(line[1:], widths[1:], strict=True)]
+            cells = [line[0].ljust(widths[0])] + [
+                c.rjust(w) for c, w in zip(line[1:], widths[1:], strict=True)
+            ]
             out.append("  ".join(cells).rstrip())
     return "\n".join(out)
 
