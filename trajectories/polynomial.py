@@ -1,0 +1,130 @@
+"""Piecewise-polynomial flat-output trajectories (position 3-D + yaw), NED, SI units.
+
+Each segment i covers `[knots[i], knots[i+1]]` and is stored as monomial coefficients in the
+normalised time `tau = (t - knots[i]) / T_i`, `T_i = knots[i+1] - knots[i]`, so that
+`p^(k)(t) = q^(k)(tau) / T_i^k`. Normalising keeps the coefficients well scaled for any segment
+length.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from trajectories.flat_output import FlatOutput, FlatOutputBatch, FloatArray
+
+MAX_DERIVATIVE = 4
+
+
+def _derivative_coefficients(coeffs: FloatArray, k: int) -> FloatArray:
+    """Coefficients (in tau) of the k-th tau-derivative: shape (N, deg + 1 - k, d)."""
+    deg = coeffs.shape[1] - 1
+    if k > deg:
+        return np.zeros((coeffs.shape[0], 1, coeffs.shape[2]))
+    factor = np.array([math.perm(i, k) for i in range(k, deg + 1)], dtype=float)
+    out: FloatArray = coeffs[:, k:, :] * factor[None, :, None]
+    return out
+
+
+def monomial_cost_matrix(degree: int, r: int) -> FloatArray:
+    """Q with a^T Q a = integral over [0,1] of (q^(r)(tau))^2 for q(tau) = sum a_i tau^i."""
+    Q = np.zeros((degree + 1, degree + 1))
+    for i in range(r, degree + 1):
+        for j in range(r, degree + 1):
+            Q[i, j] = math.perm(i, r) * math.perm(j, r) / (i + j - 2 * r + 1)
+    return Q
+
+
+class PiecewisePolynomial:
+    """Flat-output trajectory made of polynomial segments; axes are (north, east, down, yaw).
+
+    `coeffs` has shape (N, degree + 1, 4): ascending monomial coefficients in normalised time
+    per segment. Outside `[knots[0], knots[-1]]` it holds the end point with zero derivatives.
+    """
+
+    def __init__(self, knots_s: ArrayLike, coeffs: ArrayLike) -> None:
+        knots = np.array(knots_s, dtype=float)
+        c = np.array(coeffs, dtype=float)
+        if knots.ndim != 1 or knots.shape[0] < 2:
+            raise ValueError("need at least two knot times")
+        if c.ndim != 3 or c.shape[0] != knots.shape[0] - 1 or c.shape[2] != 4:
+            raise ValueError(f"coeffs must have shape (N, degree + 1, 4), got {c.shape}")
+        if not (np.all(np.isfinite(knots)) and np.all(np.isfinite(c))):
+            raise ValueError("knots and coefficients must be finite")
+        if np.any(np.diff(knots) <= 0.0):
+            raise ValueError("knot times must be strictly increasing")
+        knots.setflags(write=False)
+        c.setflags(write=False)
+        self._knots = knots
+        self._coeffs = c
+        self._durations = np.diff(knots)
+        self._dcoeffs = [_derivative_coefficients(c, k) for k in range(MAX_DERIVATIVE + 1)]
+
+    @property
+    def knots_s(self) -> FloatArray:
+        return self._knots
+
+    @property
+    def coeffs(self) -> FloatArray:
+        return self._coeffs
+
+    @property
+    def degree(self) -> int:
+        return int(self._coeffs.shape[1] - 1)
+
+    @property
+    def segments(self) -> int:
+        return int(self._coeffs.shape[0])
+
+    @property
+    def t0_s(self) -> float:
+        return float(self._knots[0])
+
+    @property
+    def duration_s(self) -> float:
+        return float(self._knots[-1] - self._knots[0])
+
+    def evaluate(self, t_s: ArrayLike, k: int = 0) -> FloatArray:
+        """k-th time derivative of all four axes at `t_s`: shape (len(t_s), 4)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        idx = np.clip(np.searchsorted(self._knots, t, side="right") - 1, 0, self.segments - 1)
+        T = self._durations[idx]
+        tau_raw = (t - self._knots[idx]) / T
+        tau = np.clip(tau_raw, 0.0, 1.0)[:, None]
+        dc = self._dcoeffs[k] if k <= MAX_DERIVATIVE else _derivative_coefficients(self._coeffs, k)
+        sel = dc[idx]  # (m, deg+1-k, 4)
+        out = sel[:, -1, :].copy()
+        for i in range(sel.shape[1] - 2, -1, -1):
+            out = out * tau + sel[:, i, :]
+        if k > 0:
+            out /= (T**k)[:, None]
+            outside = (t < self._knots[0]) | (t > self._knots[-1])
+            out[outside] = 0.0
+        return out
+
+    def cost(self, r: int, axes: slice = slice(0, 3)) -> float:
+        """Exact integral of |p^(r)|^2 over the trajectory (position axes by default)."""
+        Q = monomial_cost_matrix(self.degree, r)
+        c = self._coeffs[:, :, axes]
+        per_seg = np.einsum("nia,ij,nja->n", c, Q, c)
+        return float(np.sum(per_seg * self._durations ** (1 - 2 * r)))
+
+    def sample(self, t_s: float) -> FlatOutput:
+        return self.sample_many(np.array([t_s])).at(0)
+
+    def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        d = [self.evaluate(t, k) for k in range(MAX_DERIVATIVE + 1)]
+        return FlatOutputBatch(
+            t,
+            d[0][:, :3],
+            d[1][:, :3],
+            d[2][:, :3],
+            d[3][:, :3],
+            d[4][:, :3],
+            d[0][:, 3],
+            d[1][:, 3],
+            d[2][:, 3],
+        )
