@@ -1,0 +1,83 @@
+"""The paper's frame <-> the project's NED/FRD frames, in one place.
+
+The paper (Abadi et al., eqs. 1-11) writes its model with the world z axis up and a body frame
+x forward, y left, z up (FLU). We fix its world frame as x = north, y = west, z = up, so both
+conversions are the same reflection C = diag(1, -1, -1):
+
+    p_paper = C p_ned,        v_flu = C v_frd,       R_paper = C R_ned C.
+
+Because C is a rotation by pi about x, angular vectors (rates, torques) convert with C too, and
+the paper's ZYX Euler angles are (phi, theta, psi) = (roll, -pitch, -yaw) of the NED/FRD ones.
+So the paper's positive theta (nose down about +y left) is a negative FRD pitch, and the
+paper's torque (l*u3, l*u2, l*u4) about FLU (x, y, z) is (l*u3, -l*u2, -l*u4) about FRD.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from gcs.types import FloatArray
+from trajectories.rotations import euler_from_quat
+
+_C = np.array([1.0, -1.0, -1.0])
+
+
+def ned_to_paper(v_ned: FloatArray) -> FloatArray:
+    """A NED world vector (position, velocity, ... ) in the paper's north-west-up frame."""
+    out: FloatArray = _C * np.asarray(v_ned, dtype=float)
+    return out
+
+
+def paper_to_ned(v_paper: FloatArray) -> FloatArray:
+    """A paper-frame (north-west-up) world vector in NED."""
+    out: FloatArray = _C * np.asarray(v_paper, dtype=float)
+    return out
+
+
+def frd_to_flu(v_frd: FloatArray) -> FloatArray:
+    """A body vector (rate, torque) from FRD to the paper's FLU body axes."""
+    out: FloatArray = _C * np.asarray(v_frd, dtype=float)
+    return out
+
+
+def flu_to_frd(v_flu: FloatArray) -> FloatArray:
+    """A body vector (rate, torque) from the paper's FLU body axes to FRD."""
+    out: FloatArray = _C * np.asarray(v_flu, dtype=float)
+    return out
+
+
+def euler_rates_from_body_rates(
+    roll_rad: float, pitch_rad: float, omega_body_rad_s: FloatArray
+) -> FloatArray:
+    """ZYX Euler angle rates (roll', pitch', yaw') from body rates (exact, pitch != +-90 deg)."""
+    p, q, r = (float(c) for c in omega_body_rad_s)
+    sr, cr = math.sin(roll_rad), math.cos(roll_rad)
+    cp, tp = math.cos(pitch_rad), math.tan(pitch_rad)
+    return np.array(
+        [p + (q * sr + r * cr) * tp, q * cr - r * sr, (q * sr + r * cr) / cp],
+    )
+
+
+def paper_euler(
+    q_ned_frd: FloatArray, omega_frd_rad_s: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """The paper's (phi, theta, psi) and their time derivatives from a measured attitude.
+
+    phi = roll, theta = -pitch, psi = -yaw (see the module docstring); rates likewise.
+    """
+    roll, pitch, yaw = euler_from_quat(q_ned_frd)
+    rates = euler_rates_from_body_rates(roll, pitch, omega_frd_rad_s)
+    angles = np.array([roll, -pitch, -yaw])
+    return angles, np.array([rates[0], -rates[1], -rates[2]])
+
+
+def paper_torque_to_frd(u2: float, u3: float, u4: float, arm_length_m: float) -> FloatArray:
+    """FRD body torque of the paper's inputs: pitch l*u2, roll l*u3, yaw l*u4 (eqs. 4-6)."""
+    return flu_to_frd(np.array([arm_length_m * u3, arm_length_m * u2, arm_length_m * u4]))
+
+
+def wrap_angle(angle_rad: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi

@@ -1,0 +1,167 @@
+"""smc4: the paper's flatness-based sliding-mode law at torque level (thrust + three torques).
+
+Written in the paper's frame (north-west-up world, FLU body; conversions in gcs.frames) on the
+small-angle model x'' = theta G, y'' = -phi G, z'' = u1/M - g, theta'' = l u2/Iy,
+phi'' = l u3/Ix (eqs. 7-11), with G = g + z''. Sliding surfaces (30-32), reaching law (36),
+corrected flat-output derivatives v1..v3 (48-50) fed to the flatness inversion (16, 28, 29).
+The paper leaves yaw uncontrolled; we add psi'' = l u4/Iz (eq. 6 without coupling) with the
+surface s_psi = e4' + b41 e4. e2'' and e2''' come from the measured attitude through the model:
+x'' = theta G, x''' = theta' G + theta z''' (z''' := zd'''). See docs/theory_control.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.frames import ned_to_paper, paper_euler, paper_torque_to_frd, wrap_angle
+from gcs.laws.base import LawDiagnostics, LawStep, OutputKind
+from gcs.laws.common import errors, finish, limits_from_gains
+from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
+from gcs.laws.validation import Limits
+from gcs.types import FloatArray, TorqueThrustSetpoint, VehicleState
+from gcs.vehicle_model import ControllerModel
+from trajectories import FlatOutput
+
+
+@dataclass(frozen=True)
+class Smc4State:
+    """smc4 needs no memory; the last time is kept for the common interface."""
+
+    t_s: float | None = None
+
+
+@dataclass(frozen=True)
+class Smc4Gains:
+    """Sliding-surface coefficients and reaching-law gains (paper notation)."""
+
+    b11: float
+    b2: FloatArray  # (b23, b22, b21) for x and (b33, b32, b31) for y
+    b41: float
+    alpha: FloatArray  # alpha1 (z), alpha2 (x), alpha3 (y), alpha4 (yaw)
+    tau: FloatArray  # same order
+    switching: str
+    gravity_term: str
+    tilt_compensation: bool
+
+    @staticmethod
+    def from_doc(doc: GainsDoc) -> Smc4Gains:
+        return Smc4Gains(
+            b11=float(poly_from_poles(doc.poles("smc4.z.poles_rad_s", 1))[0]),
+            b2=poly_from_poles(doc.poles("smc4.xy.poles_rad_s", 3)),
+            b41=float(poly_from_poles(doc.poles("smc4.yaw.poles_rad_s", 1))[0]),
+            alpha=np.array(
+                [
+                    doc.number("smc4.z.alpha", allow_zero=True),
+                    doc.number("smc4.xy.alpha", allow_zero=True),
+                    doc.number("smc4.xy.alpha", allow_zero=True),
+                    doc.number("smc4.yaw.alpha", allow_zero=True),
+                ]
+            ),
+            tau=np.array(
+                [
+                    doc.number("smc4.z.tau"),
+                    doc.number("smc4.xy.tau"),
+                    doc.number("smc4.xy.tau"),
+                    doc.number("smc4.yaw.tau"),
+                ]
+            ),
+            switching=doc.choice("smc4.switching", SWITCHING_NAMES),
+            gravity_term=doc.choice("smc4.gravity_term", ("reference", "command")),
+            tilt_compensation=doc.flag("smc4.tilt_compensation"),
+        )
+
+
+def _chain(
+    e: FloatArray, ref4: float, b: FloatArray, alpha: float, sw: Callable[[float], float]
+) -> tuple[float, float]:
+    """Relative-degree-4 channel: (s, v) for errors e = (e, e', e'', e''')."""
+    b3, b2, b1 = b
+    s = float(e[3] + b3 * e[2] + b2 * e[1] + b1 * e[0])
+    v = float(ref4 - b3 * e[3] - b2 * e[2] - b1 * e[1] - alpha * sw(s))
+    return s, v
+
+
+def _angle_acc(v: float, d2: float, d3: float, G: float, z3: float, z4: float) -> float:
+    """Eq. (28): theta'' for x'''' := v, given x'', x''' and z''', z'''' (G = g + z'')."""
+    return v / G - (2.0 * d3 * z3 + d2 * z4) / G**2 + 2.0 * d2 * z3**2 / G**3
+
+
+@dataclass(frozen=True)
+class Smc4:
+    """The paper's law; see the module docstring."""
+
+    model: ControllerModel
+    gains: Smc4Gains
+    limits: Limits
+    name: str = "smc4"
+
+    @property
+    def output_kind(self) -> OutputKind:
+        return "torque"
+
+    @staticmethod
+    def from_doc(model: ControllerModel, doc: GainsDoc) -> Smc4:
+        return Smc4(model, Smc4Gains.from_doc(doc), limits_from_gains(model, doc))
+
+    def initial_state(self) -> Smc4State:
+        return Smc4State()
+
+    def step(self, law_state: Smc4State, state: VehicleState, ref: FlatOutput) -> LawStep:
+        m, gk = self.model, self.gains
+        g, M, arm = m.gravity_m_s2, m.mass_kg, m.arm_length_m
+        Ix, Iy, Iz = (float(c) for c in m.inertia_kg_m2)
+        sws = [switching_function(gk.switching, float(t)) for t in gk.tau]
+
+        # Everything below is in the paper frame (x north, y west, z up; FLU body).
+        p, v = ned_to_paper(state.pos_ned_m), ned_to_paper(state.vel_ned_m_s)
+        rd = [ned_to_paper(ref.derivative(k)) for k in range(5)]
+        (phi, theta, _psi), (phi1, theta1, psi1) = paper_euler(
+            state.q_ned_frd, state.omega_frd_rad_s
+        )
+        psi = _psi
+        psi_d, psi_d1, psi_d2 = -ref.yaw_rad, -ref.yaw_rate_rad_s, -ref.yaw_acc_rad_s2
+
+        # z channel (relative degree 2): eqs. (30), (48), (45).
+        e1, e1d = p[2] - rd[0][2], v[2] - rd[1][2]
+        s_z = e1d + gk.b11 * e1
+        v1 = rd[2][2] - gk.b11 * e1d - gk.alpha[0] * sws[0](s_z)
+        u1 = M * (g + v1)
+        if gk.tilt_compensation:
+            u1 /= max(math.cos(phi) * math.cos(theta), 0.5)
+
+        G = g + (rd[2][2] if gk.gravity_term == "reference" else v1)
+        G = max(G, 0.1 * g)  # the inversion divides by G; never by ~0 (free fall)
+        z3, z4 = rd[3][2], rd[4][2]
+
+        # x channel (relative degree 4): x'' = theta G, x''' = theta' G + theta z'''.
+        x2, x3 = theta * G, theta1 * G + theta * z3
+        ex = np.array([p[0] - rd[0][0], v[0] - rd[1][0], x2 - rd[2][0], x3 - rd[3][0]])
+        s_x, v2 = _chain(ex, rd[4][0], gk.b2, gk.alpha[1], sws[1])
+        u2 = (Iy / arm) * _angle_acc(v2, x2, x3, G, z3, z4)
+
+        # y channel: y'' = -phi G, y''' = -(phi' G + phi z''').
+        y2, y3 = -phi * G, -(phi1 * G + phi * z3)
+        ey = np.array([p[1] - rd[0][1], v[1] - rd[1][1], y2 - rd[2][1], y3 - rd[3][1]])
+        s_y, v3 = _chain(ey, rd[4][1], gk.b2, gk.alpha[2], sws[2])
+        u3 = (Ix / arm) * -_angle_acc(v3, y2, y3, G, z3, z4)
+
+        # yaw channel (ours): psi'' = l u4 / Iz.
+        e4, e4d = wrap_angle(psi - psi_d), psi1 - psi_d1
+        s_psi = e4d + gk.b41 * e4
+        v4 = psi_d2 - gk.b41 * e4d - gk.alpha[3] * sws[3](s_psi)
+        u4 = (Iz / arm) * v4
+
+        raw = TorqueThrustSetpoint(float(u1), paper_torque_to_frd(u2, u3, u4, arm))
+        pos_err, vel_err = errors(state, ref)
+        diag = LawDiagnostics(
+            pos_err_ned_m=pos_err,
+            vel_err_ned_m_s=vel_err,
+            # paper (x, y, z, psi) -> NED axes: (x, -y, -z, -psi)
+            sliding_surface=np.array([s_x, -s_y, -s_z, -s_psi]),
+            v=np.array([v2, -v3, -v1, -v4]),
+        )
+        return finish(raw, self.limits, state, Smc4State(state.t_s), diag)
