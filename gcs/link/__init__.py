@@ -1,0 +1,40 @@
+"""MAVLink link adapter: transports (real and mock), validated setpoint encoding, TIMESYNC
+clock mapping, commands with ACK/retry and parameter reads."""
+
+from gcs.link.codec import (
+    SetpointError,
+    encode_actuator_control_target,
+    encode_attitude_target,
+    validate_actuator_controls,
+    validate_attitude_target,
+)
+from gcs.link.connection import CommandResult, MavlinkLink, decode_param_value
+from gcs.link.timesync import TimesyncEstimator
+from gcs.link.transport import (
+    Clock,
+    FakeClock,
+    LinkError,
+    MockTransport,
+    PymavlinkTransport,
+    SystemClock,
+    Transport,
+)
+
+__all__ = [
+    "Clock",
+    "CommandResult",
+    "FakeClock",
+    "LinkError",
+    "MavlinkLink",
+    "MockTransport",
+    "PymavlinkTransport",
+    "SetpointError",
+    "SystemClock",
+    "TimesyncEstimator",
+    "Transport",
+    "decode_param_value",
+    "encode_actuator_control_target",
+    "encode_attitude_target",
+    "validate_actuator_controls",
+    "validate_attitude_target",
+]

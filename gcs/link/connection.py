@@ -1,0 +1,363 @@
+"""The MAVLink connection adapter: framing, parsing, logging hooks, heartbeat tracking,
+TIMESYNC, commands with ACK/retry, parameter reads — over any `Transport`.
+
+Single-threaded by design: the flight loop calls `poll`; nothing re-sends in the background.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from gcs.link.timesync import TimesyncEstimator
+from gcs.link.transport import Clock, LinkError, SystemClock, Transport
+
+GCS_SYSTEM_ID = 255  # SYSID_MYGCS default on ArduPilot
+GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER
+
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_PX4 = 12
+MAV_TYPE_GCS = 6
+MAV_AUTOPILOT_INVALID = 8
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_IN_PROGRESS = 5
+MAV_RESULT_NAMES = {
+    0: "ACCEPTED",
+    1: "TEMPORARILY_REJECTED",
+    2: "DENIED",
+    3: "UNSUPPORTED",
+    4: "FAILED",
+    5: "IN_PROGRESS",
+    6: "CANCELLED",
+}
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_REQUEST_MESSAGE = 512
+
+# PARAM_VALUE param_type for integers (MAV_PARAM_TYPE_*) -> struct code of the same width
+_INT_PARAM_STRUCT = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
+
+MessageObserver = Callable[[str, int, bytes, Any], None]
+"""(direction "in"|"out", local monotonic ns, raw frame bytes, decoded message)."""
+
+
+@dataclass(frozen=True)
+class CommandResult:
+    """The autopilot's answer to a COMMAND_LONG."""
+
+    command: int
+    result: int
+
+    @property
+    def accepted(self) -> bool:
+        return self.result == MAV_RESULT_ACCEPTED
+
+    @property
+    def name(self) -> str:
+        return MAV_RESULT_NAMES.get(self.result, str(self.result))
+
+
+def decode_param_value(value: float, param_type: int, bytewise_ints: bool) -> float:
+    """PARAM_VALUE's float as the parameter's value. PX4 sends integers byte-wise (the float's
+    bits are the integer); ArduPilot sends them converted to float."""
+    if bytewise_ints and param_type in _INT_PARAM_STRUCT:
+        raw = struct.pack("<f", value)
+        fmt = _INT_PARAM_STRUCT[param_type]
+        size = struct.calcsize(fmt)
+        return float(struct.unpack(fmt, raw[:size])[0])
+    return float(value)
+
+
+def encode_param_value(value: float, param_type: int, bytewise_ints: bool) -> float:
+    """Inverse of `decode_param_value` for PARAM_SET."""
+    if bytewise_ints and param_type in _INT_PARAM_STRUCT:
+        fmt = _INT_PARAM_STRUCT[param_type]
+        raw = struct.pack(fmt, int(value)).ljust(4, b"\0")
+        return float(struct.unpack("<f", raw)[0])
+    return float(value)
+
+
+class MavlinkLink:
+    """One MAVLink 2 peer over a transport, seen from the ground station (sysid 255)."""
+
+    def __init__(
+        self,
+        transport: Transport,
+        clock: Clock | None = None,
+        source_system: int = GCS_SYSTEM_ID,
+        source_component: int = GCS_COMPONENT_ID,
+    ) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+        self.transport = transport
+        self.clock: Clock = clock or SystemClock()
+        self.mav: Any = mavlink2.MAVLink(
+            None, srcSystem=source_system, srcComponent=source_component
+        )
+        self.mav.robust_parsing = True
+        self.dialect: Any = mavlink2
+        self.target_system = 0
+        self.target_component = 0
+        self.autopilot_id = MAV_AUTOPILOT_INVALID
+        self.bytewise_param_ints = False
+        self.observers: list[MessageObserver] = []
+        self.handlers: list[Callable[[Any], None]] = []
+        self.idle_hooks: list[Callable[[], None]] = []
+        self.timesync = TimesyncEstimator()
+        self._pending_timesync: set[int] = set()
+        self.last_heartbeat: Any = None
+        self.last_heartbeat_ns = 0
+        self.received = 0
+        self.lost = 0
+        self.sent = 0
+        self.bad_frames = 0
+        self._last_seq: int | None = None
+
+    # ---------------------------------------------------------------- raw I/O
+    def now_ns(self) -> int:
+        return self.clock.monotonic_ns()
+
+    def send(self, msg: Any) -> None:
+        """Pack and write one message; observers (the flight log) see it with our send time."""
+        raw = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink only counts in its own send()
+        t_ns = self.now_ns()
+        self.transport.write(raw)
+        self.sent += 1
+        for obs in self.observers:
+            obs("out", t_ns, raw, msg)
+
+    def poll(self, timeout_s: float = 0.0) -> list[Any]:
+        """Read what arrives within `timeout_s` (one transport read), dispatch and return it."""
+        data = self.transport.read(timeout_s)
+        if not data:
+            for hook in self.idle_hooks:
+                hook()
+            return []
+        t_ns = self.now_ns()
+        msgs = self.mav.parse_buffer(data) or []
+        out: list[Any] = []
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                self.bad_frames += 1
+                continue
+            raw = bytes(msg.get_msgbuf())
+            for obs in self.observers:
+                obs("in", t_ns, raw, msg)
+            if self.target_system and msg.get_srcSystem() != self.target_system:
+                continue
+            self._account(msg)
+            self._dispatch(msg, t_ns)
+            out.append(msg)
+        for hook in self.idle_hooks:
+            hook()
+        return out
+
+    def _account(self, msg: Any) -> None:
+        self.received += 1
+        if msg.get_srcComponent() != self.target_component and self.target_component:
+            return
+        seq = msg.get_seq()
+        if self._last_seq is not None:
+            gap = (seq - self._last_seq - 1) % 256
+            if gap < 128:
+                self.lost += gap
+        self._last_seq = seq
+
+    def _dispatch(self, msg: Any, t_ns: int) -> None:
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT" and msg.get_srcComponent() == (self.target_component or 1):
+            self.last_heartbeat = msg
+            self.last_heartbeat_ns = t_ns
+        elif mtype == "TIMESYNC":
+            if msg.tc1 == 0:
+                # the vehicle asks: answer with our clock (PX4 uses this to estimate the link)
+                self.send(self.mav.timesync_encode(self.now_ns(), msg.ts1))
+            elif msg.ts1 in self._pending_timesync:
+                self._pending_timesync.discard(msg.ts1)
+                self.timesync.add_reply(int(msg.tc1), int(msg.ts1), t_ns)
+        for handler in self.handlers:
+            handler(msg)
+
+    def wait_for(
+        self, predicate: Callable[[Any], bool], timeout_s: float, slice_s: float = 0.02
+    ) -> Any:
+        """First received message satisfying `predicate` within `timeout_s`, else None."""
+        deadline = self.now_ns() + int(timeout_s * 1e9)
+        while True:
+            remaining = (deadline - self.now_ns()) / 1e9
+            if remaining <= 0:
+                return None
+            for msg in self.poll(min(slice_s, remaining)):
+                if predicate(msg):
+                    return msg
+
+    # ---------------------------------------------------------------- connect
+    def send_heartbeat(self) -> None:
+        self.send(self.mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 4))
+
+    def wait_heartbeat(self, timeout_s: float) -> Any:
+        """Wait for a vehicle HEARTBEAT (an autopilot component, not a GCS); bind to it."""
+        deadline = self.now_ns() + int(timeout_s * 1e9)
+        next_hb = 0
+        while self.now_ns() < deadline:
+            if self.now_ns() >= next_hb:
+                self.send_heartbeat()  # udpout peers learn our address from this
+                next_hb = self.now_ns() + 1_000_000_000
+            remaining = (deadline - self.now_ns()) / 1e9
+            for msg in self.poll(min(0.05, max(remaining, 0.0))):
+                if (
+                    msg.get_type() == "HEARTBEAT"
+                    and msg.type != MAV_TYPE_GCS
+                    and msg.autopilot != MAV_AUTOPILOT_INVALID
+                ):
+                    self.target_system = msg.get_srcSystem()
+                    self.target_component = msg.get_srcComponent()
+                    self.autopilot_id = int(msg.autopilot)
+                    self.bytewise_param_ints = self.autopilot_id == MAV_AUTOPILOT_PX4
+                    self.last_heartbeat = msg
+                    self.last_heartbeat_ns = self.now_ns()
+                    return msg
+        raise LinkError(f"no vehicle heartbeat within {timeout_s:g} s")
+
+    # ---------------------------------------------------------------- time
+    def request_timesync(self) -> None:
+        ts1 = self.now_ns()
+        self._pending_timesync.add(ts1)
+        if len(self._pending_timesync) > 64:
+            self._pending_timesync = set(sorted(self._pending_timesync)[-32:])
+        self.send(self.mav.timesync_encode(0, ts1))
+
+    def sync_clock(self, exchanges: int = 5, timeout_s: float = 0.5) -> bool:
+        """A few TIMESYNC exchanges; True when the mapping is valid."""
+        for _ in range(exchanges):
+            before = len(self._pending_timesync)
+            self.request_timesync()
+            self.wait_for(lambda m: m.get_type() == "TIMESYNC" and m.tc1 != 0, timeout_s)
+            del before
+        return self.timesync.valid
+
+    # ---------------------------------------------------------------- commands
+    def command_long(
+        self,
+        command: int,
+        params: Iterable[float] = (),
+        timeout_s: float = 0.5,
+        retries: int = 3,
+        in_progress_timeout_s: float = 5.0,
+    ) -> CommandResult:
+        """Send COMMAND_LONG until a COMMAND_ACK for it arrives (MAVLink's retry with an
+        incrementing confirmation field). Raises LinkError when nothing answers."""
+        p = [float(v) for v in params] + [0.0] * 7
+        p = p[:7]
+        for confirmation in range(retries + 1):
+            self.send(
+                self.mav.command_long_encode(
+                    self.target_system, self.target_component, command, confirmation, *p
+                )
+            )
+            ack = self.wait_for(
+                lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, timeout_s
+            )
+            if ack is None:
+                continue
+            if ack.result == MAV_RESULT_IN_PROGRESS:
+                final = self.wait_for(
+                    lambda m: (
+                        m.get_type() == "COMMAND_ACK"
+                        and m.command == command
+                        and m.result != MAV_RESULT_IN_PROGRESS
+                    ),
+                    in_progress_timeout_s,
+                )
+                if final is None:
+                    raise LinkError(f"command {command}: no final answer after IN_PROGRESS")
+                ack = final
+            return CommandResult(command, int(ack.result))
+        raise LinkError(f"command {command}: no COMMAND_ACK after {retries + 1} tries")
+
+    def set_message_interval(self, msg_id: int, rate_hz: float) -> CommandResult:
+        interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
+        return self.command_long(MAV_CMD_SET_MESSAGE_INTERVAL, [msg_id, interval_us])
+
+    def request_message(self, msg_id: int, timeout_s: float = 0.5, retries: int = 3) -> Any:
+        """MAV_CMD_REQUEST_MESSAGE and wait for the message itself; None if it never comes."""
+        name = self.dialect.mavlink_map[msg_id].msgname
+        for _ in range(retries + 1):
+            self.send(
+                self.mav.command_long_encode(
+                    self.target_system,
+                    self.target_component,
+                    MAV_CMD_REQUEST_MESSAGE,
+                    0,
+                    msg_id,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                )
+            )
+            msg = self.wait_for(lambda m: m.get_type() == name, timeout_s)
+            if msg is not None:
+                return msg
+        return None
+
+    # ---------------------------------------------------------------- parameters
+    def read_params(
+        self, names: Iterable[str], timeout_s: float = 0.5, retries: int = 2
+    ) -> dict[str, float]:
+        """PARAM_REQUEST_READ each name; names the vehicle does not answer are left out."""
+        out: dict[str, float] = {}
+        for name in names:
+            for _ in range(retries + 1):
+                self.send(
+                    self.mav.param_request_read_encode(
+                        self.target_system, self.target_component, name.encode(), -1
+                    )
+                )
+                msg = self.wait_for(_is_param_value(name), timeout_s)
+                if msg is not None:
+                    value = decode_param_value(
+                        msg.param_value, msg.param_type, self.bytewise_param_ints
+                    )
+                    if math.isfinite(value):
+                        out[name] = value
+                    break
+        return out
+
+    def set_param(
+        self, name: str, value: float, param_type: int, timeout_s: float = 0.5, retries: int = 3
+    ) -> float:
+        """PARAM_SET and wait for the PARAM_VALUE echo; returns the value the vehicle holds."""
+        wire = encode_param_value(value, param_type, self.bytewise_param_ints)
+        for _ in range(retries + 1):
+            self.send(
+                self.mav.param_set_encode(
+                    self.target_system, self.target_component, name.encode(), wire, param_type
+                )
+            )
+            msg = self.wait_for(_is_param_value(name), timeout_s)
+            if msg is not None:
+                return decode_param_value(msg.param_value, msg.param_type, self.bytewise_param_ints)
+        raise LinkError(f"parameter {name}: no PARAM_VALUE echo to PARAM_SET")
+
+    def close(self) -> None:
+        self.transport.close()
+
+
+def _param_id(msg: Any) -> str:
+    pid = msg.param_id
+    if isinstance(pid, bytes):
+        pid = pid.decode("ascii", "replace")
+    return str(pid).rstrip("\0")
+
+
+def _is_param_value(name: str) -> Callable[[Any], bool]:
+    def match(msg: Any) -> bool:
+        return bool(msg.get_type() == "PARAM_VALUE" and _param_id(msg) == name)
+
+    return match

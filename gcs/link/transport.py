@@ -1,0 +1,172 @@
+"""Byte transports under the MAVLink link: a real one over pymavlink's sockets/serial, and an
+in-memory mock for unit tests (in the spirit of httpx's MockTransport).
+
+A transport moves raw bytes only; framing, parsing and logging happen in `MavlinkLink`, so the
+same link code runs against a socket and against a test handler.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from typing import Any, Protocol
+
+from gcs.errors import UserError
+
+
+class LinkError(UserError):
+    """The link failed: unreachable endpoint, no heartbeat, no answer (exit code 3)."""
+
+    exit_code = 3
+
+
+class Clock(Protocol):
+    """A monotonic nanosecond clock (injectable so tests run without waiting)."""
+
+    def monotonic_ns(self) -> int: ...
+
+
+class SystemClock:
+    """The host's monotonic clock."""
+
+    def monotonic_ns(self) -> int:
+        return time.monotonic_ns()
+
+
+class FakeClock:
+    """A clock that only moves when told to (mock transports advance it on idle waits)."""
+
+    def __init__(self, start_ns: int = 1_000_000_000) -> None:
+        self.now_ns = start_ns
+
+    def monotonic_ns(self) -> int:
+        return self.now_ns
+
+    def advance(self, dt_ns: int) -> None:
+        self.now_ns += max(0, int(dt_ns))
+
+
+class Transport(Protocol):
+    """Raw byte pipe to one MAVLink peer."""
+
+    def write(self, data: bytes) -> None: ...
+
+    def read(self, timeout_s: float) -> bytes:
+        """Bytes received within `timeout_s` (b"" if none); 0 means do not block."""
+        ...
+
+    def close(self) -> None: ...
+
+
+class PymavlinkTransport:
+    """A transport over `pymavlink.mavutil.mavlink_connection` (udpin:, udpout:, tcp:, serial).
+
+    Only pymavlink's socket/serial handling is used; its own parser is bypassed.
+    """
+
+    def __init__(self, url: str, baud: int = 57600) -> None:
+        os.environ.setdefault("MAVLINK20", "1")
+        from pymavlink import mavutil
+
+        self.url = url
+        try:
+            self._conn: Any = mavutil.mavlink_connection(
+                url, baud=baud, source_system=255, source_component=190, autoreconnect=False
+            )
+        except (OSError, ValueError) as exc:
+            raise LinkError(f"cannot open {url}: {exc}") from None
+        except Exception as exc:  # pymavlink raises bare Exceptions for bad URLs
+            raise LinkError(f"cannot open {url}: {exc}") from None
+
+    def write(self, data: bytes) -> None:
+        try:
+            self._conn.write(data)
+        except OSError as exc:
+            raise LinkError(f"{self.url}: write failed: {exc}") from None
+
+    def read(self, timeout_s: float) -> bytes:
+        fd = getattr(self._conn, "fd", None)
+        if fd is not None and timeout_s > 0:
+            ready, _, _ = select.select([fd], [], [], timeout_s)
+            if not ready:
+                return b""
+        try:
+            data = self._conn.recv()
+        except OSError as exc:
+            raise LinkError(f"{self.url}: read failed: {exc}") from None
+        if fd is None and not data and timeout_s > 0:
+            time.sleep(min(timeout_s, 0.001))
+        if isinstance(data, str):
+            return data.encode("latin-1")
+        return bytes(data) if data else b""
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._conn.close()
+
+
+Handler = Callable[[Any], Iterable[Any]]
+"""Mock vehicle: takes each decoded message the GCS sent, returns messages to answer with."""
+
+
+class MockTransport:
+    """An in-memory vehicle for unit tests: decodes what the GCS writes, hands each message to
+    `handler`, and queues the handler's answers (encoded as MAVLink 2 from sysid 1, compid 1).
+
+    On a read with nothing queued it advances the fake clock by the timeout instead of waiting,
+    so retry/timeout logic is tested instantly.
+    """
+
+    def __init__(
+        self,
+        handler: Handler | None = None,
+        clock: FakeClock | None = None,
+        system_id: int = 1,
+        component_id: int = 1,
+    ) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+        self.handler = handler
+        self.clock = clock
+        self.sent: list[Any] = []
+        self.raw_sent: list[bytes] = []
+        self._queue: deque[bytes] = deque()
+        self._parser: Any = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._parser.robust_parsing = True
+        self.closed = False
+
+    def push(self, msg: Any) -> None:
+        """Queue a message as if the vehicle had sent it."""
+        self._queue.append(bytes(msg.pack(self._parser)))
+        self._parser.seq = (self._parser.seq + 1) % 256
+
+    def push_bytes(self, data: bytes) -> None:
+        self._queue.append(data)
+
+    def write(self, data: bytes) -> None:
+        self.raw_sent.append(data)
+        msgs = self._parser.parse_buffer(data) or []
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            self.sent.append(msg)
+            if self.handler is not None:
+                for answer in self.handler(msg):
+                    self.push(answer)
+
+    def read(self, timeout_s: float) -> bytes:
+        if self._queue:
+            return self._queue.popleft()
+        if self.clock is not None:
+            self.clock.advance(int(timeout_s * 1e9))
+        return b""
+
+    def close(self) -> None:
+        self.closed = True
+
+    def sent_of_type(self, name: str) -> list[Any]:
+        return [m for m in self.sent if m.get_type() == name]
