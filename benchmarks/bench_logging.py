@@ -1,5 +1,135 @@
-"""placeholder"""
+"""MCAP logging: cost on the loop thread per control step, bytes per second of flight, and how
+fast a log is read back and summarised (x real time).
 
-from benchmarks.harness import Bench
+The flight is the logging helper's synthetic 250 Hz flight (`gcs.flightlog.synthetic`: the same
+calls the flight loop makes per step - MAVLink frames in and out, the controller step record,
+pose and reference). Steps are generated before timing; the loop-thread row then paces them at
+250 Hz in real time while the writer thread runs, so GIL hand-overs to the writer are counted.
+"""
 
-BENCHES: list[Bench] = []
+from __future__ import annotations
+
+import tempfile
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from benchmarks.harness import Bench, Context, Measurement, RowSpec, Skip, Target, require
+
+STEP = "logging.step_cost_loop_thread"
+BYTES = "logging.bytes_per_s_of_flight"
+READ = "logging.read_speed"
+SUMMARY = "logging.replay_summary_speed"
+RATE_HZ = 250.0
+
+
+def _summary_fn() -> Any:
+    """The replay summary function, wherever the logging helper put it (None if not yet)."""
+    for module, attr in (
+        ("gcs.flightlog.summary", "summarize"),
+        ("gcs.flightlog.summary", "summarize_log"),
+        ("gcs.flightlog.replay", "summarize"),
+        ("gcs.flightlog.replay", "summary"),
+        ("gcs.flightlog", "summarize"),
+    ):
+        try:
+            return getattr(require(module, attr), attr)
+        except Skip:
+            continue
+    return None
+
+
+def bench_logging(ctx: Context) -> Mapping[str, Measurement | str]:
+    fl = require("gcs.flightlog", "FlightLogWriter", "read_log")
+    syn = require("gcs.flightlog.synthetic", "synthetic_steps", "write_step", "write_metadata")
+    out: dict[str, Measurement | str] = {}
+    paced_s = ctx.pickf(10.0, 2.0)
+    steps = list(syn.synthetic_steps(paced_s, RATE_HZ))
+    period = 1.0 / RATE_HZ
+    with tempfile.TemporaryDirectory(prefix="flatsmc-bench-") as tmp:
+        path = Path(tmp) / "paced.mcap"
+        writer = fl.FlightLogWriter(path)
+        syn.write_metadata(writer)
+        costs: list[float] = []
+        t_next = time.perf_counter() + period
+        for step in steps:
+            remaining = t_next - time.perf_counter()
+            if remaining > 0:
+                time.sleep(remaining)
+            t_next += period
+            t0 = time.perf_counter_ns()
+            syn.write_step(writer, step)
+            costs.append((time.perf_counter_ns() - t0) * 1e-3)
+        t_close = time.perf_counter()
+        writer.close()
+        close_s = time.perf_counter() - t_close
+        size = path.stat().st_size
+        extra = {
+            "steps": len(steps),
+            "rate_hz": RATE_HZ,
+            "dropped": writer.dropped,
+            "writer_error": writer.error,
+            "close_s": round(close_s, 3),
+        }
+        out[STEP] = Measurement(costs, extra, include_p99=True)
+        out[BYTES] = Measurement(
+            [size / paced_s], {"file_bytes": size, "flight_s": paced_s, "rate_hz": RATE_HZ}
+        )
+
+        # Read back / summarise a longer flight (written unpaced with simulated timestamps).
+        long_s = ctx.pickf(120.0, 10.0)
+        lpath = Path(tmp) / "long.mcap"
+        w2 = fl.FlightLogWriter(lpath, max_queue=10_000_000)
+        syn.write_metadata(w2)
+        for step in syn.synthetic_steps(long_s, RATE_HZ):
+            syn.write_step(w2, step)
+        w2.close()
+        repeats = ctx.pick(3, 1)
+        speeds: list[float] = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            res = fl.read_log(lpath)
+            speeds.append(long_s / (time.perf_counter() - t0))
+        out[READ] = Measurement(
+            speeds,
+            {
+                "flight_s": long_s,
+                "file_bytes": lpath.stat().st_size,
+                "messages": res.total_messages,
+                "complete": bool(res.complete),
+            },
+        )
+        summarize = _summary_fn()
+        if summarize is None:
+            out[SUMMARY] = "no replay summary function in gcs.flightlog yet"
+        else:
+            speeds = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                summarize(lpath)
+                speeds.append(long_s / (time.perf_counter() - t0))
+            out[SUMMARY] = Measurement(
+                speeds,
+                {"flight_s": long_s, "function": f"{summarize.__module__}.{summarize.__name__}"},
+            )
+    return out
+
+
+BENCHES = [
+    Bench(
+        "logging",
+        (
+            RowSpec(
+                STEP,
+                "us",
+                target=Target("<=", 20.0),
+                description="loop-thread time of one step's log calls, paced at 250 Hz",
+            ),
+            RowSpec(BYTES, "B/s", description="MCAP file size per second of 250 Hz flight"),
+            RowSpec(READ, "x", description="read_log of a 250 Hz flight, x real time"),
+            RowSpec(SUMMARY, "x", description="replay summary of a 250 Hz flight, x real time"),
+        ),
+        bench_logging,
+    ),
+]

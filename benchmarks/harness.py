@@ -247,6 +247,8 @@ def require(module: str, *attrs: str) -> Any:
         mod = importlib.import_module(module)
     except ImportError as exc:
         raise Skip(f"{module} is not available ({exc})") from None
+    except Exception as exc:  # a piece that is there but does not import is not usable either
+        raise Skip(f"{module} failed to import ({type(exc).__name__}: {exc})") from None
     for attr in attrs:
         if not hasattr(mod, attr):
             raise Skip(f"{module}.{attr} is not available")
