@@ -123,16 +123,16 @@ BENCHES = [
     ),
     Bench(
         "trajectory.minsnap",
-        tuple(
-            RowSpec(
-                minsnap_row(n),
-                "ms",
-                target=Target("<", 50.0) if n == 1000 else None,
-                description=f"minimum-snap solve through {n} waypoints (3-D + yaw)",
-            )
-            for n in SIZES
-        )
-        + (
+        (
+            *(
+                RowSpec(
+                    minsnap_row(n),
+                    "ms",
+                    target=Target("<", 50.0) if n == 1000 else None,
+                    description=f"minimum-snap solve through {n} waypoints (3-D + yaw)",
+                )
+                for n in SIZES
+            ),
             RowSpec(
                 GROWTH,
                 "x",
