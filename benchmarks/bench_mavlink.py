@@ -5,11 +5,22 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from benchmarks.bench_limits import PARSE, attitude_frame, mavlink_pair
-from benchmarks.harness import Bench, Context, Measurement, RowSpec, scale, time_calls
+from benchmarks.harness import (
+    Bench,
+    Context,
+    Measurement,
+    RowSpec,
+    Skip,
+    require,
+    scale,
+    time_calls,
+)
 
 PACK = "mavlink.pack_set_attitude_target"
 PARSE_ATT = "mavlink.parse_attitude"
 PARSE_ODOM = "mavlink.parse_odometry"
+LINK_SEND = "mavlink.link_encode_validated_set_attitude_target"
+LINK_POLL = "mavlink.link_poll_odometry"
 
 
 def odometry_frame(vehicle: object) -> bytes:
@@ -73,6 +84,44 @@ def bench_mavlink(ctx: Context) -> Mapping[str, Measurement]:
     }
 
 
+def bench_link(ctx: Context) -> Mapping[str, Measurement | str]:
+    """The project's own send and receive paths (gcs.link): validated encode + pack of
+    SET_ATTITUDE_TARGET, and one `MavlinkLink.poll` of an ODOMETRY datagram (parse_buffer with
+    robust parsing, accounting, dispatch) over an in-memory transport."""
+    codec = require("gcs.link.codec", "encode_attitude_target")
+    repeats = ctx.pick(30, 5)
+    out: dict[str, Measurement | str] = {}
+    vehicle, gcs = mavlink_pair()
+    q = [0.999, 0.01, -0.02, 0.03]
+    q = [x / sum(v * v for v in q) ** 0.5 for x in q]
+
+    def send() -> bytes:
+        msg = codec.encode_attitude_target(gcs, 1, 1, 123456, q, [0.0, 0.0, 0.1], 0.52)
+        frame: bytes = msg.pack(gcs)
+        return frame
+
+    send()
+    out[LINK_SEND] = Measurement(scale(time_calls(send, repeats=repeats), 1e6))
+    try:
+        conn = require("gcs.link.connection", "MavlinkLink")
+        transport = require("gcs.link.transport", "MockTransport")
+    except Skip as exc:
+        out[LINK_POLL] = str(exc)
+        return out
+    mock = transport.MockTransport()
+    link = conn.MavlinkLink(mock)
+    frame = odometry_frame(vehicle)
+
+    def poll() -> object:
+        mock.push_bytes(frame)
+        return link.poll(0.0)
+
+    if not poll():
+        raise RuntimeError("MavlinkLink.poll did not return the ODOMETRY it was given")
+    out[LINK_POLL] = Measurement(scale(time_calls(poll, repeats=repeats), 1e6))
+    return out
+
+
 BENCHES = [
     Bench(
         "mavlink",
@@ -84,5 +133,23 @@ BENCHES = [
             RowSpec(PARSE_ODOM, "us", limit=PARSE, description="parse_char of one ODOMETRY frame"),
         ),
         bench_mavlink,
+    ),
+    Bench(
+        "mavlink.link",
+        (
+            RowSpec(
+                LINK_SEND,
+                "us",
+                limit=PARSE,
+                description="gcs.link.codec validated SET_ATTITUDE_TARGET encode + pack",
+            ),
+            RowSpec(
+                LINK_POLL,
+                "us",
+                limit=PARSE,
+                description="gcs.link MavlinkLink.poll of one ODOMETRY datagram (in-memory)",
+            ),
+        ),
+        bench_link,
     ),
 ]
