@@ -1,0 +1,92 @@
+"""Setpoint validation: nothing unsafe leaves a law, and every clamp is reported."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs.laws import make_law
+from gcs.laws.validation import Limits, validate_attitude, validate_torque
+from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
+from gcs.vehicle_model import ControllerModel, load_controller_model
+from trajectories import FlatOutput
+from trajectories.rotations import euler_from_quat, quat_from_euler, tilt_angle_rad
+
+LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def model() -> ControllerModel:
+    return load_controller_model("ardrone")
+
+
+@pytest.fixture(scope="module")
+def limits(model: ControllerModel) -> Limits:
+    return Limits.from_model(model, 0.05, None)
+
+
+def test_nan_becomes_level_hover_at_measured_yaw(limits: Limits, model: ControllerModel) -> None:
+    raw = AttitudeThrustSetpoint(np.array([np.nan, 0, 0, 0]), np.zeros(3), 3.0)
+    sp, why = validate_attitude(raw, limits, quat_from_euler(0.1, 0.0, 1.0))
+    assert why and "non-finite" in why[0]
+    assert euler_from_quat(sp.q_ned_frd) == pytest.approx((0.0, 0.0, 1.0))
+    assert sp.thrust_n == pytest.approx(model.hover_thrust_n)
+    t_sp, why = validate_torque(TorqueThrustSetpoint(np.inf, np.zeros(3)), limits, LEVEL)
+    assert why and np.all(np.isfinite(t_sp.torque_frd_nm)) and math.isfinite(t_sp.thrust_n)
+
+
+def test_quaternion_renormalised(limits: Limits) -> None:
+    sp, why = validate_attitude(AttitudeThrustSetpoint(2 * LEVEL, np.zeros(3), 5.0), limits, LEVEL)
+    assert np.linalg.norm(sp.q_ned_frd) == pytest.approx(1.0) and "renormalised" in why[0]
+
+
+def test_tilt_limited_keeping_yaw_and_direction(limits: Limits) -> None:
+    q = quat_from_euler(0.0, math.radians(-60.0), 0.8)
+    sp, why = validate_attitude(AttitudeThrustSetpoint(q, np.zeros(3), 5.0), limits, LEVEL)
+    assert tilt_angle_rad(sp.q_ned_frd) == pytest.approx(math.radians(35.0))
+    assert euler_from_quat(sp.q_ned_frd)[2] == pytest.approx(0.8)
+    assert euler_from_quat(sp.q_ned_frd)[1] < 0.0 and "tilt" in why[0]
+
+
+@pytest.mark.parametrize(("thrust", "expect"), [(50.0, 9.81), (-1.0, 0.05 * 9.81)])
+def test_thrust_clamped(limits: Limits, thrust: float, expect: float) -> None:
+    sp, why = validate_attitude(AttitudeThrustSetpoint(LEVEL, np.zeros(3), thrust), limits, LEVEL)
+    assert sp.thrust_n == pytest.approx(expect) and why
+    t_sp, why = validate_torque(TorqueThrustSetpoint(thrust, np.zeros(3)), limits, LEVEL)
+    assert t_sp.thrust_n == pytest.approx(expect) and why
+
+
+def test_torque_and_rate_clamped(limits: Limits) -> None:
+    t_sp, why = validate_torque(
+        TorqueThrustSetpoint(5.0, np.array([2.0, -2.0, 0.01])), limits, LEVEL
+    )
+    assert t_sp.torque_frd_nm == pytest.approx([0.607, -0.607, 0.01]) and why
+    sp, why = validate_attitude(
+        AttitudeThrustSetpoint(LEVEL, np.array([10.0, 0, 0]), 5.0), limits, LEVEL
+    )
+    assert sp.omega_ff_frd_rad_s == pytest.approx([6.0, 0.0, 0.0]) and why
+
+
+def test_valid_setpoint_passes_unchanged(limits: Limits) -> None:
+    q = quat_from_euler(0.1, -0.2, 0.3)
+    sp, why = validate_attitude(
+        AttitudeThrustSetpoint(q, np.array([0.1, 0, 0]), 5.0), limits, LEVEL
+    )
+    assert not why and np.allclose(sp.q_ned_frd, q) and sp.thrust_n == 5.0
+
+
+@pytest.mark.parametrize("name", ["smc2", "smc4", "ff", "pid", "se3"])
+def test_law_reports_clamp_and_keeps_raw(name: str, model: ControllerModel) -> None:
+    # Ask for 3 g north and 2 g up: beyond tilt and thrust limits for every law.
+    z = np.zeros(3)
+    ref = FlatOutput(0.0, z, z, np.array([30.0, 0.0, -20.0]), z, z)
+    law = make_law(name, model)
+    st = VehicleState(0.0, z, z, LEVEL, z)
+    out = law.step(law.initial_state(), st, ref)
+    assert out.diagnostics.clamped and out.diagnostics.clamp_reason
+    assert out.setpoint.thrust_n <= model.max_collective_thrust_n
+    assert out.raw_setpoint.thrust_n > model.max_collective_thrust_n
+    if isinstance(out.setpoint, AttitudeThrustSetpoint):
+        assert tilt_angle_rad(out.setpoint.q_ned_frd) <= math.radians(35.0) + 1e-9
