@@ -1,0 +1,177 @@
+"""The paper's own quadrotor model (Abadi et al., eqs. 1-6), as a selectable truth model.
+
+Paper frame: world x forward, y left, z up; body FLU; Euler angles phi (roll about x), theta
+(about y, which points left, so positive theta is nose *down*), psi (about z up). Inputs: u1
+the collective thrust (N), and u2, u3, u4 forces (N) that act through the arm length l:
+
+    x''     = u1/M (cos psi sin theta cos phi + sin psi sin phi)              (1)
+    y''     = u1/M (sin psi sin theta cos phi - cos psi sin phi)              (2)
+    z''     = u1/M cos theta cos phi - g                                      (3)
+    theta'' = phi' psi' (Iz - Ix)/Iy + (l/Iy) u2                              (4)
+    phi''   = theta' psi' (Iz - Iy)/Ix + (l/Ix) u3                            (5)
+    psi''   = phi' theta' (Iy - Ix)/Iz + (l/Iz) u4                            (6)
+
+implemented exactly as printed (the Euler-angle rates play the role of body rates, and the
+gyroscopic signs of (5) and (6) are the paper's: opposite to Euler's equations, immaterial
+when psi' = 0 and Ix = Iy as in the paper's scenario). No motor lag, no saturation, no drag
+(so wind has no effect on this model).
+
+Conversion to/from NED/FRD (the world axes differ by a half turn about north):
+    pos_ned = (x, -y, -z), vel_ned = (x', -y', -z'),
+    roll = phi, pitch = -theta, yaw = -psi           (aerospace ZYX in NED/FRD),
+    omega_frd from (roll', pitch', yaw') = (phi', -theta', -psi') by the exact ZYX kinematics,
+    body torques: l u3 = tau_x, l u2 = -tau_y, l u4 = -tau_z, u1 = thrust.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from sitl_plant.params import PlantParams
+
+State12 = list[float]
+"""[x, y, z, x', y', z', phi, theta, psi, phi', theta', psi'] in the paper frame."""
+
+
+class PaperCoeffs(NamedTuple):
+    mass: float
+    gravity: float
+    arm: float
+    ix: float
+    iy: float
+    iz: float
+
+
+def paper_coeffs(params: PlantParams) -> PaperCoeffs:
+    J = params.inertia_kg_m2
+    return PaperCoeffs(
+        params.mass_kg,
+        params.gravity_m_s2,
+        params.arm_length_m,
+        float(J[0]),
+        float(J[1]),
+        float(J[2]),
+    )
+
+
+def inputs_from_frd(
+    thrust_n: float, tx: float, ty: float, tz: float, arm_m: float
+) -> tuple[float, float, float, float]:
+    """(u1, u2, u3, u4) of the paper from thrust and FRD body torques."""
+    return thrust_n, -ty / arm_m, tx / arm_m, -tz / arm_m
+
+
+def _deriv(s: State12, u: tuple[float, float, float, float], c: PaperCoeffs) -> State12:
+    _, _, _, xd, yd, zd, phi, th, psi, phid, thd, psid = s
+    u1, u2, u3, u4 = u
+    sph, cph = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(th), math.cos(th)
+    sps, cps = math.sin(psi), math.cos(psi)
+    a = u1 / c.mass
+    return [
+        xd,
+        yd,
+        zd,
+        a * (cps * sth * cph + sps * sph),
+        a * (sps * sth * cph - cps * sph),
+        a * cth * cph - c.gravity,
+        phid,
+        thd,
+        psid,
+        thd * psid * (c.iz - c.iy) / c.ix + c.arm / c.ix * u3,
+        phid * psid * (c.iz - c.ix) / c.iy + c.arm / c.iy * u2,
+        phid * thd * (c.iy - c.ix) / c.iz + c.arm / c.iz * u4,
+    ]
+
+
+def rk4_step_paper_f(
+    s: State12, u: tuple[float, float, float, float], c: PaperCoeffs, dt_s: float
+) -> State12:
+    """One RK4 step of eqs. (1)-(6) with the inputs held."""
+    h, h2 = dt_s, 0.5 * dt_s
+    k1 = _deriv(s, u, c)
+    k2 = _deriv([s[i] + h2 * k1[i] for i in range(12)], u, c)
+    k3 = _deriv([s[i] + h2 * k2[i] for i in range(12)], u, c)
+    k4 = _deriv([s[i] + h * k3[i] for i in range(12)], u, c)
+    h6 = h / 6.0
+    return [s[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(12)]
+
+
+def paper_ground_contact_f(s: State12) -> bool:
+    """Ground at z = 0 (paper z up): same projection as the full model's. True if landed."""
+    if s[2] > 0.0 or (s[2] == 0.0 and s[5] > 0.0):
+        return False
+    s[2] = 0.0
+    s[3] = s[4] = s[5] = 0.0
+    s[6] = s[7] = 0.0
+    s[9] = s[10] = s[11] = 0.0
+    return True
+
+
+def paper_accel_ned(
+    s: State12, u: tuple[float, float, float, float], c: PaperCoeffs
+) -> tuple[float, float, float]:
+    """Linear acceleration in NED (m/s^2) from eqs. (1)-(3)."""
+    d = _deriv(s, u, c)
+    return d[3], -d[4], -d[5]
+
+
+# ----------------------------------------------------------------------------- conversions
+
+
+def euler_rates_to_omega_frd(
+    roll: float, pitch: float, droll: float, dpitch: float, dyaw: float
+) -> tuple[float, float, float]:
+    """FRD body rates from aerospace ZYX Euler angles and their rates."""
+    sr, cr = math.sin(roll), math.cos(roll)
+    sp, cp = math.sin(pitch), math.cos(pitch)
+    return (
+        droll - dyaw * sp,
+        dpitch * cr + dyaw * sr * cp,
+        -dpitch * sr + dyaw * cr * cp,
+    )
+
+
+def omega_frd_to_euler_rates(
+    roll: float, pitch: float, p: float, q: float, r: float
+) -> tuple[float, float, float]:
+    """ZYX Euler-angle rates from FRD body rates (singular at pitch = +-90 deg)."""
+    sr, cr = math.sin(roll), math.cos(roll)
+    cp = math.cos(pitch)
+    tp = math.tan(pitch)
+    return (
+        p + (q * sr + r * cr) * tp,
+        q * cr - r * sr,
+        (q * sr + r * cr) / cp,
+    )
+
+
+def quat_from_euler_f(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    w = cr * cp * cy + sr * sp * sy
+    x = sr * cp * cy - cr * sp * sy
+    y = cr * sp * cy + sr * cp * sy
+    z = cr * cp * sy - sr * sp * cy
+    return (w, x, y, z) if w >= 0.0 else (-w, -x, -y, -z)
+
+
+def ned_from_paper_f(s: State12) -> list[float]:
+    """The full model's 13 rigid-body floats from the paper state."""
+    x, y, z, xd, yd, zd, phi, th, psi, phid, thd, psid = s
+    roll, pitch, yaw = phi, -th, -psi
+    qw, qx, qy, qz = quat_from_euler_f(roll, pitch, yaw)
+    p, q, r = euler_rates_to_omega_frd(roll, pitch, phid, -thd, -psid)
+    return [x, -y, -z, xd, -yd, -zd, qw, qx, qy, qz, p, q, r]
+
+
+def paper_from_ned_f(s: list[float]) -> State12:
+    """The paper state from the full model's 13 rigid-body floats."""
+    pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, p, q, r = s
+    roll = math.atan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (qw * qy - qz * qx))))
+    yaw = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    droll, dpitch, dyaw = omega_frd_to_euler_rates(roll, pitch, p, q, r)
+    return [pn, -pe, -pd, vn, -ve, -vd, roll, -pitch, -yaw, droll, -dpitch, -dyaw]
