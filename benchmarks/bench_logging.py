@@ -88,9 +88,9 @@ def bench_logging(ctx: Context) -> Mapping[str, Measurement | str]:
         repeats = ctx.pick(3, 1)
         speeds: list[float] = []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            r0 = time.perf_counter()
             res = fl.read_log(lpath)
-            speeds.append(long_s / (time.perf_counter() - t0))
+            speeds.append(long_s / (time.perf_counter() - r0))
         out[READ] = Measurement(
             speeds,
             {
@@ -106,9 +106,9 @@ def bench_logging(ctx: Context) -> Mapping[str, Measurement | str]:
         else:
             speeds = []
             for _ in range(repeats):
-                t0 = time.perf_counter()
+                r0 = time.perf_counter()
                 summarize(lpath)
-                speeds.append(long_s / (time.perf_counter() - t0))
+                speeds.append(long_s / (time.perf_counter() - r0))
             out[SUMMARY] = Measurement(
                 speeds,
                 {"flight_s": long_s, "function": f"{summarize.__module__}.{summarize.__name__}"},

@@ -1,5 +1,417 @@
-"""placeholder"""
+"""The closed loop over loopback UDP against `sitl-plant` in real time, and the lockstep flight.
 
-from benchmarks.harness import Bench
+Real time (100, 250, 500 Hz): `sitl-plant --listen udpin:127.0.0.1:PORT --autopilot px4` runs
+as its own process; the benchmark is the ground station - a deadline-paced loop built from the
+product's pieces: it sleeps until each absolute deadline, drains the socket (pymavlink parse),
+turns the newest ODOMETRY into a `VehicleState`, samples the paper mission, steps `smc2`,
+encodes the validated SET_ATTITUDE_TARGET (`gcs.link.codec`), sends it, and logs the frames and
+the controller step (`gcs.flightlog`, when present). ODOMETRY is requested at the loop rate with
+SET_MESSAGE_INTERVAL; the vehicle is put in OFFBOARD and armed after one second of setpoints.
 
-BENCHES: list[Bench] = []
+Per rate it reports: achieved setpoint rate, deadline lateness (wake-up minus deadline),
+state-to-setpoint latency (kernel receive timestamp of the ODOMETRY used -> its setpoint sent),
+the cycle's compute time (wake-up -> setpoint sent and logged) and CPU% of this (gcs) process.
+A deadline missed by more than a period is skipped, not caught up, so misses lower the rate.
+
+Lockstep: `gcs fly --lockstep --json` on the paper mission, wall time and real-time factor.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import socket
+import struct
+import subprocess
+import tempfile
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from benchmarks.bench_limits import TIMER, UDP_RTT
+from benchmarks.harness import Bench, Context, Measurement, RowSpec, Skip, Target, require
+from benchmarks.procs import LOOPBACK, free_udp_port, script, spawned
+
+RATES_HZ = (100, 250, 500)
+READY = "sitl-plant: listening on"
+MSG_ODOMETRY = 331
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+PX4_OFFBOARD_MAIN = 6
+SO_TIMESTAMPNS: int = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux; kernel receive time
+
+LOCKSTEP_WALL = "lockstep.paper_mission_wall"
+LOCKSTEP_RTF = "lockstep.paper_mission_realtime_factor"
+
+
+def row(rate: int, what: str) -> str:
+    return f"loop.{rate}hz.{what}"
+
+
+class _Gcs:
+    """The benchmark's ground station side: one UDP socket, pymavlink, kernel rx timestamps."""
+
+    def __init__(self, port: int) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        self.sock.bind((LOOPBACK, 0))
+        self.sock.connect((LOOPBACK, port))
+        self.sock.setblocking(False)
+        self.mav: Any = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.mav.robust_parsing = True
+        self.cmsg_space = socket.CMSG_SPACE(16)
+
+    def send(self, msg: Any) -> bytes:
+        raw = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.sock.send(raw)
+        return raw
+
+    def drain(self) -> list[tuple[int, bytes, Any]]:
+        """Every frame waiting: (kernel receive time ns, CLOCK_REALTIME; raw; message)."""
+        out: list[tuple[int, bytes, Any]] = []
+        while True:
+            try:
+                data, anc, _flags, _addr = self.sock.recvmsg(4096, self.cmsg_space)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except ConnectionRefusedError:
+                return out
+            rx_ns = time.time_ns()
+            for level, kind, cdata in anc:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                    sec, nsec = struct.unpack("qq", cdata[:16])
+                    rx_ns = sec * 1_000_000_000 + nsec
+            for msg in self.mav.parse_buffer(data) or []:
+                if msg.get_type() != "BAD_DATA":
+                    out.append((rx_ns, bytes(msg.get_msgbuf()), msg))
+
+    def wait_for(self, kind: str, timeout_s: float, every: Any = None) -> Any:
+        deadline = time.monotonic() + timeout_s
+        next_every = 0.0
+        while time.monotonic() < deadline:
+            if every is not None and time.monotonic() >= next_every:
+                every()
+                next_every = time.monotonic() + 0.2
+            for _rx, _raw, msg in self.drain():
+                if msg.get_type() == kind:
+                    return msg
+            time.sleep(0.002)
+        return None
+
+    def heartbeat(self) -> None:
+        self.send(self.mav.heartbeat_encode(6, 8, 0, 0, 4))  # GCS, invalid autopilot, active
+
+    def command(self, cmd: int, *params: float) -> None:
+        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+        self.send(self.mav.command_long_encode(1, 1, cmd, 0, *p))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def _state_from_odometry(msg: Any, t0_us: int) -> Any:
+    from gcs.types import VehicleState
+
+    return VehicleState(
+        (int(msg.time_usec) - t0_us) * 1e-6,
+        np.array([msg.x, msg.y, msg.z], dtype=float),
+        np.array([msg.vx, msg.vy, msg.vz], dtype=float),
+        np.array(msg.q, dtype=float),
+        np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float),
+    )
+
+
+def fly_realtime(rate_hz: int, duration_s: float) -> dict[str, Any]:
+    """One real-time flight of `duration_s` at `rate_hz` against a fresh `sitl-plant`."""
+    laws = require("gcs.laws", "make_law")
+    vm = require("gcs.vehicle_model", "load_controller_model")
+    codec = require("gcs.link.codec", "encode_attitude_target")
+    autopilot = require("gcs.autopilot", "ThrustMap")
+    mission_mod = require("gcs.mission", "load_mission", "DEFAULT_MISSION")
+    types = require("gcs.types", "AttitudeThrustSetpoint")
+    require("sitl_plant.cli", "main")
+    argv = script("sitl-plant")
+    mission = mission_mod.load_mission(mission_mod.DEFAULT_MISSION)
+    traj = mission.trajectory
+    model = vm.load_controller_model("ardrone")
+    law = laws.make_law("smc2", model)
+    thrust_map = autopilot.ThrustMap(0.5, model.hover_thrust_n, model.thrust_model_factor)
+    flightlog: Any = None
+    try:
+        flightlog = require("gcs.flightlog", "FlightLogWriter", "ControllerStepRecord")
+    except Skip:
+        flightlog = None
+
+    port = free_udp_port()
+    cmd = [*argv, "--listen", f"udpin:{LOOPBACK}:{port}", "--autopilot", "px4"]
+    with (
+        spawned(cmd, ready=READY, ready_timeout_s=30.0),
+        tempfile.TemporaryDirectory(prefix="flatsmc-bench-") as tmp,
+    ):
+        g = _Gcs(port)
+        writer = flightlog.FlightLogWriter(Path(tmp) / "loop.mcap") if flightlog else None
+        try:
+            hb = g.wait_for("HEARTBEAT", 15.0, every=g.heartbeat)
+            if hb is None:
+                raise RuntimeError("no HEARTBEAT from sitl-plant within 15 s")
+            g.command(MAV_CMD_SET_MESSAGE_INTERVAL, MSG_ODOMETRY, 1e6 / rate_hz)
+            odo = g.wait_for("ODOMETRY", 5.0)
+            if odo is None:
+                raise RuntimeError("no ODOMETRY from sitl-plant after SET_MESSAGE_INTERVAL")
+            return _loop(
+                g, law, traj, model, thrust_map, codec, types, flightlog, writer, rate_hz,
+                duration_s,
+            )  # fmt: skip
+        finally:
+            if writer is not None:
+                writer.close()
+            g.close()
+
+
+def _loop(
+    g: _Gcs,
+    law: Any,
+    traj: Any,
+    model: Any,
+    thrust_map: Any,
+    codec: Any,
+    types: Any,
+    flightlog: Any,
+    writer: Any,
+    rate_hz: int,
+    duration_s: float,
+) -> dict[str, Any]:
+    period = 1.0 / rate_hz
+    prestream_s = 1.2
+    law_state = law.initial_state()
+    latest: tuple[int, Any] | None = None
+    t0_us: int | None = None
+    lateness: list[float] = []
+    latency: list[float] = []
+    cycle: list[float] = []
+    sent = 0
+    offboard = armed = False
+    next_hb = 0.0
+    start = time.perf_counter()
+    t_measure = start + prestream_s
+    t_end = t_measure + duration_s
+    k = 1
+    cpu0 = wall0 = 0.0
+    while True:
+        deadline = start + k * period
+        if deadline >= t_end:
+            break
+        now = time.perf_counter()
+        if deadline - now > 0:
+            time.sleep(deadline - now)
+        wake = time.perf_counter()
+        late = wake - deadline
+        if late > period:  # missed: skip to the next future deadline
+            k += int(late / period)
+        k += 1
+        measuring = deadline >= t_measure
+        if measuring and not cpu0:
+            cpu0, wall0, sent = time.process_time(), wake, 0
+        frames = g.drain()
+        for rx_ns, raw, msg in frames:
+            if writer is not None:
+                writer.mavlink("in", rx_ns, raw, msg)
+            if msg.get_type() == "ODOMETRY":
+                latest = (rx_ns, msg)
+        if latest is None:
+            continue
+        rx_ns, odo = latest
+        if t0_us is None:
+            t0_us = int(odo.time_usec)
+        state = _state_from_odometry(odo, t0_us)
+        ref = traj.sample(max(state.t_s - prestream_s, 0.0))
+        step = law.step(law_state, state, ref)
+        law_state = step.law_state
+        sp = step.setpoint
+        thrust = min(max(thrust_map.norm_from_force(float(sp.thrust_n)), 0.0), 1.0)
+        msg = codec.encode_attitude_target(
+            g.mav, 1, 1, int(state.t_s * 1e3), sp.q_ned_frd, sp.omega_ff_frd_rad_s, thrust
+        )
+        raw = g.send(msg)
+        tx_ns = time.time_ns()
+        if writer is not None:
+            writer.mavlink("out", tx_ns, raw, msg)
+            writer.controller_step(
+                tx_ns,
+                flightlog.ControllerStepRecord(
+                    state.t_s, law.name, "track", state, ref, step.raw_setpoint, sp,
+                    step.diagnostics, late, time.perf_counter() - wake,
+                ),
+            )  # fmt: skip
+        done = time.perf_counter()
+        sent += 1
+        if measuring:
+            lateness.append(late * 1e3)
+            latency.append((tx_ns - rx_ns) * 1e-6)
+            cycle.append((done - wake) * 1e6)
+        if wake >= next_hb:
+            g.heartbeat()
+            next_hb = wake + 1.0
+        if not offboard and wake - start >= 1.05:
+            g.command(MAV_CMD_DO_SET_MODE, 1 | 128, PX4_OFFBOARD_MAIN)
+            offboard = True
+        if offboard and not armed and wake - start >= 1.1:
+            g.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0, 21196.0)
+            armed = True
+    wall = time.perf_counter() - wall0 if wall0 else float("nan")
+    cpu = time.process_time() - cpu0
+    return {
+        "rate_hz": sent / wall if wall > 0 else 0.0,
+        "lateness_ms": lateness,
+        "latency_ms": latency,
+        "cycle_us": cycle,
+        "cpu_pct": 100.0 * cpu / wall if wall > 0 else math.nan,
+        "logging": writer is not None,
+        "log_dropped": getattr(writer, "dropped", 0),
+    }
+
+
+def _loop_bench(rate: int) -> Any:
+    def bench(ctx: Context) -> Mapping[str, Measurement | str]:
+        runs = ctx.pick(3, 1)
+        duration = ctx.pickf(5.0, 1.5)
+        results = [fly_realtime(rate, duration) for _ in range(runs)]
+        pooled: dict[str, list[float]] = {"lateness_ms": [], "latency_ms": [], "cycle_us": []}
+        for r in results:
+            for key in pooled:
+                pooled[key].extend(r[key])
+        extra = {
+            "runs": runs,
+            "run_s": duration,
+            "law": "smc2",
+            "logging": results[0]["logging"],
+            "loop": "benchmark's own (gcs.flight not used)",
+        }
+        rates = [r["rate_hz"] for r in results]
+        return {
+            row(rate, "rate"): Measurement(
+                rates,
+                {**extra, "requested_hz": rate, "achieved_pct": round(100 * min(rates) / rate, 2)},
+            ),
+            row(rate, "lateness"): Measurement(pooled["lateness_ms"], extra, include_p99=True),
+            row(rate, "latency"): Measurement(pooled["latency_ms"], extra, include_p99=True),
+            row(rate, "cycle"): Measurement(pooled["cycle_us"], extra, include_p99=True),
+            row(rate, "cpu"): Measurement([r["cpu_pct"] for r in results], extra),
+        }
+
+    return bench
+
+
+def _loop_rows(rate: int) -> tuple[RowSpec, ...]:
+    at250 = rate == 250
+    return (
+        RowSpec(
+            row(rate, "rate"),
+            "Hz",
+            target=Target(">=", 0.995 * rate) if at250 else None,
+            description=f"setpoints sent per second, requested {rate} Hz",
+        ),
+        RowSpec(
+            row(rate, "lateness"),
+            "ms",
+            target=Target("<=", 0.2) if at250 else None,
+            limit=TIMER,
+            description="wake-up minus absolute deadline",
+        ),
+        RowSpec(
+            row(rate, "latency"),
+            "ms",
+            limit=UDP_RTT,
+            description="ODOMETRY kernel receive -> its setpoint sent",
+        ),
+        RowSpec(
+            row(rate, "cycle"),
+            "us",
+            target=Target("<=", 100.0) if at250 else None,
+            description="wake-up -> receive, parse, control, send, log done",
+        ),
+        RowSpec(row(rate, "cpu"), "%", description="CPU of the gcs process (all its threads)"),
+    )
+
+
+def bench_lockstep(ctx: Context) -> Mapping[str, Measurement | str]:
+    require("gcs.commands.fly", "run")
+    argv = script("gcs")
+    runs = ctx.pick(3, 1)
+    walls: list[float] = []
+    rtfs: list[float] = []
+    summary: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="flatsmc-bench-") as tmp:
+        for i in range(runs):
+            cmd = [*argv, "fly", "--lockstep", "--json", "--log", str(Path(tmp) / f"f{i}.mcap")]
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+            wall = time.perf_counter() - t0
+            if proc.returncode != 0:
+                tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:]
+                raise Skip(f"`gcs fly --lockstep` exited {proc.returncode}: {' '.join(tail)}")
+            summary = _last_json(proc.stdout)
+            flight_s = _flight_seconds(summary)
+            if flight_s is None:
+                raise Skip("`gcs fly --json` summary has no flight duration to compare with")
+            walls.append(wall)
+            rtfs.append(flight_s / wall)
+    extra = {"flight_s": _flight_seconds(summary), "completed": summary.get("completed")}
+    return {
+        LOCKSTEP_WALL: Measurement(walls, extra),
+        LOCKSTEP_RTF: Measurement(rtfs, extra),
+    }
+
+
+def _last_json(text: str) -> dict[str, Any]:
+    for line in reversed(text.strip().splitlines()):
+        line = line.strip()
+        if line.startswith("{"):
+            try:
+                doc = json.loads(line)
+            except ValueError:
+                continue
+            if isinstance(doc, dict):
+                return doc
+    try:
+        doc = json.loads(text)
+    except ValueError:
+        raise Skip("`gcs fly --json` printed no JSON object") from None
+    if not isinstance(doc, dict):
+        raise Skip("`gcs fly --json` printed no JSON object")
+    return doc
+
+
+def _flight_seconds(summary: Mapping[str, Any]) -> float | None:
+    """Simulated seconds flown, from whichever duration key the summary has."""
+    for key in ("vehicle_time_s", "flight_time_s", "duration_s", "sim_time_s"):
+        value = summary.get(key)
+        if isinstance(value, int | float) and value > 0:
+            return float(value)
+    return None
+
+
+BENCHES = [
+    *(Bench(f"loop.{rate}hz", _loop_rows(rate), _loop_bench(rate)) for rate in RATES_HZ),
+    Bench(
+        "lockstep",
+        (
+            RowSpec(LOCKSTEP_WALL, "s", description="`gcs fly --lockstep` paper mission, wall"),
+            RowSpec(
+                LOCKSTEP_RTF,
+                "x",
+                target=Target(">=", 20.0),
+                description="simulated flight seconds per wall second (whole command)",
+            ),
+        ),
+        bench_lockstep,
+    ),
+]
