@@ -1,0 +1,356 @@
+"""Tolerant MCAP reader: recovers everything before the first damaged record.
+
+The `mcap` library's indexed reader needs the summary at the end of the file, which a killed
+writer never wrote. This scanner walks the record stream from the start instead: magic, then
+records of (opcode u8, length u64, body), chunks decompressed and checked against their CRC.
+It stops at the first record that is truncated, has an unknown opcode, a bad length, a CRC
+mismatch or fails to decompress/parse, keeps everything before it, and says how much it
+recovered in `warnings`. It never raises on bad file content.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import zlib
+from collections.abc import Collection, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, NamedTuple
+
+MAGIC = b"\x89MCAP0\r\n"
+
+OP_HEADER = 0x01
+OP_FOOTER = 0x02
+OP_SCHEMA = 0x03
+OP_CHANNEL = 0x04
+OP_MESSAGE = 0x05
+OP_CHUNK = 0x06
+OP_METADATA = 0x0C
+OP_DATA_END = 0x0F
+_KNOWN_OPS = frozenset(range(0x01, 0x10))
+
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_U16 = struct.Struct("<H")
+_U32 = struct.Struct("<I")
+_U64 = struct.Struct("<Q")
+
+
+class LogMessage(NamedTuple):
+    """One message as stored: topic, log time (GCS ns), per-channel sequence, payload bytes."""
+
+    topic: str
+    log_time_ns: int
+    sequence: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    id: int
+    topic: str
+    message_encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+
+
+class DamageError(Exception):
+    """Internal: a record is damaged (message says how)."""
+
+
+@dataclass
+class LogReadResult:
+    """What could be read from a log; `messages` are in file order (= write order)."""
+
+    source: str
+    messages: list[LogMessage] = field(default_factory=list)
+    channels: dict[int, ChannelInfo] = field(default_factory=dict)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    message_counts: dict[str, int] = field(default_factory=dict)  # per topic, even if filtered
+    warnings: list[str] = field(default_factory=list)
+    readable: bool = True  # False: not an MCAP file at all (nothing recovered)
+    complete: bool = False  # the data section, summary and footer were all intact
+    damaged: bool = False  # the scan stopped at a damaged or truncated record
+    bytes_total: int = 0
+    bytes_good: int = 0  # bytes of intact records from the start of the file
+    t_start_ns: int | None = None
+    t_end_ns: int | None = None
+
+    @property
+    def duration_s(self) -> float:
+        if self.t_start_ns is None or self.t_end_ns is None:
+            return 0.0
+        return (self.t_end_ns - self.t_start_ns) * 1e-9
+
+    @property
+    def total_messages(self) -> int:
+        return sum(self.message_counts.values())
+
+    def topics(self) -> list[str]:
+        return sorted({c.topic for c in self.channels.values()})
+
+    def iter_json(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """(log time ns, decoded JSON) of one topic's messages; undecodable ones are skipped."""
+        for m in self.messages:
+            if m.topic == topic:
+                try:
+                    yield m.log_time_ns, json.loads(m.data)
+                except ValueError:
+                    continue
+
+    def iter_prefix(self, prefix: str) -> Iterator[LogMessage]:
+        return (m for m in self.messages if m.topic.startswith(prefix))
+
+
+def _string(buf: memoryview, p: int, end: int) -> tuple[str, int]:
+    if p + 4 > end:
+        raise DamageError("string length past the end of its record")
+    (n,) = _U32.unpack_from(buf, p)
+    p += 4
+    if p + n > end:
+        raise DamageError("string past the end of its record")
+    return bytes(buf[p : p + n]).decode("utf-8"), p + n
+
+
+def _string_map(buf: memoryview, p: int, end: int) -> tuple[dict[str, str], int]:
+    if p + 4 > end:
+        raise DamageError("map length past the end of its record")
+    (n,) = _U32.unpack_from(buf, p)
+    p += 4
+    stop = p + n
+    if stop > end:
+        raise DamageError("map past the end of its record")
+    out: dict[str, str] = {}
+    while p < stop:
+        k, p = _string(buf, p, stop)
+        v, p = _string(buf, p, stop)
+        out[k] = v
+    return out, p
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "":
+        return data
+    if compression == "zstd":
+        import zstandard
+
+        return bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+    if compression == "lz4":
+        import lz4.frame
+
+        return bytes(lz4.frame.decompress(data))
+    raise DamageError(f"unsupported chunk compression {compression!r}")
+
+
+class _Scanner:
+    def __init__(self, result: LogReadResult, topics: Collection[str] | None) -> None:
+        self.r = result
+        self.topics = None if topics is None else frozenset(topics)
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self.wanted: dict[int, str] = {}  # channel id -> topic, for channels whose data we keep
+        self.counts: dict[int, int] = {}
+
+    def schema(self, buf: memoryview, p: int, end: int) -> None:
+        (sid,) = _U16.unpack_from(buf, p)
+        name, p = _string(buf, p + 2, end)
+        enc, p = _string(buf, p, end)
+        (n,) = _U32.unpack_from(buf, p)
+        if p + 4 + n > end:
+            raise DamageError("schema data past the end of its record")
+        self.schemas[sid] = (name, enc, bytes(buf[p + 4 : p + 4 + n]))
+
+    def channel(self, buf: memoryview, p: int, end: int) -> None:
+        cid, sid = struct.unpack_from("<HH", buf, p)
+        topic, p = _string(buf, p + 4, end)
+        enc, p = _string(buf, p, end)
+        _string_map(buf, p, end)
+        sname, senc, sdata = self.schemas.get(sid, ("", "", b""))
+        self.r.channels[cid] = ChannelInfo(cid, topic, enc, sname, senc, sdata)
+        self.counts.setdefault(cid, 0)
+        if self.topics is None or topic in self.topics:
+            self.wanted[cid] = topic
+
+    def records(self, buf: memoryview, p: int, end: int, *, in_chunk: bool) -> Iterator[int]:
+        """Parse records in buf[p:end]; yields each record's end offset once it is accepted."""
+        r = self.r
+        msgs = r.messages
+        wanted = self.wanted
+        counts = self.counts
+        rec_unpack = _REC.unpack_from
+        msg_unpack = _MSG.unpack_from
+        while p < end:
+            if p + 9 > end:
+                raise DamageError("truncated record header")
+            op, length = rec_unpack(buf, p)
+            body = p + 9
+            stop = body + length
+            if op not in _KNOWN_OPS:
+                raise DamageError(f"unknown record opcode 0x{op:02x}")
+            if stop > end:
+                raise DamageError(
+                    f"record 0x{op:02x} of {length} bytes runs past the end of the "
+                    + ("chunk" if in_chunk else "file")
+                )
+            if op == OP_MESSAGE:
+                if length < 22:
+                    raise DamageError("message record too short")
+                cid, seq, log_time, _pub = msg_unpack(buf, body)
+                if cid not in counts:
+                    raise DamageError(f"message on unknown channel {cid}")
+                counts[cid] += 1
+                if r.t_start_ns is None or log_time < r.t_start_ns:
+                    r.t_start_ns = log_time
+                if r.t_end_ns is None or log_time > r.t_end_ns:
+                    r.t_end_ns = log_time
+                topic = wanted.get(cid)
+                if topic is not None:
+                    msgs.append(LogMessage(topic, log_time, seq, bytes(buf[body + 22 : stop])))
+            elif op == OP_SCHEMA:
+                self.schema(buf, body, stop)
+            elif op == OP_CHANNEL:
+                self.channel(buf, body, stop)
+            elif in_chunk:
+                raise DamageError(f"record 0x{op:02x} is not allowed inside a chunk")
+            elif op == OP_CHUNK:
+                self.chunk(buf, body, stop)
+            elif op == OP_METADATA:
+                name, q = _string(buf, body, stop)
+                data, _ = _string_map(buf, q, stop)
+                r.metadata[name] = data
+            p = stop
+            yield p
+
+    def chunk(self, buf: memoryview, p: int, end: int) -> None:
+        if p + 28 > end:
+            raise DamageError("chunk header truncated")
+        _t0, _t1, usize, crc = struct.unpack_from("<QQQI", buf, p)
+        compression, q = _string(buf, p + 28, end)
+        if q + 8 > end:
+            raise DamageError("chunk data length truncated")
+        (n,) = _U64.unpack_from(buf, q)
+        if q + 8 + n > end:
+            raise DamageError("chunk data past the end of its record")
+        try:
+            data = _decompress(compression, bytes(buf[q + 8 : q + 8 + n]), usize)
+        except DamageError:
+            raise
+        except Exception as exc:
+            raise DamageError(f"chunk does not decompress ({compression}): {exc}") from None
+        if len(data) != usize:
+            raise DamageError(f"chunk decompresses to {len(data)} bytes, header says {usize}")
+        if crc != 0 and zlib.crc32(data) != crc:
+            raise DamageError("chunk CRC mismatch")
+        # A chunk is accepted whole or not at all (its CRC covers it); parse it fully first.
+        mark = len(self.r.messages)
+        counts_before = dict(self.counts)
+        span_before = (self.r.t_start_ns, self.r.t_end_ns)
+        try:
+            for _ in self.records(memoryview(data), 0, len(data), in_chunk=True):
+                pass
+        except (DamageError, struct.error, UnicodeDecodeError) as exc:
+            del self.r.messages[mark:]
+            self.counts.clear()
+            self.counts.update(counts_before)
+            self.r.t_start_ns, self.r.t_end_ns = span_before
+            raise DamageError(f"bad record inside a chunk: {exc}") from None
+
+
+def _fmt_bytes(n: int) -> str:
+    return f"{n / 1e6:.2f} MB" if n >= 1_000_000 else f"{n} bytes"
+
+
+def read_log(
+    source: Path | str | bytes | IO[bytes], *, topics: Collection[str] | None = None
+) -> LogReadResult:
+    """Read a flight log, recovering everything before any damage.
+
+    `topics` limits which messages' payloads are kept (counts cover all topics). Never raises
+    for bad content: an unreadable source gives `readable=False` and a warning; an unopenable
+    path raises OSError (the CLI turns that into a one-line error).
+    """
+    if isinstance(source, bytes | bytearray | memoryview):
+        name, raw = "<bytes>", bytes(source)
+    elif isinstance(source, str | Path):
+        name = str(source)
+        raw = Path(source).read_bytes()
+    else:
+        name, raw = getattr(source, "name", "<stream>"), source.read()
+    result = LogReadResult(source=str(name), bytes_total=len(raw))
+    if len(raw) < len(MAGIC) or raw[: len(MAGIC)] != MAGIC:
+        result.readable = False
+        result.damaged = True
+        result.warnings.append(f"{name}: not an MCAP file (bad or missing magic bytes)")
+        return result
+    buf = memoryview(raw)
+    scanner = _Scanner(result, topics)
+    p = len(MAGIC)
+    result.bytes_good = p
+    data_end = False
+    footer = False
+    problem: str | None = None
+    try:
+        # Data section: every record up to Data End. Summary records after it are skipped.
+        if len(raw) >= p + 9 and raw[p] != OP_HEADER:
+            raise DamageError("first record is not a Header")
+        it = scanner.records(buf, p, len(raw), in_chunk=False)
+        for stop in it:
+            op = raw[p]
+            p = stop
+            result.bytes_good = p
+            if op == OP_DATA_END:
+                data_end = True
+                break
+        if data_end:
+            footer = _check_summary(raw, p)
+        else:
+            problem = "file ends without a Data End record"
+    except (DamageError, struct.error, UnicodeDecodeError) as exc:
+        problem = str(exc)
+    except Exception as exc:  # belt and braces: never a traceback for bad content
+        problem = f"unexpected {type(exc).__name__}: {exc}"
+    result.message_counts = {}
+    for cid, count in scanner.counts.items():
+        ch = result.channels[cid]
+        result.message_counts[ch.topic] = result.message_counts.get(ch.topic, 0) + count
+    if problem is not None:
+        result.damaged = True
+        lost = len(raw) - result.bytes_good
+        span = (
+            f"log time {result.duration_s:.2f} s"
+            if result.t_start_ns is not None
+            else "no messages"
+        )
+        result.warnings.append(
+            f"{name}: damaged or truncated at byte {result.bytes_good} of {len(raw)} "
+            f"({problem}); recovered {result.total_messages} messages, {span}; "
+            f"{_fmt_bytes(lost)} after that point ignored"
+        )
+    elif not footer:
+        result.warnings.append(
+            f"{name}: all {result.total_messages} messages recovered, but the summary/footer "
+            "after them is damaged or missing (indexed MCAP tools may refuse this file)"
+        )
+    result.complete = problem is None and footer
+    return result
+
+
+def _check_summary(raw: bytes, p: int) -> bool:
+    """True if the rest of the file is a well-formed run of records ending Footer + magic."""
+    n = len(raw)
+    if n - p < len(MAGIC) + 29 or raw[-len(MAGIC) :] != MAGIC:
+        return False
+    while p < n - len(MAGIC):
+        if p + 9 > n:
+            return False
+        op, length = _REC.unpack_from(raw, p)
+        if op not in _KNOWN_OPS:
+            return False
+        stop = p + 9 + length
+        if op == OP_FOOTER:
+            return bool(stop == n - len(MAGIC))
+        if stop > n:
+            return False
+        p = stop
+    return False

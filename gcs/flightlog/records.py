@@ -1,0 +1,163 @@
+"""The controller-step record and its exact JSON form.
+
+One `ControllerStepRecord` is logged per control step. Its JSON form keeps every float at repr
+precision (Python's shortest round-trip repr), so decoding a logged step gives back bit-identical
+floats: `gcs replay --verify` relies on it. JSON has no NaN/Infinity; non-finite floats are
+written as `null` and read back as NaN (LawDiagnostics uses NaN for terms a law does not have).
+Field names come from the dataclasses themselves, so the JSON keys never drift from the code.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from gcs.laws.base import LawDiagnostics
+from gcs.types import AttitudeThrustSetpoint, Setpoint, TorqueThrustSetpoint, VehicleState
+from trajectories import FlatOutput
+
+JsonDict = dict[str, Any]
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerStepRecord:
+    """Everything one control step saw and did (inputs, outputs, internals, timing)."""
+
+    t_vehicle_s: float
+    law: str
+    phase: str
+    state: VehicleState
+    reference: FlatOutput
+    raw_setpoint: Setpoint  # the law's output before validation/clamping
+    setpoint: Setpoint  # what was sent
+    diagnostics: LawDiagnostics
+    deadline_lateness_s: float
+    compute_time_s: float
+
+
+SETPOINT_KINDS: dict[str, type[AttitudeThrustSetpoint] | type[TorqueThrustSetpoint]] = {
+    "attitude": AttitudeThrustSetpoint,
+    "torque": TorqueThrustSetpoint,
+}
+"""The `kind` tag written with each setpoint (matches ControlLaw.output_kind)."""
+
+
+def _names(cls: type) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(cls))
+
+
+STATE_FIELDS = _names(VehicleState)
+REFERENCE_FIELDS = _names(FlatOutput)
+DIAGNOSTICS_FIELDS = _names(LawDiagnostics)
+SETPOINT_FIELDS = {kind: _names(cls) for kind, cls in SETPOINT_KINDS.items()}
+STEP_FIELDS = _names(ControllerStepRecord)
+_NESTED = {"state", "reference", "raw_setpoint", "setpoint", "diagnostics"}
+STEP_SCALAR_FIELDS = tuple(n for n in STEP_FIELDS if n not in _NESTED)
+
+
+def _num(x: float) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _value(v: Any) -> Any:
+    """A JSON-ready value: arrays to lists, non-finite floats to None, exact repr floats."""
+    if isinstance(v, np.ndarray):
+        lst = v.tolist()
+        if all(map(math.isfinite, lst)):
+            return lst
+        return [x if math.isfinite(x) else None for x in lst]
+    if isinstance(v, float):  # also np.float64
+        return _num(v)
+    if isinstance(v, bool | str | int):
+        return v
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return _num(float(v))
+    raise TypeError(f"cannot log value of type {type(v).__name__}")
+
+
+def _obj(obj: Any, names: tuple[str, ...]) -> JsonDict:
+    return {n: _value(getattr(obj, n)) for n in names}
+
+
+def setpoint_kind(sp: Setpoint) -> str:
+    """The kind tag of a setpoint ("attitude" or "torque")."""
+    return "attitude" if isinstance(sp, AttitudeThrustSetpoint) else "torque"
+
+
+def setpoint_to_json(sp: Setpoint) -> JsonDict:
+    """A setpoint as a JSON object with a `kind` tag."""
+    kind = setpoint_kind(sp)
+    out: JsonDict = {"kind": kind}
+    out.update(_obj(sp, SETPOINT_FIELDS[kind]))
+    return out
+
+
+def step_to_json(rec: ControllerStepRecord) -> JsonDict:
+    """The JSON object logged on /controller/step."""
+    out: JsonDict = {n: _value(getattr(rec, n)) for n in STEP_SCALAR_FIELDS}
+    out["state"] = _obj(rec.state, STATE_FIELDS)
+    out["reference"] = _obj(rec.reference, REFERENCE_FIELDS)
+    out["raw_setpoint"] = setpoint_to_json(rec.raw_setpoint)
+    out["setpoint"] = setpoint_to_json(rec.setpoint)
+    out["diagnostics"] = _obj(rec.diagnostics, DIAGNOSTICS_FIELDS)
+    return out
+
+
+class RecordFormatError(ValueError):
+    """A logged JSON object does not have the expected shape."""
+
+
+def _decode(v: Any) -> Any:
+    if v is None:
+        return math.nan
+    if isinstance(v, list):
+        return np.array([math.nan if x is None else x for x in v], dtype=float)
+    if isinstance(v, int) and not isinstance(v, bool):
+        return float(v)
+    return v
+
+
+def _build(cls: type, names: tuple[str, ...], d: Any) -> Any:
+    if not isinstance(d, dict):
+        raise RecordFormatError(f"{cls.__name__}: expected an object, got {type(d).__name__}")
+    try:
+        return cls(**{n: _decode(d[n]) for n in names if n in d})
+    except TypeError as exc:
+        raise RecordFormatError(f"{cls.__name__}: {exc}") from None
+
+
+def setpoint_from_json(d: Any) -> Setpoint:
+    """Inverse of `setpoint_to_json`."""
+    kind = d.get("kind") if isinstance(d, dict) else None
+    if kind not in SETPOINT_KINDS:
+        raise RecordFormatError(f"setpoint: unknown kind {kind!r}")
+    sp: Setpoint = _build(SETPOINT_KINDS[kind], SETPOINT_FIELDS[kind], d)
+    return sp
+
+
+def step_from_json(d: Any) -> ControllerStepRecord:
+    """Inverse of `step_to_json` (floats bit-identical; null -> NaN)."""
+    if not isinstance(d, dict):
+        raise RecordFormatError("controller step: expected an object")
+    try:
+        scalars = {n: d[n] for n in STEP_SCALAR_FIELDS}
+    except KeyError as exc:
+        raise RecordFormatError(f"controller step: missing {exc}") from None
+    for n in ("t_vehicle_s", "deadline_lateness_s", "compute_time_s"):
+        scalars[n] = _decode(scalars[n])
+    return ControllerStepRecord(
+        state=_build(VehicleState, STATE_FIELDS, d.get("state")),
+        reference=_build(FlatOutput, REFERENCE_FIELDS, d.get("reference")),
+        raw_setpoint=setpoint_from_json(d.get("raw_setpoint")),
+        setpoint=setpoint_from_json(d.get("setpoint")),
+        diagnostics=_build(LawDiagnostics, DIAGNOSTICS_FIELDS, d.get("diagnostics")),
+        **scalars,
+    )

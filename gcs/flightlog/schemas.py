@@ -1,0 +1,281 @@
+"""JSON Schemas of every JSON channel, and the channel (topic) names.
+
+Our own channels' schemas are generated from the dataclasses (field names and types), so they
+cannot drift from the records. Foxglove's well-known schemas (foxglove.FrameTransform,
+foxglove.PoseInFrame, foxglove.SceneUpdate, foxglove.Log) are written with their published field
+names, restricted to the parts we emit. MAVLink message schemas are generated per message type
+from pymavlink's field tables.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import fields
+from typing import Any
+
+from gcs.flightlog.records import SETPOINT_KINDS, ControllerStepRecord
+from gcs.laws.base import LawDiagnostics
+from gcs.types import VehicleState
+from trajectories import FlatOutput
+
+Schema = dict[str, Any]
+
+# Topics ------------------------------------------------------------------------------------
+TOPIC_STEP = "/controller/step"
+TOPIC_PHASE = "/phase"
+TOPIC_EVENTS = "/events"
+TOPIC_TF = "/tf"
+TOPIC_POSE = "/vehicle/pose"
+TOPIC_REFERENCE = "/reference/point"
+TOPIC_PATH = "/plan/path"
+TOPIC_MAVLINK_RAW = "/mavlink/raw"
+MAVLINK_DECODED_PREFIX = "/mavlink/"  # + "in/<TYPE>" or "out/<TYPE>"
+
+# Frames (see docs/logging.md): Foxglove's 3D panel is z-up, so a fixed transform maps our NED
+# world frame into an ENU frame "map"; everything else is published in NED.
+FRAME_MAP = "map"
+FRAME_NED = "ned"
+FRAME_BODY = "base_frd"
+
+NULLABLE_NUMBER: Schema = {"type": ["number", "null"]}
+NUMBER_ARRAY: Schema = {"type": "array", "items": NULLABLE_NUMBER}
+
+
+def _dataclass_schema(cls: type, title: str) -> Schema:
+    props: dict[str, Schema] = {}
+    for f in fields(cls):
+        ann = str(f.type)
+        if "FloatArray" in ann:
+            props[f.name] = NUMBER_ARRAY
+        elif ann == "float":
+            props[f.name] = NULLABLE_NUMBER
+        elif ann == "str":
+            props[f.name] = {"type": "string"}
+        elif ann == "bool":
+            props[f.name] = {"type": "boolean"}
+        else:
+            raise TypeError(f"{cls.__name__}.{f.name}: no schema for {ann}")
+    return {
+        "title": title,
+        "type": "object",
+        "properties": props,
+        "required": sorted(props),
+    }
+
+
+def setpoint_schema() -> Schema:
+    variants = []
+    for kind, cls in SETPOINT_KINDS.items():
+        s = _dataclass_schema(cls, cls.__name__)
+        s["properties"]["kind"] = {"const": kind}
+        s["required"] = sorted([*s["required"], "kind"])
+        variants.append(s)
+    return {"oneOf": variants}
+
+
+def controller_step_schema() -> Schema:
+    nested: dict[str, Schema] = {
+        "state": _dataclass_schema(VehicleState, "VehicleState"),
+        "reference": _dataclass_schema(FlatOutput, "FlatOutput"),
+        "raw_setpoint": setpoint_schema(),
+        "setpoint": setpoint_schema(),
+        "diagnostics": _dataclass_schema(LawDiagnostics, "LawDiagnostics"),
+    }
+    props: dict[str, Schema] = {}
+    for f in fields(ControllerStepRecord):
+        if f.name in nested:
+            props[f.name] = nested[f.name]
+        elif str(f.type) == "str":
+            props[f.name] = {"type": "string"}
+        else:
+            props[f.name] = NULLABLE_NUMBER
+    return {
+        "title": "flatsmc.ControllerStep",
+        "description": "One control step: state estimate, reference flat output, setpoint "
+        "before/after validation, errors, sliding surfaces, v terms, loop timing (SI, NED).",
+        "type": "object",
+        "properties": props,
+        "required": sorted(props),
+    }
+
+
+PHASE_SCHEMA: Schema = {
+    "title": "flatsmc.Phase",
+    "type": "object",
+    "properties": {"phase": {"type": "string"}},
+    "required": ["phase"],
+}
+
+MAVLINK_RAW_SCHEMA: Schema = {
+    "title": "flatsmc.MavlinkRaw",
+    "description": "One MAVLink frame exactly as sent or received (base64), with its header.",
+    "type": "object",
+    "properties": {
+        "direction": {"enum": ["in", "out"]},
+        "type": {"type": "string"},
+        "sysid": {"type": "integer"},
+        "compid": {"type": "integer"},
+        "seq": {"type": "integer"},
+        "msgid": {"type": "integer"},
+        "frame_b64": {"type": "string", "contentEncoding": "base64"},
+    },
+    "required": ["direction", "type", "sysid", "compid", "seq", "msgid", "frame_b64"],
+}
+
+# Foxglove well-known schemas (JSON encoding) -------------------------------------------------
+_TIME: Schema = {
+    "type": "object",
+    "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer"}},
+    "required": ["sec", "nsec"],
+}
+_VEC3: Schema = {
+    "type": "object",
+    "properties": {a: {"type": "number"} for a in "xyz"},
+    "required": list("xyz"),
+}
+_QUAT: Schema = {
+    "type": "object",
+    "properties": {a: {"type": "number"} for a in "xyzw"},
+    "required": list("xyzw"),
+}
+_POSE: Schema = {
+    "type": "object",
+    "properties": {"position": _VEC3, "orientation": _QUAT},
+    "required": ["position", "orientation"],
+}
+_COLOR: Schema = {
+    "type": "object",
+    "properties": {c: {"type": "number"} for c in "rgba"},
+    "required": list("rgba"),
+}
+
+FRAME_TRANSFORM_SCHEMA: Schema = {
+    "title": "foxglove.FrameTransform",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "parent_frame_id": {"type": "string"},
+        "child_frame_id": {"type": "string"},
+        "translation": _VEC3,
+        "rotation": _QUAT,
+    },
+    "required": ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
+}
+
+POSE_IN_FRAME_SCHEMA: Schema = {
+    "title": "foxglove.PoseInFrame",
+    "type": "object",
+    "properties": {"timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE},
+    "required": ["timestamp", "frame_id", "pose"],
+}
+
+_SPHERE: Schema = {
+    "type": "object",
+    "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR},
+    "required": ["pose", "size", "color"],
+}
+_LINE: Schema = {
+    "type": "object",
+    "properties": {
+        "type": {"type": "integer", "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
+        "pose": _POSE,
+        "thickness": {"type": "number"},
+        "scale_invariant": {"type": "boolean"},
+        "points": {"type": "array", "items": _VEC3},
+        "color": _COLOR,
+        "colors": {"type": "array", "items": _COLOR},
+        "indices": {"type": "array", "items": {"type": "integer"}},
+    },
+    "required": ["type", "pose", "thickness", "scale_invariant", "points", "color"],
+}
+_EMPTY_ARRAY: Schema = {"type": "array"}
+_ENTITY: Schema = {
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "id": {"type": "string"},
+        "lifetime": _TIME,
+        "frame_locked": {"type": "boolean"},
+        "metadata": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {"key": {"type": "string"}, "value": {"type": "string"}},
+            },
+        },
+        "arrows": _EMPTY_ARRAY,
+        "cubes": _EMPTY_ARRAY,
+        "spheres": {"type": "array", "items": _SPHERE},
+        "cylinders": _EMPTY_ARRAY,
+        "lines": {"type": "array", "items": _LINE},
+        "triangles": _EMPTY_ARRAY,
+        "texts": _EMPTY_ARRAY,
+        "models": _EMPTY_ARRAY,
+    },
+    "required": ["timestamp", "frame_id", "id", "lifetime", "frame_locked"],
+}
+SCENE_UPDATE_SCHEMA: Schema = {
+    "title": "foxglove.SceneUpdate",
+    "type": "object",
+    "properties": {
+        "deletions": {"type": "array"},
+        "entities": {"type": "array", "items": _ENTITY},
+    },
+    "required": ["deletions", "entities"],
+}
+
+LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
+"""foxglove.Log level enum values (UNKNOWN 0, ..., FATAL 5)."""
+
+LOG_SCHEMA: Schema = {
+    "title": "foxglove.Log",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "level": {"type": "integer", "minimum": 0, "maximum": 5},
+        "message": {"type": "string"},
+        "name": {"type": "string"},
+        "file": {"type": "string"},
+        "line": {"type": "integer", "minimum": 0},
+    },
+    "required": ["timestamp", "level", "message", "name", "file", "line"],
+}
+
+
+# MAVLink decoded messages --------------------------------------------------------------------
+def _mav_field(ftype: str, array_len: int) -> Schema:
+    if ftype == "char":
+        return {"type": "string"}
+    # int8_t ... uint64_t and uint8_t_mavlink_version are integers; float/double numbers
+    base: Schema = {"type": "integer"} if "int" in ftype else NULLABLE_NUMBER
+    if array_len:
+        return {"type": "array", "items": base}
+    return base
+
+
+def mavlink_schema(msg_type: str, msg: Any) -> Schema:
+    """JSON Schema of one decoded MAVLink message type (from pymavlink's field tables)."""
+    props: dict[str, Schema] = {"mavpackettype": {"const": msg_type}}
+    names = list(getattr(msg, "fieldnames", []))
+    types = dict(zip(names, getattr(msg, "fieldtypes", []), strict=False))
+    # array_lengths follow the wire order (ordered_fieldnames), fieldtypes the declaration order
+    lengths = dict(
+        zip(getattr(msg, "ordered_fieldnames", []), getattr(msg, "array_lengths", []), strict=False)
+    )
+    for name in names:
+        field = _mav_field(types.get(name, "float"), lengths.get(name, 0))
+        props[name] = {"anyOf": [field, {"type": "null"}]}
+    return {
+        "title": f"mavlink.{msg_type}",
+        "type": "object",
+        "properties": props,
+        "required": ["mavpackettype"],
+    }
+
+
+MAVLINK_UNKNOWN_SCHEMA: Schema = {"title": "mavlink.UNKNOWN", "type": "object"}
+
+
+def schema_bytes(schema: Schema) -> bytes:
+    return json.dumps(schema, separators=(",", ":"), sort_keys=True).encode()

@@ -1,0 +1,286 @@
+"""Flight summary from a log: phases, tracking error, setpoint rate/jitter, link loss, events.
+
+Conventions (docs/logging.md): times are seconds from the first message of the log; tracking
+error is |state.pos_ned_m - reference.pos_ned_m| of each controller step; setpoint rate and
+jitter come from the sent setpoint frames (SET_ATTITUDE_TARGET, SET_ACTUATOR_CONTROL_TARGET,
+SET_POSITION_TARGET_LOCAL_NED) or, without MAVLink (in-process), from the controller steps;
+link loss counts gaps in the sequence numbers of received frames per (sysid, compid); a
+failsafe is any event whose text mentions "failsafe"; warnings are events at level warning or
+error and received STATUSTEXTs of severity WARNING (4) or worse.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+import numpy as np
+
+from gcs.flightlog import schemas as sch
+from gcs.flightlog.reader import LogReadResult
+
+SETPOINT_TYPES = frozenset(
+    {"SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET", "SET_POSITION_TARGET_LOCAL_NED"}
+)
+TOPIC_STATUSTEXT = "/mavlink/in/STATUSTEXT"
+SUMMARY_TOPICS = frozenset(
+    {sch.TOPIC_STEP, sch.TOPIC_PHASE, sch.TOPIC_EVENTS, sch.TOPIC_MAVLINK_RAW, TOPIC_STATUSTEXT}
+)
+_LEVEL_NAMES = {0: "unknown", 1: "debug", 2: "info", 3: "warning", 4: "error", 5: "fatal"}
+
+
+def _loads(data: bytes) -> Any:
+    try:
+        return json.loads(data)
+    except ValueError:
+        return None
+
+
+def _stats_ms(x: np.ndarray) -> dict[str, float]:
+    if x.size == 0:
+        return {}
+    return {
+        "mean": float(np.mean(x) * 1e3),
+        "p50": float(np.percentile(x, 50) * 1e3),
+        "p99": float(np.percentile(x, 99) * 1e3),
+        "max": float(np.max(x) * 1e3),
+    }
+
+
+def _rate(times_ns: list[int]) -> dict[str, Any]:
+    n = len(times_ns)
+    if n < 2:
+        return {"count": n}
+    t = np.asarray(times_ns, dtype=np.int64)
+    dt = np.diff(t) * 1e-9
+    span = (t[-1] - t[0]) * 1e-9
+    nominal = float(np.median(dt))
+    dev = np.abs(dt - nominal)
+    return {
+        "count": n,
+        "rate_hz": (n - 1) / span if span > 0 else math.inf,
+        "interval_ms_median": nominal * 1e3,
+        "jitter_ms_std": float(np.std(dt) * 1e3),
+        "jitter_ms_p99": float(np.percentile(dev, 99) * 1e3),
+        "max_interval_ms": float(np.max(dt) * 1e3),
+    }
+
+
+def summarize(log: LogReadResult) -> dict[str, Any]:
+    """The summary as a JSON-ready dict (see the module docstring for definitions)."""
+    t0 = log.t_start_ns or 0
+
+    def rel(t_ns: int) -> float:
+        return (t_ns - t0) * 1e-9
+
+    steps_t: list[int] = []
+    step_phase: list[str] = []
+    pos: list[list[float]] = []
+    ref: list[list[float]] = []
+    compute: list[float] = []
+    late: list[float] = []
+    clamped = 0
+    laws: dict[str, int] = {}
+    phases: list[tuple[int, str]] = []
+    events: list[dict[str, Any]] = []
+    failsafes: list[dict[str, Any]] = []
+    sp_times: list[int] = []
+    rx_last: dict[tuple[int, int], int] = {}
+    rx_frames = 0
+    rx_lost = 0
+    rx_times: list[int] = []
+    for m in log.messages:
+        topic = m.topic
+        if topic == sch.TOPIC_MAVLINK_RAW:
+            d = _loads(m.data)
+            if not isinstance(d, dict):
+                continue
+            if d.get("direction") == "in":
+                rx_frames += 1
+                rx_times.append(m.log_time_ns)
+                key = (d.get("sysid", -1), d.get("compid", -1))
+                seq = d.get("seq", -1)
+                if isinstance(seq, int) and seq >= 0:
+                    prev = rx_last.get(key)
+                    if prev is not None and seq != prev:  # equal: a duplicate, not a loss
+                        rx_lost += (seq - prev - 1) % 256
+                    rx_last[key] = seq
+            elif d.get("type") in SETPOINT_TYPES:
+                sp_times.append(m.log_time_ns)
+        elif topic == sch.TOPIC_STEP:
+            d = _loads(m.data)
+            try:
+                p = d["state"]["pos_ned_m"]
+                r = d["reference"]["pos_ned_m"]
+                ph = str(d["phase"])
+            except (TypeError, KeyError):
+                continue
+            steps_t.append(m.log_time_ns)
+            step_phase.append(ph)
+            pos.append([math.nan if x is None else x for x in p])
+            ref.append([math.nan if x is None else x for x in r])
+            compute.append(d.get("compute_time_s") or 0.0)
+            late.append(d.get("deadline_lateness_s") or 0.0)
+            diag = d.get("diagnostics") or {}
+            clamped += bool(diag.get("clamped"))
+            law = str(d.get("law"))
+            laws[law] = laws.get(law, 0) + 1
+        elif topic == sch.TOPIC_PHASE:
+            d = _loads(m.data)
+            if isinstance(d, dict) and "phase" in d:
+                phases.append((m.log_time_ns, str(d["phase"])))
+        elif topic == sch.TOPIC_EVENTS:
+            d = _loads(m.data)
+            if not isinstance(d, dict):
+                continue
+            text = str(d.get("message", ""))
+            level = int(d.get("level", 0)) if isinstance(d.get("level"), int) else 0
+            item = {"t_s": rel(m.log_time_ns), "level": _LEVEL_NAMES.get(level, "?"), "text": text}
+            if "failsafe" in text.lower():
+                failsafes.append(item)
+            if level >= 3:
+                events.append(item)
+        elif topic == TOPIC_STATUSTEXT:
+            d = _loads(m.data)
+            if isinstance(d, dict) and isinstance(d.get("severity"), int) and d["severity"] <= 4:
+                text = f"vehicle: {d.get('text', '')}"
+                item = {"t_s": rel(m.log_time_ns), "level": "vehicle", "text": text}
+                events.append(item)
+                if "failsafe" in text.lower():
+                    failsafes.append(item)
+
+    if not phases and step_phase:  # no /phase channel: phase changes seen in the steps
+        last = None
+        for t, ph in zip(steps_t, step_phase, strict=True):
+            if ph != last:
+                phases.append((t, ph))
+                last = ph
+    t_end = log.t_end_ns or t0
+    phase_rows = []
+    for i, (t, ph) in enumerate(phases):
+        end = phases[i + 1][0] if i + 1 < len(phases) else t_end
+        phase_rows.append(
+            {"phase": ph, "start_s": rel(t), "end_s": rel(end), "duration_s": (end - t) * 1e-9}
+        )
+
+    tracking: dict[str, Any] = {}
+    if pos:
+        err = np.asarray(pos, dtype=float) - np.asarray(ref, dtype=float)
+        norm = np.linalg.norm(err, axis=1)
+        labels = np.asarray(step_phase)
+
+        def track(mask: np.ndarray) -> dict[str, Any]:
+            e, n = err[mask], norm[mask]
+            return {
+                "steps": int(mask.sum()),
+                "rms_m": float(np.sqrt(np.nanmean(n**2))),
+                "max_m": float(np.nanmax(n)),
+                "rms_ned_m": [float(v) for v in np.sqrt(np.nanmean(e**2, axis=0))],
+            }
+
+        for ph in dict.fromkeys(step_phase):
+            tracking[ph] = track(labels == ph)
+        tracking["all"] = track(np.ones(len(norm), dtype=bool))
+
+    setpoints = _rate(sp_times) if sp_times else _rate(steps_t)
+    setpoints["source"] = "mavlink out" if sp_times else "controller steps"
+    rx_gaps = np.diff(np.asarray(rx_times, dtype=np.int64)) * 1e-9 if len(rx_times) > 1 else None
+    link = {
+        "rx_frames": rx_frames,
+        "rx_lost_frames": rx_lost,
+        "rx_loss_pct": 100.0 * rx_lost / (rx_frames + rx_lost) if rx_frames + rx_lost else 0.0,
+        "rx_max_gap_s": float(np.max(rx_gaps)) if rx_gaps is not None and rx_gaps.size else None,
+        "sources": sorted(f"{s}:{c}" for s, c in rx_last),
+    }
+    loop = {
+        "steps": len(steps_t),
+        "laws": laws,
+        "clamped_steps": clamped,
+        "compute_time_ms": _stats_ms(np.asarray(compute, dtype=float)),
+        "deadline_lateness_ms": _stats_ms(np.asarray(late, dtype=float)),
+    }
+    return {
+        "file": log.source,
+        "complete": log.complete,
+        "damaged": log.damaged,
+        "read_warnings": list(log.warnings),
+        "bytes": log.bytes_total,
+        "duration_s": log.duration_s,
+        "messages": log.total_messages,
+        "message_counts": dict(sorted(log.message_counts.items())),
+        "metadata": sorted(log.metadata),
+        "phases": phase_rows,
+        "tracking": tracking,
+        "setpoints": setpoints,
+        "control_loop": loop,
+        "link": link,
+        "failsafes": failsafes,
+        "warnings": events,
+    }
+
+
+def json_ready(obj: Any) -> Any:
+    """`obj` with non-finite floats replaced by None (strict JSON)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_ready(v) for v in obj]
+    return obj
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """Human-readable text of `summarize`'s dict."""
+    out = [f"log      {s['file']}  ({s['bytes'] / 1e6:.2f} MB, {s['messages']} messages)"]
+    status = "complete" if s["complete"] else "DAMAGED/TRUNCATED" if s["damaged"] else "no footer"
+    out.append(f"status   {status}")
+    out.append(f"duration {s['duration_s']:.2f} s")
+    loop = s["control_loop"]
+    if loop["laws"]:
+        out.append("law      " + ", ".join(f"{k} ({v} steps)" for k, v in loop["laws"].items()))
+    if s["phases"]:
+        out.append("phases")
+        for p in s["phases"]:
+            out.append(
+                f"  {p['phase']:<14} {p['start_s']:8.2f} .. {p['end_s']:8.2f} s"
+                f"  ({p['duration_s']:.2f} s)"
+            )
+    if s["tracking"]:
+        out.append("tracking |pos - ref|        rms [m]   max [m]   rms N/E/D [m]")
+        for ph, t in s["tracking"].items():
+            axes = "/".join(f"{v:.3f}" for v in t["rms_ned_m"])
+            out.append(
+                f"  {ph:<14} {t['steps']:7d} steps {t['rms_m']:9.4f} {t['max_m']:9.4f}   {axes}"
+            )
+    sp = s["setpoints"]
+    if "rate_hz" in sp:
+        out.append(
+            f"setpoints {sp['count']} ({sp['source']}): {sp['rate_hz']:.1f} Hz, interval median "
+            f"{sp['interval_ms_median']:.2f} ms, jitter std {sp['jitter_ms_std']:.3f} ms, "
+            f"p99 {sp['jitter_ms_p99']:.3f} ms, max interval {sp['max_interval_ms']:.2f} ms"
+        )
+    ct, dl = loop["compute_time_ms"], loop["deadline_lateness_ms"]
+    if ct:
+        out.append(
+            f"loop     compute p50 {ct['p50']:.3f} ms p99 {ct['p99']:.3f} ms; lateness p99 "
+            f"{dl['p99']:.3f} ms max {dl['max']:.3f} ms; clamped steps {loop['clamped_steps']}"
+        )
+    link = s["link"]
+    gap = link["rx_max_gap_s"]
+    out.append(
+        f"link     {link['rx_frames']} frames received, {link['rx_lost_frames']} lost "
+        f"({link['rx_loss_pct']:.2f} %)" + (f", longest gap {gap * 1e3:.1f} ms" if gap else "")
+    )
+    out.append(f"failsafes {len(s['failsafes'])}")
+    for f in s["failsafes"]:
+        out.append(f"  {f['t_s']:8.2f} s  {f['text']}")
+    out.append(f"warnings {len(s['warnings'])}")
+    for w in s["warnings"][:20]:
+        out.append(f"  {w['t_s']:8.2f} s  [{w['level']}] {w['text']}")
+    if len(s["warnings"]) > 20:
+        out.append(f"  ... {len(s['warnings']) - 20} more")
+    for w in s["read_warnings"]:
+        out.append(f"warning: {w}")
+    return "\n".join(out)
