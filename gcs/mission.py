@@ -223,16 +223,23 @@ class _Ctx:
         return [self.vec3(p, f"{name}[{i}]") for i, p in enumerate(value)]
 
 
-def _check_finite(ctx: _Ctx, node: object, name: str) -> None:
-    """Reject NaN/inf anywhere in the document, naming the key."""
+def _check_finite(ctx: _Ctx, node: object, table: str = "", label: str = "", key: str = "") -> None:
+    """Reject NaN/inf anywhere in the document, naming the key as "[table].key[i]"."""
     if isinstance(node, float) and not math.isfinite(node):
-        raise ctx.err(name, node, "must be finite")
+        raise ctx.err(f"{label}.{key}" if label else key, node, "must be finite")
     if isinstance(node, dict):
         for k, v in node.items():
-            _check_finite(ctx, v, f"{name}.{k}" if name else str(k))
+            sub = f"{table}.{k}" if table else str(k)
+            if isinstance(v, dict):
+                _check_finite(ctx, v, sub, f"[{sub}]")
+            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+                for i, item in enumerate(v):
+                    _check_finite(ctx, item, sub, f"[{sub}][{i}]")
+            else:
+                _check_finite(ctx, v, table, label, str(k))
     elif isinstance(node, list):
         for i, v in enumerate(node):
-            _check_finite(ctx, v, f"{name}[{i}]")
+            _check_finite(ctx, v, table, label, f"{key}[{i}]")
 
 
 def _load_vehicle(ctx: _Ctx, value: str) -> tuple[str, ControllerModel]:
@@ -441,7 +448,7 @@ def load_mission(path: Path) -> Mission:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"{path}: invalid TOML: {exc}") from None
-    _check_finite(ctx, doc, "")
+    _check_finite(ctx, doc)
     ctx.keys(doc, {"mission", "trajectory", "limits"}, "(top level)")
     m = ctx.table(doc, "mission", "[mission]", True)
     ctx.keys(m, _MISSION_KEYS, "[mission]")
