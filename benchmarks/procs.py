@@ -13,6 +13,7 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 from benchmarks.harness import Skip
 
@@ -26,7 +27,7 @@ def free_udp_port() -> int:
         return int(s.getsockname()[1])
 
 
-def stop(proc: subprocess.Popen[bytes], timeout_s: float = 3.0) -> None:
+def stop(proc: subprocess.Popen[Any], timeout_s: float = 3.0) -> None:
     """Stop a process we started: SIGINT, then SIGTERM, then SIGKILL (its whole group)."""
     if proc.poll() is not None:
         return
