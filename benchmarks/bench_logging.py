@@ -25,19 +25,18 @@ RATE_HZ = 250.0
 
 
 def _summary_fn() -> Any:
-    """The replay summary function, wherever the logging helper put it (None if not yet)."""
-    for module, attr in (
-        ("gcs.flightlog.summary", "summarize"),
-        ("gcs.flightlog.summary", "summarize_log"),
-        ("gcs.flightlog.replay", "summarize"),
-        ("gcs.flightlog.replay", "summary"),
-        ("gcs.flightlog", "summarize"),
-    ):
-        try:
-            return getattr(require(module, attr), attr)
-        except Skip:
-            continue
-    return None
+    """`gcs replay`'s summary of a log file (read + summarise), or None if not there yet."""
+    try:
+        summary = require("gcs.flightlog.summary", "summarize")
+        fl = require("gcs.flightlog", "read_log")
+    except Skip:
+        return None
+
+    def summarize_file(path: Path) -> Any:
+        return summary.summarize(fl.read_log(path))
+
+    summarize_file.__qualname__ = "read_log + gcs.flightlog.summary.summarize"
+    return summarize_file
 
 
 def bench_logging(ctx: Context) -> Mapping[str, Measurement | str]:
@@ -111,7 +110,7 @@ def bench_logging(ctx: Context) -> Mapping[str, Measurement | str]:
                 speeds.append(long_s / (time.perf_counter() - r0))
             out[SUMMARY] = Measurement(
                 speeds,
-                {"flight_s": long_s, "function": f"{summarize.__module__}.{summarize.__name__}"},
+                {"flight_s": long_s, "function": summarize.__qualname__},
             )
     return out
 
