@@ -98,10 +98,12 @@ def rk4_step_paper_f(
     return [s[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(12)]
 
 
-def paper_ground_contact_f(s: State12) -> bool:
+def paper_ground_contact_f(s: State12, prev: State12 | None = None) -> bool:
     """Ground at z = 0 (paper z up): same projection as the full model's. True if landed."""
     if s[2] > 0.0 or (s[2] == 0.0 and s[5] > 0.0):
         return False
+    if prev is not None and prev[2] <= 0.0:
+        s[0], s[1], s[8] = prev[0], prev[1], prev[8]
     s[2] = 0.0
     s[3] = s[4] = s[5] = 0.0
     s[6] = s[7] = 0.0

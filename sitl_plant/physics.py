@@ -215,21 +215,27 @@ def rk4_step_f(
     return out, f_end
 
 
-def ground_contact_f(s: State13) -> bool:
+def ground_contact_f(s: State13, prev: State13 | None = None) -> bool:
     """Project onto the ground (down = 0) in place; True when the vehicle is on the ground.
 
     Touching or below the ground and not climbing: position on the ground, velocity and body
-    rates zero (an inelastic, non-sliding contact), attitude levelled keeping the heading.
+    rates zero (an inelastic, non-sliding contact), attitude levelled keeping the heading. When
+    the pre-step state `prev` was already resting on the ground, its horizontal position and
+    attitude are kept exactly (the ground holds the vehicle; no creep from in-step motion).
     """
     if s[2] < 0.0 or (s[2] == 0.0 and s[5] < 0.0):
         return False
-    qw, qx, qy, qz = s[6], s[7], s[8], s[9]
-    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    if prev is not None and prev[2] >= 0.0:
+        s[0], s[1] = prev[0], prev[1]
+        s[6], s[7], s[8], s[9] = prev[6], prev[7], prev[8], prev[9]
+    else:
+        qw, qx, qy, qz = s[6], s[7], s[8], s[9]
+        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        s[6] = math.cos(0.5 * yaw)
+        s[7] = s[8] = 0.0
+        s[9] = math.sin(0.5 * yaw)
     s[2] = 0.0
     s[3] = s[4] = s[5] = 0.0
-    s[6] = math.cos(0.5 * yaw)
-    s[7] = s[8] = 0.0
-    s[9] = math.sin(0.5 * yaw)
     s[10] = s[11] = s[12] = 0.0
     return True
 
@@ -310,10 +316,15 @@ def rk4_step(
     return state_from_floats(s2, f2)
 
 
-def ground_contact(state: RigidBodyState) -> tuple[RigidBodyState, bool]:
-    """(state projected onto the ground if it touched it, whether it is on the ground)."""
+def ground_contact(
+    state: RigidBodyState, prev: RigidBodyState | None = None
+) -> tuple[RigidBodyState, bool]:
+    """(state projected onto the ground if it touched it, whether it is on the ground).
+
+    `prev` is the state before the step; if it was resting on the ground, its horizontal
+    position and attitude are kept."""
     s, f = state_to_floats(state)
-    landed = ground_contact_f(s)
+    landed = ground_contact_f(s, None if prev is None else state_to_floats(prev)[0])
     return state_from_floats(s, f), landed
 
 

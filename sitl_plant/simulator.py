@@ -348,9 +348,9 @@ class Simulator:
             self._wind.step()
         else:
             wn = we = wd = 0.0
-        s, self._f = rk4_step_f(s, self._f, cmd, self._c, self._lag, self._dt_s, wn, we, wd)
-        self._landed = ground_contact_f(s)
-        self._s = s
+        new, self._f = rk4_step_f(s, self._f, cmd, self._c, self._lag, self._dt_s, wn, we, wd)
+        self._landed = ground_contact_f(new, s)
+        self._s = new
 
     def _step_paper(self) -> None:
         if self._mode == _OFF:
@@ -364,7 +364,7 @@ class Simulator:
             u = inputs_from_frd(self._thrust, tx, ty, tz, self._pc.arm)
         self._u = u
         ps = rk4_step_paper_f(self._ps, u, self._pc, self._dt_s)
-        self._landed = paper_ground_contact_f(ps)
+        self._landed = paper_ground_contact_f(ps, self._ps)
         self._ps = ps
 
 
