@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from gcs.frames import ned_to_paper, paper_euler, paper_torque_to_frd, wrap_angle
 from gcs.laws.base import LawDiagnostics, LawStep, OutputKind
-from gcs.laws.common import errors, finish, limits_from_gains
+from gcs.laws.common import errors, finish, limits_from_gains, time_step
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
 from gcs.laws.validation import Limits
 from gcs.types import FloatArray, TorqueThrustSetpoint, VehicleState
@@ -27,11 +27,15 @@ from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Smc4State:
-    """smc4 needs no memory; the last time is kept for the common interface."""
+    """Last time; for the optional acceleration observer, the last paper-frame velocity, the
+    model's horizontal acceleration (theta G, -phi G) then, and the disturbance estimate."""
 
     t_s: float | None = None
+    vel_paper_m_s: FloatArray | None = None
+    model_acc_xy_m_s2: FloatArray | None = None
+    disturbance_xy_m_s2: FloatArray = field(default_factory=lambda: np.zeros(2))
 
 
 @dataclass(frozen=True)
@@ -46,6 +50,7 @@ class Smc4Gains:
     switching: str
     gravity_term: str
     tilt_compensation: bool
+    observer_time_constant_s: float  # 0 = off (the paper's pure model-based e'', e''')
 
     @staticmethod
     def from_doc(doc: GainsDoc) -> Smc4Gains:
@@ -72,6 +77,7 @@ class Smc4Gains:
             switching=doc.choice("smc4.switching", SWITCHING_NAMES),
             gravity_term=doc.choice("smc4.gravity_term", ("reference", "command")),
             tilt_compensation=doc.flag("smc4.tilt_compensation"),
+            observer_time_constant_s=doc.number("smc4.observer_time_constant_s", allow_zero=True),
         )
 
 
@@ -137,14 +143,31 @@ class Smc4:
         G = max(G, 0.1 * g)  # the inversion divides by G; never by ~0 (free fall)
         z3, z4 = rd[3][2], rd[4][2]
 
+        # Horizontal acceleration through the model, x'' = theta G and y'' = -phi G, minus an
+        # optional first-order estimate of what the model misses (drag, wind): the velocity
+        # difference over the last step against the model acceleration held over it.
+        model_acc = np.array([theta * G, -phi * G])
+        dist = law_state.disturbance_xy_m_s2
+        dt = time_step(law_state.t_s, state.t_s)
+        T = gk.observer_time_constant_s
+        if (
+            T > 0.0
+            and dt > 0.0
+            and law_state.vel_paper_m_s is not None
+            and law_state.model_acc_xy_m_s2 is not None
+        ):
+            measured = (v[:2] - law_state.vel_paper_m_s[:2]) / dt
+            innovation = 0.5 * (law_state.model_acc_xy_m_s2 + model_acc) - measured
+            dist = dist + (dt / (T + dt)) * (innovation - dist)
+
         # x channel (relative degree 4): x'' = theta G, x''' = theta' G + theta z'''.
-        x2, x3 = theta * G, theta1 * G + theta * z3
+        x2, x3 = model_acc[0] - dist[0], theta1 * G + theta * z3
         ex = np.array([p[0] - rd[0][0], v[0] - rd[1][0], x2 - rd[2][0], x3 - rd[3][0]])
         s_x, v2 = _chain(ex, rd[4][0], gk.b2, gk.alpha[1], sws[1])
         u2 = (Iy / arm) * _angle_acc(v2, x2, x3, G, z3, z4)
 
         # y channel: y'' = -phi G, y''' = -(phi' G + phi z''').
-        y2, y3 = -phi * G, -(phi1 * G + phi * z3)
+        y2, y3 = model_acc[1] - dist[1], -(phi1 * G + phi * z3)
         ey = np.array([p[1] - rd[0][1], v[1] - rd[1][1], y2 - rd[2][1], y3 - rd[3][1]])
         s_y, v3 = _chain(ey, rd[4][1], gk.b2, gk.alpha[2], sws[2])
         u3 = (Ix / arm) * -_angle_acc(v3, y2, y3, G, z3, z4)
@@ -164,4 +187,5 @@ class Smc4:
             sliding_surface=np.array([s_x, -s_y, -s_z, -s_psi]),
             v=np.array([v2, -v3, -v1, -v4]),
         )
-        return finish(raw, self.limits, state, Smc4State(state.t_s), diag)
+        new_state = Smc4State(state.t_s, v.copy(), model_acc, dist)
+        return finish(raw, self.limits, state, new_state, diag)
