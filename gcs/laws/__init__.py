@@ -7,6 +7,7 @@ optionally overlaid with a user gains file.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from gcs.errors import UserError
 from gcs.laws.base import ControlLaw
@@ -21,11 +22,20 @@ from gcs.vehicle_model import ControllerModel
 LAW_NAMES: tuple[str, ...] = ("smc2", "smc4", "ff", "pid", "se3")
 
 
-def make_law(name: str, model: ControllerModel, gains_file: Path | None = None) -> ControlLaw:
-    """The named law with nominal `model` and gains (None = the bundled defaults)."""
+def make_law(
+    name: str,
+    model: ControllerModel,
+    gains_file: Path | None = None,
+    *,
+    overrides: dict[str, Any] | None = None,
+) -> ControlLaw:
+    """The named law with nominal `model` and gains (None = the bundled defaults).
+
+    `overrides` sets single gains by dotted key on top (e.g. {"smc4.switching": "sgn"}).
+    """
     if name not in LAW_NAMES:
         raise UserError(f"unknown control law {name!r}: expected one of {', '.join(LAW_NAMES)}")
-    doc = load_gains(gains_file)
+    doc = load_gains(gains_file, overrides)
     try:
         if name == "smc4":
             return Smc4.from_doc(model, doc)

@@ -135,10 +135,19 @@ def _overlay(
             source[dotted] = path
 
 
-def load_gains(gains_file: Path | None = None) -> GainsDoc:
-    """The bundled defaults, overlaid with `gains_file` if given."""
+def load_gains(gains_file: Path | None = None, overrides: dict[str, Any] | None = None) -> GainsDoc:
+    """The bundled defaults, overlaid with `gains_file` if given, then with `overrides`
+    (dotted keys, e.g. {"smc4.switching": "sgn"}: for sweeps that vary one gain)."""
     tables = _read_toml(DEFAULT_GAINS_FILE)
     source: dict[str, Path] = {}
     if gains_file is not None:
         _overlay(tables, _read_toml(Path(gains_file)), Path(gains_file), "", source)
+    for dotted, value in (overrides or {}).items():
+        nested: dict[str, Any] = {}
+        node = nested
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+        _overlay(tables, nested, Path("<override>"), "", source)
     return GainsDoc(tables, source)
