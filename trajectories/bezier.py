@@ -10,19 +10,28 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from trajectories.flat_output import FlatOutput, FlatOutputBatch, FloatArray
+from trajectories.polynomial import PiecewisePolynomial
 
 MAX_DERIVATIVE = 4  # snap: the highest derivative a flat output needs
+
+
+@lru_cache(maxsize=64)
+def _binomials(degree: int) -> FloatArray:
+    out = np.array([math.comb(degree, k) for k in range(degree + 1)], dtype=float)
+    out.setflags(write=False)
+    return out
 
 
 def bernstein_basis(s: FloatArray, degree: int) -> FloatArray:
     """Bernstein basis B_{i,degree}(s) for each s: shape (len(s), degree + 1)."""
     i = np.arange(degree + 1)
-    binom = np.array([math.comb(degree, int(k)) for k in i], dtype=float)
+    binom = _binomials(degree)
     s_col = s[:, None]
     return binom * s_col**i * (1.0 - s_col) ** (degree - i)
 
@@ -87,6 +96,13 @@ class Bezier:
         if k > self.order:
             return np.zeros((0, self.dim))
         return self._deriv_points[k]
+
+    def power_coefficients(self) -> FloatArray:
+        """Monomial coefficients in s: p = sum_j a_j s^j, a_j = C(n,j) (Delta^j P)_0."""
+        n = self.order
+        return np.array(
+            [math.comb(n, j) * _forward_differences(self._points, j)[0] for j in range(n + 1)]
+        )
 
     def evaluate(self, t_s: ArrayLike, k: int = 0) -> FloatArray:
         """k-th time derivative at the times `t_s`: shape (len(t_s), d)."""
@@ -180,6 +196,16 @@ class BezierTrajectory:
             raise ValueError(f"yaw = {yaw}: must be finite")
         self.position = position
         self.yaw = yaw
+        # Sampling goes through the equivalent power-basis polynomial: one Horner pass gives
+        # all derivatives at once (Bezier.evaluate stays the reference evaluation).
+        pos_c = position.power_coefficients()
+        yaw_c = yaw.power_coefficients() if isinstance(yaw, Bezier) else np.array([[yaw]])
+        deg = max(pos_c.shape[0], yaw_c.shape[0])
+        coeffs = np.zeros((1, deg, 4))
+        coeffs[0, : pos_c.shape[0], :3] = pos_c
+        coeffs[0, : yaw_c.shape[0], 3] = yaw_c[:, 0]
+        t0 = position.t0_s
+        self._poly = PiecewisePolynomial([t0, t0 + position.duration_s], coeffs)
 
     @property
     def t0_s(self) -> float:
@@ -194,13 +220,7 @@ class BezierTrajectory:
         return 1
 
     def sample(self, t_s: float) -> FlatOutput:
-        return self.sample_many(np.array([t_s])).at(0)
+        return self._poly.sample(t_s)
 
     def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
-        t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        d = [self.position.evaluate(t, k) for k in range(MAX_DERIVATIVE + 1)]
-        if isinstance(self.yaw, Bezier):
-            yaw = [self.yaw.evaluate(t, k)[:, 0] for k in range(3)]
-        else:
-            yaw = [np.full(t.shape, float(self.yaw)), np.zeros(t.shape), np.zeros(t.shape)]
-        return FlatOutputBatch(t, d[0], d[1], d[2], d[3], d[4], yaw[0], yaw[1], yaw[2])
+        return self._poly.sample_many(t_s)

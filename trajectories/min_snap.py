@@ -129,6 +129,7 @@ def solve_knot_derivatives(
     """Optimal knot derivatives (N+1, r, d) given which are fixed (mask (N+1, r)) and to what."""
     r = fixed_mask.shape[1]
     T = np.asarray(durations_s, dtype=float)
+    _check_determined(T, fixed_mask)
     _, Q_hat = hermite_matrices(r)
     kk = np.concatenate([np.arange(r), np.arange(r)])
     exps = 1 - 2 * r + kk[:, None] + kk[None, :]
@@ -167,6 +168,28 @@ def solve_knot_derivatives(
         raise ValueError("min-snap system is singular (fix more derivatives)")
     out: FloatArray = x
     return out
+
+
+def _check_determined(durations_s: FloatArray, fixed_mask: FloatArray) -> None:
+    """Raise if the optimum is not unique.
+
+    A perturbation of zero cost has p^(r) = 0 on every segment; with derivatives 0..r-1 shared
+    at the knots that is one global polynomial of degree < r, so the optimum is unique exactly
+    when no such nonzero polynomial meets all the fixed conditions (rank test on r columns).
+    """
+    r = fixed_mask.shape[1]
+    knots = np.concatenate([[0.0], np.cumsum(durations_s)])
+    tau = knots / knots[-1]
+    k_idx, order = np.nonzero(fixed_mask)
+    i = np.arange(r)
+    power = i[None, :] - order[:, None]
+    falling = np.array([[math.perm(int(a), int(j)) for a in i] for j in range(r)])[order]
+    rows = falling * np.where(power >= 0, tau[k_idx, None] ** np.maximum(power, 0), 0.0)
+    if rows.shape[0] < r or np.linalg.matrix_rank(rows) < r:
+        raise ValueError(
+            "the minimum is not unique: too few fixed conditions for the free ends "
+            f"(fix more derivatives or add waypoints; need {r} independent conditions)"
+        )
 
 
 def default_fixed_mask(n_vertices: int, r: int, rest_at_ends: bool = True) -> FloatArray:

@@ -8,6 +8,7 @@ length.
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -61,6 +62,14 @@ class PiecewisePolynomial:
         self._coeffs = c
         self._durations = np.diff(knots)
         self._dcoeffs = [_derivative_coefficients(c, k) for k in range(MAX_DERIVATIVE + 1)]
+        # All derivatives 0..4 stacked, zero-padded to a common length: (N, deg + 1, 5, 4).
+        stacked = np.zeros((c.shape[0], c.shape[1], MAX_DERIVATIVE + 1, 4))
+        for k, dc in enumerate(self._dcoeffs):
+            stacked[:, : dc.shape[1], k, :] = dc
+        self._stacked = stacked
+        self._k_pow = np.arange(MAX_DERIVATIVE + 1, dtype=float)
+        self._knot_list = [float(x) for x in knots]
+        self._dur_list = [float(x) for x in self._durations]
 
     @property
     def knots_s(self) -> FloatArray:
@@ -112,11 +121,49 @@ class PiecewisePolynomial:
         return float(np.sum(per_seg * self._durations ** (1 - 2 * r)))
 
     def sample(self, t_s: float) -> FlatOutput:
-        return self.sample_many(np.array([t_s])).at(0)
+        """One flat output (the controller's per-step call; same maths as `evaluate_all`)."""
+        t = float(t_s)
+        i = min(max(bisect.bisect_right(self._knot_list, t) - 1, 0), self.segments - 1)
+        T = self._dur_list[i]
+        tau = min(max((t - self._knot_list[i]) / T, 0.0), 1.0)
+        c = self._stacked[i]
+        out = c[-1].copy()
+        for j in range(c.shape[0] - 2, -1, -1):
+            out *= tau
+            out += c[j]
+        out /= (T**self._k_pow)[:, None]
+        if t < self._knot_list[0] or t > self._knot_list[-1]:
+            out[1:] = 0.0
+        return FlatOutput(
+            t,
+            out[0, :3],
+            out[1, :3],
+            out[2, :3],
+            out[3, :3],
+            out[4, :3],
+            float(out[0, 3]),
+            float(out[1, 3]),
+            float(out[2, 3]),
+        )
+
+    def evaluate_all(self, t_s: ArrayLike) -> FloatArray:
+        """Derivatives 0..4 of all four axes in one pass: shape (len(t_s), 5, 4)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        idx = np.clip(np.searchsorted(self._knots, t, side="right") - 1, 0, self.segments - 1)
+        T = self._durations[idx]
+        tau = np.clip((t - self._knots[idx]) / T, 0.0, 1.0)[:, None, None]
+        out: FloatArray = self._stacked[idx, -1].copy()
+        for i in range(self._stacked.shape[1] - 2, -1, -1):
+            out = out * tau + self._stacked[idx, i]
+        out /= (T[:, None] ** self._k_pow[None, :])[:, :, None]
+        outside = (t < self._knots[0]) | (t > self._knots[-1])
+        out[outside, 1:, :] = 0.0
+        return out
 
     def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        d = [self.evaluate(t, k) for k in range(MAX_DERIVATIVE + 1)]
+        all_d = self.evaluate_all(t)
+        d = [all_d[:, k, :] for k in range(MAX_DERIVATIVE + 1)]
         return FlatOutputBatch(
             t,
             d[0][:, :3],

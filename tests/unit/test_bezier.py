@@ -44,6 +44,11 @@ def test_trajectory_and_wrappers_derivatives_match_finite_differences() -> None:
         assert np.allclose(
             b.yaw_acc_rad_s2, (bp.yaw_rate_rad_s - bm.yaw_rate_rad_s) / (2 * h), atol=1e-6
         )
+    # Sampling (power basis, one Horner pass) agrees with the Bernstein evaluation.
+    b = base.sample_many(t)
+    for k in range(5):
+        assert np.allclose(_deriv(b, k), pos.evaluate(t, k), rtol=1e-10, atol=1e-10)
+    assert np.allclose(b.yaw_rad, yaw.evaluate(t)[:, 0], atol=1e-12)
     fixed = FixedYaw(base, 0.3).sample_many(t)
     assert np.all(fixed.yaw_rad == 0.3) and np.all(fixed.yaw_rate_rad_s == 0.0)
 

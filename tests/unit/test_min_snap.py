@@ -151,3 +151,17 @@ def test_large_problem_solves_and_stays_accurate() -> None:
     traj = min_snap(wp, np.ones(n - 1))
     assert traj.segments == n - 1
     assert np.max(np.abs(traj.evaluate(traj.knots_s, 0)[:, :3] - wp)) < 1e-8
+
+
+def test_single_sample_matches_batch_inside_and_outside() -> None:
+    wp, T, yaw = _problem(5)
+    traj = min_snap(wp, T, yaw_rad=yaw, t0_s=2.0)
+    times = np.concatenate([[0.0, 2.0], traj.knots_s, traj.knots_s[:-1] + 0.37, [1e3]])
+    batch = traj.sample_many(times)
+    for i, t in enumerate(times):
+        one, ref = traj.sample(float(t)), batch.at(i)
+        for k in range(5):
+            assert np.allclose(one.derivative(k), ref.derivative(k), rtol=1e-12, atol=1e-12)
+        assert one.yaw_rad == pytest.approx(ref.yaw_rad)
+        assert one.yaw_rate_rad_s == pytest.approx(ref.yaw_rate_rad_s, abs=1e-12)
+        assert one.yaw_acc_rad_s2 == pytest.approx(ref.yaw_acc_rad_s2, abs=1e-12)
