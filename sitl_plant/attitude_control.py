@@ -168,22 +168,31 @@ def rate_pid_f(
     dt_s: float,
 ) -> Vec3:
     """One rate-PID step; `mem` = [i0, i1, i2, prev0, prev1, prev2, d0, d1, d2, initialized]
-    is updated in place. Returns the body torque (N m, FRD)."""
+    is updated in place. Returns the body torque (N m, FRD).
+
+    torque = kp (sp - omega) + I - kd LPF(d omega / dt); then I += ki (sp - omega) dt, limited
+    to +-ilim (the integrator acts from the next step, as PX4's does)."""
+    w0, w1, w2 = omega
     if mem[9] == 0.0:
-        mem[3], mem[4], mem[5] = omega
+        mem[3], mem[4], mem[5] = w0, w1, w2
         mem[9] = 1.0
-    out = [0.0, 0.0, 0.0]
-    for k in range(3):
-        err = sp[k] - omega[k]
-        d_raw = (omega[k] - mem[3 + k]) / dt_s
-        d = mem[6 + k] + d_alpha * (d_raw - mem[6 + k])
-        mem[6 + k] = d
-        mem[3 + k] = omega[k]
-        out[k] = kp[k] * err + mem[k] - kd[k] * d
-        integ = mem[k] + ki[k] * err * dt_s
-        lim = ilim[k]
-        mem[k] = lim if integ > lim else (-lim if integ < -lim else integ)
-    return out[0], out[1], out[2]
+    e0, e1, e2 = sp[0] - w0, sp[1] - w1, sp[2] - w2
+    inv_dt = 1.0 / dt_s
+    f0 = mem[6] + d_alpha * ((w0 - mem[3]) * inv_dt - mem[6])
+    f1 = mem[7] + d_alpha * ((w1 - mem[4]) * inv_dt - mem[7])
+    f2 = mem[8] + d_alpha * ((w2 - mem[5]) * inv_dt - mem[8])
+    i0, i1, i2 = mem[0], mem[1], mem[2]
+    out = (kp[0] * e0 + i0 - kd[0] * f0, kp[1] * e1 + i1 - kd[1] * f1, kp[2] * e2 + i2 - kd[2] * f2)
+    i0 += ki[0] * e0 * dt_s
+    i1 += ki[1] * e1 * dt_s
+    i2 += ki[2] * e2 * dt_s
+    l0, l1, l2 = ilim
+    mem[0] = l0 if i0 > l0 else (-l0 if i0 < -l0 else i0)
+    mem[1] = l1 if i1 > l1 else (-l1 if i1 < -l1 else i1)
+    mem[2] = l2 if i2 > l2 else (-l2 if i2 < -l2 else i2)
+    mem[3], mem[4], mem[5] = w0, w1, w2
+    mem[6], mem[7], mem[8] = f0, f1, f2
+    return out
 
 
 def d_filter_alpha(cutoff_hz: float, dt_s: float) -> float:

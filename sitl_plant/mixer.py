@@ -57,32 +57,36 @@ def mix_f(T: float, tx: float, ty: float, tz: float, m: MixerCoeffs) -> list[flo
         base = 0.0
     ax = tx * m.inv_4d
     ay = ty * m.inv_4d
-    d = [_SX[i] * ax + _SY[i] * ay for i in range(4)]
-    dmax = max(d)
-    dmin = min(d)
-    spread = dmax - dmin
-    if spread > fm:
-        k = fm / spread
-        d = [x * k for x in d]
-        dmax *= k
-        dmin *= k
-    if base + dmax > fm:
-        base = fm - dmax
-    if base + dmin < 0.0:
-        k = base / -dmin
-        d = [x * k for x in d]
-    u = [base + x for x in d]
+    # Roll/pitch parts per rotor (signs _SX, _SY): they are +-(ax - ay), +-(ax + ay).
+    d0 = ay - ax
+    d1 = ax - ay
+    d2 = ax + ay
+    d3 = -d2
+    half = abs(d0) if abs(d0) > abs(d2) else abs(d2)  # max(d) = -min(d) = half
+    if 2.0 * half > fm:
+        k = fm / (2.0 * half)
+        d0 *= k
+        d1 *= k
+        d2 *= k
+        d3 *= k
+        half *= k
+    if base + half > fm:
+        base = fm - half
+    if base < half:
+        k = base / half
+        d0 *= k
+        d1 *= k
+        d2 *= k
+        d3 *= k
+    u0, u1, u2, u3 = base + d0, base + d1, base + d2, base + d3
     az = tz * m.inv_4km
     if az == 0.0:
-        return u
-    k = 1.0
-    for i in range(4):
-        y = _SZ[i] * az
-        room = (fm - u[i]) / y if y > 0.0 else u[i] / -y
-        if room < k:
-            k = room
-    k = max(k, 0.0)
-    return [u[i] + k * _SZ[i] * az for i in range(4)]
+        return [u0, u1, u2, u3]
+    # Yaw adds +az to rotors 1, 2 (CCW) and -az to 3, 4 (CW): scale it to the room left.
+    room = min(fm - u0, fm - u1, u2, u3) / az if az > 0.0 else min(u0, u1, fm - u2, fm - u3) / -az
+    k = 1.0 if room > 1.0 else (room if room > 0.0 else 0.0)
+    y = k * az
+    return [u0 + y, u1 + y, u2 - y, u3 - y]
 
 
 def mix(params: PlantParams, thrust_n: float, torque_frd_nm: FloatArray) -> FloatArray:

@@ -176,6 +176,43 @@ def motor_lag(c: PhysicsCoeffs, dt_s: float) -> MotorLag:
     return MotorLag(math.exp(-dt_s / c.motor_tau_s), math.exp(-0.5 * dt_s / c.motor_tau_s))
 
 
+def _rates(
+    vn: float,
+    ve: float,
+    vd: float,
+    qw: float,
+    qx: float,
+    qy: float,
+    qz: float,
+    p: float,
+    q: float,
+    r: float,
+    Tm: float,
+    tx: float,
+    ty: float,
+    tz: float,
+    c: PhysicsCoeffs,
+    wn: float,
+    we: float,
+    wd: float,
+) -> tuple[float, float, float, float, float, float, float, float, float, float]:
+    """(v', q', omega') for thrust per unit mass Tm and body torque; same maths as `_deriv`."""
+    k = c.drag_per_mass
+    ix, iy, iz, cw = c.ix, c.iy, c.iz, c.ang_drag
+    return (
+        -Tm * 2.0 * (qx * qz + qw * qy) - k * (vn - wn),
+        -Tm * 2.0 * (qy * qz - qw * qx) - k * (ve - we),
+        c.gravity - Tm * (1.0 - 2.0 * (qx * qx + qy * qy)) - k * (vd - wd),
+        0.5 * (-qx * p - qy * q - qz * r),
+        0.5 * (qw * p + qy * r - qz * q),
+        0.5 * (qw * q + qz * p - qx * r),
+        0.5 * (qw * r + qx * q - qy * p),
+        (tx - (iz - iy) * q * r - cw * p) / ix,
+        (ty - (ix - iz) * r * p - cw * q) / iy,
+        (tz - (iy - ix) * p * q - cw * r) / iz,
+    )
+
+
 def rk4_step_f(
     s: State13,
     motors: list[float],
@@ -187,32 +224,96 @@ def rk4_step_f(
     we: float,
     wd: float,
 ) -> tuple[State13, list[float]]:
-    """Advance (state, rotor thrusts) by one step with rotor commands `cmd` held (N)."""
+    """Advance (state, rotor thrusts) by one step with rotor commands `cmd` held (N).
+
+    Hand-unrolled classic RK4 (the position stages are not formed: nothing depends on
+    position, so p_end = p + h/6 (v1 + 2 v2 + 2 v3 + v4)).
+    """
     fm = c.max_motor_n
-    cc = [fm if x > fm else (0.0 if x < 0.0 else x) for x in cmd]
+    c0, c1, c2, c3 = cmd
+    c0 = fm if c0 > fm else (0.0 if c0 < 0.0 else c0)
+    c1 = fm if c1 > fm else (0.0 if c1 < 0.0 else c1)
+    c2 = fm if c2 > fm else (0.0 if c2 < 0.0 else c2)
+    c3 = fm if c3 > fm else (0.0 if c3 < 0.0 else c3)
+    m0, m1, m2, m3 = motors
     eh, ef = lag.decay_half, lag.decay_full
-    f_mid = [cc[i] + (motors[i] - cc[i]) * eh for i in range(4)]
-    f_end = [cc[i] + (motors[i] - cc[i]) * ef for i in range(4)]
-    T0, x0, y0, z0 = _wrench(motors, c)
-    T1, x1, y1, z1 = _wrench(f_mid, c)
-    T2, x2, y2, z2 = _wrench(f_end, c)
+    h0, h1, h2, h3 = (
+        c0 + (m0 - c0) * eh,
+        c1 + (m1 - c1) * eh,
+        c2 + (m2 - c2) * eh,
+        c3 + (m3 - c3) * eh,
+    )
+    e0, e1, e2, e3 = (
+        c0 + (m0 - c0) * ef,
+        c1 + (m1 - c1) * ef,
+        c2 + (m2 - c2) * ef,
+        c3 + (m3 - c3) * ef,
+    )
+    ax, ay, az = c.tqx, c.tqy, c.tqz
+    im = c.inv_mass
+    # Thrust per unit mass and torque at t0, t0 + h/2, t0 + h.
+    Ta = (m0 + m1 + m2 + m3) * im
+    xa = ax[0] * m0 + ax[1] * m1 + ax[2] * m2 + ax[3] * m3
+    ya = ay[0] * m0 + ay[1] * m1 + ay[2] * m2 + ay[3] * m3
+    za = az[0] * m0 + az[1] * m1 + az[2] * m2 + az[3] * m3
+    Tb = (h0 + h1 + h2 + h3) * im
+    xb = ax[0] * h0 + ax[1] * h1 + ax[2] * h2 + ax[3] * h3
+    yb = ay[0] * h0 + ay[1] * h1 + ay[2] * h2 + ay[3] * h3
+    zb = az[0] * h0 + az[1] * h1 + az[2] * h2 + az[3] * h3
+    Tc = (e0 + e1 + e2 + e3) * im
+    xc = ax[0] * e0 + ax[1] * e1 + ax[2] * e2 + ax[3] * e3
+    yc = ay[0] * e0 + ay[1] * e1 + ay[2] * e2 + ay[3] * e3
+    zc = az[0] * e0 + az[1] * e1 + az[2] * e2 + az[3] * e3
+
+    pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, p, q, r = s
     h = dt_s
-    h2 = 0.5 * h
-    k1 = _deriv(s, T0, x0, y0, z0, c, wn, we, wd)
-    k2 = _deriv([s[i] + h2 * k1[i] for i in range(13)], T1, x1, y1, z1, c, wn, we, wd)
-    k3 = _deriv([s[i] + h2 * k2[i] for i in range(13)], T1, x1, y1, z1, c, wn, we, wd)
-    k4 = _deriv([s[i] + h * k3[i] for i in range(13)], T2, x2, y2, z2, c, wn, we, wd)
+    hh = 0.5 * h
+    k1 = _rates(vn, ve, vd, qw, qx, qy, qz, p, q, r, Ta, xa, ya, za, c, wn, we, wd)
+    vn2, ve2, vd2 = vn + hh * k1[0], ve + hh * k1[1], vd + hh * k1[2]
+    k2 = _rates(
+        vn2, ve2, vd2,
+        qw + hh * k1[3], qx + hh * k1[4], qy + hh * k1[5], qz + hh * k1[6],
+        p + hh * k1[7], q + hh * k1[8], r + hh * k1[9],
+        Tb, xb, yb, zb, c, wn, we, wd,
+    )  # fmt: skip
+    vn3, ve3, vd3 = vn + hh * k2[0], ve + hh * k2[1], vd + hh * k2[2]
+    k3 = _rates(
+        vn3, ve3, vd3,
+        qw + hh * k2[3], qx + hh * k2[4], qy + hh * k2[5], qz + hh * k2[6],
+        p + hh * k2[7], q + hh * k2[8], r + hh * k2[9],
+        Tb, xb, yb, zb, c, wn, we, wd,
+    )  # fmt: skip
+    vn4, ve4, vd4 = vn + h * k3[0], ve + h * k3[1], vd + h * k3[2]
+    k4 = _rates(
+        vn4, ve4, vd4,
+        qw + h * k3[3], qx + h * k3[4], qy + h * k3[5], qz + h * k3[6],
+        p + h * k3[7], q + h * k3[8], r + h * k3[9],
+        Tc, xc, yc, zc, c, wn, we, wd,
+    )  # fmt: skip
     h6 = h / 6.0
-    out = [s[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(13)]
-    qw, qx, qy, qz = out[6], out[7], out[8], out[9]
+    qw = qw + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+    qx = qx + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+    qy = qy + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+    qz = qz + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
     inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     if qw < 0.0:
         inv = -inv
-    out[6] = qw * inv
-    out[7] = qx * inv
-    out[8] = qy * inv
-    out[9] = qz * inv
-    return out, f_end
+    out = [
+        pn + h6 * (vn + 2.0 * (vn2 + vn3) + vn4),
+        pe + h6 * (ve + 2.0 * (ve2 + ve3) + ve4),
+        pd + h6 * (vd + 2.0 * (vd2 + vd3) + vd4),
+        vn + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
+        ve + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
+        vd + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+        qw * inv,
+        qx * inv,
+        qy * inv,
+        qz * inv,
+        p + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
+        q + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
+        r + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]),
+    ]
+    return out, [e0, e1, e2, e3]
 
 
 def ground_contact_f(s: State13, prev: State13 | None = None) -> bool:
