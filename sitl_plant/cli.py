@@ -1,0 +1,124 @@
+"""`sitl-plant`: the built-in MAVLink vehicle as its own process.
+
+Example:
+    sitl-plant --listen udpin:127.0.0.1:14550 --autopilot px4 --lockstep --lockstep-rate 250
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from sitl_plant.endpoint import DEFAULT_LISTEN, EmulatorConfig, EmulatorError, main_loop
+from sitl_plant.link_impairment import ImpairmentConfig
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sitl-plant",
+        description="Quadrotor emulator speaking MAVLink like PX4 or ArduPilot.",
+        epilog="example: sitl-plant --listen udpin:127.0.0.1:14550 --autopilot ardupilot "
+        "--lockstep --lockstep-rate 250 --perturb-mass 20",
+    )
+    p.add_argument("--listen", default=DEFAULT_LISTEN, help="udpin:|udpout:|tcpin:HOST:PORT")
+    p.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4")
+    p.add_argument("--vehicle", default="ardrone", help="bundled vehicle name or FILE.toml")
+    p.add_argument("--lockstep", action="store_true", help="advance time only on setpoints")
+    p.add_argument("--lockstep-rate", type=float, default=100.0, metavar="HZ",
+                   help="vehicle time per lockstep tick = 1/HZ (default 100)")  # fmt: skip
+    p.add_argument("--speed", type=float, default=1.0, help="real-time factor when free running")
+    p.add_argument("--perturb-mass", type=float, default=0.0, metavar="PCT")
+    p.add_argument("--perturb-inertia", type=float, default=0.0, metavar="PCT")
+    p.add_argument("--noise", action="store_true", help="add seeded sensor noise")
+    p.add_argument("--wind", default=None, metavar="N,E[,D[,TURB]]",
+                   help="mean wind NED in m/s, optional turbulence std m/s")  # fmt: skip
+    p.add_argument("--loss", type=float, default=0.0, metavar="P", help="loss probability")
+    p.add_argument("--delay-ms", type=float, default=0.0, metavar="D")
+    p.add_argument("--jitter-ms", type=float, default=0.0, metavar="J")
+    p.add_argument("--duplicate", type=float, default=0.0, metavar="P")
+    p.add_argument("--cut", action="append", default=[], metavar="START:DURATION",
+                   help="link cut window in vehicle seconds (repeatable)")  # fmt: skip
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set an autopilot or SIM_ parameter at start-up (repeatable)")  # fmt: skip
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--model", choices=("full", "paper"), default="full")
+    return p
+
+
+def _parse_wind(text: str | None) -> tuple[tuple[float, float, float], float]:
+    if text is None:
+        return (0.0, 0.0, 0.0), 0.0
+    try:
+        parts = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise EmulatorError(f"--wind {text!r}: expected N,E[,D[,TURB]] numbers") from None
+    if not 2 <= len(parts) <= 4:
+        raise EmulatorError(f"--wind {text!r}: expected 2 to 4 numbers")
+    parts += [0.0] * (4 - len(parts))
+    return (parts[0], parts[1], parts[2]), parts[3]
+
+
+def _parse_params(items: Sequence[str]) -> tuple[tuple[str, float], ...]:
+    out = []
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            out.append((name.strip().upper(), float(value)))
+        except ValueError:
+            raise EmulatorError(f"--param {item!r}: expected NAME=NUMBER") from None
+    return tuple(out)
+
+
+def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
+    wind, turbulence = _parse_wind(args.wind)
+    cuts = []
+    for item in args.cut:
+        try:
+            start_s, dur_s = (float(x) for x in item.split(":"))
+        except ValueError:
+            raise EmulatorError(f"--cut {item!r}: expected START:DURATION seconds") from None
+        cuts.append((int(start_s * 1e9), int((start_s + dur_s) * 1e9)))
+    try:
+        link = ImpairmentConfig(
+            loss=args.loss,
+            delay_ns=int(args.delay_ms * 1e6),
+            jitter_ns=int(args.jitter_ms * 1e6),
+            duplicate=args.duplicate,
+            cuts_ns=tuple(cuts),
+        )
+    except ValueError as exc:
+        raise EmulatorError(f"link impairment: {exc}") from None
+    return EmulatorConfig(
+        listen=args.listen,
+        autopilot=args.autopilot,
+        vehicle=args.vehicle,
+        lockstep=args.lockstep,
+        lockstep_rate_hz=args.lockstep_rate,
+        speed=args.speed,
+        perturb_mass_pct=args.perturb_mass,
+        perturb_inertia_pct=args.perturb_inertia,
+        noise=args.noise,
+        wind_ned_m_s=wind,
+        wind_turbulence_m_s=turbulence,
+        uplink=link,
+        downlink=link,
+        params=_parse_params(args.param),
+        seed=args.seed,
+        model=args.model,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return main_loop(config_from_args(args))
+    except EmulatorError as exc:
+        print(f"sitl-plant: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

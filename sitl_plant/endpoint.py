@@ -1,0 +1,529 @@
+"""The emulator's MAVLink endpoint: sockets, parsing, link impairment and the vehicle clock.
+
+`Emulator(EmulatorConfig(...))` owns a `Simulator` (physics + inner loops), a personality
+(PX4 or ArduPilot behaviour) and one MAVLink link (udpin:, udpout: or tcpin:). Two clocks:
+
+- lockstep: vehicle time advances only when a setpoint (SET_ATTITUDE_TARGET,
+  SET_POSITION_TARGET_LOCAL_NED, SET_ACTUATOR_CONTROL_TARGET) or a SYSTEM_TIME arrives; each
+  advances exactly one period 1/lockstep_rate_hz after the setpoint is applied, then the telemetry
+  due in that period is sent. Everything else is answered at once without advancing time.
+- real time: the vehicle clock follows the wall clock times `speed`.
+
+Malformed input never stops the loop: each datagram and each message is handled inside its
+own exception guard, and the parser runs in pymavlink's robust mode.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import selectors
+import socket
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl_plant.environment import NoiseConfig, WindConfig
+from sitl_plant.link_impairment import ImpairedLink, ImpairmentConfig
+from sitl_plant.params import PlantParams, load_plant_params
+from sitl_plant.personality import PERSONALITIES, Personality
+from sitl_plant.personality.base import TICK_MESSAGES, emulator_param_specs
+from sitl_plant.simulator import Simulator
+from sitl_plant.vehicle_clock import RealtimeClock
+
+DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
+DEFAULT_NOISE = NoiseConfig(
+    pos_std_m=0.01, vel_std_m_s=0.02, att_std_rad=0.002, gyro_std_rad_s=0.005, accel_std_m_s2=0.05
+)
+LOCKSTEP_TICKS = TICK_MESSAGES | {"SYSTEM_TIME"}
+_STARTUP_PARAMS = ("SIM_MASS_PCT", "SIM_INERTIA_PCT", "SIM_NOISE", "SIM_WIND_N", "SIM_WIND_E")
+
+
+class EmulatorError(ValueError):
+    """Bad emulator configuration (one-line message)."""
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """Everything `sitl-plant` can be told on its command line."""
+
+    listen: str = DEFAULT_LISTEN
+    autopilot: str = "px4"
+    vehicle: str = "ardrone"
+    lockstep: bool = False
+    lockstep_rate_hz: float = 100.0
+    speed: float = 1.0
+    perturb_mass_pct: float = 0.0
+    perturb_inertia_pct: float = 0.0
+    noise: bool = False
+    wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wind_turbulence_m_s: float = 0.0
+    uplink: ImpairmentConfig = field(default_factory=ImpairmentConfig)
+    downlink: ImpairmentConfig = field(default_factory=ImpairmentConfig)
+    params: tuple[tuple[str, float], ...] = ()
+    seed: int = 0
+    physics_rate_hz: float = 1000.0
+    model: str = "full"
+    sysid: int = 1
+    compid: int = 1
+
+    def __post_init__(self) -> None:
+        if self.autopilot not in PERSONALITIES:
+            raise EmulatorError(f"autopilot {self.autopilot!r}: expected px4 or ardupilot")
+        if not (math.isfinite(self.lockstep_rate_hz) and 0.0 < self.lockstep_rate_hz <= 10_000):
+            raise EmulatorError(f"lockstep rate {self.lockstep_rate_hz!r} Hz: need 0 < rate <= 1e4")
+        if not (math.isfinite(self.speed) and self.speed > 0.0):
+            raise EmulatorError(f"speed {self.speed!r}: must be > 0")
+        for name, pct in (("mass", self.perturb_mass_pct), ("inertia", self.perturb_inertia_pct)):
+            if not (math.isfinite(pct) and pct > -90.0):
+                raise EmulatorError(f"perturb-{name} {pct!r} %: must be > -90")
+        parse_url(self.listen)
+
+    @property
+    def lockstep_period_ns(self) -> int:
+        return round(1e9 / self.lockstep_rate_hz)
+
+
+def parse_url(url: str) -> tuple[str, str, int]:
+    """Split a pymavlink-style URL ("udpin:HOST:PORT", "udpout:...", "tcpin:...")."""
+    scheme, _, rest = url.partition(":")
+    host, _, port_s = rest.rpartition(":")
+    if scheme not in ("udpin", "udpout", "tcpin") or not host:
+        raise EmulatorError(f"listen URL {url!r}: expected udpin:|udpout:|tcpin:HOST:PORT")
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise EmulatorError(f"listen URL {url!r}: port {port_s!r} is not a number") from None
+    if not 0 <= port <= 65535:
+        raise EmulatorError(f"listen URL {url!r}: port {port} out of range")
+    return scheme, host, port
+
+
+class _Transport:
+    """One MAVLink link over a socket; `poll` returns received chunks, `send` writes bytes."""
+
+    def __init__(self, url: str) -> None:
+        self.scheme, host, port = parse_url(url)
+        self.host = host
+        self._peer: tuple[str, int] | None = None
+        self._client: socket.socket | None = None
+        self.sel = selectors.DefaultSelector()
+        try:
+            if self.scheme == "tcpin":
+                self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                self.sock.bind((host, port))
+                self.sock.listen(1)
+            else:
+                self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+                if self.scheme == "udpin":
+                    self.sock.bind((host, port))
+                else:
+                    self.sock.bind(
+                        ("0.0.0.0" if host not in ("127.0.0.1", "localhost") else host, 0)
+                    )
+                    self._peer = (host, port)
+        except OSError as exc:
+            raise EmulatorError(f"listen URL {url!r}: {exc.strerror or exc}") from None
+        self.sock.setblocking(False)
+        self.sel.register(self.sock, selectors.EVENT_READ)
+        bound_port = self.sock.getsockname()[1] if self.scheme != "udpout" else port
+        self.url = f"{self.scheme}:{host}:{bound_port}"
+
+    def poll(self, timeout_s: float) -> list[bytes]:
+        chunks: list[bytes] = []
+        for key, _ in self.sel.select(max(0.0, timeout_s)):
+            sock = key.fileobj
+            assert isinstance(sock, socket.socket)
+            if sock is self.sock and self.scheme == "tcpin":
+                self._accept()
+                continue
+            self._drain(sock, chunks)
+        return chunks
+
+    def _accept(self) -> None:
+        try:
+            client, _ = self.sock.accept()
+        except OSError:
+            return
+        if self._client is not None:
+            self._close_client()
+        client.setblocking(False)
+        client.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._client = client
+        self.sel.register(client, selectors.EVENT_READ)
+
+    def _close_client(self) -> None:
+        if self._client is not None:
+            with contextlib.suppress(Exception):
+                self.sel.unregister(self._client)
+            with contextlib.suppress(OSError):
+                self._client.close()
+            self._client = None
+
+    def _drain(self, sock: socket.socket, chunks: list[bytes]) -> None:
+        for _ in range(1000):
+            try:
+                if self.scheme == "tcpin":
+                    data = sock.recv(65536)
+                    if not data:
+                        self._close_client()
+                        return
+                else:
+                    data, addr = sock.recvfrom(65536)
+                    if self.scheme == "udpin":
+                        self._peer = addr
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                if self.scheme == "tcpin":
+                    self._close_client()
+                return  # e.g. ICMP port unreachable surfacing on UDP: keep serving
+            chunks.append(data)
+
+    def send(self, data: bytes) -> None:
+        try:
+            if self.scheme == "tcpin":
+                if self._client is not None:
+                    self._client.sendall(data)
+            elif self._peer is not None:
+                self.sock.sendto(data, self._peer)
+        except (BlockingIOError, InterruptedError):
+            pass  # a full socket buffer drops the packet, like a radio would
+        except OSError:
+            if self.scheme == "tcpin":
+                self._close_client()
+
+    def close(self) -> None:
+        self._close_client()
+        with contextlib.suppress(Exception):
+            self.sel.unregister(self.sock)
+        self.sock.close()
+        self.sel.close()
+
+
+class _Collector:
+    """File-like sink for pymavlink's `MAVLink.send`."""
+
+    def __init__(self) -> None:
+        self.packets: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.packets.append(bytes(data))
+
+
+@dataclass
+class EndpointStats:
+    """Counters for diagnostics and tests."""
+
+    received_messages: int = 0
+    bad_packets: int = 0
+    handler_errors: int = 0
+    sent_packets: int = 0
+    lockstep_steps: int = 0
+
+
+def build_truth(config: EmulatorConfig) -> tuple[PlantParams, float, float]:
+    """Truth-model parameters with the configured perturbation (mass %, inertia %)."""
+    overrides = dict(config.params)
+    mass_pct = overrides.get("SIM_MASS_PCT", config.perturb_mass_pct)
+    inertia_pct = overrides.get("SIM_INERTIA_PCT", config.perturb_inertia_pct)
+    try:
+        nominal = load_plant_params(config.vehicle)
+    except (OSError, ValueError) as exc:
+        raise EmulatorError(str(exc)) from None
+    truth = nominal.perturbed(1.0 + mass_pct / 100.0, 1.0 + inertia_pct / 100.0)
+    return truth, mass_pct, inertia_pct
+
+
+class Emulator:
+    """The built-in vehicle: `start()` (background thread), `run()` (blocking), `stop()`."""
+
+    def __init__(self, config: EmulatorConfig) -> None:
+        self.config = config
+        overrides = dict(config.params)
+        self.truth, mass_pct, inertia_pct = build_truth(config)
+        noise_on = bool(overrides.get("SIM_NOISE", 1.0 if config.noise else 0.0))
+        wind = np.array(config.wind_ned_m_s, dtype=float)
+        wind[0] = overrides.get("SIM_WIND_N", wind[0])
+        wind[1] = overrides.get("SIM_WIND_E", wind[1])
+        wind[2] = overrides.get("SIM_WIND_D", wind[2])
+        wind_cfg = None
+        if np.any(wind != 0.0) or config.wind_turbulence_m_s > 0.0:
+            try:
+                wind_cfg = WindConfig(
+                    mean_ned_m_s=wind, turbulence_std_m_s=np.full(3, config.wind_turbulence_m_s)
+                )
+            except ValueError as exc:
+                raise EmulatorError(f"wind: {exc}") from None
+        try:
+            self.sim = Simulator(
+                self.truth,
+                model="paper" if config.model == "paper" else "full",
+                physics_rate_hz=config.physics_rate_hz,
+                wind=wind_cfg,
+                noise=DEFAULT_NOISE if noise_on else None,
+                seed=config.seed,
+            )
+        except ValueError as exc:
+            raise EmulatorError(str(exc)) from None
+        cls = PERSONALITIES[config.autopilot]
+        startup = {
+            "SIM_MASS_PCT": mass_pct,
+            "SIM_INERTIA_PCT": inertia_pct,
+            "SIM_WIND_N": float(wind[0]),
+            "SIM_WIND_E": float(wind[1]),
+            "SIM_WIND_D": float(wind[2]),
+            "SIM_NOISE": 1.0 if noise_on else 0.0,
+            "SIM_SEED": float(config.seed),
+            "SIM_MAX_THRUST": self.truth.max_collective_thrust_n,
+            "SIM_MAX_TRQ_X": float(self.truth.max_torque_frd_nm[0]),
+            "SIM_MAX_TRQ_Y": float(self.truth.max_torque_frd_nm[1]),
+            "SIM_MAX_TRQ_Z": float(self.truth.max_torque_frd_nm[2]),
+            "SIM_LOSS_UP": config.uplink.loss,
+            "SIM_LOSS_DN": config.downlink.loss,
+            "SIM_DELAY_MS": config.uplink.delay_ns / 1e6,
+            "SIM_JITTER_MS": config.uplink.jitter_ns / 1e6,
+            "SIM_DUP": config.uplink.duplicate,
+            "SIM_CUT": 1.0 if config.uplink.cut else 0.0,
+        }
+        startup.update(overrides)
+        try:
+            self.personality: Personality = cls(
+                self.sim,
+                self.truth,
+                sysid=config.sysid,
+                compid=config.compid,
+                param_overrides=startup,
+                emulator_params=emulator_param_specs(),
+            )
+        except ValueError as exc:
+            raise EmulatorError(str(exc)) from None
+        self.uplink: ImpairedLink[Any] = ImpairedLink(config.uplink, config.seed * 2 + 1)
+        self.downlink: ImpairedLink[bytes] = ImpairedLink(config.downlink, config.seed * 2 + 2)
+        self.personality.param_listeners.append(self._param_changed)
+        self.t_ns = self.sim.t_ns
+        self.stats = EndpointStats()
+        self._collector = _Collector()
+        self._out = mavlink.MAVLink(
+            self._collector, srcSystem=config.sysid, srcComponent=config.compid
+        )
+        self._in = mavlink.MAVLink(None, srcSystem=config.sysid, srcComponent=config.compid)
+        self._in.robust_parsing = True
+        self._transport: _Transport | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self.personality.on_time(self.t_ns)
+
+    # ---------------------------------------------------------------- lifecycle
+    @property
+    def listen_url(self) -> str:
+        """The bound URL (with the real port when the config asked for port 0)."""
+        return self._transport.url if self._transport is not None else self.config.listen
+
+    def bind(self) -> str:
+        if self._transport is None:
+            self._transport = _Transport(self.config.listen)
+        return self._transport.url
+
+    def ready_line(self) -> str:
+        clock = "lockstep" if self.config.lockstep else f"real time x{self.config.speed:g}"
+        return f"sitl-plant: listening on {self.listen_url} ({self.config.autopilot}, {clock})"
+
+    def start(self) -> str:
+        """Bind, then serve in a daemon thread; returns the bound URL."""
+        url = self.bind()
+        self._thread = threading.Thread(target=self._serve, name="sitl-plant", daemon=True)
+        self._thread.start()
+        return url
+
+    def _serve(self) -> None:
+        try:
+            self.run()
+        except BaseException as exc:  # surfaced by stop()
+            self._error = exc
+
+    def run(self) -> None:
+        """Serve until `stop()` (blocking)."""
+        self.bind()
+        self._ready.set()
+        if self.config.lockstep:
+            self._run_lockstep()
+        else:
+            self._run_realtime()
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise RuntimeError(f"emulator loop failed: {err!r}") from err
+
+    def __enter__(self) -> Emulator:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ---------------------------------------------------------------- loops
+    def _run_lockstep(self) -> None:
+        assert self._transport is not None
+        while not self._stop.is_set():
+            for chunk in self._transport.poll(0.05):
+                self._receive_chunk(chunk)
+
+    def _run_realtime(self) -> None:
+        assert self._transport is not None
+        clock = RealtimeClock(self.config.speed, self.t_ns)
+        while not self._stop.is_set():
+            target = clock.target_ns()
+            if target - self.t_ns > 500_000_000:  # fell far behind (debugger, overload)
+                clock.rebase(self.t_ns)
+                target = self.t_ns
+            self._advance_to(target)
+            self._flush()
+            nxt = self._next_event_ns()
+            wait_s = (clock.wall_ns_for(nxt) - time.monotonic_ns()) * 1e-9
+            for chunk in self._transport.poll(min(max(wait_s, 0.0), 0.02)):
+                self._receive_chunk(chunk)
+
+    def _next_event_ns(self) -> int:
+        nxt = self.personality.next_event_ns()
+        for link in (self.uplink, self.downlink):
+            due = link.next_due_ns()
+            if due is not None and due < nxt:
+                nxt = due
+        return nxt
+
+    # ---------------------------------------------------------------- time
+    def _advance_to(self, target_ns: int) -> None:
+        """Integrate to `target_ns`, stopping at every control tick, telemetry and delivery."""
+        while self.t_ns < target_ns:
+            nxt = max(min(target_ns, self._next_event_ns()), self.t_ns + 1)
+            self.sim.advance(nxt - self.t_ns)
+            self.t_ns = nxt
+            self._deliver_uplink()
+            self.personality.on_time(self.t_ns)
+            self._flush()
+
+    def step(self) -> None:
+        """Advance one lockstep period (for in-process use without a socket tick)."""
+        self._advance_to(self.t_ns + self.config.lockstep_period_ns)
+        self._flush()
+
+    # ---------------------------------------------------------------- receive path
+    def _receive_chunk(self, chunk: bytes) -> None:
+        try:
+            msgs = self._in.parse_buffer(chunk) or []
+        except Exception:
+            self.stats.bad_packets += 1
+            msgs = []
+            self._reset_parser()
+        for msg in msgs:
+            try:
+                self._receive(msg)
+            except Exception:
+                self.stats.handler_errors += 1
+        self._flush()
+
+    def _reset_parser(self) -> None:
+        self._in = mavlink.MAVLink(
+            None, srcSystem=self.config.sysid, srcComponent=self.config.compid
+        )
+        self._in.robust_parsing = True
+
+    def _receive(self, msg: Any) -> None:
+        name = msg.get_type()
+        if name == "BAD_DATA" or name.startswith("UNKNOWN"):
+            self.stats.bad_packets += 1
+            return
+        self.stats.received_messages += 1
+        self.uplink.submit(msg, self.t_ns)
+        self._deliver_uplink()
+        self._drain_outbox()
+        if self.config.lockstep and name in LOCKSTEP_TICKS:
+            self.stats.lockstep_steps += 1
+            self._advance_to(self.t_ns + self.config.lockstep_period_ns)
+
+    def _deliver_uplink(self) -> None:
+        for msg in self.uplink.pop_due(self.t_ns):
+            try:
+                self.personality.handle(msg, self.t_ns)
+            except Exception:
+                self.stats.handler_errors += 1
+
+    # ---------------------------------------------------------------- send path
+    def _drain_outbox(self) -> None:
+        outbox = self.personality.outbox
+        if not outbox:
+            return
+        for msg in outbox:
+            self._out.send(msg)
+        outbox.clear()
+        for packet in self._collector.packets:
+            self.downlink.submit(packet, self.t_ns)
+        self._collector.packets.clear()
+
+    def _flush(self) -> None:
+        self._drain_outbox()
+        if self._transport is None:
+            return
+        for packet in self.downlink.pop_due(self.t_ns):
+            self._transport.send(packet)
+            self.stats.sent_packets += 1
+
+    # ---------------------------------------------------------------- parameters
+    def _param_changed(self, name: str, value: float) -> None:
+        up, dn = self.uplink.config, self.downlink.config
+        if name == "SIM_LOSS_UP":
+            self.uplink.config = _replace(up, loss=value)
+        elif name == "SIM_LOSS_DN":
+            self.downlink.config = _replace(dn, loss=value)
+        elif name in ("SIM_DELAY_MS", "SIM_JITTER_MS", "SIM_DUP", "SIM_CUT"):
+            key = {
+                "SIM_DELAY_MS": "delay_ns",
+                "SIM_JITTER_MS": "jitter_ns",
+                "SIM_DUP": "duplicate",
+                "SIM_CUT": "cut",
+            }[name]
+            conv: Any = (
+                int(value * 1e6)
+                if key.endswith("_ns")
+                else (bool(value) if key == "cut" else value)
+            )
+            self.uplink.config = _replace(up, **{key: conv})
+            self.downlink.config = _replace(dn, **{key: conv})
+
+
+def _replace(cfg: ImpairmentConfig, **changes: Any) -> ImpairmentConfig:
+    from dataclasses import replace
+
+    return replace(cfg, **changes)
+
+
+def main_loop(config: EmulatorConfig) -> int:
+    """Run an emulator in the foreground, print the ready line, serve until interrupted."""
+    emulator = Emulator(config)
+    emulator.bind()
+    print(emulator.ready_line(), flush=True)
+    try:
+        emulator.run()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        emulator.stop()
+    sys.stdout.flush()
+    return 0

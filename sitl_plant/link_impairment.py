@@ -1,0 +1,118 @@
+"""Seeded link impairment for one direction: loss, delay, jitter, duplication and cuts.
+
+Time is whatever clock the caller passes (the emulator passes vehicle nanoseconds in both
+real-time and lockstep mode, so impaired runs stay deterministic). Packets are opaque
+(bytes or decoded messages).
+"""
+
+from __future__ import annotations
+
+import heapq
+import random
+from dataclasses import dataclass, field
+from typing import Generic, TypeVar
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class ImpairmentConfig:
+    """What one direction of the link does to packets.
+
+    `cuts_ns` are `(start, end)` windows of the caller's clock during which everything is lost;
+    `cut` loses everything until cleared.
+    """
+
+    loss: float = 0.0
+    delay_ns: int = 0
+    jitter_ns: int = 0
+    duplicate: float = 0.0
+    cut: bool = False
+    cuts_ns: tuple[tuple[int, int], ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "duplicate"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"{name} probability {value!r} outside [0, 1]")
+        if self.delay_ns < 0 or self.jitter_ns < 0:
+            raise ValueError("delay and jitter must be >= 0")
+        for start, end in self.cuts_ns:
+            if end < start:
+                raise ValueError(f"cut window ({start}, {end}) ends before it starts")
+
+    @property
+    def is_transparent(self) -> bool:
+        return (
+            self.loss == 0.0
+            and self.delay_ns == 0
+            and self.jitter_ns == 0
+            and self.duplicate == 0.0
+            and not self.cut
+            and not self.cuts_ns
+        )
+
+
+@dataclass(frozen=True)
+class ImpairmentStats:
+    submitted: int
+    lost: int
+    duplicated: int
+    delivered: int
+
+
+class ImpairedLink(Generic[T]):
+    """A queue that loses, delays, jitters and duplicates packets with a seeded RNG.
+
+    Packets delayed by the same amount keep their order; jitter may reorder them, like UDP.
+    """
+
+    def __init__(self, config: ImpairmentConfig, seed: int) -> None:
+        self.config = config
+        self._rng = random.Random(seed)
+        self._queue: list[tuple[int, int, T]] = []
+        self._seq = 0
+        self._submitted = 0
+        self._lost = 0
+        self._duplicated = 0
+        self._delivered = 0
+
+    def _is_cut(self, now_ns: int) -> bool:
+        if self.config.cut:
+            return True
+        return any(start <= now_ns < end for start, end in self.config.cuts_ns)
+
+    def _delay(self) -> int:
+        jitter = self.config.jitter_ns
+        extra = self._rng.randint(0, jitter) if jitter > 0 else 0
+        return self.config.delay_ns + extra
+
+    def submit(self, packet: T, now_ns: int) -> None:
+        """Offer a packet sent at `now_ns`; it may be dropped, delayed or doubled."""
+        self._submitted += 1
+        cfg = self.config
+        if self._is_cut(now_ns) or (cfg.loss > 0.0 and self._rng.random() < cfg.loss):
+            self._lost += 1
+            return
+        copies = 1
+        if cfg.duplicate > 0.0 and self._rng.random() < cfg.duplicate:
+            copies = 2
+            self._duplicated += 1
+        for _ in range(copies):
+            heapq.heappush(self._queue, (now_ns + self._delay(), self._seq, packet))
+            self._seq += 1
+
+    def pop_due(self, now_ns: int) -> list[T]:
+        """Packets whose delivery time has come, in delivery order."""
+        out: list[T] = []
+        while self._queue and self._queue[0][0] <= now_ns:
+            out.append(heapq.heappop(self._queue)[2])
+        self._delivered += len(out)
+        return out
+
+    def next_due_ns(self) -> int | None:
+        return self._queue[0][0] if self._queue else None
+
+    @property
+    def stats(self) -> ImpairmentStats:
+        return ImpairmentStats(self._submitted, self._lost, self._duplicated, self._delivered)

@@ -1,0 +1,320 @@
+"""ArduPilot Copter personality: mode numbers, GUIDED setpoint rules, GUID_TIMEOUT, streams
+only on request, ArduPilot parameter encoding (integers as float values).
+
+Modes: STABILIZE 0, ALT_HOLD 2, GUIDED 4, LOITER 5, RTL 6, LAND 9, BRAKE 17, GUIDED_NOGPS 20.
+SET_ATTITUDE_TARGET is used only in GUIDED / GUIDED_NOGPS (silently dropped otherwise); its
+thrust is a climb rate (0.5 = hold) unless GUID_OPTIONS bit 3 (8) makes it a thrust.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from sitl_plant.params_store import MAV_PARAM_TYPE_INT8 as I8
+from sitl_plant.params_store import MAV_PARAM_TYPE_INT16 as I16
+from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
+from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
+from sitl_plant.params_store import ParamSpec
+from sitl_plant.personality.base import InnerSetpoint, Personality
+from trajectories.rotations import euler_from_quat, quat_from_euler
+
+COPTER_MODES = {
+    0: "STABILIZE",
+    2: "ALT_HOLD",
+    4: "GUIDED",
+    5: "LOITER",
+    6: "RTL",
+    9: "LAND",
+    17: "BRAKE",
+    20: "GUIDED_NOGPS",
+}
+MODE_NUMBERS = {name: num for num, name in COPTER_MODES.items()}
+ARMABLE_MODES = frozenset({"STABILIZE", "ALT_HOLD", "GUIDED", "LOITER", "GUIDED_NOGPS"})
+TAKEOFF_MODES = frozenset({"GUIDED", "LOITER", "ALT_HOLD"})
+GUIDED_MODES = frozenset({"GUIDED", "GUIDED_NOGPS"})
+GUID_OPTION_THRUST = 8  # bit 3: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
+FORCE_ARM_MAGIC = 2989
+FORCE_DISARM_MAGIC = 21196
+
+# FS_GCS_ENABLE: 1 RTL, 2 RTL (continue mission), 3 SmartRTL->RTL, 4 SmartRTL->Land, 5 Land
+GCS_FS_ACTIONS = {1: "RTL", 2: "RTL", 3: "RTL", 4: "LAND", 5: "LAND"}
+
+
+class ArduPilotPersonality(Personality):
+    AUTOPILOT_ID = mav.MAV_AUTOPILOT_ARDUPILOTMEGA
+    NAME = "ardupilot"
+    PARAM_ENCODING = "ardupilot"
+
+    def param_specs(self) -> list[ParamSpec]:
+        hover = super().hover_norm()
+        return [
+            ParamSpec("GUID_OPTIONS", 0, I32, 0, 1 << 20),
+            ParamSpec("GUID_TIMEOUT", 3.0, F32, 0.1, 5.0),
+            ParamSpec("MOT_THST_HOVER", round(hover, 4), F32, 0.125, 0.6875),
+            ParamSpec("FS_GCS_ENABLE", 0, I8, 0, 7),
+            ParamSpec("FS_GCS_TIMEOUT", 5.0, F32, 2.0, 120.0),
+            ParamSpec("SYSID_MYGCS", 255, I16, 1, 255),
+            ParamSpec("SYSID_THISMAV", 1, I16, 1, 255, True),
+            ParamSpec("DISARM_DELAY", 10, I8, 0, 127),
+            ParamSpec("WPNAV_SPEED", 500.0, F32, 20.0, 2000.0),
+            ParamSpec("WPNAV_SPEED_UP", 250.0, F32, 10.0, 1000.0),
+            ParamSpec("WPNAV_SPEED_DN", 150.0, F32, 10.0, 500.0),
+            ParamSpec("LAND_SPEED", 50.0, F32, 30.0, 200.0),
+            ParamSpec("RTL_ALT", 1500.0, F32, 200.0, 300000.0),
+            ParamSpec("PILOT_TKOFF_ALT", 0.0, F32, 0.0, 1000.0),
+            ParamSpec("ANGLE_MAX", 3000.0, I16, 1000, 8000),
+        ]
+
+    def hover_norm(self) -> float:
+        if "MOT_THST_HOVER" in self.params:
+            return self.params.get("MOT_THST_HOVER")
+        return super().hover_norm()
+
+    def boot_mode(self) -> str:
+        return "STABILIZE"
+
+    def nav_mode_for(self, mode: str) -> str | None:
+        return {
+            "GUIDED": "hold",
+            "LOITER": "hold",
+            "ALT_HOLD": "hold",
+            "BRAKE": "hold",
+            "LAND": "land",
+            "RTL": "rtl",
+        }.get(mode)
+
+    def default_streams(self) -> dict[int, float]:
+        return {mav.MAVLINK_MSG_ID_HEARTBEAT: 1.0}
+
+    def ardupilot_stream_groups(self) -> dict[int, tuple[int, ...]]:
+        return {
+            mav.MAV_DATA_STREAM_RAW_SENSORS: (mav.MAVLINK_MSG_ID_HIGHRES_IMU,),
+            mav.MAV_DATA_STREAM_EXTENDED_STATUS: (
+                mav.MAVLINK_MSG_ID_SYS_STATUS,
+                mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                mav.MAVLINK_MSG_ID_GPS_RAW_INT,
+            ),
+            mav.MAV_DATA_STREAM_POSITION: (
+                mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+            ),
+            mav.MAV_DATA_STREAM_EXTRA1: (mav.MAVLINK_MSG_ID_ATTITUDE,),
+            mav.MAV_DATA_STREAM_EXTRA3: (mav.MAVLINK_MSG_ID_SYSTEM_TIME,),
+        }
+
+    def custom_mode(self) -> int:
+        return MODE_NUMBERS[self.mode]
+
+    def base_mode_flags(self) -> int:
+        flags = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.mode in GUIDED_MODES or self.mode in ("RTL", "LAND"):
+            flags |= mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.mode in ("STABILIZE", "ALT_HOLD", "LOITER"):
+            flags |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        return int(flags)
+
+    def flight_sw_version(self) -> int:
+        return (4 << 24) | (5 << 16) | (0 << 8) | 255  # 4.5.0 official
+
+    def capabilities(self) -> int:
+        return super().capabilities() | int(
+            mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        )
+
+    def params_gcs_sysid(self) -> int:
+        return self.params.get_int("SYSID_MYGCS")
+
+    def land_speed_m_s(self) -> float:
+        return self.params.get("LAND_SPEED") / 100.0
+
+    def takeoff_speed_m_s(self) -> float:
+        return self.params.get("WPNAV_SPEED_UP") / 100.0
+
+    def rtl_altitude_m(self) -> float:
+        return self.params.get("RTL_ALT") / 100.0
+
+    def rtl_speed_m_s(self) -> float:
+        return self.params.get("WPNAV_SPEED") / 100.0
+
+    def on_param_changed(self, name: str, value: float) -> None:
+        if name == "MOT_THST_HOVER":
+            self.pos_ctrl.config = self.pos_ctrl.config.with_hover(value)
+
+    # ---------------------------------------------------------------- arming & modes
+    def arming_check(self) -> str | None:
+        if (
+            self.params.get_int("SIM_EKF_OK") == 0
+            or self.t_ns < self.params.get("SIM_ARM_DELAY") * 1e9
+        ):
+            return "PreArm: EKF not ready (waiting for GPS)"
+        if self.mode not in ARMABLE_MODES:
+            return "Arm: Mode not armable"
+        return None
+
+    def command(self, cmd: int, p: tuple[float, ...], msg: Any) -> int | None:
+        if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            magic = round(p[1]) if math.isfinite(p[1]) else 0
+            if p[0] > 0.5:
+                result = self.arm(magic in (FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC))
+                # ArduPilot answers a refused arm with MAV_RESULT_FAILED.
+                if result != mav.MAV_RESULT_ACCEPTED:
+                    return int(mav.MAV_RESULT_FAILED)
+                return result
+            result = self.disarm_request(magic == FORCE_DISARM_MAGIC)
+            return int(mav.MAV_RESULT_FAILED) if result != mav.MAV_RESULT_ACCEPTED else result
+        return super().command(cmd, p, msg)
+
+    def disarm_delay_ns(self) -> int | None:
+        seconds = self.params.get_int("DISARM_DELAY")
+        if self.mode in ("LAND", "RTL") and self._flew_since_arm:
+            return 1_000_000_000  # land complete: disarm promptly
+        return None if seconds <= 0 else seconds * 1_000_000_000
+
+    def handle_set_mode(self, base_mode: int, custom: float, sub: float) -> int:
+        if not math.isfinite(custom):
+            return int(mav.MAV_RESULT_FAILED)
+        mode = COPTER_MODES.get(round(custom))
+        if mode is None:
+            self.statustext(mav.MAV_SEVERITY_WARNING, f"Mode change to {round(custom)} failed")
+            return int(mav.MAV_RESULT_FAILED)
+        if mode != self.mode:
+            self.failsafe = False
+            self._setpoint = None
+            self._last_setpoint_ns = None
+            self.enter_mode(mode)
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def mode_name(self) -> str:
+        return self.mode
+
+    def handle_takeoff(self, p: Any) -> int:
+        alt = p[6]
+        if not self.armed or self.mode not in TAKEOFF_MODES or not self.landed:
+            self.statustext(mav.MAV_SEVERITY_WARNING, "Takeoff refused: arm in GUIDED first")
+            return int(mav.MAV_RESULT_FAILED)
+        if not math.isfinite(alt) or alt <= 0.0:
+            return int(mav.MAV_RESULT_FAILED)
+        self._setpoint = None  # a takeoff replaces any attitude/position target
+        self._last_setpoint_ns = None
+        self.start_takeoff(float(alt))
+        self.statustext(mav.MAV_SEVERITY_INFO, f"Takeoff to {alt:.1f} m")
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def handle_land(self) -> int:
+        self.enter_mode("LAND")
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def handle_rtl(self) -> int:
+        self.enter_mode("RTL")
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def fly_manual(self) -> None:
+        # STABILIZE with no RC: throttle stick low, level attitude -> motors at idle.
+        self._idle_on_ground()
+
+    # ---------------------------------------------------------------- setpoints & failsafes
+    def setpoint_allowed_mode(self) -> bool:
+        return self.mode in GUIDED_MODES
+
+    def accepts_setpoint_messages(self) -> bool:
+        return self.mode in GUIDED_MODES
+
+    def _note_setpoint(self, sp: InnerSetpoint, type_name: str) -> None:
+        super()._note_setpoint(sp, type_name)
+        self._nav = None  # the newest setpoint replaces takeoff/hold, as in ArduPilot
+        self._guid_timed_out = False
+
+    _guid_timed_out = False
+
+    def parse_attitude_target(self, msg: Any) -> InnerSetpoint | None:
+        if self.mode not in GUIDED_MODES:
+            return None  # ArduPilot drops it silently, no ACK, no text
+        tm = int(msg.type_mask)
+        rate_bits = tm & 0b111
+        attitude_ignore = bool(tm & 128)
+        throttle_ignore = bool(tm & 64)
+        if rate_bits not in (0, 0b111):
+            self.reject_setpoint("Attitude target: give all body rates or none")
+            return None
+        if attitude_ignore and rate_bits != 0:
+            self.reject_setpoint("Attitude target: neither attitude nor rates")
+            return None
+        if throttle_ignore:
+            self.reject_setpoint("Attitude target: thrust ignored, not supported")
+            return None
+        thrust = float(msg.thrust)
+        if not math.isfinite(thrust) or not 0.0 <= thrust <= 1.0:
+            self.reject_setpoint("Attitude target thrust invalid: ignored")
+            return None
+        omega = np.zeros(3)
+        if rate_bits == 0:
+            omega = np.array(
+                [float(msg.body_roll_rate), float(msg.body_pitch_rate), float(msg.body_yaw_rate)]
+            )
+            if not np.all(np.isfinite(omega)):
+                self.reject_setpoint("Attitude target rates not finite: ignored")
+                return None
+        if self.params.get_int("GUID_OPTIONS") & GUID_OPTION_THRUST:
+            thrust_norm, climb = thrust, math.nan
+        else:
+            up = self.params.get("WPNAV_SPEED_UP") / 100.0
+            dn = self.params.get("WPNAV_SPEED_DN") / 100.0
+            climb = (thrust - 0.5) * 2.0 * (up if thrust >= 0.5 else dn)
+            thrust_norm = math.nan
+        if attitude_ignore:
+            return InnerSetpoint(
+                "rates", omega_frd_rad_s=omega, thrust_norm=thrust_norm, climb_rate_up_m_s=climb
+            )
+        q = np.array([float(v) for v in msg.q])
+        if not np.all(np.isfinite(q)) or abs(float(np.linalg.norm(q)) - 1.0) > 1e-3:
+            self.reject_setpoint("Attitude target quaternion not unit: ignored")
+            return None
+        return InnerSetpoint(
+            "attitude", q_ned_frd=q, omega_frd_rad_s=omega, thrust_norm=thrust_norm,
+            climb_rate_up_m_s=climb,
+        )  # fmt: skip
+
+    def parse_position_target(self, msg: Any) -> InnerSetpoint | None:
+        if self.mode != "GUIDED":
+            return None
+        return self._position_target_common(msg)
+
+    def parse_actuator_target(self, msg: Any) -> InnerSetpoint | None:
+        # Emulator extension: ArduPilot has no torque-level offboard input.
+        return super().parse_actuator_target(msg)
+
+    def setpoint_loss_check(self) -> None:
+        if self.mode not in GUIDED_MODES or self._setpoint is None or self._guid_timed_out:
+            return
+        sp = self._setpoint
+        silence = self.setpoint_silence_ns()
+        if silence is None or silence <= self.params.get("GUID_TIMEOUT") * 1e9:
+            return
+        if (
+            sp.kind == "position"
+            and sp.position is not None
+            and not np.all(np.isnan(sp.position.pos_ned_m))
+        ):
+            return  # position targets do not time out
+        self._guid_timed_out = True
+        yaw = euler_from_quat(self.measurement.q_ned_frd)[2]
+        self._setpoint = InnerSetpoint(
+            "attitude", q_ned_frd=quat_from_euler(0.0, 0.0, yaw), climb_rate_up_m_s=0.0
+        )
+        self.statustext(mav.MAV_SEVERITY_WARNING, "Guided: setpoint timeout, levelling")
+
+    def gcs_loss_timeout_ns(self) -> int | None:
+        if self.params.get_int("FS_GCS_ENABLE") == 0:
+            return None
+        return int(self.params.get("FS_GCS_TIMEOUT") * 1e9)
+
+    def gcs_loss_action(self) -> None:
+        self.failsafe = True
+        mode = GCS_FS_ACTIONS.get(self.params.get_int("FS_GCS_ENABLE"), "LAND")
+        self._setpoint = None
+        self.enter_mode(mode, reason="GCS Failsafe")

@@ -1,0 +1,1115 @@
+"""What both autopilot personalities share: arming, navigation modes flown by the emulator's
+own position controller, setpoint bookkeeping, commands, parameters and telemetry.
+
+A personality is the autopilot half of the emulator. It receives decoded MAVLink messages
+(`handle`), is ticked at the autopilot's control rate (`on_time`), drives the simulator through
+its command interface and queues outgoing MAVLink messages in `outbox`. It reads no clock and
+opens no socket: the endpoint owns time and transport, so a lockstep run is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from sitl_plant.params import PlantParams, hover_thrust_norm, thrust_n_from_norm
+from sitl_plant.params_store import (
+    MAV_PARAM_TYPE_INT32,
+    MAV_PARAM_TYPE_REAL32,
+    ParamError,
+    ParamSpec,
+    ParamStore,
+)
+from sitl_plant.position_control import (
+    PositionControlConfig,
+    PositionController,
+    PositionTarget,
+)
+from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler, rotmat_from_quat
+
+# Home: PX4 SITL's default field near Zurich (Irchel park), also used for ArduPilot.
+HOME_LAT_DEG = 47.397742
+HOME_LON_DEG = 8.545594
+HOME_ALT_AMSL_M = 488.0
+EARTH_RADIUS_M = 6_378_137.0
+UNIX_EPOCH_AT_BOOT_US = 1_704_067_200_000_000  # 2024-01-01T00:00:00Z: deterministic wall time
+
+CONTROL_PERIOD_NS = 4_000_000  # autopilot navigation/failsafe loop: 250 Hz
+MIN_MESSAGE_INTERVAL_US = 1000  # SET_MESSAGE_INTERVAL honoured up to 1 kHz
+SETPOINT_STREAM_GAP_NS = 500_000_000  # a gap > 0.5 s (below 2 Hz) breaks a setpoint stream
+STATUSTEXT_REPEAT_NS = 1_000_000_000  # same rejection reason at most once per vehicle second
+
+TICK_MESSAGES = frozenset(
+    {"SET_ATTITUDE_TARGET", "SET_POSITION_TARGET_LOCAL_NED", "SET_ACTUATOR_CONTROL_TARGET"}
+)
+"""Setpoint messages; with SYSTEM_TIME they are the lockstep clock ticks."""
+
+
+class Measurement(Protocol):
+    t_ns: int
+    pos_ned_m: FloatArray
+    vel_ned_m_s: FloatArray
+    q_ned_frd: FloatArray
+    omega_frd_rad_s: FloatArray
+    specific_force_frd_m_s2: FloatArray
+    landed: bool
+
+
+class SimulatorLike(Protocol):
+    """The part of `sitl_plant.simulator.Simulator` a personality drives."""
+
+    @property
+    def t_ns(self) -> int: ...
+
+    def measure(self) -> Any: ...
+
+    def command_torque(self, thrust_n: float, torque_frd_nm: FloatArray) -> None: ...
+
+    def command_attitude(
+        self, q_ned_frd: FloatArray, thrust_n: float, omega_ff_frd_rad_s: FloatArray | None = None
+    ) -> None: ...
+
+    def command_rates(self, omega_frd_rad_s: FloatArray, thrust_n: float) -> None: ...
+
+    def command_motors_off(self) -> None: ...
+
+
+@dataclass(frozen=True, eq=False)
+class InnerSetpoint:
+    """A validated offboard/guided setpoint, in the emulator's units.
+
+    kind: "attitude" (q + yaw-rate/body-rate feed-forward), "rates", "torque", "position".
+    Exactly one of thrust_norm / climb_rate_up_m_s is finite for attitude and rates.
+    """
+
+    kind: str
+    q_ned_frd: FloatArray | None = None
+    omega_frd_rad_s: FloatArray = field(default_factory=lambda: np.zeros(3))
+    thrust_norm: float = math.nan
+    climb_rate_up_m_s: float = math.nan
+    torque_norm_frd: FloatArray | None = None
+    position: PositionTarget | None = None
+
+
+@dataclass
+class NavState:
+    """What the emulator's own navigator is doing in a position-controlled mode."""
+
+    kind: str  # "hold", "takeoff", "land", "rtl_climb", "rtl_return", "rtl_land", "velocity"
+    target: PositionTarget
+    done: bool = False
+
+
+@dataclass
+class Stream:
+    interval_ns: int
+    next_due_ns: int
+
+
+def _text(s: str) -> bytes:
+    return s.encode("ascii", "replace")[:50]
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class Personality:
+    """Common autopilot behaviour; PX4 and ArduPilot subclasses fill in the differences."""
+
+    AUTOPILOT_ID: int = mav.MAV_AUTOPILOT_GENERIC
+    NAME: str = "generic"
+    PARAM_ENCODING: str = "px4"
+
+    def __init__(
+        self,
+        sim: SimulatorLike,
+        truth: PlantParams,
+        *,
+        sysid: int = 1,
+        compid: int = 1,
+        param_overrides: dict[str, float] | None = None,
+        emulator_params: list[ParamSpec] | None = None,
+    ) -> None:
+        self.sim = sim
+        self.truth = truth
+        self.sysid = sysid
+        self.compid = compid
+        self.outbox: list[Any] = []
+        self.params = ParamStore(
+            self.param_specs()
+            + (emulator_param_specs() if emulator_params is None else list(emulator_params)),
+            "px4" if self.PARAM_ENCODING == "px4" else "ardupilot",
+        )
+        for name, value in (param_overrides or {}).items():
+            try:
+                self.params.set(name, value, force=True)
+            except ParamError as exc:
+                raise ValueError(f"--param {name}={value:g}: {exc}") from None
+        self.param_listeners: list[Callable[[str, float], None]] = []
+        self.params.on_change(self._param_changed)
+
+        self.armed = False
+        self.mode = self.boot_mode()
+        self.failsafe = False
+        self.t_ns = sim.t_ns
+        self._meas: Any = sim.measure()
+        self.home_ned_m = np.array(self._meas.pos_ned_m, dtype=float)
+        self._armed_at_ns = 0
+        self._flew_since_arm = False
+        self._landed_since_ns: int | None = None
+        self._next_control_ns = self.t_ns
+        self._last_setpoint_ns: int | None = None
+        self._stream_start_ns: int | None = None
+        self._setpoint: InnerSetpoint | None = None
+        self._setpoint_type = ""
+        self._last_gcs_heartbeat_ns: int | None = None
+        self._gcs_lost = False
+        self._text_last: dict[str, int] = {}
+        self._nav: NavState | None = None
+        self._last_hb_ns: int | None = None
+        self.gcs_sysid = 255
+        self.gcs_compid = 190
+        self._last_attitude_target: tuple[FloatArray, FloatArray, float] | None = None
+        self._climb_int = 0.0
+        self.pos_ctrl = PositionController(
+            PositionControlConfig(
+                hover_thrust_norm=self.hover_norm(), gravity_m_s2=truth.gravity_m_s2
+            )
+        )
+        self.streams: dict[int, Stream] = {}
+        for msg_id, rate_hz in self.default_streams().items():
+            self._set_stream(msg_id, rate_hz)
+        self.enter_mode(self.mode, announce=False)
+
+    # ------------------------------------------------------------------ subclass hooks
+    def param_specs(self) -> list[ParamSpec]:
+        return []
+
+    def boot_mode(self) -> str:
+        raise NotImplementedError
+
+    def default_streams(self) -> dict[int, float]:
+        return {}
+
+    def custom_mode(self) -> int:
+        raise NotImplementedError
+
+    def base_mode_flags(self) -> int:
+        return int(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+
+    def handle_set_mode(self, base_mode: int, custom: float, sub: float) -> int:
+        raise NotImplementedError
+
+    def handle_takeoff(self, msg: Any) -> int:
+        raise NotImplementedError
+
+    def parse_attitude_target(self, msg: Any) -> InnerSetpoint | None:
+        raise NotImplementedError
+
+    def parse_position_target(self, msg: Any) -> InnerSetpoint | None:
+        return self._position_target_common(msg)
+
+    def setpoint_allowed_mode(self) -> bool:
+        """True when a received setpoint is applied (OFFBOARD / GUIDED)."""
+        raise NotImplementedError
+
+    def setpoint_loss_check(self) -> None:
+        """Offboard/guided timeout failsafe, run every control tick."""
+
+    def gcs_loss_action(self) -> None:
+        """GCS heartbeat-loss failsafe action (when enabled)."""
+
+    def gcs_loss_timeout_ns(self) -> int | None:
+        return None
+
+    def arming_check(self) -> str | None:
+        """None if arming is allowed, else the STATUSTEXT reason."""
+        return None
+
+    def disarm_delay_ns(self) -> int | None:
+        """Auto-disarm after this long landed (None = never)."""
+        return None
+
+    def mode_name(self) -> str:
+        return self.mode
+
+    def nav_mode_for(self, mode: str) -> str | None:
+        """Which navigator a mode uses: "hold", "takeoff", "land", "rtl", "idle" or None."""
+        return None
+
+    def flight_sw_version(self) -> int:
+        return 0
+
+    def capabilities(self) -> int:
+        return int(
+            mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+            | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+            | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        )
+
+    def ardupilot_stream_groups(self) -> dict[int, tuple[int, ...]]:
+        return {}
+
+    # ------------------------------------------------------------------ helpers
+    def hover_norm(self) -> float:
+        return hover_thrust_norm(self.truth)
+
+    def thrust_n(self, thrust_norm: float) -> float:
+        return thrust_n_from_norm(self.truth, thrust_norm)
+
+    @property
+    def measurement(self) -> Any:
+        return self._meas
+
+    def send(self, msg: Any) -> None:
+        self.outbox.append(msg)
+
+    def statustext(self, severity: int, text: str, *, key: str | None = None) -> None:
+        """Queue a STATUSTEXT; with `key`, the same reason repeats at most once a second."""
+        if key is not None:
+            last = self._text_last.get(key)
+            if last is not None and self.t_ns - last < STATUSTEXT_REPEAT_NS:
+                return
+            self._text_last[key] = self.t_ns
+        self.send(mav.MAVLink_statustext_message(severity, _text(text)))
+
+    def ack(self, command: int, result: int) -> None:
+        self.send(
+            mav.MAVLink_command_ack_message(command, result, 0, 0, self.gcs_sysid, self.gcs_compid)
+        )
+
+    def _param_changed(self, name: str, value: float) -> None:
+        for listener in self.param_listeners:
+            listener(name, value)
+        self.on_param_changed(name, value)
+
+    def on_param_changed(self, name: str, value: float) -> None:
+        """React to a parameter change (e.g. hover throttle -> position controller)."""
+
+    def yaw_rad(self) -> float:
+        return euler_from_quat(self._meas.q_ned_frd)[2]
+
+    @property
+    def landed(self) -> bool:
+        return bool(self._meas.landed)
+
+    def setpoint_stream_age_ns(self) -> int | None:
+        """How long setpoints have been streaming without a gap, None if not streaming."""
+        if self._last_setpoint_ns is None or self._stream_start_ns is None:
+            return None
+        if self.t_ns - self._last_setpoint_ns > SETPOINT_STREAM_GAP_NS:
+            return None
+        return self.t_ns - self._stream_start_ns
+
+    def setpoint_silence_ns(self) -> int | None:
+        if self._last_setpoint_ns is None:
+            return None
+        return self.t_ns - self._last_setpoint_ns
+
+    # ------------------------------------------------------------------ modes & navigation
+    def enter_mode(self, mode: str, *, announce: bool = True, reason: str = "") -> None:
+        """Switch mode, start its navigator, say so in a STATUSTEXT."""
+        previous = self.mode
+        self.mode = mode
+        nav = self.nav_mode_for(mode)
+        pos = np.array(self._meas.pos_ned_m, dtype=float)
+        yaw = self.yaw_rad()
+        if nav in ("hold", "takeoff", "land", "rtl", "idle"):
+            self.pos_ctrl.reset(yaw)
+        if nav == "hold":
+            self._nav = NavState("hold", PositionTarget.hold(pos, yaw))
+        elif nav == "land":
+            self._nav = NavState("land", self._land_target(pos, yaw))
+        elif nav == "rtl":
+            self._nav = NavState("rtl_climb", PositionTarget.hold(pos, yaw))
+        elif nav == "takeoff":
+            pass  # the takeoff command sets _nav itself
+        else:
+            self._nav = None
+        if announce and (previous != mode or reason):
+            text = f"{reason}: {self.mode_name()}" if reason else f"Mode {self.mode_name()}"
+            self.statustext(mav.MAV_SEVERITY_INFO, text)
+
+    def _land_target(self, pos: FloatArray, yaw: float) -> PositionTarget:
+        return PositionTarget(
+            np.array([pos[0], pos[1], math.nan]),
+            np.array([0.0, 0.0, self.land_speed_m_s()]),
+            np.zeros(3),
+            yaw,
+        )
+
+    def land_speed_m_s(self) -> float:
+        return 0.7
+
+    def takeoff_speed_m_s(self) -> float:
+        return 1.5
+
+    def rtl_altitude_m(self) -> float:
+        return 10.0
+
+    def rtl_speed_m_s(self) -> float:
+        return 5.0
+
+    def start_takeoff(self, altitude_rel_m: float) -> None:
+        pos = np.array(self._meas.pos_ned_m, dtype=float)
+        target_z = self.home_ned_m[2] - altitude_rel_m
+        self.pos_ctrl.reset(self.yaw_rad())
+        target = PositionTarget(
+            np.array([pos[0], pos[1], target_z]),
+            np.zeros(3),
+            np.zeros(3),
+            self.yaw_rad(),
+            vel_max_up_m_s=self.takeoff_speed_m_s(),
+        )
+        self._nav = NavState("takeoff", target)
+
+    def takeoff_reached(self) -> None:
+        """Called once when a takeoff reaches its altitude."""
+
+    def _step_navigator(self, dt_s: float) -> None:
+        nav = self._nav
+        if nav is None:
+            return
+        pos = self._meas.pos_ned_m
+        if nav.kind == "takeoff" and not nav.done:
+            if abs(pos[2] - nav.target.pos_ned_m[2]) < 0.15:
+                nav.done = True
+                self.takeoff_reached()
+        elif nav.kind == "rtl_climb":
+            climb_z = min(pos[2], self.home_ned_m[2] - self.rtl_altitude_m())
+            if nav.target.pos_ned_m[2] != climb_z and not math.isnan(nav.target.pos_ned_m[2]):
+                nav.target = PositionTarget.hold(
+                    np.array([pos[0], pos[1], climb_z]), self.yaw_rad()
+                )
+            if abs(pos[2] - climb_z) < 0.3:
+                self._nav = NavState(
+                    "rtl_return",
+                    PositionTarget(
+                        np.array([self.home_ned_m[0], self.home_ned_m[1], climb_z]),
+                        np.zeros(3),
+                        np.zeros(3),
+                        nav.target.yaw_rad,
+                        vel_max_xy_m_s=self.rtl_speed_m_s(),
+                    ),
+                )
+        elif (
+            nav.kind == "rtl_return"
+            and math.hypot(pos[0] - self.home_ned_m[0], pos[1] - self.home_ned_m[1]) < 0.5
+        ):
+            self._nav = NavState(
+                "rtl_land", self._land_target(np.array(self.home_ned_m), self.yaw_rad())
+            )
+
+    def _fly_position(self, dt_s: float) -> None:
+        """Run the position controller toward the navigator target (or idle on the ground)."""
+        nav = self._nav
+        if nav is None:
+            return
+        target = nav.target
+        meas = self._meas
+        wants_up = (
+            not math.isnan(target.pos_ned_m[2]) and target.pos_ned_m[2] < meas.pos_ned_m[2] - 0.3
+        ) or (math.isnan(target.pos_ned_m[2]) and target.vel_ff_ned_m_s[2] < -0.05)
+        if meas.landed and not wants_up:
+            self._idle_on_ground()
+            self.pos_ctrl.reset(self.yaw_rad())
+            return
+        cmd = self.pos_ctrl.update(dt_s, meas.pos_ned_m, meas.vel_ned_m_s, target)
+        self.sim.command_attitude(
+            cmd.q_ned_frd,
+            self.thrust_n(cmd.thrust_norm),
+            np.array([0.0, 0.0, cmd.yaw_rate_ff_rad_s]),
+        )
+        self._last_attitude_target = (cmd.q_ned_frd, np.zeros(3), cmd.thrust_norm)
+
+    def _idle_on_ground(self) -> None:
+        q = quat_from_euler(0.0, 0.0, self.yaw_rad())
+        self.sim.command_attitude(q, self.thrust_n(0.05), np.zeros(3))
+
+    def _fly_setpoint(self, sp: InnerSetpoint, dt_s: float) -> None:
+        """Apply an offboard/guided setpoint to the simulator."""
+        if sp.kind == "position" and sp.position is not None:
+            if self._nav is None or self._nav.kind != "offboard":
+                self.pos_ctrl.reset(self.yaw_rad())
+                self._nav = NavState("offboard", sp.position)
+            self._nav.target = sp.position
+            self._fly_position(dt_s)
+            return
+        if sp.kind == "torque" and sp.torque_norm_frd is not None:
+            torque = sp.torque_norm_frd * np.asarray(self.truth.max_torque_frd_nm, dtype=float)
+            self.sim.command_torque(self.thrust_n(sp.thrust_norm), torque)
+            return
+        thrust_norm = sp.thrust_norm
+        if not math.isfinite(thrust_norm):
+            thrust_norm = self._climb_rate_thrust(sp, dt_s)
+        if sp.kind == "rates":
+            self.sim.command_rates(sp.omega_frd_rad_s, self.thrust_n(thrust_norm))
+        elif sp.q_ned_frd is not None:
+            self.sim.command_attitude(sp.q_ned_frd, self.thrust_n(thrust_norm), sp.omega_frd_rad_s)
+            self._last_attitude_target = (sp.q_ned_frd, sp.omega_frd_rad_s, thrust_norm)
+
+    def _climb_rate_thrust(self, sp: InnerSetpoint, dt_s: float) -> float:
+        """Vertical velocity PI loop (ArduPilot guided angle mode): climb rate -> thrust."""
+        meas = self._meas
+        vz_err = -sp.climb_rate_up_m_s - float(meas.vel_ned_m_s[2])
+        if dt_s > 0.0:
+            self._climb_int = min(max(self._climb_int + 2.0 * vz_err * dt_s, -5.0), 5.0)
+        acc_z = 4.0 * vz_err + self._climb_int
+        q = sp.q_ned_frd if sp.q_ned_frd is not None else meas.q_ned_frd
+        cos_tilt = max(float(rotmat_from_quat(q)[2, 2]), 0.5)
+        g = self.truth.gravity_m_s2
+        thrust = self.hover_norm() * (g - acc_z) / (g * cos_tilt)
+        return min(max(thrust, 0.05), 1.0)
+
+    # ------------------------------------------------------------------ time
+    def next_event_ns(self) -> int:
+        nxt = self._next_control_ns
+        for stream in self.streams.values():
+            if stream.interval_ns > 0 and stream.next_due_ns < nxt:
+                nxt = stream.next_due_ns
+        return nxt
+
+    def on_time(self, t_ns: int) -> None:
+        """The vehicle clock reached `t_ns`: run due control ticks, then due telemetry."""
+        self.t_ns = t_ns
+        if t_ns >= self._next_control_ns:
+            dt_s = CONTROL_PERIOD_NS * 1e-9
+            self._meas = self.sim.measure()
+            self.control_tick(dt_s)
+            self._next_control_ns += CONTROL_PERIOD_NS
+            if self._next_control_ns <= t_ns:
+                self._next_control_ns = t_ns + CONTROL_PERIOD_NS
+        self._emit_due(t_ns)
+
+    def control_tick(self, dt_s: float) -> None:
+        """One autopilot loop: landing/disarm logic, failsafes, then actuation."""
+        meas = self._meas
+        if self.armed:
+            if not meas.landed:
+                self._flew_since_arm = True
+                self._landed_since_ns = None
+            elif self._landed_since_ns is None:
+                self._landed_since_ns = self.t_ns
+            delay = self.disarm_delay_ns()
+            if (
+                delay is not None
+                and self._landed_since_ns is not None
+                and self.t_ns - self._landed_since_ns >= delay
+                and not self._wants_climb()
+            ):
+                self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
+        self.setpoint_loss_check()
+        timeout = self.gcs_loss_timeout_ns()
+        if (
+            timeout is not None
+            and self.armed
+            and self._last_gcs_heartbeat_ns is not None
+            and not self._gcs_lost
+            and self.t_ns - self._last_gcs_heartbeat_ns > timeout
+        ):
+            self._gcs_lost = True
+            self.gcs_loss_action()
+        self.actuate(dt_s)
+
+    def _wants_climb(self) -> bool:
+        nav = self._nav
+        if self.setpoint_allowed_mode() and self._setpoint is not None:
+            sp = self._setpoint
+            if sp.kind in ("attitude", "rates", "torque"):
+                if math.isfinite(sp.thrust_norm):
+                    return sp.thrust_norm > 0.5 * self.hover_norm()
+                return sp.climb_rate_up_m_s > 0.05
+            return True
+        return nav is not None and nav.kind == "takeoff"
+
+    def actuate(self, dt_s: float) -> None:
+        if not self.armed:
+            self.sim.command_motors_off()
+            return
+        if self.setpoint_allowed_mode() and self._setpoint is not None and self._nav_is_offboard():
+            self._fly_setpoint(self._setpoint, dt_s)
+            return
+        self._step_navigator(dt_s)
+        if self._nav is not None:
+            self._fly_position(dt_s)
+        else:
+            self.fly_manual()
+
+    def _nav_is_offboard(self) -> bool:
+        return self._nav is None or self._nav.kind == "offboard"
+
+    def fly_manual(self) -> None:
+        """Modes without navigator and without setpoint (e.g. STABILIZE with sticks centred)."""
+        self._idle_on_ground()
+
+    # ------------------------------------------------------------------ arming
+    def arm(self, force: bool) -> int:
+        if self.armed:
+            return int(mav.MAV_RESULT_ACCEPTED)
+        if not force:
+            reason = self.arming_check()
+            if reason is not None:
+                self.statustext(mav.MAV_SEVERITY_CRITICAL, reason)
+                return int(mav.MAV_RESULT_TEMPORARILY_REJECTED)
+        self.armed = True
+        self._armed_at_ns = self.t_ns
+        self._flew_since_arm = not self.landed
+        self._landed_since_ns = None
+        self.home_ned_m = np.array(self._meas.pos_ned_m, dtype=float)
+        self.statustext(mav.MAV_SEVERITY_INFO, "Armed by GCS")
+        self.on_armed()
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def on_armed(self) -> None:
+        pass
+
+    def disarm(self, text: str = "Disarmed by GCS") -> None:
+        if not self.armed:
+            return
+        self.armed = False
+        self.failsafe = False
+        self.sim.command_motors_off()
+        self.statustext(mav.MAV_SEVERITY_INFO, text)
+        self.on_disarmed()
+
+    def on_disarmed(self) -> None:
+        pass
+
+    def disarm_request(self, force: bool) -> int:
+        if not self.armed:
+            return int(mav.MAV_RESULT_ACCEPTED)
+        if not self.landed and not force:
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Disarming denied: not landed")
+            return int(mav.MAV_RESULT_DENIED)
+        self.disarm()
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    # ------------------------------------------------------------------ message handling
+    def handle(self, msg: Any, t_ns: int) -> None:
+        """React to one decoded message from the GCS side (never raises on bad content)."""
+        self.t_ns = t_ns
+        name = msg.get_type()
+        target_sys = getattr(msg, "target_system", 0)
+        if target_sys not in (0, self.sysid) and name != "HEARTBEAT":
+            return
+        handler = getattr(self, "_on_" + name.lower(), None)
+        if handler is not None:
+            handler(msg)
+
+    def _on_heartbeat(self, msg: Any) -> None:
+        if msg.get_srcSystem() == self.params_gcs_sysid():
+            self._last_gcs_heartbeat_ns = self.t_ns
+            if self._gcs_lost:
+                self._gcs_lost = False
+                self.statustext(mav.MAV_SEVERITY_INFO, "GCS connection regained")
+
+    def params_gcs_sysid(self) -> int:
+        return self.gcs_sysid
+
+    def _remember_sender(self, msg: Any) -> None:
+        self.gcs_sysid = msg.get_srcSystem()
+        self.gcs_compid = msg.get_srcComponent()
+
+    def _on_command_long(self, msg: Any) -> None:
+        if msg.target_component not in (0, self.compid):
+            return
+        self._remember_sender(msg)
+        params = (
+            msg.param1,
+            msg.param2,
+            msg.param3,
+            msg.param4,
+            msg.param5,
+            msg.param6,
+            msg.param7,
+        )
+        result = self.command(msg.command, params, msg)
+        if result is not None:
+            self.ack(msg.command, result)
+
+    def _on_command_int(self, msg: Any) -> None:
+        if msg.target_component not in (0, self.compid):
+            return
+        self._remember_sender(msg)
+        natural = {
+            mav.MAV_CMD_NAV_TAKEOFF,
+            mav.MAV_CMD_NAV_LAND,
+            mav.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+            mav.MAV_CMD_DO_SET_MODE,
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+            mav.MAV_CMD_REQUEST_MESSAGE,
+            mav.MAV_CMD_COMPONENT_ARM_DISARM,
+        }
+        if msg.command not in natural:
+            self.ack(msg.command, int(mav.MAV_RESULT_UNSUPPORTED))
+            return
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z)
+        result = self.command(msg.command, params, msg)
+        if result is not None:
+            self.ack(msg.command, result)
+
+    def command(self, cmd: int, p: tuple[float, ...], msg: Any) -> int | None:
+        """Dispatch a COMMAND_LONG/INT; return the MAV_RESULT to ACK (None: no ACK)."""
+        if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            force = round(p[1]) == 21196
+            return self.arm(force) if p[0] > 0.5 else self.disarm_request(force)
+        if cmd == mav.MAV_CMD_DO_SET_MODE:
+            if not _finite(p[0]):
+                return int(mav.MAV_RESULT_DENIED)
+            return self.handle_set_mode(round(p[0]), p[1], p[2])
+        if cmd == mav.MAV_CMD_NAV_TAKEOFF:
+            return self.handle_takeoff(p)
+        if cmd == mav.MAV_CMD_NAV_LAND:
+            return self.handle_land()
+        if cmd == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return self.handle_rtl()
+        if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return self._cmd_message_interval(p[0], p[1])
+        if cmd == mav.MAV_CMD_REQUEST_MESSAGE:
+            return self._cmd_request_message(p[0], p[1])
+        if cmd == mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            self.ack(cmd, int(mav.MAV_RESULT_ACCEPTED))
+            self.send(self.msg_autopilot_version())
+            return None
+        if cmd == mav.MAV_CMD_GET_HOME_POSITION:
+            self.ack(cmd, int(mav.MAV_RESULT_ACCEPTED))
+            self.send(self.msg_home_position())
+            return None
+        return int(mav.MAV_RESULT_UNSUPPORTED)
+
+    def handle_land(self) -> int:
+        raise NotImplementedError
+
+    def handle_rtl(self) -> int:
+        raise NotImplementedError
+
+    def _cmd_message_interval(self, msg_id_f: float, interval_us: float) -> int:
+        if not _finite(msg_id_f, interval_us):
+            return int(mav.MAV_RESULT_DENIED)
+        msg_id = round(msg_id_f)
+        if msg_id not in self.MESSAGE_BUILDERS:
+            return int(mav.MAV_RESULT_DENIED)
+        if interval_us < 0:
+            self.streams.pop(msg_id, None)
+            return int(mav.MAV_RESULT_ACCEPTED)
+        if interval_us == 0:
+            default = self.default_streams().get(msg_id, 0.0)
+            if default <= 0:
+                self.streams.pop(msg_id, None)
+            else:
+                self._set_stream(msg_id, default)
+            return int(mav.MAV_RESULT_ACCEPTED)
+        interval_us = max(float(interval_us), float(MIN_MESSAGE_INTERVAL_US))
+        self._set_stream(msg_id, 1e6 / interval_us)
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def _cmd_request_message(self, msg_id_f: float, param2: float) -> int | None:
+        if not _finite(msg_id_f):
+            return int(mav.MAV_RESULT_DENIED)
+        msg_id = round(msg_id_f)
+        if msg_id == mav.MAVLINK_MSG_ID_PARAM_VALUE:
+            return int(mav.MAV_RESULT_UNSUPPORTED)
+        builder = self.MESSAGE_BUILDERS.get(msg_id)
+        if builder is None:
+            return int(mav.MAV_RESULT_DENIED)
+        self.ack(mav.MAV_CMD_REQUEST_MESSAGE, int(mav.MAV_RESULT_ACCEPTED))
+        self.send(getattr(self, builder)())
+        return None
+
+    def _set_stream(self, msg_id: int, rate_hz: float) -> None:
+        if rate_hz <= 0:
+            self.streams.pop(msg_id, None)
+            return
+        interval = max(round(1e9 / rate_hz), MIN_MESSAGE_INTERVAL_US * 1000)
+        # Due times on the interval's grid so lockstep steps see exactly one per period.
+        first = (self.t_ns // interval + 1) * interval
+        self.streams[msg_id] = Stream(interval, first)
+
+    def _on_request_data_stream(self, msg: Any) -> None:
+        groups = self.ardupilot_stream_groups()
+        if not groups:
+            return
+        ids = groups.get(msg.req_stream_id, ())
+        if msg.req_stream_id == mav.MAV_DATA_STREAM_ALL:
+            ids = tuple(i for g in groups.values() for i in g)
+        rate = float(msg.req_message_rate) if msg.start_stop else 0.0
+        for msg_id in ids:
+            self._set_stream(msg_id, rate)
+
+    def _on_set_mode(self, msg: Any) -> None:
+        result = self.handle_set_mode(msg.base_mode, float(msg.custom_mode), 0.0)
+        self.ack(mav.MAVLINK_MSG_ID_SET_MODE, result)
+
+    def _on_timesync(self, msg: Any) -> None:
+        if msg.tc1 == 0:
+            self.send(mav.MAVLink_timesync_message(self.t_ns, msg.ts1))
+
+    def _on_param_request_list(self, msg: Any) -> None:
+        for name in self.params.names:
+            self.send(self._param_value(name))
+
+    def _on_param_request_read(self, msg: Any) -> None:
+        try:
+            if msg.param_index >= 0:
+                name = self.params.name_at(msg.param_index)
+            else:
+                name = _param_id(msg.param_id)
+            self.send(self._param_value(name))
+        except ParamError:
+            pass  # both autopilots stay silent on unknown parameters
+
+    def _on_param_set(self, msg: Any) -> None:
+        name = _param_id(msg.param_id)
+        if name not in self.params:
+            self.statustext(mav.MAV_SEVERITY_WARNING, f"Unknown parameter {name}", key="param")
+            return
+        try:
+            value = self.params.decode(name, msg.param_value, msg.param_type)
+            self.params.set(name, value)
+        except ParamError as exc:
+            self.statustext(mav.MAV_SEVERITY_WARNING, str(exc), key="param")
+        self.send(self._param_value(name))  # echo the value now in force
+
+    def _param_value(self, name: str) -> Any:
+        value, ptype = self.params.encode(name)
+        return mav.MAVLink_param_value_message(
+            name.encode("ascii"), value, ptype, len(self.params), self.params.index(name)
+        )
+
+    # setpoints --------------------------------------------------------------
+    def _note_setpoint(self, sp: InnerSetpoint, type_name: str) -> None:
+        if (
+            self._last_setpoint_ns is None
+            or self.t_ns - self._last_setpoint_ns > SETPOINT_STREAM_GAP_NS
+            or type_name != self._setpoint_type
+        ):
+            self._stream_start_ns = self.t_ns
+        self._last_setpoint_ns = self.t_ns
+        self._setpoint = sp
+        self._setpoint_type = type_name
+
+    def reject_setpoint(self, text: str) -> None:
+        self.statustext(mav.MAV_SEVERITY_WARNING, text, key="setpoint:" + text)
+
+    def _apply_if_active(self) -> None:
+        sp = self._setpoint
+        if self.armed and self.setpoint_allowed_mode() and sp is not None and sp.kind != "position":
+            self._fly_setpoint(sp, 0.0)
+
+    def _on_set_attitude_target(self, msg: Any) -> None:
+        if msg.target_component not in (0, self.compid):
+            return
+        sp = self.parse_attitude_target(msg)
+        if sp is not None:
+            self._note_setpoint(sp, "attitude")
+            self._apply_if_active()
+
+    def _on_set_position_target_local_ned(self, msg: Any) -> None:
+        if msg.target_component not in (0, self.compid):
+            return
+        sp = self.parse_position_target(msg)
+        if sp is not None:
+            self._note_setpoint(sp, "position")
+
+    def _on_set_actuator_control_target(self, msg: Any) -> None:
+        sp = self.parse_actuator_target(msg)
+        if sp is not None:
+            self._note_setpoint(sp, "actuator")
+            self._apply_if_active()
+
+    def accepts_setpoint_messages(self) -> bool:
+        """False where the autopilot drops setpoints silently (ArduPilot outside GUIDED)."""
+        return True
+
+    def parse_actuator_target(self, msg: Any) -> InnerSetpoint | None:
+        if not self.accepts_setpoint_messages():
+            return None
+        if msg.group_mlx != 0:
+            self.reject_setpoint(f"Actuator control group {msg.group_mlx} unsupported")
+            return None
+        c = [float(v) for v in msg.controls[:4]]
+        if not _finite(*c):
+            self.reject_setpoint("Actuator setpoint not finite: ignored")
+            return None
+        if any(abs(v) > 1.0 for v in c[:3]) or not 0.0 <= c[3] <= 1.0:
+            self.reject_setpoint("Actuator setpoint out of range: ignored")
+            return None
+        return InnerSetpoint("torque", thrust_norm=c[3], torque_norm_frd=np.array(c[:3]))
+
+    def _position_target_common(self, msg: Any) -> InnerSetpoint | None:
+        if msg.coordinate_frame not in (mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_NED):
+            self.reject_setpoint(f"Position target frame {msg.coordinate_frame} unsupported")
+            return None
+        tm = int(msg.type_mask)
+        pos = np.array([msg.x, msg.y, msg.z], dtype=float)
+        vel = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        acc = np.array([msg.afx, msg.afy, msg.afz], dtype=float)
+        pos_ign = tm & 0b111 == 0b111
+        vel_ign = tm & 0b111000 == 0b111000
+        acc_ign = tm & 0b111000000 == 0b111000000
+        if pos_ign and vel_ign:
+            self.reject_setpoint("Position target needs position or velocity")
+            return None
+        checks = [] if pos_ign else list(pos)
+        checks += [] if vel_ign else list(vel)
+        checks += [] if acc_ign else list(acc)
+        yaw = math.nan if tm & 1024 else float(msg.yaw)
+        yaw_rate = 0.0 if tm & 2048 else float(msg.yaw_rate)
+        if not _finite(*checks, 0.0 if math.isnan(yaw) else yaw, yaw_rate):
+            self.reject_setpoint("Position target not finite: ignored")
+            return None
+        if msg.coordinate_frame == mav.MAV_FRAME_BODY_NED:
+            # BODY_NED: offsets/velocities rotated by yaw only, relative to the vehicle.
+            cy, sy = math.cos(self.yaw_rad()), math.sin(self.yaw_rad())
+            rot = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+            pos = self._meas.pos_ned_m + rot @ pos
+            vel = rot @ vel
+            acc = rot @ acc
+        target = PositionTarget(
+            np.full(3, math.nan) if pos_ign else pos,
+            np.zeros(3) if vel_ign else vel,
+            np.zeros(3) if acc_ign else acc,
+            yaw,
+            yaw_rate,
+        )
+        return InnerSetpoint("position", position=target)
+
+    # ------------------------------------------------------------------ telemetry
+    MESSAGE_BUILDERS: ClassVar[dict[int, str]] = {
+        mav.MAVLINK_MSG_ID_HEARTBEAT: "msg_heartbeat",
+        mav.MAVLINK_MSG_ID_SYS_STATUS: "msg_sys_status",
+        mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "msg_extended_sys_state",
+        mav.MAVLINK_MSG_ID_HOME_POSITION: "msg_home_position",
+        mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "msg_autopilot_version",
+        mav.MAVLINK_MSG_ID_SYSTEM_TIME: "msg_system_time",
+        mav.MAVLINK_MSG_ID_ATTITUDE: "msg_attitude",
+        mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "msg_attitude_quaternion",
+        mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "msg_local_position_ned",
+        mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "msg_global_position_int",
+        mav.MAVLINK_MSG_ID_ODOMETRY: "msg_odometry",
+        mav.MAVLINK_MSG_ID_HIGHRES_IMU: "msg_highres_imu",
+        mav.MAVLINK_MSG_ID_ATTITUDE_TARGET: "msg_attitude_target",
+        mav.MAVLINK_MSG_ID_GPS_RAW_INT: "msg_gps_raw_int",
+    }
+
+    def _emit_due(self, t_ns: int) -> None:
+        fresh = False
+        for msg_id, stream in list(self.streams.items()):
+            if stream.next_due_ns <= t_ns:
+                if not fresh:
+                    self._meas = self.sim.measure()
+                    fresh = True
+                self.send(getattr(self, self.MESSAGE_BUILDERS[msg_id])())
+                stream.next_due_ns += stream.interval_ns
+                if stream.next_due_ns <= t_ns:  # fell behind: skip, never burst
+                    stream.next_due_ns = (t_ns // stream.interval_ns + 1) * stream.interval_ns
+
+    def system_status(self) -> int:
+        if self.failsafe:
+            return int(mav.MAV_STATE_CRITICAL)
+        return int(mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY)
+
+    def msg_heartbeat(self) -> Any:
+        base = self.base_mode_flags()
+        if self.armed:
+            base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
+        return mav.MAVLink_heartbeat_message(
+            mav.MAV_TYPE_QUADROTOR, self.AUTOPILOT_ID, base, self.custom_mode(),
+            self.system_status(), 3,
+        )  # fmt: skip
+
+    def _sensor_bits(self) -> int:
+        bits = (
+            mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
+            | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | mav.MAV_SYS_STATUS_SENSOR_3D_MAG
+            | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | mav.MAV_SYS_STATUS_SENSOR_GPS
+            | mav.MAV_SYS_STATUS_AHRS
+            | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+            | mav.MAV_SYS_STATUS_SENSOR_BATTERY
+        )
+        return int(bits)
+
+    def msg_sys_status(self) -> Any:
+        present = self._sensor_bits() | mav.MAV_SYS_STATUS_PREARM_CHECK
+        health = self._sensor_bits()
+        if self.arming_check() is None:
+            health |= mav.MAV_SYS_STATUS_PREARM_CHECK
+        return mav.MAVLink_sys_status_message(
+            present, present, health, 100, 16200, 500 if self.armed else 50, 100,
+            0, 0, 0, 0, 0, 0,
+        )  # fmt: skip
+
+    def landed_state(self) -> int:
+        if not self.armed or self.landed:
+            return int(mav.MAV_LANDED_STATE_ON_GROUND)
+        nav = self._nav
+        if nav is not None and nav.kind == "takeoff" and not nav.done:
+            return int(mav.MAV_LANDED_STATE_TAKEOFF)
+        if nav is not None and nav.kind in ("land", "rtl_land"):
+            return int(mav.MAV_LANDED_STATE_LANDING)
+        return int(mav.MAV_LANDED_STATE_IN_AIR)
+
+    def msg_extended_sys_state(self) -> Any:
+        return mav.MAVLink_extended_sys_state_message(
+            mav.MAV_VTOL_STATE_UNDEFINED, self.landed_state()
+        )
+
+    def _lat_lon_alt(self, pos_ned: FloatArray) -> tuple[int, int, int]:
+        lat = HOME_LAT_DEG + math.degrees(pos_ned[0] / EARTH_RADIUS_M)
+        lon = HOME_LON_DEG + math.degrees(
+            pos_ned[1] / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG)))
+        )
+        alt = HOME_ALT_AMSL_M - pos_ned[2]
+        return round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0)
+
+    def msg_home_position(self) -> Any:
+        lat, lon, alt = self._lat_lon_alt(self.home_ned_m)
+        h = self.home_ned_m
+        return mav.MAVLink_home_position_message(
+            lat, lon, alt, float(h[0]), float(h[1]), float(h[2]), [1.0, 0.0, 0.0, 0.0],
+            0.0, 0.0, 0.0, self.t_ns // 1000,
+        )  # fmt: skip
+
+    def msg_autopilot_version(self) -> Any:
+        return mav.MAVLink_autopilot_version_message(
+            self.capabilities(), self.flight_sw_version(), 0, 0, 0,
+            [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011, 0x464C41545350_0001,
+        )  # fmt: skip
+
+    def msg_system_time(self) -> Any:
+        return mav.MAVLink_system_time_message(
+            UNIX_EPOCH_AT_BOOT_US + self.t_ns // 1000, (self.t_ns // 1_000_000) & 0xFFFFFFFF
+        )
+
+    def _boot_ms(self) -> int:
+        return (self.t_ns // 1_000_000) & 0xFFFFFFFF
+
+    def msg_attitude(self) -> Any:
+        m = self._meas
+        roll, pitch, yaw = euler_from_quat(m.q_ned_frd)
+        w = m.omega_frd_rad_s
+        return mav.MAVLink_attitude_message(
+            self._boot_ms(), roll, pitch, yaw, float(w[0]), float(w[1]), float(w[2])
+        )
+
+    def msg_attitude_quaternion(self) -> Any:
+        m = self._meas
+        q = m.q_ned_frd
+        w = m.omega_frd_rad_s
+        return mav.MAVLink_attitude_quaternion_message(
+            self._boot_ms(), float(q[0]), float(q[1]), float(q[2]), float(q[3]),
+            float(w[0]), float(w[1]), float(w[2]), [0.0, 0.0, 0.0, 0.0],
+        )  # fmt: skip
+
+    def msg_local_position_ned(self) -> Any:
+        m = self._meas
+        p, v = m.pos_ned_m, m.vel_ned_m_s
+        return mav.MAVLink_local_position_ned_message(
+            self._boot_ms(), float(p[0]), float(p[1]), float(p[2]),
+            float(v[0]), float(v[1]), float(v[2]),
+        )  # fmt: skip
+
+    def msg_global_position_int(self) -> Any:
+        m = self._meas
+        lat, lon, alt = self._lat_lon_alt(m.pos_ned_m)
+        rel = round((self.home_ned_m[2] - m.pos_ned_m[2]) * 1000.0)
+        v = m.vel_ned_m_s
+        hdg = math.degrees(self.yaw_rad()) % 360.0
+        return mav.MAVLink_global_position_int_message(
+            self._boot_ms(), lat, lon, alt, rel,
+            round(v[0] * 100), round(v[1] * 100), round(v[2] * 100), round(hdg * 100) % 36000,
+        )  # fmt: skip
+
+    def msg_gps_raw_int(self) -> Any:
+        m = self._meas
+        lat, lon, alt = self._lat_lon_alt(m.pos_ned_m)
+        v = m.vel_ned_m_s
+        return mav.MAVLink_gps_raw_int_message(
+            self.t_ns // 1000, 3, lat, lon, alt, 80, 120, round(math.hypot(v[0], v[1]) * 100),
+            65535, 14,
+        )  # fmt: skip
+
+    def msg_odometry(self) -> Any:
+        """ODOMETRY: pose in MAV_FRAME_LOCAL_NED, twist in MAV_FRAME_BODY_FRD (as PX4 sends).
+
+        The MAVLink spec puts vx/vy/vz in `child_frame_id`, so the velocity is the NED velocity
+        rotated into body FRD axes; angular rates are body FRD.
+        """
+        m = self._meas
+        p, q, w = m.pos_ned_m, m.q_ned_frd, m.omega_frd_rad_s
+        v_frd = rotmat_from_quat(q).T @ m.vel_ned_m_s
+        nan_cov = [math.nan] + [0.0] * 20
+        return mav.MAVLink_odometry_message(
+            self.t_ns // 1000, mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_FRD,
+            float(p[0]), float(p[1]), float(p[2]), [float(x) for x in q],
+            float(v_frd[0]), float(v_frd[1]), float(v_frd[2]),
+            float(w[0]), float(w[1]), float(w[2]), nan_cov, nan_cov, 0,
+            mav.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
+        )  # fmt: skip
+
+    def msg_highres_imu(self) -> Any:
+        m = self._meas
+        a, w = m.specific_force_frd_m_s2, m.omega_frd_rad_s
+        # Earth field near Zurich (~0.21 G north, 0.43 G down), rotated into the body.
+        mag_frd = rotmat_from_quat(m.q_ned_frd).T @ np.array([0.21, 0.01, 0.43])
+        alt = HOME_ALT_AMSL_M - float(m.pos_ned_m[2])
+        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        return mav.MAVLink_highres_imu_message(
+            self.t_ns // 1000, float(a[0]), float(a[1]), float(a[2]),
+            float(w[0]), float(w[1]), float(w[2]),
+            float(mag_frd[0]), float(mag_frd[1]), float(mag_frd[2]),
+            pressure_hpa, 0.0, alt, 25.0, 0x1FFF,
+        )  # fmt: skip
+
+    def msg_attitude_target(self) -> Any:
+        if self._last_attitude_target is None:
+            q, w, thrust = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), 0.0
+        else:
+            q, w, thrust = self._last_attitude_target
+        return mav.MAVLink_attitude_target_message(
+            self._boot_ms(), 0, [float(x) for x in q], float(w[0]), float(w[1]), float(w[2]),
+            float(thrust) if math.isfinite(thrust) else 0.0,
+        )  # fmt: skip
+
+
+def _param_id(raw: Any) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).split("\x00", 1)[0].strip()
+
+
+def emulator_param_specs() -> list[ParamSpec]:
+    """SIM_* parameters: the emulator's own knobs (perturbation, wind, noise, link, arming)."""
+    i32 = MAV_PARAM_TYPE_INT32
+    f32 = MAV_PARAM_TYPE_REAL32
+    return [
+        ParamSpec("SIM_MASS_PCT", 0.0, f32, -90, 500, True, "truth mass offset, % (start-up)"),
+        ParamSpec("SIM_INERTIA_PCT", 0.0, f32, -90, 500, True, "truth inertia offset, %"),
+        ParamSpec("SIM_WIND_N", 0.0, f32, read_only=True, description="mean wind north, m/s"),
+        ParamSpec("SIM_WIND_E", 0.0, f32, read_only=True, description="mean wind east, m/s"),
+        ParamSpec("SIM_WIND_D", 0.0, f32, read_only=True, description="mean wind down, m/s"),
+        ParamSpec("SIM_NOISE", 0, i32, 0, 1, True, "sensor noise on (start-up)"),
+        ParamSpec("SIM_SEED", 0, i32, read_only=True, description="RNG seed"),
+        ParamSpec("SIM_MAX_THRUST", 0.0, f32, read_only=True, description="max thrust, N"),
+        ParamSpec("SIM_MAX_TRQ_X", 0.0, f32, read_only=True, description="max roll torque, Nm"),
+        ParamSpec("SIM_MAX_TRQ_Y", 0.0, f32, read_only=True, description="max pitch torque"),
+        ParamSpec("SIM_MAX_TRQ_Z", 0.0, f32, read_only=True, description="max yaw torque, Nm"),
+        ParamSpec("SIM_LOSS_UP", 0.0, f32, 0, 1, description="uplink loss probability"),
+        ParamSpec("SIM_LOSS_DN", 0.0, f32, 0, 1, description="downlink loss probability"),
+        ParamSpec("SIM_DELAY_MS", 0.0, f32, 0, 10_000, description="one-way delay, ms"),
+        ParamSpec("SIM_JITTER_MS", 0.0, f32, 0, 10_000, description="extra random delay, ms"),
+        ParamSpec("SIM_DUP", 0.0, f32, 0, 1, description="duplication probability"),
+        ParamSpec("SIM_CUT", 0, i32, 0, 1, description="1 = link cut (both directions)"),
+        ParamSpec("SIM_ARM_DELAY", 0.0, f32, 0, 3600, description="s before EKF allows arming"),
+        ParamSpec("SIM_EKF_OK", 1, i32, 0, 1, description="0 = estimator not ready"),
+    ]

@@ -1,0 +1,328 @@
+"""PX4 personality: commander-style modes, offboard entry/loss rules, PX4 parameter encoding.
+
+Modes (custom_mode = main << 16 | sub << 24): POSCTL 3, OFFBOARD 6, AUTO 4 with sub TAKEOFF 2,
+LOITER (HOLD) 3, RTL 5, LAND 6. Offboard needs setpoints streaming at > 2 Hz for >= 1 s before
+the switch; losing them for COM_OF_LOSS_T switches to the COM_OBL_RC_ACT action.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
+from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
+from sitl_plant.params_store import ParamSpec
+from sitl_plant.personality.base import HOME_ALT_AMSL_M, InnerSetpoint, Personality
+
+MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO = 1, 2, 3, 4
+MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 5, 6, 7
+SUB_READY, SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 1, 2, 3, 4, 5, 6
+
+# Internal mode name -> (main, sub)
+PX4_MODES: dict[str, tuple[int, int]] = {
+    "POSCTL": (MAIN_POSCTL, 0),
+    "OFFBOARD": (MAIN_OFFBOARD, 0),
+    "TAKEOFF": (MAIN_AUTO, SUB_TAKEOFF),
+    "HOLD": (MAIN_AUTO, SUB_LOITER),
+    "RTL": (MAIN_AUTO, SUB_RTL),
+    "LAND": (MAIN_AUTO, SUB_LAND),
+}
+_BY_CODE = {code: name for name, code in PX4_MODES.items()}
+_DISPLAY = {
+    "POSCTL": "Position",
+    "OFFBOARD": "Offboard",
+    "TAKEOFF": "Takeoff",
+    "HOLD": "Hold",
+    "RTL": "Return",
+    "LAND": "Land",
+}
+
+# COM_OBL_RC_ACT: 0 Position, 1 Altitude, 2 Manual, 3 Return, 4 Land, 5 Hold, 6 Terminate,
+# 7 Disarm. Without RC the emulator flies Position/Altitude as position hold (sticks centred)
+# and Manual as Hold.
+OBL_ACTIONS = {0: "POSCTL", 1: "POSCTL", 2: "HOLD", 3: "RTL", 4: "LAND", 5: "HOLD"}
+# NAV_DLL_ACT: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm.
+DLL_ACTIONS = {1: "HOLD", 2: "RTL", 3: "LAND"}
+
+TYPEMASK_ROLL_RATE_IGNORE = 1
+TYPEMASK_PITCH_RATE_IGNORE = 2
+TYPEMASK_YAW_RATE_IGNORE = 4
+TYPEMASK_THROTTLE_IGNORE = 64
+TYPEMASK_ATTITUDE_IGNORE = 128
+
+
+class Px4Personality(Personality):
+    AUTOPILOT_ID = mav.MAV_AUTOPILOT_PX4
+    NAME = "px4"
+    PARAM_ENCODING = "px4"
+
+    def param_specs(self) -> list[ParamSpec]:
+        hover = self.hover_norm_truth()
+        return [
+            ParamSpec("MPC_THR_HOVER", round(hover, 4), F32, 0.1, 0.8),
+            ParamSpec("THR_MDL_FAC", self.truth.thrust_model_factor, F32, 0.0, 1.0),
+            ParamSpec("COM_OF_LOSS_T", 1.0, F32, 0.0, 60.0),
+            ParamSpec("COM_OBL_RC_ACT", 0, I32, 0, 7),
+            ParamSpec("COM_DL_LOSS_T", 10, I32, 5, 300),
+            ParamSpec("NAV_DLL_ACT", 0, I32, 0, 6),
+            ParamSpec("COM_DISARM_LAND", 2.0, F32, -1.0, 20.0),
+            ParamSpec("COM_DISARM_PRFLT", 10.0, F32, -1.0, 30.0),
+            ParamSpec("MIS_TAKEOFF_ALT", 2.5, F32, 0.0, 100.0),
+            ParamSpec("MPC_TKO_SPEED", 1.5, F32, 1.0, 5.0),
+            ParamSpec("MPC_LAND_SPEED", 0.7, F32, 0.6, 10.0),
+            ParamSpec("MPC_XY_CRUISE", 5.0, F32, 3.0, 20.0),
+            ParamSpec("MPC_Z_VEL_MAX_UP", 3.0, F32, 0.5, 8.0),
+            ParamSpec("MPC_Z_VEL_MAX_DN", 1.5, F32, 0.5, 4.0),
+            ParamSpec("MPC_TILTMAX_AIR", 45.0, F32, 20.0, 89.0),
+            ParamSpec("RTL_RETURN_ALT", 60.0, F32, 0.0, 150.0),
+            ParamSpec("RTL_MIN_DIST", 10.0, F32, 0.5, 100.0),
+            ParamSpec("MAV_SYS_ID", 1, I32, 1, 250, True),
+            ParamSpec("MAV_TYPE", mav.MAV_TYPE_QUADROTOR, I32, 0, 40, True),
+        ]
+
+    def hover_norm_truth(self) -> float:
+        return super().hover_norm()
+
+    def hover_norm(self) -> float:
+        if "MPC_THR_HOVER" in self.params:
+            return self.params.get("MPC_THR_HOVER")
+        return self.hover_norm_truth()
+
+    def boot_mode(self) -> str:
+        return "HOLD"
+
+    def nav_mode_for(self, mode: str) -> str | None:
+        return {
+            "POSCTL": "hold",
+            "HOLD": "hold",
+            "TAKEOFF": "takeoff",
+            "LAND": "land",
+            "RTL": "rtl",
+        }.get(mode)
+
+    def mode_name(self) -> str:
+        return _DISPLAY.get(self.mode, self.mode)
+
+    def default_streams(self) -> dict[int, float]:
+        # Roughly PX4's "onboard" MAVLink mode defaults.
+        return {
+            mav.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+            mav.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+            mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+            mav.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+            mav.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
+            mav.MAVLINK_MSG_ID_ATTITUDE: 20.0,
+            mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+            mav.MAVLINK_MSG_ID_ODOMETRY: 30.0,
+            mav.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+            mav.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+            mav.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+        }
+
+    def custom_mode(self) -> int:
+        main, sub = PX4_MODES[self.mode]
+        return (main << 16) | (sub << 24)
+
+    def base_mode_flags(self) -> int:
+        flags = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+        if self.mode == "POSCTL":
+            flags |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        else:
+            flags |= mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
+        return int(flags)
+
+    def flight_sw_version(self) -> int:
+        return (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0 official
+
+    def capabilities(self) -> int:
+        return super().capabilities() | int(
+            mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        )
+
+    def land_speed_m_s(self) -> float:
+        return self.params.get("MPC_LAND_SPEED")
+
+    def takeoff_speed_m_s(self) -> float:
+        return self.params.get("MPC_TKO_SPEED")
+
+    def rtl_altitude_m(self) -> float:
+        pos = self.measurement.pos_ned_m
+        dist = math.hypot(pos[0] - self.home_ned_m[0], pos[1] - self.home_ned_m[1])
+        if dist < self.params.get("RTL_MIN_DIST"):
+            return 0.0
+        return self.params.get("RTL_RETURN_ALT")
+
+    def rtl_speed_m_s(self) -> float:
+        return self.params.get("MPC_XY_CRUISE")
+
+    def on_param_changed(self, name: str, value: float) -> None:
+        if name == "MPC_THR_HOVER":
+            self.pos_ctrl.config = self.pos_ctrl.config.with_hover(value)
+
+    # ---------------------------------------------------------------- arming & modes
+    def arming_check(self) -> str | None:
+        if (
+            self.params.get_int("SIM_EKF_OK") == 0
+            or self.t_ns < self.params.get("SIM_ARM_DELAY") * 1e9
+        ):
+            return "Arming denied: estimator not ready"
+        if self.mode in ("RTL", "LAND"):
+            return f"Arming denied: not possible in {self.mode_name()}"
+        if self.mode == "OFFBOARD" and not self._offboard_available():
+            return "Arming denied: no offboard signal"
+        return None
+
+    def disarm_delay_ns(self) -> int | None:
+        seconds = self.params.get("COM_DISARM_LAND" if self._flew_since_arm else "COM_DISARM_PRFLT")
+        return None if seconds <= 0 else int(seconds * 1e9)
+
+    def _offboard_available(self) -> bool:
+        age = self.setpoint_stream_age_ns()
+        return age is not None and age >= 1_000_000_000
+
+    def request_mode(self, mode: str) -> int:
+        if mode == self.mode:
+            return int(mav.MAV_RESULT_ACCEPTED)
+        if mode == "OFFBOARD" and not self._offboard_available():
+            self.statustext(
+                mav.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available"
+            )
+            return int(mav.MAV_RESULT_TEMPORARILY_REJECTED)
+        if mode == "TAKEOFF":
+            self._takeoff_alt_rel_m = self.params.get("MIS_TAKEOFF_ALT")
+        self.failsafe = False
+        self.enter_mode(mode)
+        if mode == "TAKEOFF" and self.armed:
+            self.start_takeoff(self._takeoff_alt_rel_m)
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    _takeoff_alt_rel_m = 2.5
+
+    def handle_set_mode(self, base_mode: int, custom: float, sub: float) -> int:
+        if not base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return int(mav.MAV_RESULT_DENIED)
+        if not math.isfinite(custom) or not math.isfinite(sub):
+            return int(mav.MAV_RESULT_DENIED)
+        main_mode, sub_mode = round(custom), round(sub)
+        if main_mode == MAIN_POSCTL:
+            sub_mode = 0
+        mode = _BY_CODE.get((main_mode, sub_mode))
+        if mode is None:
+            self.statustext(
+                mav.MAV_SEVERITY_CRITICAL, f"Mode {main_mode}/{sub_mode} not available (no RC)"
+            )
+            return int(mav.MAV_RESULT_TEMPORARILY_REJECTED)
+        return self.request_mode(mode)
+
+    def on_armed(self) -> None:
+        if self.mode == "TAKEOFF":
+            self.start_takeoff(self._takeoff_alt_rel_m)
+        elif self.mode in ("HOLD", "POSCTL"):
+            self.enter_mode(self.mode, announce=False)
+
+    def takeoff_reached(self) -> None:
+        self.enter_mode("HOLD")
+
+    def handle_takeoff(self, p: Any) -> int:
+        alt_amsl = p[6]
+        if math.isfinite(alt_amsl):
+            rel = alt_amsl - (HOME_ALT_AMSL_M - float(self.home_ned_m[2]))
+        else:
+            rel = self.params.get("MIS_TAKEOFF_ALT")
+        if rel < 0.5:
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Takeoff altitude below home: denied")
+            return int(mav.MAV_RESULT_DENIED)
+        if self.mode in ("RTL", "LAND") and not self.landed:
+            return int(mav.MAV_RESULT_TEMPORARILY_REJECTED)
+        self._takeoff_alt_rel_m = rel
+        self.failsafe = False
+        self.enter_mode("TAKEOFF")
+        if self.armed:
+            self.start_takeoff(rel)
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def handle_land(self) -> int:
+        self.enter_mode("LAND")
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    def handle_rtl(self) -> int:
+        self.enter_mode("RTL")
+        return int(mav.MAV_RESULT_ACCEPTED)
+
+    # ---------------------------------------------------------------- setpoints & failsafes
+    def setpoint_allowed_mode(self) -> bool:
+        return self.mode == "OFFBOARD"
+
+    def parse_attitude_target(self, msg: Any) -> InnerSetpoint | None:
+        tm = int(msg.type_mask)
+        thrust = float(msg.thrust)
+        if tm & TYPEMASK_THROTTLE_IGNORE:
+            prev = self._setpoint
+            if prev is None or not math.isfinite(prev.thrust_norm):
+                self.reject_setpoint("Attitude target without thrust: ignored")
+                return None
+            thrust = prev.thrust_norm
+        if not math.isfinite(thrust) or not 0.0 <= thrust <= 1.0:
+            self.reject_setpoint("Attitude target thrust invalid: ignored")
+            return None
+        rates = [float(msg.body_roll_rate), float(msg.body_pitch_rate), float(msg.body_yaw_rate)]
+        if tm & TYPEMASK_ATTITUDE_IGNORE:
+            omega = np.array(
+                [0.0 if tm & bit else r for bit, r in zip((1, 2, 4), rates, strict=True)]
+            )
+            if not np.all(np.isfinite(omega)):
+                self.reject_setpoint("Rate target not finite: ignored")
+                return None
+            return InnerSetpoint("rates", omega_frd_rad_s=omega, thrust_norm=thrust)
+        q = np.array([float(v) for v in msg.q])
+        n = float(np.linalg.norm(q)) if np.all(np.isfinite(q)) else math.nan
+        if not math.isfinite(n) or not 0.5 < n < 1.5:
+            self.reject_setpoint("Attitude target quaternion invalid: ignored")
+            return None
+        yaw_rate = 0.0 if tm & TYPEMASK_YAW_RATE_IGNORE else rates[2]
+        if not math.isfinite(yaw_rate):
+            self.reject_setpoint("Attitude target yaw rate not finite: ignored")
+            return None
+        q = q / n
+        # With an attitude, PX4 ignores roll/pitch rates; the yaw rate is a feed-forward.
+        return InnerSetpoint(
+            "attitude", q_ned_frd=q, omega_frd_rad_s=np.array([0.0, 0.0, yaw_rate]),
+            thrust_norm=thrust,
+        )  # fmt: skip
+
+    def setpoint_loss_check(self) -> None:
+        if self.mode != "OFFBOARD":
+            return
+        silence = self.setpoint_silence_ns()
+        limit = self.params.get("COM_OF_LOSS_T") * 1e9
+        if silence is None or silence > limit:
+            action = self.params.get_int("COM_OBL_RC_ACT")
+            self.failsafe = True
+            if action in (6, 7):
+                self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: offboard lost, disarming")
+                self.enter_mode("HOLD", announce=False)
+                self.disarm("Disarmed by failsafe")
+                return
+            target = OBL_ACTIONS.get(action, "HOLD")
+            self.enter_mode(target, reason="Failsafe: offboard lost")
+
+    def gcs_loss_timeout_ns(self) -> int | None:
+        if self.params.get_int("NAV_DLL_ACT") == 0:
+            return None
+        return int(self.params.get("COM_DL_LOSS_T") * 1e9)
+
+    def gcs_loss_action(self) -> None:
+        action = self.params.get_int("NAV_DLL_ACT")
+        self.failsafe = True
+        if action in (5, 6):
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: no datalink, disarming")
+            self.disarm("Disarmed by failsafe")
+            return
+        self.enter_mode(DLL_ACTIONS.get(action, "HOLD"), reason="Failsafe: no datalink")
