@@ -84,7 +84,8 @@ def quat_from_rotmat(R: FloatArray) -> FloatArray:
 
 def quat_rotate(q: FloatArray, v: FloatArray) -> FloatArray:
     """Rotate vector v by q (v_ned = quat_rotate(q_ned_frd, v_frd))."""
-    return rotmat_from_quat(q) @ np.asarray(v, dtype=float)
+    out: FloatArray = rotmat_from_quat(q) @ np.asarray(v, dtype=float)
+    return out
 
 
 def quat_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatArray:
