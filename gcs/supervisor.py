@@ -109,7 +109,9 @@ class Landed:
 
 @dataclass(frozen=True)
 class Disarmed:
-    pass
+    """The vehicle reports disarmed; `on_ground` when its landed state (or height) says so."""
+
+    on_ground: bool = True
 
 
 @dataclass(frozen=True)
@@ -187,8 +189,9 @@ def transition(state: SupervisorState, event: Event) -> tuple[SupervisorState, t
     if isinstance(event, Abort):
         return _abort(state, event)
     if isinstance(event, Disarmed) and state.phase is not Phase.DISARM:
-        if state.phase is Phase.LAND:
-            # auto-disarm after touchdown (PX4 COM_DISARM_LAND, ArduPilot) ends the flight
+        if state.phase in (Phase.HOLD, Phase.LAND) and event.on_ground:
+            # auto-disarm after touchdown (PX4 COM_DISARM_LAND, ArduPilot) ends the flight;
+            # in HOLD when the trajectory itself ended on the ground (the paper mission)
             done = _enter(state, Phase.DONE, ())
             return replace(done, armed=False, streaming=False, tracking=False), ()
         if state.armed:

@@ -105,6 +105,8 @@ class MavlinkLink:
         self.observers: list[MessageObserver] = []
         self.handlers: list[Callable[[Any], None]] = []
         self.idle_hooks: list[Callable[[], None]] = []
+        # lockstep: called while a blocking wait sees nothing, to advance the vehicle clock
+        self.tick: Callable[[], None] | None = None
         self.timesync = TimesyncEstimator()
         self._pending_timesync: set[int] = set()
         self.last_heartbeat: Any = None
@@ -186,28 +188,40 @@ class MavlinkLink:
     ) -> Any:
         """First received message satisfying `predicate` within `timeout_s`, else None."""
         deadline = self.now_ns() + int(timeout_s * 1e9)
+        if self.tick is not None:
+            slice_s = 0.002
         while True:
             remaining = (deadline - self.now_ns()) / 1e9
             if remaining <= 0:
                 return None
-            for msg in self.poll(min(slice_s, remaining)):
+            got = self.poll(min(slice_s, remaining))
+            for msg in got:
                 if predicate(msg):
                     return msg
+            if not got and self.tick is not None:
+                self.tick()
 
     # ---------------------------------------------------------------- connect
     def send_heartbeat(self) -> None:
         self.send(self.mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 4))
 
     def wait_heartbeat(self, timeout_s: float) -> Any:
-        """Wait for a vehicle HEARTBEAT (an autopilot component, not a GCS); bind to it."""
+        """Wait for a vehicle HEARTBEAT (an autopilot component, not a GCS); bind to it.
+
+        With `tick` set (lockstep), it is called between reads: a lockstep vehicle's clock (and
+        so its 1 Hz heartbeat) only moves when the GCS ticks it."""
+        tick = self.tick
         deadline = self.now_ns() + int(timeout_s * 1e9)
         next_hb = 0
         while self.now_ns() < deadline:
             if self.now_ns() >= next_hb:
                 self.send_heartbeat()  # udpout peers learn our address from this
                 next_hb = self.now_ns() + 1_000_000_000
+            if tick is not None:
+                tick()
             remaining = (deadline - self.now_ns()) / 1e9
-            for msg in self.poll(min(0.05, max(remaining, 0.0))):
+            slice_s = 0.002 if tick is not None else 0.05
+            for msg in self.poll(min(slice_s, max(remaining, 0.0))):
                 if (
                     msg.get_type() == "HEARTBEAT"
                     and msg.type != MAV_TYPE_GCS

@@ -50,6 +50,12 @@ class FakeClock:
         self.now_ns += max(0, int(dt_ns))
 
 
+class LockstepClock(FakeClock):
+    """The ground station's clock in lockstep: it advances one control period per tick sent
+    (setpoint or SYSTEM_TIME), exactly as the vehicle's does, so TIMESYNC, timeouts and
+    telemetry ages are all in vehicle time and a run is independent of CPU speed."""
+
+
 class Transport(Protocol):
     """Raw byte pipe to one MAVLink peer."""
 

@@ -122,12 +122,15 @@ def test_terminal_phases_ignore_everything() -> None:
 
 
 def test_unexpected_disarm_in_the_air_aborts_without_commands() -> None:
+    state, actions = transition(run_to(Phase.HOLD), Disarmed(on_ground=False))
+    assert state.phase is Phase.ABORTED and actions == ()
     state, actions = transition(run_to(Phase.TRACK), Disarmed())
     assert state.phase is Phase.ABORTED
     assert state.abort_reason is AbortReason.VEHICLE_DISARMED
     assert actions == (Action.STOP_STREAMING,)
 
 
-def test_auto_disarm_after_touchdown_completes_the_flight() -> None:
-    state, actions = transition(run_to(Phase.LAND), Disarmed())
+@pytest.mark.parametrize("phase", [Phase.HOLD, Phase.LAND])
+def test_auto_disarm_after_touchdown_completes_the_flight(phase: Phase) -> None:
+    state, actions = transition(run_to(phase), Disarmed(on_ground=True))
     assert state.completed and actions == ()

@@ -1,0 +1,311 @@
+"""Fly a mission offboard over MAVLink: the sliding-mode corrected attitude/thrust setpoints
+streamed to the built-in emulator, a PX4 or ArduPilot SITL, or a real vehicle.
+
+examples:
+  gcs fly                                   # paper mission, smc2, built-in emulator (real time)
+  gcs fly --lockstep --json                 # the same, as fast as the CPU allows, JSON summary
+  gcs fly missions/figure8.toml --law se3 --perturb 20 --noise --delay-ms 10
+  gcs fly --connect udpin:0.0.0.0:14540 --autopilot px4          # PX4 SITL (SIH)
+  gcs fly --connect tcp:127.0.0.1:5760 --autopilot ardupilot --yes  # ArduCopter SITL
+
+exit codes: 0 flight completed; 1 flight aborted (vehicle handed to HOLD/LAND or to the pilot);
+2 bad input or refused by the preflight; 3 link failure (unreachable, no heartbeat);
+4 the vehicle refused (arming, takeoff, offboard mode); 130 interrupted before flying.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+from typing import Any
+
+DEFAULT_RUNS_DIR = Path("runs")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("mission", nargs="?", type=Path, help="mission TOML (default: paper)")
+    p.add_argument(
+        "--connect",
+        metavar="URL",
+        help="pymavlink URL (udpin:, udpout:, tcp:, "
+        "serial:/dev/ttyUSB0:57600); default: start the built-in emulator",
+    )
+    p.add_argument(
+        "--autopilot",
+        choices=("auto", "px4", "ardupilot"),
+        default="auto",
+        help="autopilot (auto: from the HEARTBEAT; embedded emulator: px4)",
+    )
+    p.add_argument("--law", choices=("smc2", "smc4", "pid", "se3", "ff"), default="smc2")
+    p.add_argument("--gains", type=Path, metavar="FILE", help="gains TOML overlay")
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=100.0,
+        metavar="HZ",
+        help="control/setpoint rate (default 100; 250 works)",
+    )
+    p.add_argument("--log", type=Path, metavar="FILE.mcap", help="log file (default runs/)")
+    p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="lockstep with the emulator: vehicle time advances per setpoint",
+    )
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--yes",
+        action="store_true",
+        help="allow gcs to set ArduPilot GUID_OPTIONS bit 3 (thrust, not climb rate)",
+    )
+    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S")
+    p.add_argument(
+        "--max-error",
+        type=float,
+        default=1.0,
+        metavar="M",
+        help="abort when the position error exceeds this (default 1 m)",
+    )
+    p.add_argument(
+        "--stale-after",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="abort when the newest state is older than this (default 0.5 s)",
+    )
+    p.add_argument(
+        "--fence-radius",
+        type=float,
+        metavar="M",
+        help="geofence radius around home (default: mission extent + 3 m)",
+    )
+    p.add_argument(
+        "--fence-height",
+        type=float,
+        metavar="M",
+        help="geofence ceiling above home (default: mission top + 3 m)",
+    )
+    p.add_argument(
+        "--allow-torque-control",
+        action="store_true",
+        help="let smc4 send SET_ACTUATOR_CONTROL_TARGET to a non-emulator vehicle",
+    )
+    p.add_argument(
+        "--invert-thr-mdl-fac",
+        action="store_true",
+        help="PX4: invert THR_MDL_FAC in the GCS (only if the autopilot does not)",
+    )
+    p.add_argument("--no-status", action="store_true", help="no live status line")
+    emu = p.add_argument_group("built-in emulator (without --connect)")
+    emu.add_argument(
+        "--perturb",
+        type=float,
+        default=0.0,
+        metavar="PCT",
+        help="true mass and inertia off by PCT percent",
+    )
+    emu.add_argument("--noise", action="store_true", help="sensor noise on")
+    emu.add_argument(
+        "--delay-ms", type=float, default=0.0, metavar="D", help="added link delay each way"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs.errors import UserError
+    from gcs.flight import EXIT_LINK, default_log_path
+    from gcs.flightlog import FlightLogWriter, toml_metadata
+    from gcs.link import LinkError
+    from gcs.mission import DEFAULT_MISSION, load_mission
+
+    if not args.rate > 0 or args.rate > 1000:
+        raise UserError(f"--rate {args.rate}: must be in (0, 1000] Hz")
+    if args.lockstep and args.connect and args.backend == "mavsdk":
+        raise UserError("--lockstep needs the pymavlink backend (MAVSDK re-sends on its own)")
+    mission = load_mission(args.mission if args.mission is not None else DEFAULT_MISSION)
+    log_path = args.log if args.log is not None else default_log_path(DEFAULT_RUNS_DIR)
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        log = FlightLogWriter(log_path)
+    except OSError as exc:
+        raise UserError(f"{log_path}: cannot write the log: {exc}") from None
+    emulator: Any = None
+    result: Any = None
+    try:
+        log.metadata("command_line", {"argv": shlex.join(sys.argv)})
+        log.metadata("mission", toml_metadata(mission.path))
+        vehicle_path = _vehicle_path(mission)
+        log.metadata("vehicle", toml_metadata(vehicle_path))
+        log.metadata("software", _software())
+        law, gains_meta = _make_law(args, mission)
+        log.metadata("law", {"name": law.name})
+        log.metadata("gains", gains_meta)
+        url = args.connect
+        autopilot = args.autopilot
+        if url is None:
+            if args.backend == "mavsdk" and args.lockstep:
+                raise UserError("--backend mavsdk runs in real time; drop --lockstep")
+            autopilot = "px4" if autopilot == "auto" else autopilot
+            emulator, url = _start_embedded(args, vehicle_path, autopilot)
+            log.event(0, "info", f"built-in emulator ({autopilot}) on {url}")
+        if args.backend == "mavsdk":
+            from gcs.backends.mavsdk_backend import fly_mavsdk
+
+            result = fly_mavsdk(url, law, mission, args, log)
+        else:
+            result = _fly_pymavlink(url, autopilot, law, mission, args, log, emulator is not None)
+    except LinkError as exc:
+        log.event(0, "error", str(exc))
+        print(f"gcs fly: error: {exc}", file=sys.stderr)
+        return EXIT_LINK
+    except UserError as exc:
+        log.event(0, "error", str(exc))
+        raise
+    finally:
+        if emulator is not None:
+            emulator.stop()
+        log.close()
+    result.log = str(log_path)
+    _print_result(result, args.json)
+    return int(result.exit_code)
+
+
+def _vehicle_path(mission: Any) -> Path:
+    from gcs.vehicle_model import BUNDLED_VEHICLES_DIR
+
+    v = Path(mission.vehicle)
+    if v.suffix:
+        return v if v.is_absolute() else (Path(mission.path).parent / v)
+    return BUNDLED_VEHICLES_DIR / f"{mission.vehicle}.toml"
+
+
+def _make_law(args: argparse.Namespace, mission: Any) -> tuple[Any, dict[str, str]]:
+    from gcs.flightlog import toml_metadata
+    from gcs.laws import make_law
+    from gcs.laws.gains import DEFAULT_GAINS_FILE
+
+    law = make_law(args.law, mission.vehicle_model, args.gains)
+    gains_file = args.gains if args.gains is not None else DEFAULT_GAINS_FILE
+    return law, toml_metadata(gains_file)
+
+
+def _software() -> dict[str, str]:
+    import platform
+
+    from gcs import __version__
+
+    out = {"flatsmc": __version__, "python": platform.python_version()}
+    try:
+        from importlib.metadata import version
+
+        out["pymavlink"] = version("pymavlink")
+        out["mavsdk"] = version("mavsdk")
+    except Exception:  # pragma: no cover - metadata missing in odd installs
+        pass
+    return out
+
+
+def geofence_for(mission: Any, radius: float | None, height: float | None) -> Any:
+    """A cylinder around home covering the mission's extent plus a 3 m margin."""
+    import numpy as np
+
+    from gcs.flight import Geofence
+
+    traj = mission.trajectory
+    pts = traj.sample_many(np.linspace(traj.t0_s, traj.t0_s + traj.duration_s, 400)).pos_ned_m
+    rel = pts - pts[0]
+    extent = float(np.max(np.hypot(rel[:, 0], rel[:, 1])))
+    top = float(np.max(-rel[:, 2])) + mission.takeoff_altitude_m
+    return Geofence(
+        radius_m=radius if radius is not None else extent + 3.0,
+        max_height_m=height if height is not None else top + 3.0,
+    )
+
+
+def _fly_pymavlink(
+    url: str, autopilot: str, law: Any, mission: Any, args: argparse.Namespace, log: Any,
+    embedded: bool,
+) -> Any:  # fmt: skip
+    from gcs.flight import FlightConfig, FlightRunner
+    from gcs.link import MavlinkLink, PymavlinkTransport
+
+    config = FlightConfig(
+        rate_hz=args.rate,
+        lockstep=args.lockstep,
+        trajectory=mission.trajectory,
+        origin=mission.origin,
+        takeoff_altitude_m=mission.takeoff_altitude_m,
+        autopilot=autopilot,
+        feasibility=mission.feasibility,
+        allow_set_guid_options=args.yes,
+        allow_torque_control=args.allow_torque_control or embedded,
+        max_pos_err_m=args.max_error,
+        stale_after_s=args.stale_after,
+        geofence=geofence_for(mission, args.fence_radius, args.fence_height),
+        invert_thr_mdl_fac=args.invert_thr_mdl_fac,
+        status=not args.no_status and not args.json and sys.stderr.isatty(),
+    )
+    link = MavlinkLink(PymavlinkTransport(url))
+    try:
+        runner = FlightRunner(link, law, mission.vehicle_model, config, log, is_emulator=embedded)
+        return runner.run(args.connect_timeout)
+    finally:
+        link.close()
+
+
+def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str) -> Any:
+    """The built-in emulator on a free loopback port; returns (emulator, url to connect)."""
+    from gcs.errors import UserError
+
+    try:
+        from sitl_plant.endpoint import Emulator, EmulatorConfig, EmulatorError
+        from sitl_plant.link_impairment import ImpairmentConfig
+    except ImportError as exc:  # pragma: no cover - emulator not installed
+        raise UserError(f"the built-in emulator is not available: {exc}") from None
+    try:
+        link = ImpairmentConfig(delay_ns=int(args.delay_ms * 1e6))
+        cfg = EmulatorConfig(
+            listen="udpin:127.0.0.1:0",
+            autopilot=autopilot,
+            vehicle=str(vehicle_path),
+            lockstep=args.lockstep,
+            lockstep_rate_hz=args.rate,  # one setpoint = one control period
+            perturb_mass_pct=args.perturb,
+            perturb_inertia_pct=args.perturb,
+            noise=args.noise,
+            uplink=link,
+            downlink=link,
+        )
+        emulator = Emulator(cfg)
+    except (EmulatorError, ValueError) as exc:
+        raise UserError(f"built-in emulator: {exc}") from None
+    url = emulator.start()
+    port = url.rpartition(":")[2]
+    return emulator, f"udpout:127.0.0.1:{port}"
+
+
+def _print_result(result: Any, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(result.to_json()))
+        return
+    status = "completed" if result.completed else f"ABORTED: {result.abort_reason}"
+    if result.abort_detail:
+        status += f" ({result.abort_detail})"
+    lines = [
+        f"flight {status}",
+        f"  autopilot {result.autopilot}, law {result.law}, "
+        f"{'lockstep' if result.lockstep else 'real time'}, {result.wall_time_s:.1f} s wall",
+        f"  phases   {' -> '.join(p['phase'] for p in result.phases)}",
+        f"  tracking RMS {result.rms_pos_err_m * 100:.1f} cm, max "
+        f"{result.max_pos_err_m * 100:.1f} cm over {result.track_steps} steps",
+        f"  rate     {result.setpoint_rate_hz:.1f} Hz, jitter p50 {result.send_jitter_p50_ms:.2f}"
+        f" ms p99 {result.send_jitter_p99_ms:.2f} ms, {result.deadline_misses} missed deadlines",
+        f"  link     in {result.messages_in}, out {result.messages_out}, lost "
+        f"{result.messages_lost}, latency {result.latency_ms:.1f} ms",
+    ]
+    if result.failsafes:
+        lines.append(f"  failsafes {'; '.join(result.failsafes)}")
+    lines.append(f"  log      {result.log}")
+    print("\n".join(lines))
