@@ -321,3 +321,47 @@ def test_toml_errors_name_file_and_key(tmp_path: Path, old: str, new: str, needl
 def test_missing_vehicle_file_is_a_config_error(tmp_path: Path) -> None:
     with pytest.raises(PlantConfigError, match="not found"):
         load_plant_params(tmp_path / "nope.toml")
+
+
+def test_batch_matches_single_vehicle_steps(ardrone: PlantParams) -> None:
+    from sitl_plant.batch import BatchSimulator, BatchState, batch_mix
+
+    rng = np.random.default_rng(0)
+    n = 6
+    states = [
+        replace(
+            RigidBodyState.hovering(ardrone, np.array([0.0, 0.0, -0.02 if i == 0 else -5.0])),
+            q_ned_frd=quat_from_euler(*(0.2 * rng.standard_normal(3))),
+            omega_frd_rad_s=rng.standard_normal(3),
+            vel_ned_m_s=np.array([0.0, 0.0, 1.0]) if i == 0 else rng.standard_normal(3),
+        )
+        for i in range(n)
+    ]
+    thrust = ardrone.hover_thrust_n * (0.3 + 1.6 * rng.random(n))
+    torque = 0.3 * rng.standard_normal((n, 3)) * np.array([1.0, 1.0, 0.1])
+    # Mixer: vectorised == scalar, including the saturated cases drawn here.
+    cmds = batch_mix(ardrone, thrust, torque)
+    for i in range(n):
+        assert np.allclose(cmds[i], mix(ardrone, thrust[i], torque[i]), atol=1e-12)
+    wind = np.array([1.0, -2.0, 0.5])
+    batch = BatchSimulator(ardrone, n, initial_state=BatchState.from_states(states))
+    batch.set_wind(wind)
+    batch.command_torque(thrust, torque)
+    batch.advance(50 * MS)
+    for i, s in enumerate(states):
+        single = s
+        for _ in range(50):
+            prev = single
+            single = rk4_step(single, cmds[i], ardrone, 1e-3, wind)
+            single, _ = ground_contact(single, prev)
+        got = batch.state.vehicle(i)
+        for a, b in (
+            (got.pos_ned_m, single.pos_ned_m),
+            (got.vel_ned_m_s, single.vel_ned_m_s),
+            (got.q_ned_frd, single.q_ned_frd),
+            (got.omega_frd_rad_s, single.omega_frd_rad_s),
+            (got.motor_thrust_n, single.motor_thrust_n),
+        ):
+            assert np.allclose(a, b, atol=1e-10)
+    assert batch.landed[0] and not batch.landed[1:].any()
+    assert batch.t_ns == 50 * MS
