@@ -364,7 +364,13 @@ def bench_lockstep(ctx: Context) -> Mapping[str, Measurement | str]:
                 raise Skip("`gcs fly --json` summary has no flight duration to compare with")
             walls.append(wall)
             rtfs.append(flight_s / wall)
-    extra = {"flight_s": _flight_seconds(summary), "completed": summary.get("completed")}
+    extra = {
+        "flight_s": _flight_seconds(summary),
+        "completed": summary.get("completed"),
+        "rate_hz": summary.get("setpoint_rate_hz"),
+        "flight_wall_s": summary.get("wall_time_s"),
+        "note": "wall = the whole `gcs fly` command, process start included",
+    }
     return {
         LOCKSTEP_WALL: Measurement(walls, extra),
         LOCKSTEP_RTF: Measurement(rtfs, extra),
@@ -391,16 +397,85 @@ def _last_json(text: str) -> dict[str, Any]:
 
 
 def _flight_seconds(summary: Mapping[str, Any]) -> float | None:
-    """Simulated seconds flown, from whichever duration key the summary has."""
-    for key in ("vehicle_time_s", "flight_time_s", "duration_s", "sim_time_s"):
-        value = summary.get(key)
+    """Simulated seconds flown: the vehicle time of the last phase change of the summary."""
+    phases = summary.get("phases")
+    if isinstance(phases, list) and phases and isinstance(phases[-1], dict):
+        value = phases[-1].get("t_vehicle_s")
         if isinstance(value, int | float) and value > 0:
             return float(value)
     return None
 
 
+FLY_RATES_HZ = (100, 250, 500)
+
+
+def fly_row(rate: int, what: str) -> str:
+    return f"loop.gcs_fly_{rate}hz.{what}"
+
+
+def bench_gcs_fly(ctx: Context) -> Mapping[str, Measurement | str]:
+    """`gcs fly --rate R --json` in real time against its embedded emulator (the product's own
+    flight loop), one paper flight per rate; figures from its JSON summary, CPU from rusage."""
+    import resource
+
+    require("gcs.commands.fly", "run")
+    argv = script("gcs")
+    out: dict[str, Measurement | str] = {}
+    with tempfile.TemporaryDirectory(prefix="flatsmc-bench-") as tmp:
+        for rate in FLY_RATES_HZ:
+            cmd = [*argv, "fly", "--rate", str(rate), "--json", "--log", f"{tmp}/r{rate}.mcap"]
+            ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
+            wall = time.perf_counter() - t0
+            ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            if proc.returncode != 0:
+                tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:]
+                reason = f"`gcs fly --rate {rate}` exited {proc.returncode}: {' '.join(tail)}"
+                for what in ("rate", "jitter_p50", "jitter_p99", "compute_p99", "cpu"):
+                    out[fly_row(rate, what)] = reason
+                continue
+            s = _last_json(proc.stdout)
+            cpu = ru1.ru_utime + ru1.ru_stime - ru0.ru_utime - ru0.ru_stime
+            extra = {
+                "completed": s.get("completed"),
+                "rms_pos_err_m": s.get("rms_pos_err_m"),
+                "deadline_misses": s.get("deadline_misses"),
+                "note": "one flight; gcs + embedded emulator in one process",
+            }
+
+            def one(key: str, s: Mapping[str, Any] = s, extra: Any = extra) -> Measurement | str:
+                value = s.get(key)
+                if not isinstance(value, int | float):
+                    return f"`gcs fly --json` has no {key}"
+                return Measurement([float(value)], extra)
+
+            out[fly_row(rate, "rate")] = one("wall_setpoint_rate_hz")
+            out[fly_row(rate, "jitter_p50")] = one("send_jitter_p50_ms")
+            out[fly_row(rate, "jitter_p99")] = one("send_jitter_p99_ms")
+            out[fly_row(rate, "compute_p99")] = one("compute_time_p99_ms")
+            out[fly_row(rate, "cpu")] = Measurement([100.0 * cpu / wall], extra)
+    return out
+
+
+def _fly_rows() -> tuple[RowSpec, ...]:
+    rows: list[RowSpec] = []
+    for rate in FLY_RATES_HZ:
+        rows += [
+            RowSpec(
+                fly_row(rate, "rate"), "Hz", description=f"gcs fly setpoint rate, asked {rate}"
+            ),
+            RowSpec(fly_row(rate, "jitter_p50"), "ms", description="gcs fly send jitter p50"),
+            RowSpec(fly_row(rate, "jitter_p99"), "ms", description="gcs fly send jitter p99"),
+            RowSpec(fly_row(rate, "compute_p99"), "ms", description="gcs fly compute time p99"),
+            RowSpec(fly_row(rate, "cpu"), "%", description="CPU of the gcs fly process"),
+        ]
+    return tuple(rows)
+
+
 BENCHES = [
     *(Bench(f"loop.{rate}hz", _loop_rows(rate), _loop_bench(rate)) for rate in RATES_HZ),
+    Bench("loop.gcs_fly", _fly_rows(), bench_gcs_fly, quick=False),
     Bench(
         "lockstep",
         (

@@ -148,7 +148,8 @@ def bench_mission_peers(ctx: Context) -> Mapping[str, Measurement | str]:
 
 
 _RELAY = r"""
-import select, socket, sys
+import select, signal, socket, sys
+signal.signal(signal.SIGINT, lambda *a: sys.exit(0))
 plant = ("127.0.0.1", int(sys.argv[1]))
 a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); a.bind(("127.0.0.1", 0))
 b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); b.bind(("127.0.0.1", 0))
