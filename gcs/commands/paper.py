@@ -233,7 +233,7 @@ def write_figures(results: dict[Case, SimResult], out: Path, plant_model: str) -
 
     # Fig. 6: control inputs u1..u4 and sliding surfaces (boundary layer vs sgn, +20 %).
     fig, axes = plt.subplots(4, 2, figsize=(11, 9), sharex=True)
-    variants = [("default", "s/(|s|+tau)", "C0"), ("sgn", "sgn", "C3")]
+    variants = [("sgn", "sgn", "C3"), ("default", "s/(|s|+tau)", "C0")]  # smooth on top
     for variant, label, color in variants:
         if Case("smc4", variant, 0.2) not in results:
             continue
