@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import struct
 import zlib
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, NamedTuple
@@ -104,17 +104,17 @@ class LogReadResult:
         return (m for m in self.messages if m.topic.startswith(prefix))
 
 
-def _string(buf: memoryview, p: int, end: int) -> tuple[str, int]:
+def _string(buf: bytes, p: int, end: int) -> tuple[str, int]:
     if p + 4 > end:
         raise DamageError("string length past the end of its record")
     (n,) = _U32.unpack_from(buf, p)
     p += 4
     if p + n > end:
         raise DamageError("string past the end of its record")
-    return bytes(buf[p : p + n]).decode("utf-8"), p + n
+    return buf[p : p + n].decode("utf-8"), p + n
 
 
-def _string_map(buf: memoryview, p: int, end: int) -> tuple[dict[str, str], int]:
+def _string_map(buf: bytes, p: int, end: int) -> tuple[dict[str, str], int]:
     if p + 4 > end:
         raise DamageError("map length past the end of its record")
     (n,) = _U32.unpack_from(buf, p)
@@ -152,16 +152,16 @@ class _Scanner:
         self.wanted: dict[int, str] = {}  # channel id -> topic, for channels whose data we keep
         self.counts: dict[int, int] = {}
 
-    def schema(self, buf: memoryview, p: int, end: int) -> None:
+    def schema(self, buf: bytes, p: int, end: int) -> None:
         (sid,) = _U16.unpack_from(buf, p)
         name, p = _string(buf, p + 2, end)
         enc, p = _string(buf, p, end)
         (n,) = _U32.unpack_from(buf, p)
         if p + 4 + n > end:
             raise DamageError("schema data past the end of its record")
-        self.schemas[sid] = (name, enc, bytes(buf[p + 4 : p + 4 + n]))
+        self.schemas[sid] = (name, enc, buf[p + 4 : p + 4 + n])
 
-    def channel(self, buf: memoryview, p: int, end: int) -> None:
+    def channel(self, buf: bytes, p: int, end: int) -> None:
         cid, sid = struct.unpack_from("<HH", buf, p)
         topic, p = _string(buf, p + 4, end)
         enc, p = _string(buf, p, end)
@@ -172,57 +172,77 @@ class _Scanner:
         if self.topics is None or topic in self.topics:
             self.wanted[cid] = topic
 
-    def records(self, buf: memoryview, p: int, end: int, *, in_chunk: bool) -> Iterator[int]:
-        """Parse records in buf[p:end]; yields each record's end offset once it is accepted."""
+    def records(
+        self,
+        buf: bytes,
+        p: int,
+        end: int,
+        *,
+        in_chunk: bool,
+        accepted: Callable[[int, int], bool] | None = None,
+    ) -> None:
+        """Parse the records in buf[p:end]; `accepted(opcode, end offset)` after each one
+        (return True to stop early). Raises DamageError at the first damaged record."""
         r = self.r
         msgs = r.messages
         wanted = self.wanted
         counts = self.counts
         rec_unpack = _REC.unpack_from
         msg_unpack = _MSG.unpack_from
-        while p < end:
-            if p + 9 > end:
-                raise DamageError("truncated record header")
-            op, length = rec_unpack(buf, p)
-            body = p + 9
-            stop = body + length
-            if op not in _KNOWN_OPS:
-                raise DamageError(f"unknown record opcode 0x{op:02x}")
-            if stop > end:
-                raise DamageError(
-                    f"record 0x{op:02x} of {length} bytes runs past the end of the "
-                    + ("chunk" if in_chunk else "file")
-                )
-            if op == OP_MESSAGE:
-                if length < 22:
+        new_msg = tuple.__new__
+        t_lo = r.t_start_ns
+        t_hi = r.t_end_ns
+        try:
+            while p < end:
+                if p + 9 > end:
+                    raise DamageError("truncated record header")
+                op, length = rec_unpack(buf, p)
+                body = p + 9
+                stop = body + length
+                if op == OP_MESSAGE and stop <= end and length >= 22:
+                    cid, seq, log_time, _pub = msg_unpack(buf, body)
+                    if cid not in counts:
+                        raise DamageError(f"message on unknown channel {cid}")
+                    counts[cid] += 1
+                    if t_lo is None or log_time < t_lo:
+                        t_lo = log_time
+                    if t_hi is None or log_time > t_hi:
+                        t_hi = log_time
+                    topic = wanted.get(cid)
+                    if topic is not None:
+                        msgs.append(
+                            new_msg(LogMessage, (topic, log_time, seq, buf[body + 22 : stop]))
+                        )
+                elif op not in _KNOWN_OPS:
+                    raise DamageError(f"unknown record opcode 0x{op:02x}")
+                elif stop > end:
+                    raise DamageError(
+                        f"record 0x{op:02x} of {length} bytes runs past the end of the "
+                        + ("chunk" if in_chunk else "file")
+                    )
+                elif op == OP_MESSAGE:
                     raise DamageError("message record too short")
-                cid, seq, log_time, _pub = msg_unpack(buf, body)
-                if cid not in counts:
-                    raise DamageError(f"message on unknown channel {cid}")
-                counts[cid] += 1
-                if r.t_start_ns is None or log_time < r.t_start_ns:
-                    r.t_start_ns = log_time
-                if r.t_end_ns is None or log_time > r.t_end_ns:
-                    r.t_end_ns = log_time
-                topic = wanted.get(cid)
-                if topic is not None:
-                    msgs.append(LogMessage(topic, log_time, seq, bytes(buf[body + 22 : stop])))
-            elif op == OP_SCHEMA:
-                self.schema(buf, body, stop)
-            elif op == OP_CHANNEL:
-                self.channel(buf, body, stop)
-            elif in_chunk:
-                raise DamageError(f"record 0x{op:02x} is not allowed inside a chunk")
-            elif op == OP_CHUNK:
-                self.chunk(buf, body, stop)
-            elif op == OP_METADATA:
-                name, q = _string(buf, body, stop)
-                data, _ = _string_map(buf, q, stop)
-                r.metadata[name] = data
-            p = stop
-            yield p
+                elif op == OP_SCHEMA:
+                    self.schema(buf, body, stop)
+                elif op == OP_CHANNEL:
+                    self.channel(buf, body, stop)
+                elif in_chunk:
+                    raise DamageError(f"record 0x{op:02x} is not allowed inside a chunk")
+                elif op == OP_CHUNK:
+                    r.t_start_ns, r.t_end_ns = t_lo, t_hi
+                    self.chunk(buf, body, stop)
+                    t_lo, t_hi = r.t_start_ns, r.t_end_ns
+                elif op == OP_METADATA:
+                    name, q = _string(buf, body, stop)
+                    data, _ = _string_map(buf, q, stop)
+                    r.metadata[name] = data
+                p = stop
+                if accepted is not None and accepted(op, p):
+                    return
+        finally:
+            r.t_start_ns, r.t_end_ns = t_lo, t_hi
 
-    def chunk(self, buf: memoryview, p: int, end: int) -> None:
+    def chunk(self, buf: bytes, p: int, end: int) -> None:
         if p + 28 > end:
             raise DamageError("chunk header truncated")
         _t0, _t1, usize, crc = struct.unpack_from("<QQQI", buf, p)
@@ -233,7 +253,7 @@ class _Scanner:
         if q + 8 + n > end:
             raise DamageError("chunk data past the end of its record")
         try:
-            data = _decompress(compression, bytes(buf[q + 8 : q + 8 + n]), usize)
+            data = _decompress(compression, buf[q + 8 : q + 8 + n], usize)
         except DamageError:
             raise
         except Exception as exc:
@@ -247,8 +267,7 @@ class _Scanner:
         counts_before = dict(self.counts)
         span_before = (self.r.t_start_ns, self.r.t_end_ns)
         try:
-            for _ in self.records(memoryview(data), 0, len(data), in_chunk=True):
-                pass
+            self.records(data, 0, len(data), in_chunk=True)
         except (DamageError, struct.error, UnicodeDecodeError) as exc:
             del self.r.messages[mark:]
             self.counts.clear()
@@ -283,7 +302,6 @@ def read_log(
         result.damaged = True
         result.warnings.append(f"{name}: not an MCAP file (bad or missing magic bytes)")
         return result
-    buf = memoryview(raw)
     scanner = _Scanner(result, topics)
     p = len(MAGIC)
     result.bytes_good = p
@@ -294,14 +312,18 @@ def read_log(
         # Data section: every record up to Data End. Summary records after it are skipped.
         if len(raw) >= p + 9 and raw[p] != OP_HEADER:
             raise DamageError("first record is not a Header")
-        it = scanner.records(buf, p, len(raw), in_chunk=False)
-        for stop in it:
-            op = raw[p]
-            p = stop
-            result.bytes_good = p
+        state = {"data_end": False}
+
+        def accepted(op: int, stop: int) -> bool:
+            result.bytes_good = stop
             if op == OP_DATA_END:
-                data_end = True
-                break
+                state["data_end"] = True
+                return True
+            return False
+
+        scanner.records(raw, p, len(raw), in_chunk=False, accepted=accepted)
+        p = result.bytes_good
+        data_end = state["data_end"]
         if data_end:
             footer = _check_summary(raw, p)
         else:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any
 
 import numpy as np
@@ -30,10 +31,89 @@ SUMMARY_TOPICS = frozenset(
 _LEVEL_NAMES = {0: "unknown", 1: "debug", 2: "info", 3: "warning", 4: "error", 5: "fatal"}
 
 
+_scan_once = json.JSONDecoder().scan_once  # the C scanner, without json.loads' overhead
+# /mavlink/raw objects are written with a fixed key order; read their header without JSON.
+_RAW_HEAD = re.compile(
+    rb'\{"direction":"(in|out)","type":"([^"]*)","sysid":(-?\d+),"compid":(-?\d+),"seq":(-?\d+)'
+)
+
+
+# Fast path for /controller/step (the writer's key order); anything else falls back to JSON.
+_STEP_HEAD = re.compile(
+    rb'"law":"([^"\\]*)","phase":"([^"\\]*)","deadline_lateness_s":([^,]*),'
+    rb'"compute_time_s":([^,]*),"state":\{"t_s":[^,]*,"pos_ned_m":\[([^\]]*)\]'
+    rb'.*?"reference":\{"t_s":[^,]*,"pos_ned_m":\[([^\]]*)\]'
+    rb'.*"clamped":(true|false)',
+    re.DOTALL,
+)
+
+
+def _num(b: bytes) -> float:
+    return math.nan if b == b"null" else float(b)
+
+
+def _step_fields(
+    data: bytes,
+) -> tuple[str, str, float, float, list[float], list[float], bool] | None:
+    """(law, phase, lateness, compute time, state pos, reference pos, clamped) of one step."""
+    m = _STEP_HEAD.search(data)
+    if m is not None:
+        try:
+            pos = [_num(x) for x in m[5].split(b",")]
+            ref = [_num(x) for x in m[6].split(b",")]
+            if len(pos) == 3 and len(ref) == 3:
+                return (
+                    m[1].decode(),
+                    m[2].decode(),
+                    _num(m[3]),
+                    _num(m[4]),
+                    pos,
+                    ref,
+                    m[7] == b"true",
+                )
+        except ValueError:
+            pass
+    d = _loads(data)
+    try:
+        p = [math.nan if x is None else float(x) for x in d["state"]["pos_ned_m"]]
+        r = [math.nan if x is None else float(x) for x in d["reference"]["pos_ned_m"]]
+        diag = d.get("diagnostics") or {}
+        return (
+            str(d["law"]),
+            str(d["phase"]),
+            float(d.get("deadline_lateness_s") or 0.0),
+            float(d.get("compute_time_s") or 0.0),
+            p,
+            r,
+            bool(diag.get("clamped")),
+        )
+    except (TypeError, KeyError, ValueError, AttributeError):
+        return None
+
+
 def _loads(data: bytes) -> Any:
     try:
-        return json.loads(data)
-    except ValueError:
+        return _scan_once(data.decode("utf-8"), 0)[0]
+    except (ValueError, StopIteration):
+        return None
+
+
+def _raw_head(data: bytes) -> tuple[str, str, int, int, int] | None:
+    m = _RAW_HEAD.match(data)
+    if m is not None:
+        return m[1].decode(), m[2].decode(), int(m[3]), int(m[4]), int(m[5])
+    d = _loads(data)
+    if not isinstance(d, dict):
+        return None
+    try:
+        return (
+            str(d["direction"]),
+            str(d["type"]),
+            int(d["sysid"]),
+            int(d["compid"]),
+            int(d["seq"]),
+        )
+    except (KeyError, TypeError, ValueError):
         return None
 
 
@@ -93,38 +173,33 @@ def summarize(log: LogReadResult) -> dict[str, Any]:
     for m in log.messages:
         topic = m.topic
         if topic == sch.TOPIC_MAVLINK_RAW:
-            d = _loads(m.data)
-            if not isinstance(d, dict):
+            head = _raw_head(m.data)
+            if head is None:
                 continue
-            if d.get("direction") == "in":
+            direction, mtype, sysid, compid, seq = head
+            if direction == "in":
                 rx_frames += 1
                 rx_times.append(m.log_time_ns)
-                key = (d.get("sysid", -1), d.get("compid", -1))
-                seq = d.get("seq", -1)
-                if isinstance(seq, int) and seq >= 0:
+                if seq >= 0:
+                    key = (sysid, compid)
                     prev = rx_last.get(key)
                     if prev is not None and seq != prev:  # equal: a duplicate, not a loss
                         rx_lost += (seq - prev - 1) % 256
                     rx_last[key] = seq
-            elif d.get("type") in SETPOINT_TYPES:
+            elif mtype in SETPOINT_TYPES:
                 sp_times.append(m.log_time_ns)
         elif topic == sch.TOPIC_STEP:
-            d = _loads(m.data)
-            try:
-                p = d["state"]["pos_ned_m"]
-                r = d["reference"]["pos_ned_m"]
-                ph = str(d["phase"])
-            except (TypeError, KeyError):
+            f = _step_fields(m.data)
+            if f is None or len(f[4]) != 3 or len(f[5]) != 3:
                 continue
+            law, ph, lateness, ctime, p, r, was_clamped = f
             steps_t.append(m.log_time_ns)
             step_phase.append(ph)
-            pos.append([math.nan if x is None else x for x in p])
-            ref.append([math.nan if x is None else x for x in r])
-            compute.append(d.get("compute_time_s") or 0.0)
-            late.append(d.get("deadline_lateness_s") or 0.0)
-            diag = d.get("diagnostics") or {}
-            clamped += bool(diag.get("clamped"))
-            law = str(d.get("law"))
+            pos.append(p)
+            ref.append(r)
+            compute.append(ctime)
+            late.append(lateness)
+            clamped += was_clamped
             laws[law] = laws.get(law, 0) + 1
         elif topic == sch.TOPIC_PHASE:
             d = _loads(m.data)

@@ -37,13 +37,13 @@ _COMPRESSION = {
 }
 
 # Work item tags (first element of each queued tuple).
-_STEP, _MAV, _POSE, _REF, _PATH, _EVENT, _PHASE, _META = range(8)
+_STEP, _MAV, _POSE, _REF, _PATH, _EVENT, _PHASE, _META, _FLUSH = range(9)
 
 DEFAULT_MAX_QUEUE = 250_000
 """Items the loop may queue ahead of the writer thread before calls are dropped (counted)."""
 
 _DRAIN_PERIOD_S = 0.01
-_YIELD_EVERY = 16  # release the GIL every so many encoded items so the loop thread is not held
+_YIELD_EVERY = 4  # release the GIL every so many encoded items so the loop thread is not held
 _STATIC_TF_PERIOD_NS = 1_000_000_000
 _SAFETY_CHUNK_BYTES = 4 * 1024 * 1024
 
@@ -168,6 +168,7 @@ class FlightLogWriter:
             _EVENT: self._do_event,
             _PHASE: self._do_phase,
             _META: self._do_metadata,
+            _FLUSH: self._do_flush,
         }
         self._thread = threading.Thread(target=self._run, name="flightlog-writer", daemon=True)
         self._thread.start()
@@ -231,6 +232,14 @@ class FlightLogWriter:
     def phase(self, t_ns: int, phase: str) -> None:
         """The flight phase changed (e.g. "arming", "takeoff", "track", "land")."""
         self._put((_PHASE, t_ns, str(phase)))
+
+    def flush(self) -> None:
+        """Ask the writer thread to close the current chunk and flush the file now (does not wait).
+
+        Not needed for crash safety (that flush happens every `flush_interval_s`); useful at
+        phase changes or before a risky operation.
+        """
+        self._put((_FLUSH,))
 
     def close(self) -> None:
         """Drain the queue, write the MCAP summary and close the file. Idempotent."""
@@ -477,6 +486,10 @@ class FlightLogWriter:
 
     def _do_metadata(self, name: str, data: dict[str, str]) -> None:
         self._mcap.add_metadata(name, data)
+
+    def _do_flush(self) -> None:
+        self._mcap.flush()  # type: ignore[no-untyped-call]
+        self.chunks_flushed += 1
 
 
 def toml_metadata(path: Path | str) -> dict[str, str]:
