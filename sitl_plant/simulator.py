@@ -323,8 +323,10 @@ class Simulator:
             )
         else:
             rate_sp = self._rate_sp
-        return rate_pid_f(
-            self._pid,
+        pid = self._pid
+        frozen_integral = (pid[0], pid[1], pid[2])
+        torque = rate_pid_f(
+            pid,
             rate_sp,
             omega,
             self._kp,
@@ -334,6 +336,11 @@ class Simulator:
             self._d_alpha,
             self._dt_s,
         )
+        if self._landed:
+            # As PX4's rate controller: no integration while landed, so the integrators do not
+            # wind up against ground contact before a take-off.
+            pid[0], pid[1], pid[2] = frozen_integral
+        return torque
 
     def _step_full(self) -> None:
         s = self._s

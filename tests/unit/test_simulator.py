@@ -199,3 +199,30 @@ def test_wind_and_noise_from_toml_tables() -> None:
     with pytest.raises(ValueError, match=r"\[wind\]\.gust"):
         WindConfig.from_table({"gust": 1.0})
     assert NoiseConfig.from_table({"pos_std_m": 0.2}).pos_std_m == 0.2
+
+
+def test_rate_integrators_do_not_wind_up_while_landed() -> None:
+    """A vehicle resting on the ground under an attitude setpoint it cannot reach must lift off
+    level: the rate integrators are frozen while landed (as PX4 does)."""
+    import numpy as np
+
+    from sitl_plant.params import load_plant_params
+    from sitl_plant.simulator import Simulator
+    from trajectories.rotations import quat_from_euler, tilt_angle_rad
+
+    params = load_plant_params("ardrone")
+    sim = Simulator(params)
+    # Ask for a 10 deg roll with too little thrust to lift off, for 2 s on the ground.
+    sim.command_attitude(quat_from_euler(np.radians(10.0), 0.0, 0.0), 0.3 * params.hover_thrust_n)
+    sim.advance(2_000_000_000)
+    assert sim.landed
+    # Then a level setpoint with climb thrust: it must leave the ground nearly level.
+    sim.command_attitude(np.array([1.0, 0.0, 0.0, 0.0]), 1.3 * params.hover_thrust_n)
+    max_tilt_deg = 0.0
+    for _ in range(1000):
+        sim.advance(1_000_000)
+        max_tilt_deg = max(max_tilt_deg, float(np.degrees(tilt_angle_rad(sim.truth.q_ned_frd))))
+    assert not sim.landed
+    assert sim.truth.pos_ned_m[2] < -0.2
+    assert max_tilt_deg < 1.0  # a wound-up roll integrator tips it by ~3.6 deg
+    assert abs(sim.truth.pos_ned_m[1]) < 0.05  # and drifts it ~0.3 m sideways
