@@ -115,7 +115,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gcs.errors import UserError
-    from gcs.flight import EXIT_LINK, default_log_path
+    from gcs.flight import EXIT_LINK, EXIT_REFUSED, default_log_path
     from gcs.flightlog import FlightLogWriter, toml_metadata
     from gcs.link import LinkError
     from gcs.mission import DEFAULT_MISSION, load_mission
@@ -169,6 +169,10 @@ def run(args: argparse.Namespace) -> int:
         log.close()
     result.log = str(log_path)
     _print_result(result, args.json)
+    if not result.completed:
+        what = "vehicle refused" if result.exit_code == EXIT_REFUSED else "flight aborted"
+        detail = f": {result.abort_detail}" if result.abort_detail else ""
+        print(f"gcs fly: error: {what}: {result.abort_reason}{detail}", file=sys.stderr)
     return int(result.exit_code)
 
 

@@ -1,0 +1,133 @@
+"""`gcs fly` end to end over loopback UDP against the emulator in lockstep (issue 5 acceptance).
+
+Each flight is the 10 s paper mission at 100 Hz; in lockstep it takes a few seconds of wall time.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcs.cli import main
+from gcs.flightlog import read_log
+from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.link_impairment import ImpairmentConfig
+
+pytestmark = pytest.mark.integration
+
+ROUGH = {"perturb_mass_pct": 20.0, "perturb_inertia_pct": 20.0, "noise": True}
+DELAY = ImpairmentConfig(delay_ns=10_000_000)
+
+
+class Flight:
+    """A lockstep emulator on a free port and a `gcs fly` run against it."""
+
+    def __init__(self, autopilot: str = "px4", rate: float = 100.0, **config: Any) -> None:
+        self.rate = rate
+        self.emulator = Emulator(
+            EmulatorConfig(
+                listen="udpin:127.0.0.1:0",
+                autopilot=autopilot,
+                lockstep=True,
+                lockstep_rate_hz=rate,
+                **config,
+            )
+        )
+        url = self.emulator.start()
+        self.url = "udpout:127.0.0.1:" + url.rpartition(":")[2]
+
+    def fly(
+        self, tmp_path: Path, capsys: pytest.CaptureFixture[str], *extra: str
+    ) -> tuple[int, Any]:
+        self.log = tmp_path / "flight.mcap"
+        argv = ["fly", "--connect", self.url, "--lockstep", "--json", "--rate", str(self.rate),
+                "--log", str(self.log), "--connect-timeout", "5", *extra]  # fmt: skip
+        code = main(argv)
+        captured = capsys.readouterr()
+        out = captured.out.strip()
+        self.err = captured.err
+        return code, (json.loads(out.splitlines()[-1]) if out else None)
+
+    @property
+    def mode(self) -> str:
+        return str(self.emulator.personality.mode)
+
+    def stop(self) -> None:
+        self.emulator.stop()
+
+
+@pytest.fixture
+def flights() -> Iterator[list[Flight]]:
+    made: list[Flight] = []
+    yield made
+    for f in made:
+        f.stop()
+
+
+def start(flights: list[Flight], **kw: Any) -> Flight:
+    f = Flight(**kw)
+    flights.append(f)
+    return f
+
+
+def assert_landed_and_logged(f: Flight, summary: dict[str, Any]) -> None:
+    truth = f.emulator.sim.truth
+    assert f.emulator.sim.landed and not f.emulator.personality.armed
+    assert truth is not None
+    log = read_log(f.log)
+    assert log.readable and log.complete
+    assert {"mission", "vehicle", "gains", "law", "autopilot"} <= set(log.metadata)
+    assert any(t.startswith("/mavlink/out/SET_") for t in log.topics())
+    assert summary["log"] == str(f.log)
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_smc2_paper_mission_under_model_error_noise_and_delay(
+    autopilot: str, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = start(flights, autopilot=autopilot, uplink=DELAY, downlink=DELAY, **ROUGH)
+    code, s = f.fly(tmp_path, capsys, "--law", "smc2", "--yes")
+    assert code == 0 and s["completed"], s
+    assert s["rms_pos_err_m"] <= 0.05
+    assert s["setpoint_rate_hz"] == pytest.approx(100.0, rel=1e-3)
+    assert s["latency_ms"] == pytest.approx(10.0, abs=1.0)  # the delay, measured by TIMESYNC
+    assert [p["phase"] for p in s["phases"]][-4:] == ["hold", "land", "disarm", "done"]
+    assert_landed_and_logged(f, s)
+    # the vehicle ended where the mission ends: paper (2, 8) m = NED (2, -8)
+    assert np.allclose(np.asarray(f.emulator.sim.truth.pos_ned_m)[:2], [2.0, -8.0], atol=0.15)
+
+
+def test_ardupilot_refuses_climb_rate_thrust_without_yes(
+    flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = start(flights, autopilot="ardupilot")
+    code, s = f.fly(tmp_path, capsys)
+    assert code == 2 and s is None
+    assert "GUID_OPTIONS" in f.err and len(f.err.strip().splitlines()) == 1
+    assert not f.emulator.personality.armed
+
+
+@pytest.mark.parametrize("law", ["smc4", "pid", "se3"])
+def test_other_laws_fly_the_same_mission(
+    law: str, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = start(flights, uplink=DELAY, downlink=DELAY, **ROUGH)
+    code, s = f.fly(tmp_path, capsys, "--law", law)
+    assert code == 0 and s["completed"], s
+    assert s["law"] == law
+    assert s["rms_pos_err_m"] < 0.15
+    assert_landed_and_logged(f, s)
+
+
+def test_feedforward_runs_nominal(
+    flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = start(flights)
+    code, s = f.fly(tmp_path, capsys, "--law", "ff")
+    assert s["law"] == "ff" and s["track_steps"] > 0
+    assert code in (0, 1)
