@@ -77,14 +77,17 @@ def reemit(
     t_log0 = frames[0][0]
     max_late = 0.0
     try:
+        # The first write can take tens of ms (socket and pymavlink warm-up): start the schedule
+        # once the first frame has left, so it does not delay every later frame.
+        conn.write(frames[0][1])
         t_wall0 = time.perf_counter()
-        for i, (t_ns, raw) in enumerate(frames):
+        for i, (t_ns, raw) in enumerate(frames[1:], start=1):
             due = t_wall0 + (t_ns - t_log0) * 1e-9 / speed
             remaining = due - time.perf_counter()
             if remaining > _SPIN_S:
                 time.sleep(remaining - _SPIN_S)
             while time.perf_counter() < due:
-                pass
+                time.sleep(0)  # spin, but let other threads of this process run
             max_late = max(max_late, time.perf_counter() - due)
             conn.write(raw)
             if progress is not None and i % 250 == 0:
