@@ -1,0 +1,1 @@
+"""Alternative flight backends (the default pymavlink path lives in gcs.flight)."""
