@@ -31,7 +31,7 @@ SUMMARY_TOPICS = frozenset(
 _LEVEL_NAMES = {0: "unknown", 1: "debug", 2: "info", 3: "warning", 4: "error", 5: "fatal"}
 
 
-_scan_once = json.JSONDecoder().scan_once  # the C scanner, without json.loads' overhead
+_scan_once = json.JSONDecoder().scan_once  # type: ignore[attr-defined]  # the C scanner, without json.loads' overhead
 # /mavlink/raw objects are written with a fixed key order; read their header without JSON.
 _RAW_HEAD = re.compile(
     rb'\{"direction":"(in|out)","type":"([^"]*)","sysid":(-?\d+),"compid":(-?\d+),"seq":(-?\d+)'

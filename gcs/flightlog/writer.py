@@ -159,6 +159,7 @@ class FlightLogWriter:
         self._channels: dict[str, int] = {}
         self._channel_seq: dict[int, int] = {}
         self._last_static_tf_ns: int | None = None
+        self._last_t_ns = 0
         self._handlers: dict[int, Callable[..., None]] = {
             _STEP: self._do_step,
             _MAV: self._do_mavlink,
@@ -277,6 +278,13 @@ class FlightLogWriter:
                 if stopping:
                     break
                 self._wake.wait(min(_DRAIN_PERIOD_S, self._flush_interval_s))
+            if self.dropped or self.bad_items:
+                self._do_event(
+                    self._last_t_ns,
+                    "warning",
+                    f"flight log: {self.dropped} calls dropped (writer fell behind), "
+                    f"{self.bad_items} unencodable items skipped ({self.first_bad_item})",
+                )
             self._mcap.finish()  # type: ignore[no-untyped-call]
             self._stream.flush()
         except Exception as exc:  # never propagate into the flight; report via .error
@@ -331,6 +339,7 @@ class FlightLogWriter:
             sequence=seq,
         )
         self.messages_written += 1
+        self._last_t_ns = t_ns
 
     def _do_step(self, t_ns: int, rec: ControllerStepRecord) -> None:
         cid = self._channel(sch.TOPIC_STEP, "flatsmc.ControllerStep", sch.controller_step_schema)

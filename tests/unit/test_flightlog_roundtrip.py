@@ -118,7 +118,9 @@ def test_unencodable_item_is_skipped_not_fatal() -> None:
         writer.event(2, "info", "still logging")
     assert writer.bad_items == 1 and writer.error is None
     log = read_log(buf.getvalue())
-    assert [m.topic for m in log.messages] == ["/tf", "/events"]  # static map->ned tf only
+    # static map->ned tf, the event, and the writer's own warning about the skipped item
+    assert [m.topic for m in log.messages] == ["/tf", "/events", "/events"]
+    assert "1 unencodable items skipped" in log.messages[-1].data.decode()
 
 
 def test_close_is_idempotent_and_later_calls_are_ignored() -> None:
