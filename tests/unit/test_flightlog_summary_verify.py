@@ -143,8 +143,8 @@ def _real_law_log(tmp_path: Path, alter_at: int | None) -> Path:
 def test_cli_verify_with_a_real_law_exit_codes(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    good = _real_law_log(tmp_path / "a", None) if (tmp_path / "a").mkdir() is None else None
-    assert good is not None
+    (tmp_path / "a").mkdir()
+    good = _real_law_log(tmp_path / "a", None)
     assert replay.run(_args(good, "--verify")) == 0
     assert "verify   OK" in capsys.readouterr().out
     bad = _real_law_log(tmp_path, alter_at=40)
