@@ -686,7 +686,7 @@ class FlightRunner:
             if self.ticks == 0:
                 return 0.0, self.link.poll(0.0)
             before = self.tel.updates
-            wall_deadline = time.monotonic() + 0.5
+            wall_deadline = time.monotonic() + 0.3
             while self.tel.updates == before:
                 remaining = wall_deadline - time.monotonic()
                 if remaining <= 0:
@@ -969,7 +969,7 @@ class FlightRunner:
                 return
             if self.cfg.lockstep:
                 self._send_tick()
-                msgs = self.link.poll(0.02) + self._drain()
+                msgs = self.link.poll(0.002) + self._drain()
             else:
                 msgs = self.link.poll(self.period_s)
             self._service_command(msgs)
