@@ -2,7 +2,8 @@
 
 The vehicle is the AR.Drone (vehicles/ardrone.toml), hovering at 2 m under an attitude + thrust
 setpoint, so each step runs the full model: attitude and rate loops, mixer, motor lag, RK4
-rigid body, ground check. Batched simulation is measured only if `sitl_plant.batch` exists.
+rigid body, ground check. Batched simulation is measured only if `sitl_plant.batch` exists
+(1,000 vehicles hovering at 2 m under held hover thrust and zero torque: no inner loops).
 """
 
 from __future__ import annotations
@@ -73,14 +74,23 @@ def bench_batch(ctx: Context) -> Measurement | str:
         return "sitl_plant.batch has no BatchSimulator"
     params = require("sitl_plant.params", "load_plant_params").load_plant_params("ardrone")
     n = 1000
-    sim = make(params, n)
+    physics = require("sitl_plant.physics", "RigidBodyState")
+    hover = physics.RigidBodyState.hovering(params, np.array([0.0, 0.0, -2.0]))
+    state_cls = getattr(batch, "BatchState", None)
+    if state_cls is not None and hasattr(make, "command_torque"):
+        sim = make(params, n, initial_state=state_cls.from_states([hover] * n))
+        sim.command_torque(np.full(n, float(params.mass_kg) * float(params.gravity_m_s2)), 0.0)
+        how = "hovering at 2 m, held hover thrust, zero torque"
+    else:
+        sim = make(params, n)
+        how = "default initial state and command"
     steps = ctx.pick(1000, 100)
     rates: list[float] = []
     for _ in range(ctx.pick(5, 1)):
         t0 = time.perf_counter()
         sim.advance(steps * int(sim.dt_ns))
         rates.append(n * steps / (time.perf_counter() - t0))
-    return Measurement(rates, {"vehicles": n, "steps_per_repeat": steps})
+    return Measurement(rates, {"vehicles": n, "steps_per_repeat": steps, "scenario": how})
 
 
 BENCHES = [
