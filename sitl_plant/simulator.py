@@ -312,9 +312,13 @@ class Simulator:
         if mode == _TORQUE:
             return self._torque
         if mode == _ATTITUDE:
+            # In ground contact the autopilot levels the setpoint and keeps only its heading, as
+            # PX4 zeroes horizontal thrust while landed: a tilt the ground will not allow would
+            # otherwise saturate the mixer and starve the collective thrust needed to lift off.
+            q_sp = _heading_only(self._q_sp) if self._landed else self._q_sp
             rate_sp = attitude_rate_setpoint_f(
                 (q[0], q[1], q[2], q[3]),
-                self._q_sp,
+                q_sp,
                 self._omega_ff,
                 self._att_p[0],
                 self._att_p[1],
@@ -373,6 +377,13 @@ class Simulator:
         ps = rk4_step_paper_f(self._ps, u, self._pc, self._dt_s)
         self._landed = paper_ground_contact_f(ps, self._ps)
         self._ps = ps
+
+
+def _heading_only(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """The level attitude with the same heading (yaw) as q = (w, x, y, z)."""
+    w, x, y, z = q
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
 
 
 def _tuple3(v: FloatArray) -> tuple[float, float, float]:
