@@ -181,7 +181,7 @@ _COLUMNS = (
 
 @dataclass(frozen=True)
 class Metrics:
-    """Tracking and control-quality figures of one run (see docs/theory_control.md)."""
+    """Tracking and control-quality figures of one run (see docs/theory.md (Part III))."""
 
     rms_pos_err_m: float
     max_pos_err_m: float

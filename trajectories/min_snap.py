@@ -1,6 +1,6 @@
 """Minimum-snap (or -jerk, -acceleration) piecewise polynomials through N waypoints, in O(N).
 
-Formulation (see docs/theory_trajectories.md): minimising the integral of the squared r-th
+Formulation (see docs/theory.md (Part I)): minimising the integral of the squared r-th
 derivative, every segment of the optimum is a polynomial of degree 2r-1, fixed by the
 derivatives 0..r-1 at its two knots (Hermite data). Taking the knot derivatives as the unknowns,
 continuity up to r-1 holds by construction, and each segment's cost is a quadratic form in the

@@ -2,7 +2,7 @@
 
 The truth model is the emulator's `model="paper"` (the model the paper designs and simulates
 on); the controller keeps the nominal AR.Drone values while M, Ix, Iy are off by +-20 %.
-The full 6-DoF plant's figures are in docs/theory_control.md (see there for why they differ).
+The full 6-DoF plant's figures are in docs/theory.md (Part III) (see there for why they differ).
 """
 
 from __future__ import annotations
