@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from test_fly_lockstep import Flight
+from conftest import Flight
 
 from gcs.cli import main
 from gcs.flightlog import read_log

@@ -5,60 +5,21 @@ Each flight is the 10 s paper mission at 100 Hz; in lockstep it takes a few seco
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from conftest import Flight
 
-from gcs.cli import main
 from gcs.flightlog import read_log
-from sitl_plant.endpoint import Emulator, EmulatorConfig
 from sitl_plant.link_impairment import ImpairmentConfig
 
 pytestmark = pytest.mark.integration
 
 ROUGH = {"perturb_mass_pct": 20.0, "perturb_inertia_pct": 20.0, "noise": True}
 DELAY = ImpairmentConfig(delay_ns=10_000_000)
-
-
-class Flight:
-    """A lockstep emulator on a free port and a `gcs fly` run against it."""
-
-    def __init__(self, autopilot: str = "px4", rate: float = 100.0, **config: Any) -> None:
-        self.rate = rate
-        self.emulator = Emulator(
-            EmulatorConfig(
-                listen="udpin:127.0.0.1:0",
-                autopilot=autopilot,
-                lockstep=True,
-                lockstep_rate_hz=rate,
-                **config,
-            )
-        )
-        url = self.emulator.start()
-        self.url = "udpout:127.0.0.1:" + url.rpartition(":")[2]
-
-    def fly(
-        self, tmp_path: Path, capsys: pytest.CaptureFixture[str], *extra: str
-    ) -> tuple[int, Any]:
-        self.log = tmp_path / "flight.mcap"
-        argv = ["fly", "--connect", self.url, "--lockstep", "--json", "--rate", str(self.rate),
-                "--log", str(self.log), "--connect-timeout", "5", *extra]  # fmt: skip
-        code = main(argv)
-        captured = capsys.readouterr()
-        out = captured.out.strip()
-        self.err = captured.err
-        return code, (json.loads(out.splitlines()[-1]) if out else None)
-
-    @property
-    def mode(self) -> str:
-        return str(self.emulator.personality.mode)
-
-    def stop(self) -> None:
-        self.emulator.stop()
 
 
 @pytest.fixture
