@@ -316,6 +316,8 @@ class Emulator:
         )
         self._in = mavlink.MAVLink(None, srcSystem=config.sysid, srcComponent=config.compid)
         self._in.robust_parsing = True
+        self._gcs_packer = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.outgoing: list[Any] | None = None  # set to [] to record every sent message
         self._transport: _Transport | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -381,9 +383,19 @@ class Emulator:
     # ---------------------------------------------------------------- loops
     def _run_lockstep(self) -> None:
         assert self._transport is not None
+        last_activity = time.monotonic()
         while not self._stop.is_set():
-            for chunk in self._transport.poll(0.05):
+            chunks = self._transport.poll(0.05)
+            for chunk in chunks:
                 self._receive_chunk(chunk)
+            now = time.monotonic()
+            if chunks:
+                last_activity = now
+            elif now - last_activity >= 1.0:
+                # Idle: vehicle time stands still, so keep the link alive on the wall clock.
+                last_activity = now
+                self.personality.send(self.personality.msg_heartbeat())
+                self._flush()
 
     def _run_realtime(self) -> None:
         assert self._transport is not None
@@ -424,6 +436,11 @@ class Emulator:
         self._advance_to(self.t_ns + self.config.lockstep_period_ns)
         self._flush()
 
+    def inject(self, msg: Any) -> None:
+        """In-process use: handle `msg` as if the GCS (sysid 255) had sent it on the link."""
+        self._receive_chunk(msg.pack(self._gcs_packer))
+        self._gcs_packer.seq = (self._gcs_packer.seq + 1) % 256
+
     # ---------------------------------------------------------------- receive path
     def _receive_chunk(self, chunk: bytes) -> None:
         try:
@@ -451,6 +468,9 @@ class Emulator:
             self.stats.bad_packets += 1
             return
         self.stats.received_messages += 1
+        if self.config.lockstep and name == "HEARTBEAT":
+            # Vehicle time may stand still: answer a GCS heartbeat so clients can connect.
+            self.personality.send(self.personality.msg_heartbeat())
         self.uplink.submit(msg, self.t_ns)
         self._deliver_uplink()
         self._drain_outbox()
@@ -472,6 +492,8 @@ class Emulator:
             return
         for msg in outbox:
             self._out.send(msg)
+        if self.outgoing is not None:
+            self.outgoing.extend(outbox)
         outbox.clear()
         for packet in self._collector.packets:
             self.downlink.submit(packet, self.t_ns)
@@ -479,9 +501,10 @@ class Emulator:
 
     def _flush(self) -> None:
         self._drain_outbox()
+        due = self.downlink.pop_due(self.t_ns)
         if self._transport is None:
-            return
-        for packet in self.downlink.pop_due(self.t_ns):
+            return  # in-process use without a socket: `outgoing` records what was sent
+        for packet in due:
             self._transport.send(packet)
             self.stats.sent_packets += 1
 

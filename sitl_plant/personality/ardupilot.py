@@ -159,6 +159,8 @@ class ArduPilotPersonality(Personality):
     def command(self, cmd: int, p: tuple[float, ...], msg: Any) -> int | None:
         if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
             magic = round(p[1]) if math.isfinite(p[1]) else 0
+            if not math.isfinite(p[0]):
+                return int(mav.MAV_RESULT_DENIED)
             if p[0] > 0.5:
                 result = self.arm(magic in (FORCE_ARM_MAGIC, FORCE_DISARM_MAGIC))
                 # ArduPilot answers a refused arm with MAV_RESULT_FAILED.

@@ -659,7 +659,9 @@ class Personality:
     def command(self, cmd: int, p: tuple[float, ...], msg: Any) -> int | None:
         """Dispatch a COMMAND_LONG/INT; return the MAV_RESULT to ACK (None: no ACK)."""
         if cmd == mav.MAV_CMD_COMPONENT_ARM_DISARM:
-            force = round(p[1]) == 21196
+            force = _finite(p[1]) and round(p[1]) == 21196
+            if not _finite(p[0]):
+                return int(mav.MAV_RESULT_DENIED)
             return self.arm(force) if p[0] > 0.5 else self.disarm_request(force)
         if cmd == mav.MAV_CMD_DO_SET_MODE:
             if not _finite(p[0]):

@@ -1,0 +1,94 @@
+"""ArduPilot personality in-process: GUIDED setpoint rules, arming rules, streams on request."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from sitl_plant.endpoint import Emulator, EmulatorConfig
+
+
+def _emulator(**kw: object) -> Emulator:
+    em = Emulator(EmulatorConfig(autopilot="ardupilot", lockstep=True, **kw))  # type: ignore[arg-type]
+    em.outgoing = []
+    return em
+
+
+def _sent(em: Emulator, name: str) -> list[object]:
+    assert em.outgoing is not None
+    return [m for m in em.outgoing if m.get_type() == name]
+
+
+def _cmd(em: Emulator, command: int, *p: float) -> int:
+    params = list(p) + [0.0] * (7 - len(p))
+    em.inject(mav.MAVLink_command_long_message(1, 1, command, 0, *params))
+    acks = [a for a in _sent(em, "COMMAND_ACK") if a.command == command]  # type: ignore[attr-defined]
+    return int(acks[-1].result)  # type: ignore[attr-defined]
+
+
+def _guided_armed(em: Emulator) -> None:
+    assert _cmd(em, mav.MAV_CMD_DO_SET_MODE, 1, 4) == mav.MAV_RESULT_ACCEPTED
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_ACCEPTED
+
+
+def test_only_heartbeat_until_streams_are_requested() -> None:
+    em = _emulator()
+    for _ in range(200):
+        em.step()
+    assert em.outgoing is not None
+    assert {m.get_type() for m in em.outgoing} == {"HEARTBEAT"}
+    hb = _sent(em, "HEARTBEAT")[-1]
+    assert hb.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA  # type: ignore[attr-defined]
+    assert hb.custom_mode == 0  # type: ignore[attr-defined]  # STABILIZE
+    em.inject(mav.MAVLink_request_data_stream_message(1, 1, mav.MAV_DATA_STREAM_POSITION, 10, 1))
+    em.outgoing.clear()
+    for _ in range(100):
+        em.step()
+    assert len(_sent(em, "GLOBAL_POSITION_INT")) == 10
+
+
+def test_arming_refused_in_land_with_reason() -> None:
+    em = _emulator()
+    _cmd(em, mav.MAV_CMD_DO_SET_MODE, 1, 9)
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_FAILED
+    assert any("not armable" in t.text for t in _sent(em, "STATUSTEXT"))  # type: ignore[attr-defined]
+
+
+def test_non_unit_quaternion_and_partial_rates_are_rejected() -> None:
+    em = _emulator()
+    _guided_armed(em)
+    q_bad = [1.002, 0.0, 0.0, 0.0]
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, q_bad, 0, 0, 0, 0.5))
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 0b011, [1, 0, 0, 0], 0, 0, 0, 0.5))
+    assert em.personality.setpoint_silence_ns() is None
+    q_ok = [1.0005, 0.0, 0.0, 0.0]
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, q_ok, 0, 0, 0, 0.5))
+    assert em.personality.setpoint_silence_ns() == em.config.lockstep_period_ns
+
+
+def test_auto_disarm_after_disarm_delay_without_takeoff() -> None:
+    em = _emulator(params=(("DISARM_DELAY", 2.0),))
+    _guided_armed(em)
+    for _ in range(150):
+        em.step()
+    assert em.personality.armed
+    for _ in range(100):
+        em.step()
+    assert not em.personality.armed
+
+
+def test_guid_timeout_levels_the_vehicle() -> None:
+    em = _emulator()
+    _guided_armed(em)
+    roll = 0.3
+    q = [math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0]
+    for _ in range(150):  # 1.5 s climbing with a 0.3 rad roll
+        em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, q, 0, 0, 0, 0.8))
+    for _ in range(500):  # 5 s silence: GUID_TIMEOUT (3 s) levels it
+        em.inject(mav.MAVLink_system_time_message(0, 0))
+    qt = em.sim.truth.q_ned_frd
+    assert abs(2 * math.asin(min(1.0, abs(qt[1])))) < 0.05
+    assert abs(em.sim.truth.vel_ned_m_s[2]) < 0.3
+    assert np.isfinite(em.sim.truth.pos_ned_m).all()

@@ -1,0 +1,108 @@
+"""PX4 personality in-process (no sockets): mode encoding, parameters, arming, offboard rules."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import pytest
+from pymavlink.dialects.v20 import common as mav
+
+from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.params_store import MAV_PARAM_TYPE_INT32, float_bits_from_int
+
+
+def _emulator(**kw: object) -> Emulator:
+    em = Emulator(EmulatorConfig(autopilot="px4", lockstep=True, lockstep_rate_hz=100, **kw))  # type: ignore[arg-type]
+    em.outgoing = []
+    return em
+
+
+def _sent(em: Emulator, name: str) -> list[object]:
+    assert em.outgoing is not None
+    return [m for m in em.outgoing if m.get_type() == name]
+
+
+def _cmd(em: Emulator, command: int, *p: float) -> int:
+    params = list(p) + [0.0] * (7 - len(p))
+    em.inject(mav.MAVLink_command_long_message(1, 1, command, 0, *params))
+    acks = [a for a in _sent(em, "COMMAND_ACK") if a.command == command]  # type: ignore[attr-defined]
+    return int(acks[-1].result)  # type: ignore[attr-defined]
+
+
+def _att(em: Emulator, thrust: float = 0.5, q: tuple[float, ...] = (1, 0, 0, 0)) -> None:
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, list(q), 0, 0, 0, thrust))
+
+
+def test_boots_in_hold_and_heartbeat_encodes_px4_custom_mode() -> None:
+    em = _emulator()
+    hb = em.personality.msg_heartbeat()
+    assert hb.autopilot == mav.MAV_AUTOPILOT_PX4
+    assert hb.type == mav.MAV_TYPE_QUADROTOR
+    assert hb.custom_mode == (4 << 16) | (3 << 24)
+    assert hb.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert not hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_ACCEPTED
+    assert em.personality.msg_heartbeat().base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def test_integer_parameters_travel_bytewise() -> None:
+    em = _emulator()
+    em.inject(mav.MAVLink_param_request_read_message(1, 1, b"COM_OBL_RC_ACT", -1))
+    pv = _sent(em, "PARAM_VALUE")[-1]
+    assert pv.param_type == MAV_PARAM_TYPE_INT32  # type: ignore[attr-defined]
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 0  # type: ignore[attr-defined]
+    em.inject(mav.MAVLink_param_set_message(1, 1, b"COM_OBL_RC_ACT", float_bits_from_int(4), 6))
+    assert em.personality.params.get_int("COM_OBL_RC_ACT") == 4
+
+
+def test_hover_parameter_is_the_true_hover_throttle() -> None:
+    nominal = _emulator().personality.params.get("MPC_THR_HOVER")
+    heavy = _emulator(perturb_mass_pct=20.0).personality.params.get("MPC_THR_HOVER")
+    assert heavy == pytest.approx(nominal * 1.2, rel=1e-3)
+
+
+def test_arming_refused_while_estimator_not_ready() -> None:
+    em = _emulator(params=(("SIM_EKF_OK", 0.0),))
+    result = _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    assert not em.personality.armed
+    texts = [t.text for t in _sent(em, "STATUSTEXT")]  # type: ignore[attr-defined]
+    assert any("not ready" in t for t in texts)
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196) == mav.MAV_RESULT_ACCEPTED
+
+
+def test_takeoff_nan_altitude_uses_mis_takeoff_alt() -> None:
+    em = _emulator(params=(("MIS_TAKEOFF_ALT", 1.5),))
+    _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert _cmd(em, mav.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)) == mav.MAV_RESULT_ACCEPTED
+    assert em.personality.custom_mode() == (4 << 16) | (2 << 24)
+    for _ in range(600):
+        em.step()
+    assert em.personality.mode == "HOLD"
+    assert -em.sim.truth.pos_ned_m[2] == pytest.approx(1.5, abs=0.2)
+
+
+def test_invalid_attitude_targets_are_ignored() -> None:
+    em = _emulator()
+    _att(em, thrust=math.nan)
+    _att(em, thrust=1.5)
+    _att(em, q=(0.0, 0.0, 0.0, 0.0))
+    assert em.personality.setpoint_silence_ns() is None
+    texts = [t.text for t in _sent(em, "STATUSTEXT")]  # type: ignore[attr-defined]
+    assert any("invalid" in t for t in texts)
+
+
+def test_unknown_command_is_unsupported_not_silent() -> None:
+    em = _emulator()
+    assert _cmd(em, mav.MAV_CMD_DO_SET_SERVO, 1, 1500) == mav.MAV_RESULT_UNSUPPORTED
+
+
+def test_set_message_interval_honours_500_hz() -> None:
+    em = _emulator()
+    assert _cmd(em, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 331, 2000) == mav.MAV_RESULT_ACCEPTED
+    assert em.outgoing is not None
+    em.outgoing.clear()
+    for _ in range(10):  # 100 ms of vehicle time
+        em.step()
+    assert len(_sent(em, "ODOMETRY")) == 50
