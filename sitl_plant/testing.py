@@ -32,6 +32,7 @@ class PlantClient:
         self.conn.mav.robust_parsing = True
         self.timeout_s = timeout_s
         self.received: list[Any] = []
+        self.last_time_usec = 0  # vehicle time of the last step the caller waited for
 
     def close(self) -> None:
         self.conn.close()
@@ -61,6 +62,13 @@ class PlantClient:
             if condition is not None and not condition(msg):
                 continue
             return msg
+
+    def seen(self, msg_type: str, condition: Any = None, timeout_s: float = 1.0) -> Any:
+        """A `msg_type` already received (or arriving within `timeout_s`) meeting `condition`."""
+        for msg in self.received:
+            if msg.get_type() == msg_type and (condition is None or condition(msg)):
+                return msg
+        return self.recv(msg_type, timeout_s, condition=condition)
 
     def drain(self) -> list[Any]:
         out = []
