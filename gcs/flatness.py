@@ -10,19 +10,25 @@ y_c = [-sin psi, cos psi, 0], x_b = y_c x z_b / |y_c x z_b|, y_b = z_b x x_b. Th
 and pitch rates (omega_y = x_b . z_b', omega_x = -y_b . z_b'); the yaw rate follows from the
 ZYX kinematics with the given psi'. One more derivative gives the angular acceleration, and
 the torque is J alpha + omega x J omega (Euler's equation).
+
+The maths is written once, on plain floats (`*_f`), because the laws call it every control
+step and numpy's per-call overhead on 3-vectors costs more than the arithmetic; the array
+functions are thin wrappers for everyone else.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from gcs.types import FloatArray
-from trajectories.rotations import euler_from_quat, quat_from_rotmat
+from trajectories.rotations import Mat33, Quat, euler_from_quat, quat_from_rotmat_f
 
-_E3 = np.array([0.0, 0.0, 1.0])
+Vec3 = tuple[float, float, float]
 _MIN_SPECIFIC_THRUST = 1e-6
 
 
@@ -38,29 +44,121 @@ class FlatState:
     torque_frd_nm: FloatArray
 
 
-def thrust_direction(acc_ned_m_s2: FloatArray, gravity_m_s2: float) -> tuple[FloatArray, float]:
-    """Body down axis z_b (NED) and specific thrust |g e3 - a| for a wanted acceleration."""
-    f = gravity_m_s2 * _E3 - np.asarray(acc_ned_m_s2, dtype=float)
-    c = float(np.linalg.norm(f))
+class FlatStateF(NamedTuple):
+    """`FlatState` as plain floats (rotation matrix row by row)."""
+
+    thrust_n: float
+    q_ned_frd: Quat
+    rotmat_ned_frd: Mat33
+    omega_frd_rad_s: Vec3
+    alpha_frd_rad_s2: Vec3
+    torque_frd_nm: Vec3
+
+
+# ----------------------------------------------------------------------------- float cores
+
+
+def thrust_direction_f(ax: float, ay: float, az: float, gravity_m_s2: float) -> tuple[Vec3, float]:
+    """Body down axis z_b = f/|f| and specific thrust c = |f|, f = g e3 - a."""
+    fx, fy, fz = -ax, -ay, gravity_m_s2 - az
+    c = math.sqrt(fx * fx + fy * fy + fz * fz)
     if not math.isfinite(c) or c < _MIN_SPECIFIC_THRUST:
         # Free fall (or worse) asked for: keep the body upright, zero thrust.
-        return _E3.copy(), 0.0
-    return f / c, c
+        return (0.0, 0.0, 1.0), 0.0
+    return (fx / c, fy / c, fz / c), c
+
+
+def attitude_from_thrust_axis_f(zx: float, zy: float, zz: float, yaw_rad: float) -> Mat33:
+    """R_ned_frd (row by row) with body down axis z_b and ZYX yaw: x_b = y_c x z_b / |.|,
+    y_b = z_b x x_b, y_c = (-sin psi, cos psi, 0)."""
+    sy, cy = math.sin(yaw_rad), math.cos(yaw_rad)
+    # x_b = y_c x z_b with y_c = (-sy, cy, 0).
+    xx, xy, xz = cy * zz, sy * zz, -sy * zy - cy * zx
+    n = math.sqrt(xx * xx + xy * xy + xz * xz)
+    if n < 1e-9:
+        # Body x would be vertical (pitch +-90 deg): choose the heading direction itself.
+        d = cy * zx + sy * zy
+        xx, xy, xz = cy - zx * d, sy - zy * d, -zz * d
+        n = math.sqrt(xx * xx + xy * xy + xz * xz)
+    xx, xy, xz = xx / n, xy / n, xz / n
+    # y_b = z_b x x_b.
+    yx, yy, yz = zy * xz - zz * xy, zz * xx - zx * xz, zx * xy - zy * xx
+    return (xx, yx, zx, xy, yy, zy, xz, yz, zz)
+
+
+def flat_state_f(
+    acc: Sequence[float],
+    jerk: Sequence[float],
+    snap: Sequence[float],
+    yaw_rad: float,
+    yaw_rate_rad_s: float,
+    yaw_acc_rad_s2: float,
+    mass_kg: float,
+    gravity_m_s2: float,
+    inertia: Sequence[float],
+) -> FlatStateF:
+    """The exact flatness map on plain floats (3-sequences in, tuples out); see the module."""
+    (zx, zy, zz), c = thrust_direction_f(acc[0], acc[1], acc[2], gravity_m_s2)
+    R = attitude_from_thrust_axis_f(zx, zy, zz, yaw_rad)
+    q = quat_from_rotmat_f(*R)
+    if c <= 0.0:
+        zero = (0.0, 0.0, 0.0)
+        return FlatStateF(0.0, q, R, zero, zero, zero)
+    xbx, ybx, _, xby, yby, _, xbz, ybz, _ = R
+    # z_b' = z1 and z_b'' = z2 from f' = -jerk, f'' = -snap (differentiating f/|f|).
+    f1x, f1y, f1z = -jerk[0], -jerk[1], -jerk[2]
+    f2x, f2y, f2z = -snap[0], -snap[1], -snap[2]
+    c1 = zx * f1x + zy * f1y + zz * f1z
+    z1x, z1y, z1z = (f1x - zx * c1) / c, (f1y - zy * c1) / c, (f1z - zz * c1) / c
+    c2 = (z1x * f1x + z1y * f1y + z1z * f1z) + (zx * f2x + zy * f2y + zz * f2z)
+    z2x = (f2x - c2 * zx - 2.0 * c1 * z1x) / c
+    z2y = (f2y - c2 * zy - 2.0 * c1 * z1y) / c
+    z2z = (f2z - c2 * zz - 2.0 * c1 * z1z) / c
+
+    roll, pitch, _ = euler_from_quat(q)
+    sr, cr = math.sin(roll), math.cos(roll)
+    sp, cp = math.sin(pitch), math.cos(pitch)
+    psi1, psi2 = yaw_rate_rad_s, yaw_acc_rad_s2
+
+    # omega_x = -y_b . z_b', omega_y = x_b . z_b'.
+    wx = -(ybx * z1x + yby * z1y + ybz * z1z)
+    wy = xbx * z1x + xby * z1y + xbz * z1z
+    # ZYX kinematics: wx = phi' - psi' sp, wy = th' cr + psi' cp sr, wz = -th' sr + psi' cp cr.
+    phi1 = wx + psi1 * sp
+    th1 = (wy - psi1 * cp * sr) / cr
+    wz = -th1 * sr + psi1 * cp * cr
+
+    ax = -(ybx * z2x + yby * z2y + ybz * z2z) + wy * wz
+    ay = (xbx * z2x + xby * z2y + xbz * z2z) - wx * wz
+    th2 = (
+        ay + th1 * phi1 * sr - psi2 * cp * sr + psi1 * th1 * sp * sr - psi1 * phi1 * cp * cr
+    ) / cr
+    az = -th2 * sr - th1 * phi1 * cr + psi2 * cp * cr - psi1 * th1 * sp * cr - psi1 * phi1 * cp * sr
+    # Euler's equation: torque = J alpha + omega x (J omega).
+    Jx, Jy, Jz = inertia[0], inertia[1], inertia[2]
+    hx, hy, hz = Jx * wx, Jy * wy, Jz * wz
+    torque = (
+        Jx * ax + (wy * hz - wz * hy),
+        Jy * ay + (wz * hx - wx * hz),
+        Jz * az + (wx * hy - wy * hx),
+    )
+    return FlatStateF(mass_kg * c, q, R, (wx, wy, wz), (ax, ay, az), torque)
+
+
+# ----------------------------------------------------------------------------- array API
+
+
+def thrust_direction(acc_ned_m_s2: FloatArray, gravity_m_s2: float) -> tuple[FloatArray, float]:
+    """Body down axis z_b (NED) and specific thrust |g e3 - a| for a wanted acceleration."""
+    a = np.asarray(acc_ned_m_s2, dtype=float).tolist()
+    z_b, c = thrust_direction_f(a[0], a[1], a[2], gravity_m_s2)
+    return np.array(z_b), c
 
 
 def attitude_from_thrust_axis(z_b: FloatArray, yaw_rad: float) -> FloatArray:
     """Rotation matrix R_ned_frd with body down axis z_b and ZYX yaw `yaw_rad`."""
-    y_c = np.array([-math.sin(yaw_rad), math.cos(yaw_rad), 0.0])
-    x_b = np.cross(y_c, z_b)
-    n = float(np.linalg.norm(x_b))
-    if n < 1e-9:
-        # Body x would be vertical (pitch +-90 deg): choose the heading direction itself.
-        x_b = np.array([math.cos(yaw_rad), math.sin(yaw_rad), 0.0])
-        x_b = x_b - z_b * float(x_b @ z_b)
-        n = float(np.linalg.norm(x_b))
-    x_b = x_b / n
-    y_b = np.cross(z_b, x_b)
-    return np.column_stack((x_b, y_b, z_b))
+    zx, zy, zz = np.asarray(z_b, dtype=float).tolist()
+    return np.array(attitude_from_thrust_axis_f(zx, zy, zz, float(yaw_rad))).reshape(3, 3)
 
 
 def flat_state(
@@ -76,40 +174,22 @@ def flat_state(
     inertia_kg_m2: FloatArray,
 ) -> FlatState:
     """The exact (nonlinear) flatness map; valid while tilt < 90 deg and thrust > 0."""
-    z_b, c = thrust_direction(acc_ned_m_s2, gravity_m_s2)
-    R = attitude_from_thrust_axis(z_b, yaw_rad)
-    x_b, y_b = R[:, 0], R[:, 1]
-    if c <= 0.0:
-        zero = np.zeros(3)
-        return FlatState(0.0, quat_from_rotmat(R), R, zero, zero, zero)
-    f1 = -np.asarray(jerk_ned_m_s3, dtype=float)
-    f2 = -np.asarray(snap_ned_m_s4, dtype=float)
-    c1 = float(z_b @ f1)
-    z1 = (f1 - z_b * c1) / c
-    c2 = float(z1 @ f1 + z_b @ f2)
-    z2 = (f2 - c2 * z_b - 2.0 * c1 * z1) / c
-
-    q = quat_from_rotmat(R)
-    roll, pitch, _ = euler_from_quat(q)
-    sr, cr = math.sin(roll), math.cos(roll)
-    sp, cp = math.sin(pitch), math.cos(pitch)
-    psi1, psi2 = yaw_rate_rad_s, yaw_acc_rad_s2
-
-    wx = -float(y_b @ z1)
-    wy = float(x_b @ z1)
-    # ZYX kinematics: wx = phi' - psi' sp, wy = th' cr + psi' cp sr, wz = -th' sr + psi' cp cr.
-    phi1 = wx + psi1 * sp
-    th1 = (wy - psi1 * cp * sr) / cr
-    wz = -th1 * sr + psi1 * cp * cr
-    omega = np.array([wx, wy, wz])
-
-    ax = -float(y_b @ z2) + wy * wz
-    ay = float(x_b @ z2) - wx * wz
-    th2 = (
-        ay + th1 * phi1 * sr - psi2 * cp * sr + psi1 * th1 * sp * sr - psi1 * phi1 * cp * cr
-    ) / cr
-    az = -th2 * sr - th1 * phi1 * cr + psi2 * cp * cr - psi1 * th1 * sp * cr - psi1 * phi1 * cp * sr
-    alpha = np.array([ax, ay, az])
-    J = np.asarray(inertia_kg_m2, dtype=float)
-    torque = J * alpha + np.cross(omega, J * omega)
-    return FlatState(mass_kg * c, q, R, omega, alpha, torque)
+    f = flat_state_f(
+        np.asarray(acc_ned_m_s2, dtype=float).tolist(),
+        np.asarray(jerk_ned_m_s3, dtype=float).tolist(),
+        np.asarray(snap_ned_m_s4, dtype=float).tolist(),
+        float(yaw_rad),
+        float(yaw_rate_rad_s),
+        float(yaw_acc_rad_s2),
+        float(mass_kg),
+        float(gravity_m_s2),
+        np.asarray(inertia_kg_m2, dtype=float).tolist(),
+    )
+    return FlatState(
+        f.thrust_n,
+        np.array(f.q_ned_frd),
+        np.array(f.rotmat_ned_frd).reshape(3, 3),
+        np.array(f.omega_frd_rad_s),
+        np.array(f.alpha_frd_rad_s2),
+        np.array(f.torque_frd_nm),
+    )

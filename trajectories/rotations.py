@@ -3,16 +3,27 @@
 Quaternions are scalar-first `[w, x, y, z]`, unit length, and named for the rotation they
 describe: `q_ned_frd` rotates a vector from FRD body axes into NED world axes, so
 `v_ned = R(q_ned_frd) @ v_frd`. Euler angles are the aerospace ZYX sequence (yaw, pitch, roll).
+
+The `*_f` variants take and return plain floats/tuples: the controller and the emulator call
+them every step, where numpy's per-call overhead on 3- and 4-vectors would dominate.
+`euler_from_quat` and `tilt_angle_rad` already accept any sequence of four floats.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+Quat = tuple[float, float, float, float]
+"""A quaternion (w, x, y, z) as plain floats (the `_f` fast variants)."""
+Mat33 = tuple[float, float, float, float, float, float, float, float, float]
+"""A 3x3 matrix as plain floats, row by row."""
+QuatLike = FloatArray | Sequence[float]
+"""Either form, for functions that only index the four components."""
 
 
 def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -43,6 +54,16 @@ def quat_normalize(q: FloatArray) -> FloatArray:
     return out if out[0] >= 0.0 else -out
 
 
+def quat_normalize_f(w: float, x: float, y: float, z: float) -> Quat:
+    """`quat_normalize` on plain floats."""
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not math.isfinite(n) or n < 1e-12:
+        raise ValueError(f"cannot normalise quaternion {[w, x, y, z]!r}")
+    if w < 0.0:
+        n = -n
+    return (w / n, x / n, y / n, z / n)
+
+
 def rotmat_from_quat(q: FloatArray) -> FloatArray:
     """3x3 rotation matrix R with v_ned = R @ v_frd for q = q_ned_frd."""
     w, x, y, z = q
@@ -55,31 +76,47 @@ def rotmat_from_quat(q: FloatArray) -> FloatArray:
     )
 
 
+def rotmat_from_quat_f(w: float, x: float, y: float, z: float) -> Mat33:
+    """`rotmat_from_quat` on plain floats: the nine entries row by row."""
+    return (
+        1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y),
+    )  # fmt: skip
+
+
 def quat_from_rotmat(R: FloatArray) -> FloatArray:
     """Unit quaternion (w >= 0) of a rotation matrix (Shepperd's method, numerically safe)."""
-    m = np.asarray(R, dtype=float)
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    m = np.asarray(R, dtype=float).ravel().tolist()
+    return np.array(quat_from_rotmat_f(*m))
+
+
+def quat_from_rotmat_f(
+    m00: float,
+    m01: float,
+    m02: float,
+    m10: float,
+    m11: float,
+    m12: float,
+    m20: float,
+    m21: float,
+    m22: float,
+) -> Quat:
+    """`quat_from_rotmat` on plain floats (matrix row by row): the per-step fast path."""
+    trace = m00 + m11 + m22
     if trace > 0.0:
         s = 2.0 * math.sqrt(1.0 + trace)
-        q = np.array(
-            [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-        )
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = np.array(
-            [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-        )
-    elif m[1, 1] > m[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-        q = np.array(
-            [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s]
-        )
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
     else:
-        s = 2.0 * math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-        q = np.array(
-            [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-        )
-    return quat_normalize(q)
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    return quat_normalize_f(w, x, y, z)
 
 
 def quat_rotate(q: FloatArray, v: FloatArray) -> FloatArray:
@@ -105,7 +142,7 @@ def quat_from_euler(roll_rad: float, pitch_rad: float, yaw_rad: float) -> FloatA
     )
 
 
-def euler_from_quat(q: FloatArray) -> tuple[float, float, float]:
+def euler_from_quat(q: QuatLike) -> tuple[float, float, float]:
     """(roll, pitch, yaw) in rad, aerospace ZYX, from q_ned_frd. Pitch is clipped at +-90 deg."""
     w, x, y, z = q
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
@@ -131,7 +168,7 @@ def quat_integrate(q: FloatArray, omega_body_rad_s: FloatArray, dt_s: float) -> 
     return quat_normalize(quat_multiply(q, quat_from_axis_angle(w, angle)))
 
 
-def tilt_angle_rad(q: FloatArray) -> float:
+def tilt_angle_rad(q: QuatLike) -> float:
     """Angle between body down (FRD z) and world down (NED z)."""
     x, y = q[1], q[2]
     cos_tilt = 1.0 - 2.0 * (x * x + y * y)

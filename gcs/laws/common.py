@@ -1,18 +1,26 @@
-"""Pieces every law shares: the time step from state times, limits, output validation."""
+"""Pieces every law shares: the time step from state times, limits, output validation.
+
+Laws compute on plain floats (numpy per-call overhead on 3-vectors costs more than the maths);
+`floats` converts at entry and `finish_attitude` / `finish_torque` build the public arrays and
+dataclasses once at exit.
+"""
 
 from __future__ import annotations
 
-from dataclasses import replace
+import math
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from gcs.errors import UserError
 from gcs.laws.base import LawDiagnostics, LawStep
 from gcs.laws.gains import GainsDoc
-from gcs.laws.validation import Limits, validate_attitude, validate_torque
-from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
+from gcs.laws.validation import Limits, validate_attitude_f, validate_torque_f
+from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
+from trajectories.rotations import QuatLike
 
 
 def limits_from_gains(model: ControllerModel, gains: GainsDoc) -> Limits:
@@ -36,31 +44,69 @@ def time_step(prev_t_s: float | None, t_s: float) -> float:
     if prev_t_s is None:
         return 0.0
     dt = t_s - prev_t_s
-    return dt if dt > 0.0 and np.isfinite(dt) else 0.0
+    return dt if dt > 0.0 and math.isfinite(dt) else 0.0
 
 
-def errors(state: VehicleState, ref: FlatOutput) -> tuple[FloatArray, FloatArray]:
-    """Position and velocity tracking errors (measured - reference), NED."""
-    return (
-        np.asarray(state.pos_ned_m, dtype=float) - ref.pos_ned_m,
-        np.asarray(state.vel_ned_m_s, dtype=float) - ref.vel_ned_m_s,
+def floats(v: ArrayLike) -> list[float]:
+    """A vector's entries as Python floats (one numpy call, not one per entry)."""
+    out: list[float] = np.asarray(v, dtype=float).tolist()
+    return out
+
+
+def diagnostics(
+    pos_err: Sequence[float],
+    vel_err: Sequence[float],
+    sliding_surface: Sequence[float],
+    v: Sequence[float],
+    reasons: list[str],
+) -> LawDiagnostics:
+    """The diagnostics record, with the clamp report from validation."""
+    return LawDiagnostics(
+        np.array(pos_err),
+        np.array(vel_err),
+        np.array(sliding_surface),
+        np.array(v),
+        bool(reasons),
+        "; ".join(reasons),
     )
 
 
-def finish(
-    raw: AttitudeThrustSetpoint | TorqueThrustSetpoint,
+def finish_attitude(
+    q: Sequence[float],
+    omega: Sequence[float],
+    thrust_n: float,
     limits: Limits,
     state: VehicleState,
     law_state: object,
-    diagnostics: LawDiagnostics,
+    diag: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
 ) -> LawStep:
-    """Validate the raw output, fill in the clamp report, package the step."""
-    if isinstance(raw, AttitudeThrustSetpoint):
-        sp_a, reasons = validate_attitude(raw, limits, state.q_ned_frd)
-        setpoint: AttitudeThrustSetpoint | TorqueThrustSetpoint = sp_a
-    else:
-        sp_t, reasons = validate_torque(raw, limits, state.q_ned_frd)
-        setpoint = sp_t
-    if reasons:
-        diagnostics = replace(diagnostics, clamped=True, clamp_reason="; ".join(reasons))
-    return LawStep(setpoint, raw, law_state, diagnostics)
+    """Validate a raw attitude output, package the step (raw kept as the law produced it)."""
+    raw = AttitudeThrustSetpoint(np.array(q), np.array(omega), thrust_n)
+    qv, wv, tv, reasons = validate_attitude_f(q, omega, thrust_n, limits, state.q_ned_frd)
+    setpoint = AttitudeThrustSetpoint(np.array(qv), np.array(wv), tv)
+    return LawStep(setpoint, raw, law_state, diagnostics(*diag, reasons))
+
+
+def finish_torque(
+    thrust_n: float,
+    torque: Sequence[float],
+    limits: Limits,
+    measured_q: QuatLike,
+    law_state: object,
+    diag: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
+) -> LawStep:
+    """Validate a raw torque output, package the step."""
+    raw = TorqueThrustSetpoint(thrust_n, np.array(torque))
+    tv, cv, reasons = validate_torque_f(thrust_n, torque, limits, measured_q)
+    setpoint = TorqueThrustSetpoint(tv, np.array(cv))
+    return LawStep(setpoint, raw, law_state, diagnostics(*diag, reasons))
+
+
+def errors_f(state: VehicleState, ref: FlatOutput) -> tuple[list[float], list[float]]:
+    """Position and velocity tracking errors (measured - reference), NED, as floats."""
+    p, v = floats(state.pos_ned_m), floats(state.vel_ned_m_s)
+    rp, rv = floats(ref.pos_ned_m), floats(ref.vel_ned_m_s)
+    return (
+        [p[0] - rp[0], p[1] - rp[1], p[2] - rp[2]],
+        [v[0] - rv[0], v[1] - rv[1], v[2] - rv[2]],
+    )

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cached_property
 
-from gcs.flatness import flat_state
-from gcs.laws.base import LawDiagnostics, LawStep, OutputKind, no_diagnostics_vector
-from gcs.laws.common import errors, finish, limits_from_gains
+from gcs.flatness import flat_state_f
+from gcs.laws.base import LawStep, OutputKind
+from gcs.laws.common import errors_f, finish_attitude, floats, limits_from_gains
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
-from gcs.types import AttitudeThrustSetpoint, VehicleState
+from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 
@@ -40,22 +42,34 @@ class FeedForward:
     def initial_state(self) -> FfState:
         return FfState()
 
+    @cached_property
+    def _inertia(self) -> list[float]:
+        return floats(self.model.inertia_kg_m2)
+
     def step(self, law_state: FfState, state: VehicleState, ref: FlatOutput) -> LawStep:
-        fs = flat_state(
-            ref.acc_ned_m_s2,
-            ref.jerk_ned_m_s3,
-            ref.snap_ned_m_s4,
+        m = self.model
+        fs = flat_state_f(
+            floats(ref.acc_ned_m_s2),
+            floats(ref.jerk_ned_m_s3),
+            floats(ref.snap_ned_m_s4),
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
             ref.yaw_acc_rad_s2,
-            mass_kg=self.model.mass_kg,
-            gravity_m_s2=self.model.gravity_m_s2,
-            inertia_kg_m2=self.model.inertia_kg_m2,
+            m.mass_kg,
+            m.gravity_m_s2,
+            self._inertia,
         )
-        raw = AttitudeThrustSetpoint(fs.q_ned_frd, fs.omega_frd_rad_s, fs.thrust_n)
-        e, ed = errors(state, ref)
-        diag = LawDiagnostics(e, ed, no_diagnostics_vector(4), no_diagnostics_vector(4))
-        return finish(raw, self.limits, state, FfState(state.t_s), diag)
+        pos_err, vel_err = errors_f(state, ref)
+        nan4 = (math.nan,) * 4
+        return finish_attitude(
+            fs.q_ned_frd,
+            fs.omega_frd_rad_s,
+            fs.thrust_n,
+            self.limits,
+            state,
+            FfState(state.t_s),
+            (pos_err, vel_err, nan4, nan4),
+        )
 
 
 __all__ = ["FeedForward"]

@@ -27,12 +27,17 @@ SWITCHING_NAMES = ("sgn", "boundary", "tanh")
 def switching_function(name: str, tau: float) -> Callable[[float], float]:
     """The reaching law's switching function: sgn(s), s/(|s|+tau) or tanh(s/tau)."""
     if name == "sgn":
-        return lambda s: float(np.sign(s))
+        return _sgn
     if name == "boundary":
         return lambda s: s / (abs(s) + tau)
     if name == "tanh":
         return lambda s: math.tanh(s / tau)
     raise ValueError(f"unknown switching function {name!r}")
+
+
+def _sgn(s: float) -> float:
+    """sgn(s) as numpy's sign: +-1, and s itself for 0, -0 and NaN."""
+    return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else s)
 
 
 def poly_from_poles(poles_rad_s: FloatArray) -> FloatArray:

@@ -10,19 +10,21 @@ yaw. Only the yaw rate is fed forward, as PX4 sends it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from gcs.flatness import attitude_from_thrust_axis
-from gcs.laws.base import LawDiagnostics, LawStep, OutputKind, no_diagnostics_vector
-from gcs.laws.common import errors, finish, limits_from_gains, time_step
+from gcs.flatness import attitude_from_thrust_axis_f
+from gcs.laws.base import LawStep, OutputKind
+from gcs.laws.common import finish_attitude, floats, limits_from_gains, time_step
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
-from gcs.types import AttitudeThrustSetpoint, FloatArray, VehicleState
+from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
-from trajectories.rotations import quat_from_rotmat
+from trajectories.rotations import quat_from_rotmat_f
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,27 +81,54 @@ class Pid:
     def initial_state(self) -> PidState:
         return PidState()
 
-    def step(self, law_state: PidState, state: VehicleState, ref: FlatOutput) -> LawStep:
-        gk, g = self.gains, self.model.gravity_m_s2
-        e, ed = errors(state, ref)
-        vel = np.asarray(state.vel_ned_m_s, dtype=float)
-        dt = time_step(law_state.t_s, state.t_s)
-        vel_sp = ref.vel_ned_m_s - gk.p * e
-        vel_err = vel_sp - vel
-        if dt > 0.0 and law_state.prev_vel_ned_m_s is not None:
-            acc_meas = (vel - law_state.prev_vel_ned_m_s) / dt
-        else:
-            acc_meas = np.zeros(3)
-        integral = np.clip(
-            law_state.integral_m_s2 + gk.vel_i * vel_err * dt,
-            -gk.max_integral_m_s2,
-            gk.max_integral_m_s2,
+    @cached_property
+    def _per_axis(self) -> tuple[tuple[float, float, float, float], ...]:
+        """(p, vel_p, vel_i, vel_d) per NED axis as plain floats, built once."""
+        gk = self.gains
+        return tuple(
+            zip(gk.p.tolist(), gk.vel_p.tolist(), gk.vel_i.tolist(), gk.vel_d.tolist(), strict=True)
         )
-        acc = ref.acc_ned_m_s2 + gk.vel_p * vel_err + integral - gk.vel_d * acc_meas
-        z_b = np.array([-acc[0], -acc[1], g])
-        z_b /= float(np.linalg.norm(z_b))
-        thrust = self.model.mass_kg * (g - float(acc[2])) / float(z_b[2])
-        q = quat_from_rotmat(attitude_from_thrust_axis(z_b, ref.yaw_rad))
-        raw = AttitudeThrustSetpoint(q, np.array([0.0, 0.0, ref.yaw_rate_rad_s]), thrust)
-        diag = LawDiagnostics(e, ed, no_diagnostics_vector(4), np.concatenate((acc, [np.nan])))
-        return finish(raw, self.limits, state, PidState(state.t_s, integral, vel.copy()), diag)
+
+    def step(self, law_state: PidState, state: VehicleState, ref: FlatOutput) -> LawStep:
+        g, lim = self.model.gravity_m_s2, self.gains.max_integral_m_s2
+        dt = time_step(law_state.t_s, state.t_s)
+        prev = law_state.prev_vel_ned_m_s
+        use_d = dt > 0.0 and prev is not None
+        prev_v = floats(prev) if prev is not None else [0.0, 0.0, 0.0]
+        e, ed, integral, acc = [], [], [], []
+        for (kp, kvp, kvi, kvd), p, v, pr, vr, ar, i0, v0 in zip(
+            self._per_axis,
+            floats(state.pos_ned_m),
+            floats(state.vel_ned_m_s),
+            floats(ref.pos_ned_m),
+            floats(ref.vel_ned_m_s),
+            floats(ref.acc_ned_m_s2),
+            floats(law_state.integral_m_s2),
+            prev_v,
+            strict=True,
+        ):
+            ei = p - pr
+            # Velocity setpoint from the position P, PID on the velocity error with the D term
+            # on the measured acceleration, reference acceleration as feed-forward.
+            vel_err = (vr - kp * ei) - v
+            acc_meas = (v - v0) / dt if use_d else 0.0
+            ii = min(max(i0 + kvi * vel_err * dt, -lim), lim)
+            e.append(ei)
+            ed.append(v - vr)
+            integral.append(ii)
+            acc.append(ar + kvp * vel_err + ii - kvd * acc_meas)
+        # Thrust direction the PX4 way: body z along (-ax, -ay, g).
+        zx, zy, zz = -acc[0], -acc[1], g
+        n = math.sqrt(zx * zx + zy * zy + zz * zz)
+        zx, zy, zz = zx / n, zy / n, zz / n
+        thrust = self.model.mass_kg * (g - acc[2]) / zz
+        q = quat_from_rotmat_f(*attitude_from_thrust_axis_f(zx, zy, zz, ref.yaw_rad))
+        return finish_attitude(
+            q,
+            (0.0, 0.0, ref.yaw_rate_rad_s),
+            thrust,
+            self.limits,
+            state,
+            PidState(state.t_s, np.array(integral), np.array(floats(state.vel_ned_m_s))),
+            (e, ed, (math.nan,) * 4, (*acc, math.nan)),
+        )

@@ -12,20 +12,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
-import numpy as np
-
-from gcs.flatness import flat_state
-from gcs.laws.base import LawDiagnostics, LawStep, OutputKind, no_diagnostics_vector
-from gcs.laws.common import errors, finish, limits_from_gains
+from gcs.flatness import flat_state_f
+from gcs.laws.base import LawStep, OutputKind
+from gcs.laws.common import errors_f, finish_attitude, floats, limits_from_gains
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
-from gcs.types import AttitudeThrustSetpoint, VehicleState
+from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
-from trajectories.rotations import quat_from_rotmat, rotmat_from_quat
-
-_E3 = np.array([0.0, 0.0, 1.0])
+from trajectories.rotations import quat_from_rotmat_f
 
 
 @dataclass(frozen=True)
@@ -61,28 +58,53 @@ class Se3:
     def initial_state(self) -> Se3State:
         return Se3State()
 
+    @cached_property
+    def _inertia(self) -> list[float]:
+        return floats(self.model.inertia_kg_m2)
+
     def step(self, law_state: Se3State, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, g = self.model.mass_kg, self.model.gravity_m_s2
-        e, ed = errors(state, ref)
-        A = -self.kx * e - self.kv * ed - m * g * _E3 + m * ref.acc_ned_m_s2
-        n = float(np.linalg.norm(A))
-        b3d = -A / n if n > 1e-9 else _E3.copy()
-        b1d = np.array([math.cos(ref.yaw_rad), math.sin(ref.yaw_rad), 0.0])
-        b2d = np.cross(b3d, b1d)
-        b2d /= max(float(np.linalg.norm(b2d)), 1e-9)
-        Rd = np.column_stack((np.cross(b2d, b3d), b2d, b3d))
-        thrust = float(-A @ (rotmat_from_quat(state.q_ned_frd) @ _E3))
-        ff = flat_state(
-            ref.acc_ned_m_s2,
-            ref.jerk_ned_m_s3,
-            ref.snap_ned_m_s4,
+        kx, kv = self.kx, self.kv
+        e, ed = errors_f(state, ref)
+        ra = floats(ref.acc_ned_m_s2)
+        # A = -kx e_x - kv e_v - m g e3 + m a_d.
+        Ax = -kx * e[0] - kv * ed[0] + m * ra[0]
+        Ay = -kx * e[1] - kv * ed[1] + m * ra[1]
+        Az = -kx * e[2] - kv * ed[2] - m * g + m * ra[2]
+        n = math.sqrt(Ax * Ax + Ay * Ay + Az * Az)
+        # b3d = -A/|A|, b1d = (cos psi, sin psi, 0), b2d = b3d x b1d / |.|, b1 = b2d x b3d.
+        b3x, b3y, b3z = (-Ax / n, -Ay / n, -Az / n) if n > 1e-9 else (0.0, 0.0, 1.0)
+        c, s = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
+        b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
+        nb = max(math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z), 1e-9)
+        b2x, b2y, b2z = b2x / nb, b2y / nb, b2z / nb
+        b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+        q = quat_from_rotmat_f(b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
+        # f = -A . (R e3): the thrust projected on the current body down axis.
+        w, x, y, z = floats(state.q_ned_frd)
+        thrust = -(
+            Ax * (2.0 * (x * z + w * y))
+            + Ay * (2.0 * (y * z - w * x))
+            + Az * (1.0 - 2.0 * (x * x + y * y))
+        )
+        ff = flat_state_f(
+            ra,
+            floats(ref.jerk_ned_m_s3),
+            floats(ref.snap_ned_m_s4),
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
             ref.yaw_acc_rad_s2,
-            mass_kg=m,
-            gravity_m_s2=g,
-            inertia_kg_m2=self.model.inertia_kg_m2,
+            m,
+            g,
+            self._inertia,
         )
-        raw = AttitudeThrustSetpoint(quat_from_rotmat(Rd), ff.omega_frd_rad_s, thrust)
-        diag = LawDiagnostics(e, ed, no_diagnostics_vector(4), no_diagnostics_vector(4))
-        return finish(raw, self.limits, state, Se3State(state.t_s), diag)
+        nan4 = (math.nan,) * 4
+        return finish_attitude(
+            q,
+            ff.omega_frd_rad_s,
+            thrust,
+            self.limits,
+            state,
+            Se3State(state.t_s),
+            (e, ed, nan4, nan4),
+        )

@@ -11,16 +11,19 @@ as an offset.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from gcs.flatness import flat_state
-from gcs.laws.base import LawDiagnostics, LawStep, OutputKind
-from gcs.laws.common import errors, finish, limits_from_gains, time_step
+from gcs.flatness import flat_state_f
+from gcs.laws.base import LawStep, OutputKind
+from gcs.laws.common import finish_attitude, floats, limits_from_gains, time_step
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
 from gcs.laws.validation import Limits
-from gcs.types import AttitudeThrustSetpoint, FloatArray, VehicleState
+from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 
@@ -91,34 +94,70 @@ class Smc2:
     def initial_state(self) -> Smc2State:
         return Smc2State()
 
-    def step(self, law_state: Smc2State, state: VehicleState, ref: FlatOutput) -> LawStep:
+    @cached_property
+    def _per_axis(
+        self,
+    ) -> tuple[tuple[float, float, float, float, Callable[[float], float]], ...]:
+        """(c1, c0, k, alpha, sw) per NED axis as plain floats, built once."""
         gk = self.gains
-        e, ed = errors(state, ref)
+        return tuple(
+            (c1, c0, k, alpha, switching_function(gk.switching, tau))
+            for c1, c0, k, alpha, tau in zip(
+                gk.c1.tolist(),
+                gk.c0.tolist(),
+                gk.k.tolist(),
+                gk.alpha.tolist(),
+                gk.tau.tolist(),
+                strict=True,
+            )
+        )
+
+    @cached_property
+    def _inertia(self) -> list[float]:
+        return floats(self.model.inertia_kg_m2)
+
+    def step(self, law_state: Smc2State, state: VehicleState, ref: FlatOutput) -> LawStep:
+        lim = self.gains.max_integral_m_s
         dt = time_step(law_state.t_s, state.t_s)
-        integral = np.clip(
-            law_state.integral_ned_m_s + e * dt, -gk.max_integral_m_s, gk.max_integral_m_s
-        )
-        s = ed + gk.c1 * e + gk.c0 * integral
-        sw = np.array(
-            [switching_function(gk.switching, float(gk.tau[i]))(float(s[i])) for i in range(3)]
-        )
-        acc = ref.acc_ned_m_s2 - gk.c1 * ed - gk.c0 * e - gk.k * s - gk.alpha * sw
-        fs = flat_state(
+        e, ed, integral, s, acc = [], [], [], [], []
+        for (c1, c0, k, alpha, sw), p, v, pd, vd, ad, i0 in zip(
+            self._per_axis,
+            floats(state.pos_ned_m),
+            floats(state.vel_ned_m_s),
+            floats(ref.pos_ned_m),
+            floats(ref.vel_ned_m_s),
+            floats(ref.acc_ned_m_s2),
+            floats(law_state.integral_ned_m_s),
+            strict=True,
+        ):
+            ei, edi = p - pd, v - vd
+            ii = min(max(i0 + ei * dt, -lim), lim)
+            # s = e' + c1 e + c0 int(e); a = a_d - c1 e' - c0 e - k s - alpha sw(s).
+            si = edi + c1 * ei + c0 * ii
+            e.append(ei)
+            ed.append(edi)
+            integral.append(ii)
+            s.append(si)
+            acc.append(ad - c1 * edi - c0 * ei - k * si - alpha * sw(si))
+        m = self.model
+        fs = flat_state_f(
             acc,
-            ref.jerk_ned_m_s3,
-            ref.snap_ned_m_s4,
+            floats(ref.jerk_ned_m_s3),
+            floats(ref.snap_ned_m_s4),
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
             ref.yaw_acc_rad_s2,
-            mass_kg=self.model.mass_kg,
-            gravity_m_s2=self.model.gravity_m_s2,
-            inertia_kg_m2=self.model.inertia_kg_m2,
+            m.mass_kg,
+            m.gravity_m_s2,
+            self._inertia,
         )
-        raw = AttitudeThrustSetpoint(fs.q_ned_frd, fs.omega_frd_rad_s, fs.thrust_n)
-        diag = LawDiagnostics(
-            pos_err_ned_m=e,
-            vel_err_ned_m_s=ed,
-            sliding_surface=np.concatenate((s, [np.nan])),
-            v=np.concatenate((acc, [np.nan])),
+        nan = math.nan
+        return finish_attitude(
+            fs.q_ned_frd,
+            fs.omega_frd_rad_s,
+            fs.thrust_n,
+            self.limits,
+            state,
+            Smc2State(state.t_s, np.array(integral)),
+            (e, ed, (*s, nan), (*acc, nan)),
         )
-        return finish(raw, self.limits, state, Smc2State(state.t_s, integral), diag)

@@ -6,25 +6,27 @@ phi'' = l u3/Ix (eqs. 7-11), with G = g + z''. Sliding surfaces (30-32), reachin
 corrected flat-output derivatives v1..v3 (48-50) fed to the flatness inversion (16, 28, 29).
 The paper leaves yaw uncontrolled; we add psi'' = l u4/Iz (eq. 6 without coupling) with the
 surface s_psi = e4' + b41 e4. e2'' and e2''' come from the measured attitude through the model:
-x'' = theta G, x''' = theta' G + theta z''' (z''' := zd'''). See docs/theory_control.md.
+x'' = theta G, x''' = theta' G + theta z''' (z''' := zd'''). See docs/theory.md (Part III).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from gcs.frames import ned_to_paper, paper_euler, paper_torque_to_frd, wrap_angle
-from gcs.laws.base import LawDiagnostics, LawStep, OutputKind
-from gcs.laws.common import errors, finish, limits_from_gains, time_step
+from gcs.frames import wrap_angle
+from gcs.laws.base import LawStep, OutputKind
+from gcs.laws.common import finish_torque, floats, limits_from_gains, time_step
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
 from gcs.laws.validation import Limits
-from gcs.types import FloatArray, TorqueThrustSetpoint, VehicleState
+from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
+from trajectories.rotations import euler_from_quat
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,12 +84,16 @@ class Smc4Gains:
 
 
 def _chain(
-    e: FloatArray, ref4: float, b: FloatArray, alpha: float, sw: Callable[[float], float]
+    e: Sequence[float],
+    ref4: float,
+    b: Sequence[float],
+    alpha: float,
+    sw: Callable[[float], float],
 ) -> tuple[float, float]:
-    """Relative-degree-4 channel: (s, v) for errors e = (e, e', e'', e''')."""
+    """Relative-degree-4 channel: (s, v) for errors e = (e, e', e'', e''') (eqs. 31, 49)."""
     b3, b2, b1 = b
-    s = float(e[3] + b3 * e[2] + b2 * e[1] + b1 * e[0])
-    v = float(ref4 - b3 * e[3] - b2 * e[2] - b1 * e[1] - alpha * sw(s))
+    s = e[3] + b3 * e[2] + b2 * e[1] + b1 * e[0]
+    v = ref4 - b3 * e[3] - b2 * e[2] - b1 * e[1] - alpha * sw(s)
     return s, v
 
 
@@ -116,25 +122,46 @@ class Smc4:
     def initial_state(self) -> Smc4State:
         return Smc4State()
 
+    @cached_property
+    def _consts(
+        self,
+    ) -> tuple[list[float], list[float], list[Callable[[float], float]], list[float]]:
+        """(b2 coefficients, alphas, switching functions, inertia) as plain floats, built once."""
+        gk = self.gains
+        sws = [switching_function(gk.switching, t) for t in gk.tau.tolist()]
+        return gk.b2.tolist(), gk.alpha.tolist(), sws, floats(self.model.inertia_kg_m2)
+
     def step(self, law_state: Smc4State, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, gk = self.model, self.gains
         g, M, arm = m.gravity_m_s2, m.mass_kg, m.arm_length_m
-        Ix, Iy, Iz = (float(c) for c in m.inertia_kg_m2)
-        sws = [switching_function(gk.switching, float(t)) for t in gk.tau]
+        b2, alpha, sws, (Ix, Iy, Iz) = self._consts
 
-        # Everything below is in the paper frame (x north, y west, z up; FLU body).
-        p, v = ned_to_paper(state.pos_ned_m), ned_to_paper(state.vel_ned_m_s)
-        rd = [ned_to_paper(ref.derivative(k)) for k in range(5)]
-        (phi, theta, _psi), (phi1, theta1, psi1) = paper_euler(
-            state.q_ned_frd, state.omega_frd_rad_s
-        )
-        psi = _psi
+        # Everything below is in the paper frame (x north, y west, z up; FLU body):
+        # p_paper = (n, -e, -d), and likewise for every reference derivative.
+        pn, pe, pd = floats(state.pos_ned_m)
+        vn, ve, vd = floats(state.vel_ned_m_s)
+        p, v = (pn, -pe, -pd), (vn, -ve, -vd)
+        rd = []
+        for k in range(5):
+            a, b, c = floats(ref.derivative(k))
+            rd.append((a, -b, -c))
+        # Paper Euler angles (phi, theta, psi) = (roll, -pitch, -yaw) and their rates, from
+        # the ZYX kinematics of the FRD body rates.
+        qm = floats(state.q_ned_frd)
+        roll, pitch, yaw = euler_from_quat(qm)
+        wp, wq, wr = floats(state.omega_frd_rad_s)
+        sr, cr = math.sin(roll), math.cos(roll)
+        cp, tp = math.cos(pitch), math.tan(pitch)
+        phi, theta, psi = roll, -pitch, -yaw
+        phi1 = wp + (wq * sr + wr * cr) * tp
+        theta1 = -(wq * cr - wr * sr)
+        psi1 = -((wq * sr + wr * cr) / cp)
         psi_d, psi_d1, psi_d2 = -ref.yaw_rad, -ref.yaw_rate_rad_s, -ref.yaw_acc_rad_s2
 
         # z channel (relative degree 2): eqs. (30), (48), (45).
         e1, e1d = p[2] - rd[0][2], v[2] - rd[1][2]
         s_z = e1d + gk.b11 * e1
-        v1 = rd[2][2] - gk.b11 * e1d - gk.alpha[0] * sws[0](s_z)
+        v1 = rd[2][2] - gk.b11 * e1d - alpha[0] * sws[0](s_z)
         u1 = M * (g + v1)
         if gk.tilt_compensation:
             u1 /= max(math.cos(phi) * math.cos(theta), 0.5)
@@ -146,8 +173,9 @@ class Smc4:
         # Horizontal acceleration through the model, x'' = theta G and y'' = -phi G, minus an
         # optional first-order estimate of what the model misses (drag, wind): the velocity
         # difference over the last step against the model acceleration held over it.
-        model_acc = np.array([theta * G, -phi * G])
+        mx, my = theta * G, -phi * G
         dist = law_state.disturbance_xy_m_s2
+        dx, dy = floats(dist)
         dt = time_step(law_state.t_s, state.t_s)
         T = gk.observer_time_constant_s
         if (
@@ -156,36 +184,46 @@ class Smc4:
             and law_state.vel_paper_m_s is not None
             and law_state.model_acc_xy_m_s2 is not None
         ):
-            measured = (v[:2] - law_state.vel_paper_m_s[:2]) / dt
-            innovation = 0.5 * (law_state.model_acc_xy_m_s2 + model_acc) - measured
-            dist = dist + (dt / (T + dt)) * (innovation - dist)
+            pvx, pvy = floats(law_state.vel_paper_m_s[:2])
+            pmx, pmy = floats(law_state.model_acc_xy_m_s2)
+            gain = dt / (T + dt)
+            dx = dx + gain * ((0.5 * (pmx + mx) - (v[0] - pvx) / dt) - dx)
+            dy = dy + gain * ((0.5 * (pmy + my) - (v[1] - pvy) / dt) - dy)
+            dist = np.array([dx, dy])
 
         # x channel (relative degree 4): x'' = theta G, x''' = theta' G + theta z'''.
-        x2, x3 = model_acc[0] - dist[0], theta1 * G + theta * z3
-        ex = np.array([p[0] - rd[0][0], v[0] - rd[1][0], x2 - rd[2][0], x3 - rd[3][0]])
-        s_x, v2 = _chain(ex, rd[4][0], gk.b2, gk.alpha[1], sws[1])
+        x2, x3 = mx - dx, theta1 * G + theta * z3
+        ex = (p[0] - rd[0][0], v[0] - rd[1][0], x2 - rd[2][0], x3 - rd[3][0])
+        s_x, v2 = _chain(ex, rd[4][0], b2, alpha[1], sws[1])
         u2 = (Iy / arm) * _angle_acc(v2, x2, x3, G, z3, z4)
 
         # y channel: y'' = -phi G, y''' = -(phi' G + phi z''').
-        y2, y3 = model_acc[1] - dist[1], -(phi1 * G + phi * z3)
-        ey = np.array([p[1] - rd[0][1], v[1] - rd[1][1], y2 - rd[2][1], y3 - rd[3][1]])
-        s_y, v3 = _chain(ey, rd[4][1], gk.b2, gk.alpha[2], sws[2])
+        y2, y3 = my - dy, -(phi1 * G + phi * z3)
+        ey = (p[1] - rd[0][1], v[1] - rd[1][1], y2 - rd[2][1], y3 - rd[3][1])
+        s_y, v3 = _chain(ey, rd[4][1], b2, alpha[2], sws[2])
         u3 = (Ix / arm) * -_angle_acc(v3, y2, y3, G, z3, z4)
 
         # yaw channel (ours): psi'' = l u4 / Iz.
         e4, e4d = wrap_angle(psi - psi_d), psi1 - psi_d1
         s_psi = e4d + gk.b41 * e4
-        v4 = psi_d2 - gk.b41 * e4d - gk.alpha[3] * sws[3](s_psi)
+        v4 = psi_d2 - gk.b41 * e4d - alpha[3] * sws[3](s_psi)
         u4 = (Iz / arm) * v4
 
-        raw = TorqueThrustSetpoint(float(u1), paper_torque_to_frd(u2, u3, u4, arm))
-        pos_err, vel_err = errors(state, ref)
-        diag = LawDiagnostics(
-            pos_err_ned_m=pos_err,
-            vel_err_ned_m_s=vel_err,
-            # paper (x, y, z, psi) -> NED axes: (x, -y, -z, -psi)
-            sliding_surface=np.array([s_x, -s_y, -s_z, -s_psi]),
-            v=np.array([v2, -v3, -v1, -v4]),
+        # Paper torque (l u3, l u2, l u4) about FLU is (l u3, -l u2, -l u4) about FRD.
+        torque = (arm * u3, -(arm * u2), -(arm * u4))
+        rp, rv = rd[0], rd[1]
+        new_state = Smc4State(state.t_s, np.array(v), np.array([mx, my]), dist)
+        return finish_torque(
+            float(u1),
+            torque,
+            self.limits,
+            qm,
+            new_state,
+            (
+                (pn - rp[0], pe + rp[1], pd + rp[2]),
+                (vn - rv[0], ve + rv[1], vd + rv[2]),
+                # paper (x, y, z, psi) -> NED axes: (x, -y, -z, -psi)
+                (s_x, -s_y, -s_z, -s_psi),
+                (v2, -v3, -v1, -v4),
+            ),
         )
-        new_state = Smc4State(state.t_s, v.copy(), model_acc, dist)
-        return finish(raw, self.limits, state, new_state, diag)
