@@ -1,0 +1,105 @@
+"""Smoke test of the installed console scripts, run as a user runs them (real subprocesses).
+
+Every command has `--help` with an example (DESIGN §5) and exits 0; bad input gets one line
+on stderr naming the problem and a non-zero exit, never a traceback (DESIGN §2).
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.integration
+
+TIMEOUT_S = 60
+
+
+def script(name: str) -> str:
+    """The console script installed beside this interpreter (the venv the tests run in)."""
+    here = Path(sys.executable).parent / name
+    found = str(here) if here.exists() else shutil.which(name)
+    assert found, f"console script {name!r} is not installed: pip install -e '.[dev]'"
+    return found
+
+
+def run(argv: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [script(argv[0]), *argv[1:]],
+        capture_output=True, text=True, timeout=TIMEOUT_S, cwd=cwd, stdin=subprocess.DEVNULL,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["gcs", "--help"],
+        ["gcs", "fly", "--help"],
+        ["gcs", "plan", "--help"],
+        ["gcs", "replay", "--help"],
+        ["gcs", "paper", "--help"],
+        ["gcs", "bench", "--help"],
+        ["sitl-plant", "--help"],
+    ],
+    ids=" ".join,
+)
+def test_help_exits_0_and_shows_an_example(argv: list[str], tmp_path: Path) -> None:
+    p = run(argv, tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr == ""
+    text = p.stdout
+    prog = argv[0] if len(argv) == 2 else f"{argv[0]} {argv[1]}"
+    assert text.startswith(f"usage: {prog}"), text[:80]
+    at = text.lower().find("example")
+    assert at >= 0, text
+    assert f"{argv[0]} " in text[at:]  # and the example is a command line of this program
+    assert list(tmp_path.iterdir()) == []  # --help writes nothing
+
+
+def test_gcs_help_lists_every_subcommand(tmp_path: Path) -> None:
+    text = run(["gcs", "--help"], tmp_path).stdout
+    for name in ("fly", "plan", "replay", "paper", "bench"):
+        assert f"    {name} " in text, name
+
+
+def assert_one_line_error(p: subprocess.CompletedProcess[str], prog: str, *names: str) -> None:
+    assert p.returncode not in (0, None), p
+    err = p.stderr.strip()
+    assert "Traceback" not in p.stderr, p.stderr
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith(f"{prog}: error: "), err
+    for name in names:
+        assert name in err, (name, err)
+
+
+@pytest.mark.parametrize("command", ["fly", "plan"])
+def test_missing_mission_file_is_one_line_and_exit_2(command: str, tmp_path: Path) -> None:
+    p = run(["gcs", command, "no/such/mission.toml"], tmp_path)
+    assert_one_line_error(p, f"gcs {command}", "no/such/mission.toml")
+    assert p.returncode == 2
+    assert list(tmp_path.iterdir()) == []  # no log, no runs/ directory for a refused flight
+
+
+@pytest.mark.parametrize("command", ["fly", "plan"])
+def test_malformed_mission_file_is_one_line_and_exit_2(command: str, tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[mission\nname = 'x'\n", encoding="utf-8")
+    p = run(["gcs", command, str(bad)], tmp_path)
+    assert_one_line_error(p, f"gcs {command}", "bad.toml")
+    assert p.returncode == 2
+
+
+def test_replay_of_a_missing_or_foreign_file_is_one_line(tmp_path: Path) -> None:
+    assert_one_line_error(run(["gcs", "replay", "gone.mcap"], tmp_path), "gcs replay", "gone.mcap")
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file\n" * 10)
+    p = run(["gcs", "replay", str(junk)], tmp_path)
+    assert_one_line_error(p, "gcs replay", "junk.mcap", "not an MCAP file")
+
+
+def test_sitl_plant_with_a_missing_vehicle_file_is_one_line(tmp_path: Path) -> None:
+    p = run(["sitl-plant", "--vehicle", "no/such/vehicle.toml"], tmp_path)
+    assert_one_line_error(p, "sitl-plant", "no/such/vehicle.toml")
