@@ -1,0 +1,93 @@
+"""`gcs paper` through the command line (issue 3): the JSON table and the figures.
+
+`--quick --json` is the smoke run (smc4 and smc2, nominal and +-20 %, plus smc4 with sgn
+switching); `--out DIR --json` is the full sweep (every law), the one that writes the figures.
+About 8 s and 20 s of CPU.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gcs.cli import main
+
+pytestmark = pytest.mark.slow
+
+PERTURBATIONS = {0.0, 0.2, -0.2}
+ALL_LAWS = ("smc4", "smc2", "ff", "pid", "se3")
+METRIC_KEYS = ("rms_pos_err_m", "max_pos_err_m", "final_pos_err_m", "chattering", "effort")
+FIGURES = ("fig3_position.png", "fig4_attitude.png", "fig5_path3d.png", "fig6_inputs_surfaces.png")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def expected_cases(laws: tuple[str, ...]) -> set[tuple[str, str, float]]:
+    """Every law nominal and +-20 %, and smc4 with sgn switching (the chattering baseline)."""
+    rows = {(law, "default", p) for law in laws for p in PERTURBATIONS}
+    return rows | {("smc4", "sgn", p) for p in PERTURBATIONS}
+
+
+def paper(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[dict[str, Any], str]:
+    code = main(["paper", *argv])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    return json.loads(out), err  # stdout is exactly one JSON object (progress on stderr)
+
+
+def check_rows(doc: dict[str, Any], laws: tuple[str, ...]) -> None:
+    rows = doc["cases"]
+    got = [(r["law"], r["variant"], r["perturbation"]) for r in rows]
+    assert len(got) == len(set(got))  # no case twice
+    assert set(got) == expected_cases(laws)
+    for r in rows:
+        for key in METRIC_KEYS:
+            v = r[key]
+            assert isinstance(v, float) and math.isfinite(v) and v >= 0.0, (r["law"], key, v)
+        assert (
+            r["final_pos_err_m"] <= r["max_pos_err_m"] and r["rms_pos_err_m"] <= r["max_pos_err_m"]
+        )
+        assert r["effort"] > 0.0  # it flew: the thrust carried the weight
+        assert r["model"] == doc["model"] == "paper"
+
+
+def test_quick_json_has_every_case_and_metric(capsys: pytest.CaptureFixture[str]) -> None:
+    doc, err = paper(capsys, "--quick", "--json")
+    check_rows(doc, ("smc4", "smc2"))
+    assert doc["figures"] == []  # --quick draws nothing
+    n = len(expected_cases(("smc4", "smc2")))
+    assert sum(1 for line in err.splitlines() if line.startswith("[")) == n  # progress shown
+
+
+def png_size(data: bytes) -> tuple[int, int]:
+    """(width, height) from a PNG's IHDR chunk (which must come first)."""
+    assert data[:8] == PNG_SIGNATURE
+    length, kind = struct.unpack(">I4s", data[8:16])
+    assert kind == b"IHDR" and length == 13
+    width, height = struct.unpack(">II", data[16:24])
+    return int(width), int(height)
+
+
+def test_full_sweep_writes_figures_3_to_6(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out_dir = tmp_path / "paper_out"  # does not exist yet: gcs paper creates it
+    doc, _ = paper(capsys, "--out", str(out_dir), "--json")
+    check_rows(doc, ALL_LAWS)
+    listed = {Path(p).name for p in doc["figures"]}
+    assert set(FIGURES) <= listed
+    assert {p.name for p in out_dir.iterdir()} == listed  # every file written is reported
+    import matplotlib.image
+
+    for name in FIGURES:
+        data = (out_dir / name).read_bytes()
+        width, height = png_size(data)
+        assert width >= 600 and height >= 400, (name, width, height)
+        assert len(data) > 20_000, (name, len(data))  # curves, axes and text, not a blank page
+        pixels = matplotlib.image.imread(out_dir / name)  # decodes: not truncated
+        assert pixels.shape[:2] == (height, width)
+        assert float(pixels[..., :3].std()) > 0.02, name
