@@ -304,6 +304,21 @@ def test_display_channels_are_decimated_and_sequences_are_gapless(log: McapConte
         assert all(m.publish_time == m.log_time for m in msgs), topic
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="gcs/commands/fly.py logs its 'built-in emulator' info event (and the link/user "
+    "error events) with log.event(0, ...): log time 0 instead of the link clock, so the log "
+    "starts before the flight and `gcs replay` offsets every phase by the clock's origin "
+    "(1 s in lockstep; the machine's uptime in a real-time flight: duration_s ~ uptime)",
+)
+def test_every_message_is_stamped_on_the_flight_clock(log: McapContent) -> None:
+    """Nothing in the log predates the first MAVLink frame: the log's time span is the
+    flight's, which is what `gcs replay` reports as its duration and phase times."""
+    first_frame = log.on(RAW)[0].log_time
+    early = [(m.topic, m.log_time, m.data[:60]) for m in log.messages if m.log_time < first_frame]
+    assert not early
+
+
 def test_phases_are_logged_in_the_order_the_flight_went_through_them(
     log: McapContent, flown: FlownLog
 ) -> None:
@@ -446,6 +461,11 @@ ALTERATIONS: dict[str, tuple[str, Callable[[dict[str, Any]], None]]] = {
         "setpoint.thrust_n",
         lambda d: d["setpoint"].update(thrust_n=math.nextafter(d["setpoint"]["thrust_n"], 9.0)),
     ),
+    # an input, not an output: the re-run sees another state, so its setpoint differs
+    "state input": (
+        "setpoint.",  # whichever field of the validated setpoint compares first
+        lambda d: d["state"]["vel_ned_m_s"].__setitem__(0, d["state"]["vel_ned_m_s"][0] + 0.05),
+    ),
     # a visibly different quaternion before validation
     "raw quaternion": (
         "raw_setpoint.q_ned_frd[1]",
@@ -481,4 +501,5 @@ def test_replay_verify_fails_on_one_altered_setpoint(
     assert code == 1, err
     v = json.loads(out)["verify"]
     assert not v["ok"] and v["divergence"]["step"] == target == v["steps_checked"]
-    assert v["divergence"]["field"] == field_path
+    field = v["divergence"]["field"]
+    assert field == field_path or (field_path.endswith(".") and field.startswith(field_path))
