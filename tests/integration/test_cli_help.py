@@ -103,3 +103,12 @@ def test_replay_of_a_missing_or_foreign_file_is_one_line(tmp_path: Path) -> None
 def test_sitl_plant_with_a_missing_vehicle_file_is_one_line(tmp_path: Path) -> None:
     p = run(["sitl-plant", "--vehicle", "no/such/vehicle.toml"], tmp_path)
     assert_one_line_error(p, "sitl-plant", "no/such/vehicle.toml")
+
+
+def test_unreachable_vehicle_is_one_line_and_exit_3(free_udp_port: int, tmp_path: Path) -> None:
+    log = tmp_path / "x.mcap"
+    p = run(["gcs", "fly", "--connect", f"udpout:127.0.0.1:{free_udp_port}",
+             "--connect-timeout", "1", "--log", str(log)], tmp_path)  # fmt: skip
+    assert_one_line_error(p, "gcs fly", "no vehicle heartbeat within 1 s")
+    assert p.returncode == 3
+    assert log.stat().st_size > 0  # the log of the failed attempt is kept
