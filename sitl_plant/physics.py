@@ -176,43 +176,6 @@ def motor_lag(c: PhysicsCoeffs, dt_s: float) -> MotorLag:
     return MotorLag(math.exp(-dt_s / c.motor_tau_s), math.exp(-0.5 * dt_s / c.motor_tau_s))
 
 
-def _rates(
-    vn: float,
-    ve: float,
-    vd: float,
-    qw: float,
-    qx: float,
-    qy: float,
-    qz: float,
-    p: float,
-    q: float,
-    r: float,
-    Tm: float,
-    tx: float,
-    ty: float,
-    tz: float,
-    c: PhysicsCoeffs,
-    wn: float,
-    we: float,
-    wd: float,
-) -> tuple[float, float, float, float, float, float, float, float, float, float]:
-    """(v', q', omega') for thrust per unit mass Tm and body torque; same maths as `_deriv`."""
-    k = c.drag_per_mass
-    ix, iy, iz, cw = c.ix, c.iy, c.iz, c.ang_drag
-    return (
-        -Tm * 2.0 * (qx * qz + qw * qy) - k * (vn - wn),
-        -Tm * 2.0 * (qy * qz - qw * qx) - k * (ve - we),
-        c.gravity - Tm * (1.0 - 2.0 * (qx * qx + qy * qy)) - k * (vd - wd),
-        0.5 * (-qx * p - qy * q - qz * r),
-        0.5 * (qw * p + qy * r - qz * q),
-        0.5 * (qw * q + qz * p - qx * r),
-        0.5 * (qw * r + qx * q - qy * p),
-        (tx - (iz - iy) * q * r - cw * p) / ix,
-        (ty - (ix - iz) * r * p - cw * q) / iy,
-        (tz - (iy - ix) * p * q - cw * r) / iz,
-    )
-
-
 def rk4_step_f(
     s: State13,
     motors: list[float],
@@ -226,17 +189,21 @@ def rk4_step_f(
 ) -> tuple[State13, list[float]]:
     """Advance (state, rotor thrusts) by one step with rotor commands `cmd` held (N).
 
-    Hand-unrolled classic RK4 (the position stages are not formed: nothing depends on
-    position, so p_end = p + h/6 (v1 + 2 v2 + 2 v3 + v4)).
+    Hand-unrolled classic RK4 on local floats (no per-stage calls, lists or attribute look-ups:
+    this runs at physics rate). Each stage evaluates the same right-hand side as `_deriv`:
+    v' = g e3 - (T/m) R e3 - k (v - wind), q' = q (0, omega) / 2,
+    omega' = J^-1 (tau - omega x J omega - c_w omega). The position stages are not formed:
+    nothing depends on position, so p_end = p + h/6 (v1 + 2 v2 + 2 v3 + v4).
     """
-    fm = c.max_motor_n
+    im, g, ix, iy, iz, k, cw, ax, ay, az, fm, _ = c
     c0, c1, c2, c3 = cmd
     c0 = fm if c0 > fm else (0.0 if c0 < 0.0 else c0)
     c1 = fm if c1 > fm else (0.0 if c1 < 0.0 else c1)
     c2 = fm if c2 > fm else (0.0 if c2 < 0.0 else c2)
     c3 = fm if c3 > fm else (0.0 if c3 < 0.0 else c3)
+    # First-order rotor lag, exact for a held command: thrusts at t0 + h/2 (h_i) and t0 + h (e_i).
     m0, m1, m2, m3 = motors
-    eh, ef = lag.decay_half, lag.decay_full
+    ef, eh = lag  # exp(-h/tau), exp(-h/(2 tau))
     h0, h1, h2, h3 = (
         c0 + (m0 - c0) * eh,
         c1 + (m1 - c1) * eh,
@@ -249,8 +216,6 @@ def rk4_step_f(
         c2 + (m2 - c2) * ef,
         c3 + (m3 - c3) * ef,
     )
-    ax, ay, az = c.tqx, c.tqy, c.tqz
-    im = c.inv_mass
     # Thrust per unit mass and torque at t0, t0 + h/2, t0 + h.
     Ta = (m0 + m1 + m2 + m3) * im
     xa = ax[0] * m0 + ax[1] * m1 + ax[2] * m2 + ax[3] * m3
@@ -264,37 +229,78 @@ def rk4_step_f(
     xc = ax[0] * e0 + ax[1] * e1 + ax[2] * e2 + ax[3] * e3
     yc = ay[0] * e0 + ay[1] * e1 + ay[2] * e2 + ay[3] * e3
     zc = az[0] * e0 + az[1] * e1 + az[2] * e2 + az[3] * e3
+    izy, ixz, iyx = iz - iy, ix - iz, iy - ix
 
     pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, p, q, r = s
     h = dt_s
     hh = 0.5 * h
-    k1 = _rates(vn, ve, vd, qw, qx, qy, qz, p, q, r, Ta, xa, ya, za, c, wn, we, wd)
-    vn2, ve2, vd2 = vn + hh * k1[0], ve + hh * k1[1], vd + hh * k1[2]
-    k2 = _rates(
-        vn2, ve2, vd2,
-        qw + hh * k1[3], qx + hh * k1[4], qy + hh * k1[5], qz + hh * k1[6],
-        p + hh * k1[7], q + hh * k1[8], r + hh * k1[9],
-        Tb, xb, yb, zb, c, wn, we, wd,
-    )  # fmt: skip
-    vn3, ve3, vd3 = vn + hh * k2[0], ve + hh * k2[1], vd + hh * k2[2]
-    k3 = _rates(
-        vn3, ve3, vd3,
-        qw + hh * k2[3], qx + hh * k2[4], qy + hh * k2[5], qz + hh * k2[6],
-        p + hh * k2[7], q + hh * k2[8], r + hh * k2[9],
-        Tb, xb, yb, zb, c, wn, we, wd,
-    )  # fmt: skip
-    vn4, ve4, vd4 = vn + h * k3[0], ve + h * k3[1], vd + h * k3[2]
-    k4 = _rates(
-        vn4, ve4, vd4,
-        qw + h * k3[3], qx + h * k3[4], qy + h * k3[5], qz + h * k3[6],
-        p + h * k3[7], q + h * k3[8], r + h * k3[9],
-        Tc, xc, yc, zc, c, wn, we, wd,
-    )  # fmt: skip
+    hq = 0.5 * hh  # quaternion stages carry 2 q' (exact: scaling by 2)
+    # k1 = f(y0) at t0 (rotor thrusts m).
+    tt = -Ta * 2.0
+    an1 = tt * (qx * qz + qw * qy) - k * (vn - wn)
+    ae1 = tt * (qy * qz - qw * qx) - k * (ve - we)
+    ad1 = g - Ta * (1.0 - 2.0 * (qx * qx + qy * qy)) - k * (vd - wd)
+    dw1 = -qx * p - qy * q - qz * r
+    dx1 = qw * p + qy * r - qz * q
+    dy1 = qw * q + qz * p - qx * r
+    dz1 = qw * r + qx * q - qy * p
+    dp1 = (xa - izy * q * r - cw * p) / ix
+    dq1 = (ya - ixz * r * p - cw * q) / iy
+    dr1 = (za - iyx * p * q - cw * r) / iz
+    # k2 = f(y0 + h/2 k1) at t0 + h/2 (rotor thrusts h).
+    vn2, ve2, vd2 = vn + hh * an1, ve + hh * ae1, vd + hh * ad1
+    qw2, qx2 = qw + hq * dw1, qx + hq * dx1
+    qy2, qz2 = qy + hq * dy1, qz + hq * dz1
+    p2, q2, r2 = p + hh * dp1, q + hh * dq1, r + hh * dr1
+    tt = -Tb * 2.0
+    an2 = tt * (qx2 * qz2 + qw2 * qy2) - k * (vn2 - wn)
+    ae2 = tt * (qy2 * qz2 - qw2 * qx2) - k * (ve2 - we)
+    ad2 = g - Tb * (1.0 - 2.0 * (qx2 * qx2 + qy2 * qy2)) - k * (vd2 - wd)
+    dw2 = -qx2 * p2 - qy2 * q2 - qz2 * r2
+    dx2 = qw2 * p2 + qy2 * r2 - qz2 * q2
+    dy2 = qw2 * q2 + qz2 * p2 - qx2 * r2
+    dz2 = qw2 * r2 + qx2 * q2 - qy2 * p2
+    dp2 = (xb - izy * q2 * r2 - cw * p2) / ix
+    dq2 = (yb - ixz * r2 * p2 - cw * q2) / iy
+    dr2 = (zb - iyx * p2 * q2 - cw * r2) / iz
+    # k3 = f(y0 + h/2 k2) at t0 + h/2.
+    vn3, ve3, vd3 = vn + hh * an2, ve + hh * ae2, vd + hh * ad2
+    qw3, qx3 = qw + hq * dw2, qx + hq * dx2
+    qy3, qz3 = qy + hq * dy2, qz + hq * dz2
+    p3, q3, r3 = p + hh * dp2, q + hh * dq2, r + hh * dr2
+    tt = -Tb * 2.0
+    an3 = tt * (qx3 * qz3 + qw3 * qy3) - k * (vn3 - wn)
+    ae3 = tt * (qy3 * qz3 - qw3 * qx3) - k * (ve3 - we)
+    ad3 = g - Tb * (1.0 - 2.0 * (qx3 * qx3 + qy3 * qy3)) - k * (vd3 - wd)
+    dw3 = -qx3 * p3 - qy3 * q3 - qz3 * r3
+    dx3 = qw3 * p3 + qy3 * r3 - qz3 * q3
+    dy3 = qw3 * q3 + qz3 * p3 - qx3 * r3
+    dz3 = qw3 * r3 + qx3 * q3 - qy3 * p3
+    dp3 = (xb - izy * q3 * r3 - cw * p3) / ix
+    dq3 = (yb - ixz * r3 * p3 - cw * q3) / iy
+    dr3 = (zb - iyx * p3 * q3 - cw * r3) / iz
+    # k4 = f(y0 + h k3) at t0 + h (rotor thrusts e).
+    vn4, ve4, vd4 = vn + h * an3, ve + h * ae3, vd + h * ad3
+    qw4, qx4 = qw + hh * dw3, qx + hh * dx3
+    qy4, qz4 = qy + hh * dy3, qz + hh * dz3
+    p4, q4, r4 = p + h * dp3, q + h * dq3, r + h * dr3
+    tt = -Tc * 2.0
+    an4 = tt * (qx4 * qz4 + qw4 * qy4) - k * (vn4 - wn)
+    ae4 = tt * (qy4 * qz4 - qw4 * qx4) - k * (ve4 - we)
+    ad4 = g - Tc * (1.0 - 2.0 * (qx4 * qx4 + qy4 * qy4)) - k * (vd4 - wd)
+    dw4 = -qx4 * p4 - qy4 * q4 - qz4 * r4
+    dx4 = qw4 * p4 + qy4 * r4 - qz4 * q4
+    dy4 = qw4 * q4 + qz4 * p4 - qx4 * r4
+    dz4 = qw4 * r4 + qx4 * q4 - qy4 * p4
+    dp4 = (xc - izy * q4 * r4 - cw * p4) / ix
+    dq4 = (yc - ixz * r4 * p4 - cw * q4) / iy
+    dr4 = (zc - iyx * p4 * q4 - cw * r4) / iz
     h6 = h / 6.0
-    qw = qw + h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-    qx = qx + h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-    qy = qy + h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-    qz = qz + h6 * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6])
+    h12 = 0.5 * h6
+    qw = qw + h12 * (dw1 + 2.0 * (dw2 + dw3) + dw4)
+    qx = qx + h12 * (dx1 + 2.0 * (dx2 + dx3) + dx4)
+    qy = qy + h12 * (dy1 + 2.0 * (dy2 + dy3) + dy4)
+    qz = qz + h12 * (dz1 + 2.0 * (dz2 + dz3) + dz4)
     inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     if qw < 0.0:
         inv = -inv
@@ -302,16 +308,16 @@ def rk4_step_f(
         pn + h6 * (vn + 2.0 * (vn2 + vn3) + vn4),
         pe + h6 * (ve + 2.0 * (ve2 + ve3) + ve4),
         pd + h6 * (vd + 2.0 * (vd2 + vd3) + vd4),
-        vn + h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
-        ve + h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
-        vd + h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
+        vn + h6 * (an1 + 2.0 * (an2 + an3) + an4),
+        ve + h6 * (ae1 + 2.0 * (ae2 + ae3) + ae4),
+        vd + h6 * (ad1 + 2.0 * (ad2 + ad3) + ad4),
         qw * inv,
         qx * inv,
         qy * inv,
         qz * inv,
-        p + h6 * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
-        q + h6 * (k1[8] + 2.0 * (k2[8] + k3[8]) + k4[8]),
-        r + h6 * (k1[9] + 2.0 * (k2[9] + k3[9]) + k4[9]),
+        p + h6 * (dp1 + 2.0 * (dp2 + dp3) + dp4),
+        q + h6 * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+        r + h6 * (dr1 + 2.0 * (dr2 + dr3) + dr4),
     ]
     return out, [e0, e1, e2, e3]
 

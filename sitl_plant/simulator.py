@@ -125,6 +125,8 @@ class Simulator:
         self._kd = _tuple3(g.rate_d_nm_s2_rad)
         self._ilim = _tuple3(g.rate_integrator_limit_nm)
         self._d_alpha = d_filter_alpha(g.rate_d_cutoff_hz, self._dt_s)
+        # rate_pid_f's trailing arguments, in order (one tuple: fewer look-ups per step).
+        self._rate_gains = (self._kp, self._ki, self._kd, self._ilim, self._d_alpha, self._dt_s)
 
         wind_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
         self._wind = (
@@ -304,59 +306,51 @@ class Simulator:
     def _reset_pid(self) -> None:
         self._pid = [0.0] * 10
 
-    def _body_torque(
-        self, q: list[float], omega: tuple[float, float, float]
-    ) -> tuple[float, float, float]:
-        """Torque for the active mode from the inner loops (q: w, x, y, z; omega: FRD)."""
-        mode = self._mode
-        if mode == _TORQUE:
-            return self._torque
-        if mode == _ATTITUDE:
+    def _loop_torque(self, s: list[float]) -> tuple[float, float, float]:
+        """Torque from the inner loops (attitude -> rates -> rate PID) for rigid-body floats s."""
+        omega = (s[10], s[11], s[12])
+        if self._mode == _ATTITUDE:
             # In ground contact the autopilot levels the setpoint and keeps only its heading, as
             # PX4 zeroes horizontal thrust while landed: a tilt the ground will not allow would
             # otherwise saturate the mixer and starve the collective thrust needed to lift off.
-            q_sp = _heading_only(self._q_sp) if self._landed else self._q_sp
+            landed = self._landed
+            q_sp = _heading_only(self._q_sp) if landed else self._q_sp
+            roll_p, pitch_p = self._att_p
             rate_sp = attitude_rate_setpoint_f(
-                (q[0], q[1], q[2], q[3]),
+                (s[6], s[7], s[8], s[9]),
                 q_sp,
                 self._omega_ff,
-                self._att_p[0],
-                self._att_p[1],
+                roll_p,
+                pitch_p,
                 self._yaw_w,
                 self._max_rate,
             )
         else:
+            landed = self._landed
             rate_sp = self._rate_sp
         pid = self._pid
-        frozen_integral = (pid[0], pid[1], pid[2])
-        torque = rate_pid_f(
-            pid,
-            rate_sp,
-            omega,
-            self._kp,
-            self._ki,
-            self._kd,
-            self._ilim,
-            self._d_alpha,
-            self._dt_s,
-        )
-        if self._landed:
+        if landed:
             # As PX4's rate controller: no integration while landed, so the integrators do not
             # wind up against ground contact before a take-off.
-            pid[0], pid[1], pid[2] = frozen_integral
-        return torque
+            frozen = (pid[0], pid[1], pid[2])
+            torque = rate_pid_f(pid, rate_sp, omega, *self._rate_gains)
+            pid[0], pid[1], pid[2] = frozen
+            return torque
+        return rate_pid_f(pid, rate_sp, omega, *self._rate_gains)
 
     def _step_full(self) -> None:
         s = self._s
-        if self._mode == _OFF:
+        mode = self._mode
+        if mode == _OFF:
             cmd = [0.0, 0.0, 0.0, 0.0]
         else:
-            tx, ty, tz = self._body_torque(s[6:10], (s[10], s[11], s[12]))
+            tx, ty, tz = self._torque if mode == _TORQUE else self._loop_torque(s)
             cmd = mix_f(self._thrust, tx, ty, tz, self._mixc)
         self._motor_cmd = cmd
-        if self._wind is not None:
-            wn, we, wd = self._wind.current
-            self._wind.step()
+        wind = self._wind
+        if wind is not None:
+            wn, we, wd = wind.current
+            wind.step()
         else:
             wn = we = wd = 0.0
         new, self._f = rk4_step_f(s, self._f, cmd, self._c, self._lag, self._dt_s, wn, we, wd)
@@ -364,14 +358,14 @@ class Simulator:
         self._s = new
 
     def _step_paper(self) -> None:
-        if self._mode == _OFF:
+        mode = self._mode
+        if mode == _OFF:
             u = (0.0, 0.0, 0.0, 0.0)
         else:
-            if self._mode == _TORQUE:
+            if mode == _TORQUE:
                 tx, ty, tz = self._torque
             else:
-                s = ned_from_paper_f(self._ps)
-                tx, ty, tz = self._body_torque(s[6:10], (s[10], s[11], s[12]))
+                tx, ty, tz = self._loop_torque(ned_from_paper_f(self._ps))
             u = inputs_from_frd(self._thrust, tx, ty, tz, self._pc.arm)
         self._u = u
         ps = rk4_step_paper_f(self._ps, u, self._pc, self._dt_s)

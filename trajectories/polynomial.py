@@ -68,6 +68,13 @@ class PiecewisePolynomial:
             stacked[:, : dc.shape[1], k, :] = dc
         self._stacked = stacked
         self._k_pow = np.arange(MAX_DERIVATIVE + 1, dtype=float)
+        # For `sample`: per segment, the stacked coefficients divided by T_i^k and flattened to
+        # (deg + 1, 5 * 4), so that one sample is the row of powers tau^j times this matrix.
+        scale = self._durations[:, None] ** -self._k_pow[None, :]  # (N, 5)
+        self._sample_coeffs = (stacked * scale[:, None, :, None]).reshape(
+            c.shape[0], c.shape[1], -1
+        )
+        self._tau_pow = np.arange(c.shape[1], dtype=float)
         self._knot_list = [float(x) for x in knots]
         self._dur_list = [float(x) for x in self._durations]
 
@@ -121,30 +128,17 @@ class PiecewisePolynomial:
         return float(np.sum(per_seg * self._durations ** (1 - 2 * r)))
 
     def sample(self, t_s: float) -> FlatOutput:
-        """One flat output (the controller's per-step call; same maths as `evaluate_all`)."""
+        """One flat output: the controller's per-step call (the maths of `evaluate_all`, as one
+        row-times-matrix product: p^(k)(t) = sum_j tau^j (j!/(j-k)!) a_j / T^k)."""
         t = float(t_s)
-        i = min(max(bisect.bisect_right(self._knot_list, t) - 1, 0), self.segments - 1)
-        T = self._dur_list[i]
-        tau = min(max((t - self._knot_list[i]) / T, 0.0), 1.0)
-        c = self._stacked[i]
-        out = c[-1].copy()
-        for j in range(c.shape[0] - 2, -1, -1):
-            out *= tau
-            out += c[j]
-        out /= (T**self._k_pow)[:, None]
-        if t < self._knot_list[0] or t > self._knot_list[-1]:
-            out[1:] = 0.0
-        return FlatOutput(
-            t,
-            out[0, :3],
-            out[1, :3],
-            out[2, :3],
-            out[3, :3],
-            out[4, :3],
-            float(out[0, 3]),
-            float(out[1, 3]),
-            float(out[2, 3]),
-        )
+        knots = self._knot_list
+        i = min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
+        tau = min(max((t - knots[i]) / self._dur_list[i], 0.0), 1.0)
+        out = tau**self._tau_pow @ self._sample_coeffs[i]  # (5 * 4,): derivative k, axis a
+        if t < knots[0] or t > knots[-1]:
+            out[4:] = 0.0
+        yaw, yaw1, yaw2 = out[3:12:4].tolist()
+        return FlatOutput(t, out[0:3], out[4:7], out[8:11], out[12:15], out[16:19], yaw, yaw1, yaw2)
 
     def evaluate_all(self, t_s: ArrayLike) -> FloatArray:
         """Derivatives 0..4 of all four axes in one pass: shape (len(t_s), 5, 4)."""

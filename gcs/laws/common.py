@@ -47,8 +47,14 @@ def time_step(prev_t_s: float | None, t_s: float) -> float:
     return dt if dt > 0.0 and math.isfinite(dt) else 0.0
 
 
+_F64 = np.dtype(np.float64)
+
+
 def floats(v: ArrayLike) -> list[float]:
     """A vector's entries as Python floats (one numpy call, not one per entry)."""
+    if type(v) is np.ndarray and v.dtype is _F64:
+        fast: list[float] = v.tolist()  # the common case, without asarray's overhead
+        return fast
     out: list[float] = np.asarray(v, dtype=float).tolist()
     return out
 
@@ -83,7 +89,10 @@ def finish_attitude(
     """Validate a raw attitude output, package the step (raw kept as the law produced it)."""
     raw = AttitudeThrustSetpoint(np.array(q), np.array(omega), thrust_n)
     qv, wv, tv, reasons = validate_attitude_f(q, omega, thrust_n, limits, state.q_ned_frd)
-    setpoint = AttitudeThrustSetpoint(np.array(qv), np.array(wv), tv)
+    if qv == tuple(q) and wv == tuple(omega) and tv == thrust_n:
+        setpoint = raw  # validation changed nothing (not even a rounding bit)
+    else:
+        setpoint = AttitudeThrustSetpoint(np.array(qv), np.array(wv), tv)
     return LawStep(setpoint, raw, law_state, diagnostics(*diag, reasons))
 
 
@@ -98,7 +107,10 @@ def finish_torque(
     """Validate a raw torque output, package the step."""
     raw = TorqueThrustSetpoint(thrust_n, np.array(torque))
     tv, cv, reasons = validate_torque_f(thrust_n, torque, limits, measured_q)
-    setpoint = TorqueThrustSetpoint(tv, np.array(cv))
+    if tv == thrust_n and cv == tuple(torque):
+        setpoint = raw  # validation changed nothing
+    else:
+        setpoint = TorqueThrustSetpoint(tv, np.array(cv))
     return LawStep(setpoint, raw, law_state, diagnostics(*diag, reasons))
 
 
