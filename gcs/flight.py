@@ -371,8 +371,10 @@ class FlightRunner:
         link.observers.append(self._log_mavlink)
         self.lockstep_clock: LockstepClock | None = None
         if config.lockstep:
-            self.lockstep_clock = LockstepClock()
-            link.clock = self.lockstep_clock
+            # keep a lockstep clock the caller already gave the link (its log stamps then agree)
+            clock = link.clock if isinstance(link.clock, LockstepClock) else LockstepClock()
+            self.lockstep_clock = clock
+            link.clock = clock
             link.tick = self._send_tick
 
     # ------------------------------------------------------------------ plumbing

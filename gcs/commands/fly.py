@@ -20,7 +20,10 @@ import json
 import shlex
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gcs.link.transport import Clock
 
 DEFAULT_RUNS_DIR = Path("runs")
 
@@ -118,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.flight import EXIT_LINK, EXIT_REFUSED, default_log_path
     from gcs.flightlog import FlightLogWriter, toml_metadata
     from gcs.link import LinkError
+    from gcs.link.transport import LockstepClock, SystemClock
     from gcs.mission import DEFAULT_MISSION, load_mission
 
     if not args.rate > 0 or args.rate > 1000:
@@ -131,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
         log = FlightLogWriter(log_path)
     except OSError as exc:
         raise UserError(f"{log_path}: cannot write the log: {exc}") from None
+    # One clock stamps the whole log: the link's (vehicle ticks in lockstep, else monotonic).
+    clock: Clock = LockstepClock() if args.lockstep else SystemClock()
     emulator: Any = None
     result: Any = None
     try:
@@ -149,19 +155,21 @@ def run(args: argparse.Namespace) -> int:
                 raise UserError("--backend mavsdk runs in real time; drop --lockstep")
             autopilot = "px4" if autopilot == "auto" else autopilot
             emulator, url = _start_embedded(args, vehicle_path, autopilot)
-            log.event(0, "info", f"built-in emulator ({autopilot}) on {url}")
+            log.event(clock.monotonic_ns(), "info", f"built-in emulator ({autopilot}) on {url}")
         if args.backend == "mavsdk":
             from gcs.backends.mavsdk_backend import fly_mavsdk
 
             result = fly_mavsdk(url, law, mission, args, log)
         else:
-            result = _fly_pymavlink(url, autopilot, law, mission, args, log, emulator is not None)
+            result = _fly_pymavlink(
+                url, autopilot, law, mission, args, log, emulator is not None, clock
+            )
     except LinkError as exc:
-        log.event(0, "error", str(exc))
+        log.event(clock.monotonic_ns(), "error", str(exc))
         print(f"gcs fly: error: {exc}", file=sys.stderr)
         return EXIT_LINK
     except UserError as exc:
-        log.event(0, "error", str(exc))
+        log.event(clock.monotonic_ns(), "error", str(exc))
         raise
     finally:
         if emulator is not None:
@@ -230,7 +238,7 @@ def geofence_for(mission: Any, radius: float | None, height: float | None) -> An
 
 def _fly_pymavlink(
     url: str, autopilot: str, law: Any, mission: Any, args: argparse.Namespace, log: Any,
-    embedded: bool,
+    embedded: bool, clock: Clock,
 ) -> Any:  # fmt: skip
     from gcs.flight import FlightConfig, FlightRunner
     from gcs.link import MavlinkLink, PymavlinkTransport
@@ -251,7 +259,7 @@ def _fly_pymavlink(
         invert_thr_mdl_fac=args.invert_thr_mdl_fac,
         status=not args.no_status and not args.json and sys.stderr.isatty(),
     )
-    link = MavlinkLink(PymavlinkTransport(url))
+    link = MavlinkLink(PymavlinkTransport(url), clock=clock)
     try:
         runner = FlightRunner(link, law, mission.vehicle_model, config, log, is_emulator=embedded)
         return runner.run(args.connect_timeout)

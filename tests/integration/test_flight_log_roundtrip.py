@@ -304,13 +304,6 @@ def test_display_channels_are_decimated_and_sequences_are_gapless(log: McapConte
         assert all(m.publish_time == m.log_time for m in msgs), topic
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gcs/commands/fly.py logs its 'built-in emulator' info event (and the link/user "
-    "error events) with log.event(0, ...): log time 0 instead of the link clock, so the log "
-    "starts before the flight and `gcs replay` offsets every phase by the clock's origin "
-    "(1 s in lockstep; the machine's uptime in a real-time flight: duration_s ~ uptime)",
-)
 def test_every_message_is_stamped_on_the_flight_clock(log: McapContent) -> None:
     """Nothing in the log predates the first MAVLink frame: the log's time span is the
     flight's, which is what `gcs replay` reports as its duration and phase times."""
