@@ -86,6 +86,66 @@ def attitude_from_thrust_axis_f(zx: float, zy: float, zz: float, yaw_rad: float)
     return (xx, yx, zx, xy, yy, zy, xz, yz, zz)
 
 
+class _FirstOrder(NamedTuple):
+    """What the first derivative of the map leaves for the second (see `flat_state_f`)."""
+
+    c: float  # specific thrust |f|
+    z_b: Vec3
+    R: Mat33
+    q: Quat
+    c1: float  # z_b . f'
+    z1: Vec3  # z_b'
+    sines: tuple[float, float, float, float]  # sin/cos of roll, then of pitch
+    euler_rates: tuple[float, float]  # phi', theta'
+    omega: Vec3
+
+
+def _first_order(
+    acc: Sequence[float], jerk: Sequence[float], yaw_rad: float, yaw_rate: float, g: float
+) -> _FirstOrder:
+    """Attitude and body rates of the flat output (c = 0 and no rates if free fall is asked)."""
+    (zx, zy, zz), c = thrust_direction_f(acc[0], acc[1], acc[2], g)
+    R = attitude_from_thrust_axis_f(zx, zy, zz, yaw_rad)
+    q = quat_from_rotmat_f(*R)
+    if c <= 0.0:
+        zero = (0.0, 0.0, 0.0)
+        return _FirstOrder(
+            0.0, (zx, zy, zz), R, q, 0.0, zero, (0.0, 1.0, 0.0, 1.0), (0.0, 0.0), zero
+        )
+    xbx, ybx, _, xby, yby, _, xbz, ybz, _ = R
+    # z_b' = z1 from f' = -jerk (differentiating f/|f|).
+    f1x, f1y, f1z = -jerk[0], -jerk[1], -jerk[2]
+    c1 = zx * f1x + zy * f1y + zz * f1z
+    z1x, z1y, z1z = (f1x - zx * c1) / c, (f1y - zy * c1) / c, (f1z - zz * c1) / c
+    roll, pitch, _ = euler_from_quat(q)
+    sr, cr = math.sin(roll), math.cos(roll)
+    sp, cp = math.sin(pitch), math.cos(pitch)
+    # omega_x = -y_b . z_b', omega_y = x_b . z_b'.
+    wx = -(ybx * z1x + yby * z1y + ybz * z1z)
+    wy = xbx * z1x + xby * z1y + xbz * z1z
+    # ZYX kinematics: wx = phi' - psi' sp, wy = th' cr + psi' cp sr, wz = -th' sr + psi' cp cr.
+    phi1 = wx + yaw_rate * sp
+    th1 = (wy - yaw_rate * cp * sr) / cr
+    wz = -th1 * sr + yaw_rate * cp * cr
+    return _FirstOrder(
+        c, (zx, zy, zz), R, q, c1, (z1x, z1y, z1z), (sr, cr, sp, cp), (phi1, th1), (wx, wy, wz)
+    )
+
+
+def flat_attitude_f(
+    acc: Sequence[float],
+    jerk: Sequence[float],
+    yaw_rad: float,
+    yaw_rate_rad_s: float,
+    mass_kg: float,
+    gravity_m_s2: float,
+) -> tuple[float, Quat, Vec3]:
+    """(thrust, q_ned_frd, omega_frd) of the flatness map: what an attitude setpoint needs
+    (the laws' per-step call; no snap, no torque)."""
+    fo = _first_order(acc, jerk, yaw_rad, yaw_rate_rad_s, gravity_m_s2)
+    return mass_kg * fo.c, fo.q, fo.omega
+
+
 def flat_state_f(
     acc: Sequence[float],
     jerk: Sequence[float],
@@ -98,36 +158,23 @@ def flat_state_f(
     inertia: Sequence[float],
 ) -> FlatStateF:
     """The exact flatness map on plain floats (3-sequences in, tuples out); see the module."""
-    (zx, zy, zz), c = thrust_direction_f(acc[0], acc[1], acc[2], gravity_m_s2)
-    R = attitude_from_thrust_axis_f(zx, zy, zz, yaw_rad)
-    q = quat_from_rotmat_f(*R)
-    if c <= 0.0:
+    fo = _first_order(acc, jerk, yaw_rad, yaw_rate_rad_s, gravity_m_s2)
+    if fo.c <= 0.0:
         zero = (0.0, 0.0, 0.0)
-        return FlatStateF(0.0, q, R, zero, zero, zero)
+        return FlatStateF(0.0, fo.q, fo.R, zero, zero, zero)
+    c, (zx, zy, zz), R, c1 = fo.c, fo.z_b, fo.R, fo.c1
+    (z1x, z1y, z1z), (sr, cr, sp, cp), (phi1, th1) = fo.z1, fo.sines, fo.euler_rates
+    wx, wy, wz = fo.omega
     xbx, ybx, _, xby, yby, _, xbz, ybz, _ = R
-    # z_b' = z1 and z_b'' = z2 from f' = -jerk, f'' = -snap (differentiating f/|f|).
+    psi1, psi2 = yaw_rate_rad_s, yaw_acc_rad_s2
+    # z_b'' = z2 from f' = -jerk and f'' = -snap.
     f1x, f1y, f1z = -jerk[0], -jerk[1], -jerk[2]
     f2x, f2y, f2z = -snap[0], -snap[1], -snap[2]
-    c1 = zx * f1x + zy * f1y + zz * f1z
-    z1x, z1y, z1z = (f1x - zx * c1) / c, (f1y - zy * c1) / c, (f1z - zz * c1) / c
     c2 = (z1x * f1x + z1y * f1y + z1z * f1z) + (zx * f2x + zy * f2y + zz * f2z)
     z2x = (f2x - c2 * zx - 2.0 * c1 * z1x) / c
     z2y = (f2y - c2 * zy - 2.0 * c1 * z1y) / c
     z2z = (f2z - c2 * zz - 2.0 * c1 * z1z) / c
-
-    roll, pitch, _ = euler_from_quat(q)
-    sr, cr = math.sin(roll), math.cos(roll)
-    sp, cp = math.sin(pitch), math.cos(pitch)
-    psi1, psi2 = yaw_rate_rad_s, yaw_acc_rad_s2
-
-    # omega_x = -y_b . z_b', omega_y = x_b . z_b'.
-    wx = -(ybx * z1x + yby * z1y + ybz * z1z)
-    wy = xbx * z1x + xby * z1y + xbz * z1z
-    # ZYX kinematics: wx = phi' - psi' sp, wy = th' cr + psi' cp sr, wz = -th' sr + psi' cp cr.
-    phi1 = wx + psi1 * sp
-    th1 = (wy - psi1 * cp * sr) / cr
-    wz = -th1 * sr + psi1 * cp * cr
-
+    # alpha from z_b'' as omega from z_b', then the second derivative of the ZYX kinematics.
     ax = -(ybx * z2x + yby * z2y + ybz * z2z) + wy * wz
     ay = (xbx * z2x + xby * z2y + xbz * z2z) - wx * wz
     th2 = (
@@ -142,7 +189,7 @@ def flat_state_f(
         Jy * ay + (wz * hx - wx * hz),
         Jz * az + (wx * hy - wy * hx),
     )
-    return FlatStateF(mass_kg * c, q, R, (wx, wy, wz), (ax, ay, az), torque)
+    return FlatStateF(mass_kg * c, fo.q, R, (wx, wy, wz), (ax, ay, az), torque)
 
 
 # ----------------------------------------------------------------------------- array API

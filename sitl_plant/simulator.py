@@ -67,12 +67,15 @@ class Measurement:
 
 
 def _finite(values: FloatArray, name: str, n: int) -> list[float]:
+    """`values` as n Python floats, or a ValueError naming `name` (commands arrive often: plain
+    float checks, not numpy reductions)."""
     arr = np.asarray(values, dtype=float)
     if arr.shape != (n,):
         raise ValueError(f"{name}: expected {n} numbers, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} = {arr.tolist()!r}: not finite")
-    return [float(x) for x in arr]
+    out: list[float] = arr.tolist()
+    if not all(map(math.isfinite, out)):
+        raise ValueError(f"{name} = {out!r}: not finite")
+    return out
 
 
 def _finite_scalar(value: float, name: str) -> float:

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
-from gcs.flatness import flat_state_f
+from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import errors_f, finish_attitude, floats, limits_from_gains
 from gcs.laws.gains import GainsDoc
@@ -42,29 +41,22 @@ class FeedForward:
     def initial_state(self) -> FfState:
         return FfState()
 
-    @cached_property
-    def _inertia(self) -> list[float]:
-        return floats(self.model.inertia_kg_m2)
-
     def step(self, law_state: FfState, state: VehicleState, ref: FlatOutput) -> LawStep:
         m = self.model
-        fs = flat_state_f(
+        thrust, q, omega = flat_attitude_f(
             floats(ref.acc_ned_m_s2),
             floats(ref.jerk_ned_m_s3),
-            floats(ref.snap_ned_m_s4),
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
-            ref.yaw_acc_rad_s2,
             m.mass_kg,
             m.gravity_m_s2,
-            self._inertia,
         )
         pos_err, vel_err = errors_f(state, ref)
         nan4 = (math.nan,) * 4
         return finish_attitude(
-            fs.q_ned_frd,
-            fs.omega_frd_rad_s,
-            fs.thrust_n,
+            q,
+            omega,
+            thrust,
             self.limits,
             state,
             FfState(state.t_s),

@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
-from gcs.flatness import flat_state_f
+from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import errors_f, finish_attitude, floats, limits_from_gains
 from gcs.laws.gains import GainsDoc
@@ -58,10 +57,6 @@ class Se3:
     def initial_state(self) -> Se3State:
         return Se3State()
 
-    @cached_property
-    def _inertia(self) -> list[float]:
-        return floats(self.model.inertia_kg_m2)
-
     def step(self, law_state: Se3State, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, g = self.model.mass_kg, self.model.gravity_m_s2
         kx, kv = self.kx, self.kv
@@ -87,21 +82,18 @@ class Se3:
             + Ay * (2.0 * (y * z - w * x))
             + Az * (1.0 - 2.0 * (x * x + y * y))
         )
-        ff = flat_state_f(
+        _, _, omega_ff = flat_attitude_f(
             ra,
             floats(ref.jerk_ned_m_s3),
-            floats(ref.snap_ned_m_s4),
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
-            ref.yaw_acc_rad_s2,
             m,
             g,
-            self._inertia,
         )
         nan4 = (math.nan,) * 4
         return finish_attitude(
             q,
-            ff.omega_frd_rad_s,
+            omega_ff,
             thrust,
             self.limits,
             state,

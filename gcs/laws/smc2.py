@@ -18,7 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
-from gcs.flatness import flat_state_f
+from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import finish_attitude, floats, limits_from_gains, time_step
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
@@ -95,69 +95,57 @@ class Smc2:
         return Smc2State()
 
     @cached_property
-    def _per_axis(
-        self,
-    ) -> tuple[tuple[float, float, float, float, Callable[[float], float]], ...]:
-        """(c1, c0, k, alpha, sw) per NED axis as plain floats, built once."""
+    def _gain_floats(self) -> tuple[list[float], list[float], list[float], list[float]]:
+        """(c1, c0, k, alpha) as plain-float (x, y, z) triples, built once."""
         gk = self.gains
-        return tuple(
-            (c1, c0, k, alpha, switching_function(gk.switching, tau))
-            for c1, c0, k, alpha, tau in zip(
-                gk.c1.tolist(),
-                gk.c0.tolist(),
-                gk.k.tolist(),
-                gk.alpha.tolist(),
-                gk.tau.tolist(),
-                strict=True,
-            )
-        )
+        return gk.c1.tolist(), gk.c0.tolist(), gk.k.tolist(), gk.alpha.tolist()
 
     @cached_property
-    def _inertia(self) -> list[float]:
-        return floats(self.model.inertia_kg_m2)
+    def _switching(self) -> tuple[Callable[[float], float], ...]:
+        """The switching function of each NED axis, built once."""
+        return tuple(switching_function(self.gains.switching, t) for t in self.gains.tau.tolist())
 
     def step(self, law_state: Smc2State, state: VehicleState, ref: FlatOutput) -> LawStep:
+        (c1x, c1y, c1z), (c0x, c0y, c0z), (kx, ky, kz), (alx, aly, alz) = self._gain_floats
+        swx, swy, swz = self._switching
         lim = self.gains.max_integral_m_s
         dt = time_step(law_state.t_s, state.t_s)
-        e, ed, integral, s, acc = [], [], [], [], []
-        for (c1, c0, k, alpha, sw), p, v, pd, vd, ad, i0 in zip(
-            self._per_axis,
-            floats(state.pos_ned_m),
-            floats(state.vel_ned_m_s),
-            floats(ref.pos_ned_m),
-            floats(ref.vel_ned_m_s),
-            floats(ref.acc_ned_m_s2),
-            floats(law_state.integral_ned_m_s),
-            strict=True,
-        ):
-            ei, edi = p - pd, v - vd
-            ii = min(max(i0 + ei * dt, -lim), lim)
-            # s = e' + c1 e + c0 int(e); a = a_d - c1 e' - c0 e - k s - alpha sw(s).
-            si = edi + c1 * ei + c0 * ii
-            e.append(ei)
-            ed.append(edi)
-            integral.append(ii)
-            s.append(si)
-            acc.append(ad - c1 * edi - c0 * ei - k * si - alpha * sw(si))
+        px, py, pz = floats(state.pos_ned_m)
+        vx, vy, vz = floats(state.vel_ned_m_s)
+        rpx, rpy, rpz = floats(ref.pos_ned_m)
+        rvx, rvy, rvz = floats(ref.vel_ned_m_s)
+        rax, ray, raz = floats(ref.acc_ned_m_s2)
+        ix, iy, iz = floats(law_state.integral_ned_m_s)
+        # Errors e, e' and the (clamped) integral of e, per NED axis.
+        ex, ey, ez = px - rpx, py - rpy, pz - rpz
+        edx, edy, edz = vx - rvx, vy - rvy, vz - rvz
+        ix = min(max(ix + ex * dt, -lim), lim)
+        iy = min(max(iy + ey * dt, -lim), lim)
+        iz = min(max(iz + ez * dt, -lim), lim)
+        # Surfaces s = e' + c1 e + c0 int(e).
+        sx = edx + c1x * ex + c0x * ix
+        sy = edy + c1y * ey + c0y * iy
+        sz = edz + c1z * ez + c0z * iz
+        # Corrected acceleration a = a_d - c1 e' - c0 e - k s - alpha sw(s).
+        ax = rax - c1x * edx - c0x * ex - kx * sx - alx * swx(sx)
+        ay = ray - c1y * edy - c0y * ey - ky * sy - aly * swy(sy)
+        az = raz - c1z * edz - c0z * ez - kz * sz - alz * swz(sz)
         m = self.model
-        fs = flat_state_f(
-            acc,
+        thrust, q, omega = flat_attitude_f(
+            (ax, ay, az),
             floats(ref.jerk_ned_m_s3),
-            floats(ref.snap_ned_m_s4),
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
-            ref.yaw_acc_rad_s2,
             m.mass_kg,
             m.gravity_m_s2,
-            self._inertia,
         )
         nan = math.nan
         return finish_attitude(
-            fs.q_ned_frd,
-            fs.omega_frd_rad_s,
-            fs.thrust_n,
+            q,
+            omega,
+            thrust,
             self.limits,
             state,
-            Smc2State(state.t_s, np.array(integral)),
-            (e, ed, (*s, nan), (*acc, nan)),
+            Smc2State(state.t_s, np.array((ix, iy, iz))),
+            ((ex, ey, ez), (edx, edy, edz), (sx, sy, sz, nan), (ax, ay, az, nan)),
         )
