@@ -1,0 +1,255 @@
+"""The per-step fast paths (plain-float maths) agree with straightforward numpy references.
+
+The flatness map, the tilt limit, the rotation helpers, the one-sample trajectory evaluation and
+the unrolled RK4 step are checked on random inputs against small readable numpy versions of the
+same equations, to ~1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gcs.flatness import flat_attitude_f, flat_state
+from gcs.laws.validation import limit_tilt
+from gcs.types import FloatArray
+from sitl_plant.params import load_plant_params
+from sitl_plant.physics import RigidBodyState, motor_lag, physics_coeffs, rk4_step_f
+from trajectories import BezierTrajectory
+from trajectories.bezier import Bezier
+from trajectories.polynomial import PiecewisePolynomial
+from trajectories.rotations import (
+    euler_from_quat,
+    quat_from_rotmat,
+    quat_from_rotmat_f,
+    rotmat_from_quat,
+    rotmat_from_quat_f,
+)
+
+TOL = 1e-12
+E3 = np.array([0.0, 0.0, 1.0])
+
+
+# ----------------------------------------------------------------------------- references
+
+
+def ref_quat_from_rotmat(R: FloatArray) -> FloatArray:
+    """Shepperd's method, the textbook way."""
+    m = R
+    tr = np.trace(m)
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = np.array([0.25 * s, m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+        q[1:] /= s
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+        q = np.zeros(4)
+        q[0] = (m[k, j] - m[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (m[j, i] + m[i, j]) / s
+        q[1 + k] = (m[k, i] + m[i, k]) / s
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0.0 else -q
+
+
+def ref_flat_state(
+    acc: FloatArray,
+    jerk: FloatArray,
+    snap: FloatArray,
+    yaw: float,
+    yaw1: float,
+    yaw2: float,
+    m: float,
+    g: float,
+    J: FloatArray,
+) -> tuple[float, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The NED flatness map in numpy: thrust, q, R, omega, alpha, torque (gcs.flatness)."""
+    f = g * E3 - acc
+    c = float(np.linalg.norm(f))
+    z_b = f / c
+    y_c = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    x_b = np.cross(y_c, z_b)
+    x_b /= np.linalg.norm(x_b)
+    y_b = np.cross(z_b, x_b)
+    R = np.column_stack((x_b, y_b, z_b))
+    q = ref_quat_from_rotmat(R)
+    # z_b' and z_b'' (derivatives of f/|f| with f' = -jerk, f'' = -snap).
+    f1, f2 = -jerk, -snap
+    c1 = z_b @ f1
+    z1 = (f1 - z_b * c1) / c
+    c2 = z1 @ f1 + z_b @ f2
+    z2 = (f2 - c2 * z_b - 2.0 * c1 * z1) / c
+    roll, pitch, _ = euler_from_quat(q)
+    sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
+    wx, wy = -(y_b @ z1), x_b @ z1
+    phi1 = wx + yaw1 * sp
+    th1 = (wy - yaw1 * cp * sr) / cr
+    wz = -th1 * sr + yaw1 * cp * cr
+    ax, ay = -(y_b @ z2) + wy * wz, (x_b @ z2) - wx * wz
+    th2 = ay + th1 * phi1 * sr - yaw2 * cp * sr + yaw1 * th1 * sp * sr - yaw1 * phi1 * cp * cr
+    th2 /= cr
+    az = -th2 * sr - th1 * phi1 * cr + yaw2 * cp * cr - yaw1 * th1 * sp * cr - yaw1 * phi1 * cp * sr
+    omega, alpha = np.array([wx, wy, wz]), np.array([ax, ay, az])
+    return m * c, q, R, omega, alpha, J * alpha + np.cross(omega, J * omega)
+
+
+def ref_limit_tilt(q: FloatArray, max_tilt: float) -> FloatArray:
+    """Same yaw, thrust axis tilted to at most max_tilt, via matrices."""
+    z_b = rotmat_from_quat(q)[:, 2]
+    if math.acos(np.clip(z_b[2], -1.0, 1.0)) <= max_tilt:
+        return q
+    d = np.array([z_b[0], z_b[1], 0.0])
+    d /= np.linalg.norm(d)
+    z_new = math.sin(max_tilt) * d + math.cos(max_tilt) * E3
+    yaw = euler_from_quat(q)[2]
+    x_b = np.cross(np.array([-math.sin(yaw), math.cos(yaw), 0.0]), z_new)
+    x_b /= np.linalg.norm(x_b)
+    return ref_quat_from_rotmat(np.column_stack((x_b, np.cross(z_new, x_b), z_new)))
+
+
+def ref_rk4(
+    s: FloatArray, motors: FloatArray, cmd: FloatArray, dt: float, wind: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Classic RK4 of the 13-state rigid body with first-order rotor lag, vectorised."""
+    p = load_plant_params("ardrone")
+    r, signs, km = p.rotor_positions_frd_m, p.rotor_yaw_signs, p.yaw_moment_coefficient_m
+    J, m, k = p.inertia_kg_m2, p.mass_kg, p.linear_drag_coefficient_n_s_m / p.mass_kg
+    cw = p.angular_drag_coefficient_nm_s_rad
+    cmd = np.clip(cmd, 0.0, p.max_motor_thrust_n)
+
+    def thrusts(t: float) -> FloatArray:
+        out: FloatArray = cmd + (motors - cmd) * math.exp(-t / p.motor_time_constant_s)
+        return out
+
+    def deriv(y: FloatArray, f: FloatArray) -> FloatArray:
+        v, q, w = y[3:6], y[6:10], y[10:13]
+        tau = np.array([-r[:, 1] @ f, r[:, 0] @ f, (signs * km) @ f])
+        acc = g_vec - f.sum() / m * rotmat_from_quat(q)[:, 2] - k * (v - wind)
+        qd = 0.5 * np.array(
+            [
+                -q[1] * w[0] - q[2] * w[1] - q[3] * w[2],
+                q[0] * w[0] + q[2] * w[2] - q[3] * w[1],
+                q[0] * w[1] + q[3] * w[0] - q[1] * w[2],
+                q[0] * w[2] + q[1] * w[1] - q[2] * w[0],
+            ]
+        )
+        wd = (tau - np.cross(w, J * w) - cw * w) / J
+        return np.concatenate((v, acc, qd, wd))
+
+    g_vec = p.gravity_m_s2 * E3
+    k1 = deriv(s, thrusts(0.0))
+    k2 = deriv(s + 0.5 * dt * k1, thrusts(0.5 * dt))
+    k3 = deriv(s + 0.5 * dt * k2, thrusts(0.5 * dt))
+    k4 = deriv(s + dt * k3, thrusts(dt))
+    out = s + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    out[6:10] /= np.linalg.norm(out[6:10])
+    if out[6] < 0.0:
+        out[6:10] *= -1.0
+    return out, thrusts(dt)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def random_unit_quat(rng: np.random.Generator) -> FloatArray:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    return q if q[0] >= 0.0 else -q
+
+
+def close(a: object, b: object, scale: float = 1.0) -> bool:
+    return bool(np.allclose(np.asarray(a, float), np.asarray(b, float), rtol=TOL, atol=TOL * scale))
+
+
+# ----------------------------------------------------------------------------- tests
+
+
+def test_rotation_fast_variants_match_the_matrix_forms() -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        q = random_unit_quat(rng)
+        R = rotmat_from_quat(q)
+        assert close(rotmat_from_quat_f(*q.tolist()), R.ravel())
+        assert close(quat_from_rotmat_f(*R.ravel().tolist()), ref_quat_from_rotmat(R))
+        assert close(quat_from_rotmat(R), q)
+
+
+def test_flatness_map_matches_the_numpy_reference() -> None:
+    rng = np.random.default_rng(2)
+    m, g, J = 0.5, 9.81, np.array([0.002, 0.003, 0.004])
+    for _ in range(300):
+        acc = rng.normal(0.0, 4.0, 3)
+        acc[2] = min(acc[2], 6.0)  # keep thrust > 0 and the tilt below 90 deg
+        jerk, snap = rng.normal(0.0, 5.0, 3), rng.normal(0.0, 20.0, 3)
+        yaw, yaw1, yaw2 = rng.uniform(-3.0, 3.0), rng.normal(), rng.normal()
+        want = ref_flat_state(acc, jerk, snap, yaw, yaw1, yaw2, m, g, J)
+        got = flat_state(
+            acc, jerk, snap, yaw, yaw1, yaw2, mass_kg=m, gravity_m_s2=g, inertia_kg_m2=J
+        )
+        assert got.thrust_n == pytest.approx(want[0], rel=TOL)
+        for fast, ref in zip(
+            (got.q_ned_frd, got.rotmat_ned_frd, got.omega_frd_rad_s),
+            want[1:4],
+            strict=True,
+        ):
+            assert close(fast, ref, 10.0)
+        assert close(got.alpha_frd_rad_s2, want[4], 1e3)
+        assert close(got.torque_frd_nm, want[5], 1.0)
+        thrust, q, omega = flat_attitude_f(acc.tolist(), jerk.tolist(), yaw, yaw1, m, g)
+        assert (thrust, q, omega) == (got.thrust_n, tuple(got.q_ned_frd), tuple(omega))
+
+
+def test_tilt_limit_matches_the_numpy_reference() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        q = random_unit_quat(rng)
+        if abs(rotmat_from_quat(q)[2, 2]) > 0.999:  # no horizontal direction to tilt along
+            continue
+        assert close(limit_tilt(q, math.radians(35.0)), ref_limit_tilt(q, math.radians(35.0)))
+
+
+def test_one_sample_matches_the_vectorised_evaluation() -> None:
+    rng = np.random.default_rng(4)
+    knots = np.cumsum(rng.uniform(0.3, 2.0, 6))
+    poly = PiecewisePolynomial(knots, rng.normal(size=(5, 9, 4)))
+    bez = BezierTrajectory(Bezier(rng.normal(size=(9, 3)) * 3.0, 7.0, 1.0), 0.4)
+    for traj, t0, t1 in ((poly, knots[0], knots[-1]), (bez, 1.0, 8.0)):
+        ts = np.concatenate(([t0 - 1.0, t0, t1, t1 + 1.0], rng.uniform(t0, t1, 50)))
+        batch = traj.sample_many(ts)
+        for i, t in enumerate(ts):
+            one, want = traj.sample(float(t)), batch.at(i)
+            for k in range(5):
+                assert close(one.derivative(k), want.derivative(k), 10.0 ** (k + 1))
+            for name in ("yaw_rad", "yaw_rate_rad_s", "yaw_acc_rad_s2"):
+                assert getattr(one, name) == pytest.approx(getattr(want, name), rel=TOL, abs=1e-10)
+
+
+def test_unrolled_rk4_matches_the_numpy_reference() -> None:
+    rng = np.random.default_rng(5)
+    params = load_plant_params("ardrone")
+    c = physics_coeffs(params)
+    dt = 1e-3
+    lag = motor_lag(c, dt)
+    for _ in range(100):
+        q = random_unit_quat(rng)
+        state = RigidBodyState(
+            rng.normal(size=3),
+            rng.normal(size=3),
+            q,
+            rng.normal(0.0, 2.0, 3),
+            rng.uniform(0.0, params.max_motor_thrust_n, 4),
+        )
+        cmd = rng.uniform(-0.5, 1.2 * params.max_motor_thrust_n, 4)
+        wind = rng.normal(size=3)
+        s = np.concatenate(
+            (state.pos_ned_m, state.vel_ned_m_s, state.q_ned_frd, state.omega_frd_rad_s)
+        )
+        want_s, want_f = ref_rk4(s, state.motor_thrust_n, cmd, dt, wind)
+        got_s, got_f = rk4_step_f(
+            s.tolist(), state.motor_thrust_n.tolist(), cmd.tolist(), c, lag, dt, *wind.tolist()
+        )
+        assert close(got_s, want_s, 10.0) and close(got_f, want_f)
