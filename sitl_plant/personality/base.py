@@ -177,6 +177,7 @@ class Personality:
         self.gcs_compid = 190
         self._last_attitude_target: tuple[FloatArray, FloatArray, float] | None = None
         self._climb_int = 0.0
+        self._applied: InnerSetpoint | None = None
         self.pos_ctrl = PositionController(
             PositionControlConfig(
                 hover_thrust_norm=self.hover_norm(), gravity_m_s2=truth.gravity_m_s2
@@ -436,6 +437,7 @@ class Personality:
 
     def _fly_setpoint(self, sp: InnerSetpoint, dt_s: float) -> None:
         """Apply an offboard/guided setpoint to the simulator."""
+        self._applied = sp
         if sp.kind == "position" and sp.position is not None:
             if self._nav is None or self._nav.kind != "offboard":
                 self.pos_ctrl.reset(self.yaw_rad())
@@ -482,12 +484,17 @@ class Personality:
         self.t_ns = t_ns
         if t_ns >= self._next_control_ns:
             dt_s = CONTROL_PERIOD_NS * 1e-9
-            self._meas = self.sim.measure()
+            self._refresh_measurement()
             self.control_tick(dt_s)
             self._next_control_ns += CONTROL_PERIOD_NS
             if self._next_control_ns <= t_ns:
                 self._next_control_ns = t_ns + CONTROL_PERIOD_NS
         self._emit_due(t_ns)
+
+    def _refresh_measurement(self) -> None:
+        """Sense once per simulator time: control and telemetry at one instant agree."""
+        if self._meas.t_ns != self.sim.t_ns:
+            self._meas = self.sim.measure()
 
     def control_tick(self, dt_s: float) -> None:
         """One autopilot loop: landing/disarm logic, failsafes, then actuation."""
@@ -533,10 +540,15 @@ class Personality:
     def actuate(self, dt_s: float) -> None:
         if not self.armed:
             self.sim.command_motors_off()
+            self._applied = None
             return
         if self.setpoint_allowed_mode() and self._setpoint is not None and self._nav_is_offboard():
-            self._fly_setpoint(self._setpoint, dt_s)
+            sp = self._setpoint
+            fixed = sp.kind != "position" and math.isfinite(sp.thrust_norm)
+            if not (fixed and sp is self._applied):  # a fixed setpoint stays held by the sim
+                self._fly_setpoint(sp, dt_s)
             return
+        self._applied = None
         self._step_navigator(dt_s)
         if self._nav is not None:
             self._fly_position(dt_s)
@@ -907,7 +919,7 @@ class Personality:
         for msg_id, stream in list(self.streams.items()):
             if stream.next_due_ns <= t_ns:
                 if not fresh:
-                    self._meas = self.sim.measure()
+                    self._refresh_measurement()
                     fresh = True
                 self.send(getattr(self, self.MESSAGE_BUILDERS[msg_id])())
                 stream.next_due_ns += stream.interval_ns
