@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gcs.errors import UserError
+from gcs.paths import bundled_data_dir
 from gcs.vehicle_model import ControllerModel, load_controller_model
 from trajectories import (
     COST_ORDERS,
@@ -70,7 +71,7 @@ from trajectories import (
     rescale_until_feasible,
 )
 
-BUNDLED_MISSIONS_DIR = Path(__file__).resolve().parents[1] / "missions"
+BUNDLED_MISSIONS_DIR = bundled_data_dir("missions")
 DEFAULT_MISSION = BUNDLED_MISSIONS_DIR / "paper.toml"
 
 Origin = Literal["takeoff", "absolute"]

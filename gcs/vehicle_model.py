@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 
 from gcs.errors import UserError
+from gcs.paths import bundled_data_dir
 from gcs.types import FloatArray
 
-BUNDLED_VEHICLES_DIR = Path(__file__).resolve().parents[1] / "vehicles"
+BUNDLED_VEHICLES_DIR = bundled_data_dir("vehicles")
 
 
 @dataclass(frozen=True, eq=False)

@@ -16,6 +16,7 @@ the key.
 from __future__ import annotations
 
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -26,7 +27,15 @@ import numpy as np
 from sitl_plant.attitude_control import AttitudeControlGains
 from trajectories.rotations import FloatArray
 
-BUNDLED_VEHICLES_DIR = Path(__file__).resolve().parents[1] / "vehicles"
+
+def _bundled_vehicles_dir() -> Path:
+    """The repository's `vehicles/` in a source checkout, else `<prefix>/share/flatsmc/vehicles`
+    where a regular install puts them (pyproject's data-files)."""
+    in_source = Path(__file__).resolve().parents[1] / "vehicles"
+    return in_source if in_source.is_dir() else Path(sys.prefix) / "share" / "flatsmc" / "vehicles"
+
+
+BUNDLED_VEHICLES_DIR = _bundled_vehicles_dir()
 
 FRAMES = ("quad_x",)
 """Supported frame layouts. `quad_x`: PX4 motor order 1 front-right (CCW), 2 rear-left (CCW),

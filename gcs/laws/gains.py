@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 
 from gcs.errors import UserError
+from gcs.paths import bundled_data_dir
 from gcs.types import FloatArray
 
-DEFAULT_GAINS_FILE = Path(__file__).resolve().parents[2] / "gains" / "default.toml"
+DEFAULT_GAINS_FILE = bundled_data_dir("gains") / "default.toml"
 
 SWITCHING_NAMES = ("sgn", "boundary", "tanh")
 
