@@ -45,9 +45,9 @@ def _ned_to_up(v: Any) -> Any:
 def fly_rotorpy(traj: Any, t_end: float) -> tuple[float, float]:
     """(wall s, RMS position error m) of RotorPy SE3 + Multirotor on `traj`."""
     try:
-        from rotorpy.controllers.quadrotor_control import SE3Control  # type: ignore[import-untyped]
-        from rotorpy.vehicles.hummingbird_params import quad_params  # type: ignore[import-untyped]
-        from rotorpy.vehicles.multirotor import Multirotor  # type: ignore[import-untyped]
+        from rotorpy.controllers.quadrotor_control import SE3Control
+        from rotorpy.vehicles.hummingbird_params import quad_params
+        from rotorpy.vehicles.multirotor import Multirotor
     except Exception as exc:
         raise Skip(f"rotorpy is not importable ({type(exc).__name__}: {exc})") from None
     vehicle = Multirotor(quad_params)
