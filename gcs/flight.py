@@ -74,6 +74,19 @@ MSG_EXTENDED_SYS_STATE = 245
 MSG_HEARTBEAT = 0
 MSG_AUTOPILOT_VERSION = 148
 MSG_GLOBAL_POSITION_INT = 33
+# Lockstep: default streams the flight never reads (PX4 sends them unasked). Each costs a
+# pack on the vehicle and a parse, a dispatch and two log records here per message, for
+# nothing, so a lockstep flight switches them off (interval -1). Real time keeps the defaults;
+# the fallback state pair (LOCAL_POSITION_NED + ATTITUDE_QUATERNION) keeps its default rates.
+UNUSED_STREAMS = {
+    30: "ATTITUDE",
+    105: "HIGHRES_IMU",
+    83: "ATTITUDE_TARGET",
+    1: "SYS_STATUS",
+    24: "GPS_RAW_INT",
+    2: "SYSTEM_TIME",
+    242: "HOME_POSITION",
+}
 MAV_LANDED_STATE_ON_GROUND = 1
 MAV_FRAME_BODY_FRD = 12
 MAV_FRAME_BODY_NED = 8
@@ -105,8 +118,9 @@ class Geofence:
 
     def breached(self, pos_ned_m: np.ndarray[Any, Any], origin_ned_m: np.ndarray[Any, Any],
                  home_ned_m: np.ndarray[Any, Any]) -> str:  # fmt: skip
-        d = float(np.hypot(*(pos_ned_m[:2] - origin_ned_m[:2])))
-        h = float(home_ned_m[2] - pos_ned_m[2])
+        p, o = pos_ned_m.tolist(), origin_ned_m.tolist()  # plain floats: called every step
+        d = math.hypot(p[0] - o[0], p[1] - o[1])
+        h = float(home_ned_m[2]) - p[2]
         if d > self.radius_m:
             return f"{d:.1f} m from the mission origin (fence {self.radius_m:.1f} m)"
         if h > self.max_height_m:
@@ -230,21 +244,32 @@ class TelemetryTracker:
         self.updates += 1
 
     def _odometry(self, m: Any) -> None:
-        q = np.array(m.q, dtype=float)
-        if not np.all(np.isfinite(q)) or abs(float(np.linalg.norm(q)) - 1.0) > 0.01:
+        # the finiteness checks on the decoded floats (math.isfinite), before any array is
+        # built: numpy reductions on 3-4 numbers cost more than the rest of this handler
+        qs = m.q
+        pos = [m.x, m.y, m.z]
+        vel_l = [m.vx, m.vy, m.vz]
+        omega = [m.rollspeed, m.pitchspeed, m.yawspeed]
+        if not all(map(math.isfinite, qs)):
             return
-        vel = np.array([m.vx, m.vy, m.vz], dtype=float)
+        q = np.array(qs, dtype=float)
+        norm = np.linalg.norm(q)
+        if abs(float(norm) - 1.0) > 0.01:
+            return
+        if not (all(map(math.isfinite, pos)) and all(map(math.isfinite, vel_l))
+                and all(map(math.isfinite, omega))):  # fmt: skip
+            return  # (a finite velocity rotated by a near-unit q stays finite)
+        vel = np.array(vel_l, dtype=float)
         if m.child_frame_id in (MAV_FRAME_BODY_FRD, MAV_FRAME_BODY_NED):
             vel = quat_rotate(q, vel)  # PX4 sends the velocity in body axes
         state = VehicleState(
             t_s=m.time_usec * 1e-6,
-            pos_ned_m=np.array([m.x, m.y, m.z], dtype=float),
+            pos_ned_m=np.array(pos, dtype=float),
             vel_ned_m_s=vel,
-            q_ned_frd=q / np.linalg.norm(q),
-            omega_frd_rad_s=np.array([m.rollspeed, m.pitchspeed, m.yawspeed], dtype=float),
+            q_ned_frd=q / norm,
+            omega_frd_rad_s=np.array(omega, dtype=float),
         )
-        if _finite_state(state):
-            self._set(state, "ODOMETRY")
+        self._set(state, "ODOMETRY")
 
     def _combine(self) -> None:
         p, a = self._lpn, self._att
@@ -266,10 +291,11 @@ class TelemetryTracker:
 
 
 def _finite_state(s: VehicleState) -> bool:
-    return bool(
-        np.all(np.isfinite(s.pos_ned_m))
-        and np.all(np.isfinite(s.vel_ned_m_s))
-        and np.all(np.isfinite(s.omega_frd_rad_s))
+    isfinite = math.isfinite
+    return (
+        all(map(isfinite, s.pos_ned_m.tolist()))
+        and all(map(isfinite, s.vel_ned_m_s.tolist()))
+        and all(map(isfinite, s.omega_frd_rad_s.tolist()))
     )
 
 
@@ -592,6 +618,9 @@ class FlightRunner:
         if not odo.accepted:
             link.set_message_interval(MSG_LOCAL_POSITION_NED, self.cfg.rate_hz)
             link.set_message_interval(MSG_ATTITUDE_QUATERNION, self.cfg.rate_hz)
+        if self.cfg.lockstep:
+            for msg_id in UNUSED_STREAMS:
+                link.set_message_interval(msg_id, 0.0)  # interval -1: off
         for msg_id, hz in ((MSG_EXTENDED_SYS_STATE, 5.0), (MSG_HEARTBEAT, 1.0),
                            (MSG_GLOBAL_POSITION_INT, 2.0)):  # fmt: skip
             link.set_message_interval(msg_id, hz)

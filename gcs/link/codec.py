@@ -26,10 +26,22 @@ class SetpointError(ValueError):
     """A setpoint that must not be sent (non-finite, non-unit quaternion, out of range)."""
 
 
-def _finite(name: str, values: Sequence[float] | np.ndarray[Any, Any]) -> None:
-    arr = np.asarray(values, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise SetpointError(f"{name} is not finite: {arr.tolist()}")
+def _floats(name: str, values: Sequence[float] | np.ndarray[Any, Any], n: int) -> list[float]:
+    """`values` as n plain floats, all finite; SetpointError otherwise.
+
+    Plain-float checks (math.isfinite) instead of numpy reductions: this runs once per control
+    step, and a numpy reduction costs microseconds for three or four numbers."""
+    try:
+        out = values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
+    except (TypeError, ValueError):
+        raise SetpointError(f"{name} must be {n} numbers, got {values!r}") from None
+    if len(out) != n or not all(isinstance(v, float | int) for v in out):
+        shape = np.shape(values)
+        raise SetpointError(f"{name} must have {n} components, got shape {shape}")
+    out = [float(v) for v in out]
+    if not all(map(math.isfinite, out)):
+        raise SetpointError(f"{name} is not finite: {out}")
+    return out
 
 
 def validate_attitude_target(
@@ -39,22 +51,28 @@ def validate_attitude_target(
 ) -> None:
     """Raise SetpointError unless q is unit (within 1e-3), rates finite and bounded, thrust in
     [0, 1]."""
-    q = np.asarray(q_ned_frd, dtype=float)
-    if q.shape != (4,):
-        raise SetpointError(f"quaternion must have 4 components, got shape {q.shape}")
-    _finite("quaternion", q)
-    norm = float(np.linalg.norm(q))
+    _validated_attitude_target(q_ned_frd, body_rates_frd_rad_s, thrust_norm)
+
+
+def _validated_attitude_target(
+    q_ned_frd: Sequence[float] | np.ndarray[Any, Any],
+    body_rates_frd_rad_s: Sequence[float] | np.ndarray[Any, Any] | None,
+    thrust_norm: float,
+) -> tuple[list[float], list[float] | None]:
+    """The checks of `validate_attitude_target`; returns q and the rates as plain floats."""
+    q = _floats("quaternion", q_ned_frd, 4)
+    w, x, y, z = q
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
     if abs(norm - 1.0) > QUAT_UNIT_TOLERANCE:
         raise SetpointError(f"quaternion is not unit length (|q| = {norm:.6g})")
+    rates = None
     if body_rates_frd_rad_s is not None:
-        rates = np.asarray(body_rates_frd_rad_s, dtype=float)
-        if rates.shape != (3,):
-            raise SetpointError(f"body rates must have 3 components, got shape {rates.shape}")
-        _finite("body rates", rates)
-        if np.any(np.abs(rates) > MAX_BODY_RATE_RAD_S):
-            raise SetpointError(f"body rates out of range: {rates.tolist()} rad/s")
+        rates = _floats("body rates", body_rates_frd_rad_s, 3)
+        if max(map(abs, rates)) > MAX_BODY_RATE_RAD_S:
+            raise SetpointError(f"body rates out of range: {rates} rad/s")
     if not math.isfinite(thrust_norm) or not 0.0 <= thrust_norm <= 1.0:
         raise SetpointError(f"thrust {thrust_norm!r} is outside [0, 1]")
+    return q, rates
 
 
 def encode_attitude_target(
@@ -69,14 +87,13 @@ def encode_attitude_target(
     """A validated SET_ATTITUDE_TARGET: q NED->FRD (w first), optional body-rate feed-forward
     (all three or none, as ArduPilot requires), normalised thrust (or climb-rate for ArduPilot
     without GUID_OPTIONS bit 3 — the caller decides what the number means)."""
-    validate_attitude_target(q_ned_frd, body_rates_frd_rad_s, thrust_norm)
-    q = [float(v) for v in q_ned_frd]
-    if body_rates_frd_rad_s is None:
+    q, checked_rates = _validated_attitude_target(q_ned_frd, body_rates_frd_rad_s, thrust_norm)
+    if checked_rates is None:
         mask = IGNORE_ROLL_RATE | IGNORE_PITCH_RATE | IGNORE_YAW_RATE
         rates = [0.0, 0.0, 0.0]
     else:
         mask = 0
-        rates = [float(v) for v in body_rates_frd_rad_s]
+        rates = checked_rates
     return mav.set_attitude_target_encode(
         int(time_boot_ms) & UINT32_MAX,
         target_system,
@@ -92,12 +109,9 @@ def encode_attitude_target(
 
 def validate_actuator_controls(controls: Sequence[float] | np.ndarray[Any, Any]) -> None:
     """Group-0 controls: roll/pitch/yaw torque in [-1, 1], thrust in [0, 1], all finite."""
-    c = np.asarray(controls, dtype=float)
-    if c.shape != (4,):
-        raise SetpointError(f"actuator controls must have 4 components, got shape {c.shape}")
-    _finite("actuator controls", c)
-    if np.any(np.abs(c[:3]) > 1.0):
-        raise SetpointError(f"normalised torque outside [-1, 1]: {c[:3].tolist()}")
+    c = _floats("actuator controls", controls, 4)
+    if max(map(abs, c[:3])) > 1.0:
+        raise SetpointError(f"normalised torque outside [-1, 1]: {c[:3]}")
     if not 0.0 <= c[3] <= 1.0:
         raise SetpointError(f"thrust {c[3]!r} is outside [0, 1]")
 

@@ -30,6 +30,7 @@ class TimesyncEstimator:
         self._samples: deque[TimesyncSample] = deque(maxlen=window)
         self.max_rtt_ns = max_rtt_ns
         self.rejected = 0
+        self._best_sample: TimesyncSample | None = None  # cached: read on every control step
 
     def add_reply(self, tc1_ns: int, ts1_ns: int, local_recv_ns: int) -> TimesyncSample | None:
         """Feed a reply (vehicle tc1, our echoed ts1, our receive time); None if implausible."""
@@ -39,6 +40,7 @@ class TimesyncEstimator:
             return None
         sample = TimesyncSample(rtt, tc1_ns - (ts1_ns + local_recv_ns) // 2, local_recv_ns)
         self._samples.append(sample)
+        self._best_sample = None  # the window changed (and may have dropped the best)
         return sample
 
     @property
@@ -46,9 +48,12 @@ class TimesyncEstimator:
         return bool(self._samples)
 
     def _best(self) -> TimesyncSample:
-        if not self._samples:
-            raise RuntimeError("no TIMESYNC sample yet")
-        return min(self._samples, key=lambda s: s.rtt_ns)
+        best = self._best_sample
+        if best is None:
+            if not self._samples:
+                raise RuntimeError("no TIMESYNC sample yet")
+            best = self._best_sample = min(self._samples, key=lambda s: s.rtt_ns)
+        return best
 
     @property
     def offset_ns(self) -> int:
