@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import contextlib
 import math
+import multiprocessing
 import selectors
+import signal
 import socket
 import sys
 import threading
@@ -320,7 +322,8 @@ class Emulator:
         self.outgoing: list[Any] | None = None  # set to [] to record every sent message
         self._transport: _Transport | None = None
         self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
+        self._process: Any = None  # multiprocessing.Process when serving in a child
+        self._stop: Any = threading.Event()  # a multiprocessing.Event in a child process
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self.personality.on_time(self.t_ns)
@@ -347,6 +350,32 @@ class Emulator:
         self._thread.start()
         return url
 
+    def start_process(self) -> str:
+        """Bind, then serve in a forked child process; returns the bound URL.
+
+        The child has its own interpreter lock, so a lockstep GCS in this process does not
+        contend with the physics for it (`gcs fly --lockstep` with the embedded emulator). The
+        parent's `sim`, `personality` and `stats` stay frozen at the fork: use `start()` when
+        the caller needs the truth state. Linux/macOS only (fork); falls back to `start()`.
+        """
+        url = self.bind()
+        try:
+            ctx = multiprocessing.get_context("fork")
+        except ValueError:  # pragma: no cover - no fork on this platform
+            return self.start()
+        self._stop = ctx.Event()
+        self._process = ctx.Process(target=self._serve_child, name="sitl-plant", daemon=True)
+        self._process.start()
+        return url
+
+    def _serve_child(self) -> None:
+        # Ctrl-C goes to the whole process group: the GCS decides how a flight ends, and its
+        # vehicle must keep flying meanwhile, so the child ignores SIGINT (stop() ends it).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        self._serve()
+        if self._error is not None:  # pragma: no cover - reported by the exit code
+            raise SystemExit(1)
+
     def _serve(self) -> None:
         try:
             self.run()
@@ -366,6 +395,14 @@ class Emulator:
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout_s)
+        if self._process is not None:
+            proc, self._process = self._process, None
+            proc.join(timeout_s)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(timeout_s)
+            if proc.exitcode not in (0, None):
+                self._error = RuntimeError(f"emulator process exited with {proc.exitcode}")
         if self._transport is not None:
             self._transport.close()
             self._transport = None

@@ -293,7 +293,8 @@ def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str
         emulator = Emulator(cfg)
     except (EmulatorError, ValueError) as exc:
         raise UserError(f"built-in emulator: {exc}") from None
-    url = emulator.start()
+    # lockstep: the emulator in its own process, so physics and the GCS do not share one GIL
+    url = emulator.start_process() if args.lockstep else emulator.start()
     port = url.rpartition(":")[2]
     return emulator, f"udpout:127.0.0.1:{port}"
 
