@@ -92,6 +92,24 @@ def _json_safe(v: Any) -> Any:
     return str(v)
 
 
+def _fields_json(fields: Mapping[str, Any]) -> dict[str, Any]:
+    """`{k: _json_safe(v)}` with fast paths for what pymavlink decodes to (ints, finite floats,
+    strings, lists of floats): this runs for every MAVLink message in and out."""
+    isfinite = math.isfinite
+    out: dict[str, Any] = {}
+    for k, v in fields.items():
+        t = type(v)
+        if t is int or t is str:
+            out[k] = v
+        elif t is float:
+            out[k] = v if isfinite(v) else None
+        elif t is list and all(type(x) is float and isfinite(x) for x in v):
+            out[k] = v.copy()
+        else:
+            out[k] = _json_safe(v)
+    return out
+
+
 def frame_header(raw: bytes) -> tuple[int, int, int, int]:
     """(seq, sysid, compid, msgid) from a MAVLink v1 or v2 frame; -1s if not a frame."""
     if len(raw) >= 10 and raw[0] == 0xFD:
@@ -376,7 +394,7 @@ class FlightLogWriter:
         if dcid is None:
             dcid = self._channel(topic, f"mavlink.{mtype}", lambda: sch.mavlink_schema(mtype, msg))
         try:
-            fields = {k: _json_safe(v) for k, v in msg.to_dict().items()}
+            fields = _fields_json(msg.to_dict())
         except Exception:
             fields = {"mavpackettype": mtype}
         self._emit(dcid, t_ns, fields)
