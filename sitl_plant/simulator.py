@@ -154,6 +154,10 @@ class Simulator:
         self._pid = [0.0] * 10
         self._motor_cmd = [0.0] * 4
         self._landed = self._initial_contact()
+        # The emulated autopilot's ground-contact state: on the ground, and for
+        # GROUND_CONTACT_HOLD_S after leaving it (a land detector's hysteresis).
+        self._contact_hold_steps = max(1, round(GROUND_CONTACT_HOLD_S * physics_rate_hz))
+        self._contact_left = self._contact_hold_steps if self._landed else 0
 
     # ------------------------------------------------------------------ properties
 
@@ -316,7 +320,7 @@ class Simulator:
             # In ground contact the autopilot levels the setpoint and keeps only its heading, as
             # PX4 zeroes horizontal thrust while landed: a tilt the ground will not allow would
             # otherwise saturate the mixer and starve the collective thrust needed to lift off.
-            landed = self._landed
+            landed = self._contact_left > 0
             q_sp = _heading_only(self._q_sp) if landed else self._q_sp
             roll_p, pitch_p = self._att_p
             rate_sp = attitude_rate_setpoint_f(
@@ -329,7 +333,7 @@ class Simulator:
                 self._max_rate,
             )
         else:
-            landed = self._landed
+            landed = self._contact_left > 0
             rate_sp = self._rate_sp
         pid = self._pid
         if landed:
@@ -359,6 +363,7 @@ class Simulator:
         new, self._f = rk4_step_f(s, self._f, cmd, self._c, self._lag, self._dt_s, wn, we, wd)
         self._landed = ground_contact_f(new, s)
         self._s = new
+        self._update_contact()
 
     def _step_paper(self) -> None:
         mode = self._mode
@@ -374,6 +379,19 @@ class Simulator:
         ps = rk4_step_paper_f(self._ps, u, self._pc, self._dt_s)
         self._landed = paper_ground_contact_f(ps, self._ps)
         self._ps = ps
+        self._update_contact()
+
+    def _update_contact(self) -> None:
+        if self._landed:
+            self._contact_left = self._contact_hold_steps
+        elif self._contact_left:
+            self._contact_left -= 1
+
+
+GROUND_CONTACT_HOLD_S = 0.2
+"""How long after leaving the ground the emulated autopilot still treats the vehicle as in
+ground contact (levelled setpoint, frozen integrators): a land detector's hysteresis, so a
+vehicle that hops off the ground is not handed a tilt it cannot yet fly."""
 
 
 def _heading_only(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:

@@ -226,3 +226,24 @@ def test_rate_integrators_do_not_wind_up_while_landed() -> None:
     assert sim.truth.pos_ned_m[2] < -0.2
     assert max_tilt_deg < 1.0  # a wound-up roll integrator tips it by ~3.6 deg
     assert abs(sim.truth.pos_ned_m[1]) < 0.05  # and drifts it ~0.3 m sideways
+
+
+def test_a_hop_off_the_ground_is_not_handed_a_tilt_at_once() -> None:
+    """Land-detector hysteresis: for GROUND_CONTACT_HOLD_S after lift-off the emulated
+    autopilot still levels the setpoint, so a vehicle asked for a steep tilt while barely
+    airborne climbs clear of the ground instead of losing collective thrust to the mixer."""
+    import numpy as np
+
+    from sitl_plant.params import load_plant_params
+    from sitl_plant.simulator import GROUND_CONTACT_HOLD_S, Simulator
+    from trajectories.rotations import quat_from_euler
+
+    params = load_plant_params("ardrone").perturbed(1.2, np.array([1.2, 1.2, 1.0]))
+    sim = Simulator(params)
+    # A 35 deg roll at full throttle from the ground: feasible in the air (1.2 m g / cos 35 deg
+    # < F_max) but it saturates the mixer if commanded the instant the vehicle leaves the ground.
+    roll_sp = quat_from_euler(np.radians(35.0), 0.0, 0.0)
+    sim.command_attitude(roll_sp, params.max_collective_thrust_n)
+    sim.advance(int(3 * GROUND_CONTACT_HOLD_S * 1e9))
+    assert not sim.landed
+    assert sim.truth.pos_ned_m[2] < -0.1
