@@ -15,6 +15,7 @@ paper's torque (l*u3, l*u2, l*u4) about FLU (x, y, z) is (l*u3, -l*u2, -l*u4) ab
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -24,28 +25,29 @@ from trajectories.rotations import euler_from_quat
 _C = np.array([1.0, -1.0, -1.0])
 
 
-def ned_to_paper(v_ned: FloatArray) -> FloatArray:
-    """A NED world vector (position, velocity, ... ) in the paper's north-west-up frame."""
-    out: FloatArray = _C * np.asarray(v_ned, dtype=float)
+def reflect_c(v: FloatArray) -> FloatArray:
+    """`C v` with C = diag(1, -1, -1): world NED <-> paper (north-west-up), body FRD <-> FLU.
+
+    One function for all four conversions (C is its own inverse); the named aliases below say
+    which one a call site means.
+    """
+    out: FloatArray = _C * np.asarray(v, dtype=float)
     return out
 
 
-def paper_to_ned(v_paper: FloatArray) -> FloatArray:
-    """A paper-frame (north-west-up) world vector in NED."""
-    out: FloatArray = _C * np.asarray(v_paper, dtype=float)
-    return out
+ned_to_paper = reflect_c
+"""A NED world vector (position, velocity, ...) in the paper's north-west-up frame."""
+paper_to_ned = reflect_c
+"""A paper-frame (north-west-up) world vector in NED."""
+frd_to_flu = reflect_c
+"""A body vector (rate, torque) from FRD to the paper's FLU body axes."""
+flu_to_frd = reflect_c
+"""A body vector (rate, torque) from the paper's FLU body axes to FRD."""
 
 
-def frd_to_flu(v_frd: FloatArray) -> FloatArray:
-    """A body vector (rate, torque) from FRD to the paper's FLU body axes."""
-    out: FloatArray = _C * np.asarray(v_frd, dtype=float)
-    return out
-
-
-def flu_to_frd(v_flu: FloatArray) -> FloatArray:
-    """A body vector (rate, torque) from the paper's FLU body axes to FRD."""
-    out: FloatArray = _C * np.asarray(v_flu, dtype=float)
-    return out
+def reflect_c_f(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """`reflect_c` on plain floats (the control laws' fast path)."""
+    return (x, -y, -z)
 
 
 def euler_rates_from_body_rates(
@@ -71,6 +73,25 @@ def paper_euler(
     rates = euler_rates_from_body_rates(roll, pitch, omega_frd_rad_s)
     angles = np.array([roll, -pitch, -yaw])
     return angles, np.array([rates[0], -rates[1], -rates[2]])
+
+
+def paper_euler_f(
+    q_ned_frd: Sequence[float], omega_frd_rad_s: Sequence[float]
+) -> tuple[float, float, float, float, float, float]:
+    """`paper_euler` on plain floats: (phi, theta, psi, phi', theta', psi')."""
+    roll, pitch, yaw = euler_from_quat(q_ned_frd)
+    p, q, r = omega_frd_rad_s[0], omega_frd_rad_s[1], omega_frd_rad_s[2]
+    sr, cr = math.sin(roll), math.cos(roll)
+    cp, tp = math.cos(pitch), math.tan(pitch)
+    qr = q * sr + r * cr
+    return roll, -pitch, -yaw, p + qr * tp, -(q * cr - r * sr), -(qr / cp)
+
+
+def paper_torque_to_frd_f(
+    u2: float, u3: float, u4: float, arm_length_m: float
+) -> tuple[float, float, float]:
+    """`paper_torque_to_frd` on plain floats."""
+    return (arm_length_m * u3, -(arm_length_m * u2), -(arm_length_m * u4))
 
 
 def paper_torque_to_frd(u2: float, u3: float, u4: float, arm_length_m: float) -> FloatArray:

@@ -18,7 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
-from gcs.frames import wrap_angle
+from gcs.frames import paper_euler_f, paper_torque_to_frd_f, reflect_c_f, wrap_angle
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import finish_torque, floats, limits_from_gains, time_step
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
@@ -26,7 +26,6 @@ from gcs.laws.validation import Limits
 from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
-from trajectories.rotations import euler_from_quat
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,22 +139,11 @@ class Smc4:
         # p_paper = (n, -e, -d), and likewise for every reference derivative.
         pn, pe, pd = floats(state.pos_ned_m)
         vn, ve, vd = floats(state.vel_ned_m_s)
-        p, v = (pn, -pe, -pd), (vn, -ve, -vd)
-        rd = []
-        for k in range(5):
-            a, b, c = floats(ref.derivative(k))
-            rd.append((a, -b, -c))
-        # Paper Euler angles (phi, theta, psi) = (roll, -pitch, -yaw) and their rates, from
-        # the ZYX kinematics of the FRD body rates.
+        p, v = reflect_c_f(pn, pe, pd), reflect_c_f(vn, ve, vd)
+        rd = [reflect_c_f(*floats(ref.derivative(k))) for k in range(5)]
+        # Paper Euler angles (phi, theta, psi) = (roll, -pitch, -yaw) and their rates.
         qm = floats(state.q_ned_frd)
-        roll, pitch, yaw = euler_from_quat(qm)
-        wp, wq, wr = floats(state.omega_frd_rad_s)
-        sr, cr = math.sin(roll), math.cos(roll)
-        cp, tp = math.cos(pitch), math.tan(pitch)
-        phi, theta, psi = roll, -pitch, -yaw
-        phi1 = wp + (wq * sr + wr * cr) * tp
-        theta1 = -(wq * cr - wr * sr)
-        psi1 = -((wq * sr + wr * cr) / cp)
+        phi, theta, psi, phi1, theta1, psi1 = paper_euler_f(qm, floats(state.omega_frd_rad_s))
         psi_d, psi_d1, psi_d2 = -ref.yaw_rad, -ref.yaw_rate_rad_s, -ref.yaw_acc_rad_s2
 
         # z channel (relative degree 2): eqs. (30), (48), (45).
@@ -170,10 +158,23 @@ class Smc4:
         G = max(G, 0.1 * g)  # the inversion divides by G; never by ~0 (free fall)
         z3, z4 = rd[3][2], rd[4][2]
 
-        # Horizontal acceleration through the model, x'' = theta G and y'' = -phi G, minus an
-        # optional first-order estimate of what the model misses (drag, wind): the velocity
-        # difference over the last step against the model acceleration held over it.
-        mx, my = theta * G, -phi * G
+        # yaw channel (ours): psi'' = l u4 / Iz.
+        e4, e4d = wrap_angle(psi - psi_d), psi1 - psi_d1
+        s_psi = e4d + gk.b41 * e4
+        v4 = psi_d2 - gk.b41 * e4d - alpha[3] * sws[3](s_psi)
+        u4 = (Iz / arm) * v4
+
+        # Horizontal model in the heading frame (eqs. 1-2 linearised in phi, theta at the
+        # measured psi): h = (theta G, -phi G) and h' = (theta' G + theta z''', -(phi' G +
+        # phi z''')) are the heading-frame acceleration and its derivative; the world ones are
+        # R(psi) h and R(psi)(h' + psi' J h), J = [[0, -1], [1, 0]]. At psi = 0 this is the
+        # paper's x'' = theta G, y'' = -phi G.
+        cps, sps = math.cos(psi), math.sin(psi)
+        h1, h2 = theta * G, -phi * G
+        hd1, hd2 = theta1 * G + theta * z3, -(phi1 * G + phi * z3)
+        mx, my = cps * h1 - sps * h2, sps * h1 + cps * h2
+        # Minus an optional first-order estimate (world frame) of what the model misses (drag,
+        # wind): the velocity difference over the last step against the model acceleration.
         dist = law_state.disturbance_xy_m_s2
         dx, dy = floats(dist)
         dt = time_step(law_state.t_s, state.t_s)
@@ -191,26 +192,29 @@ class Smc4:
             dy = dy + gain * ((0.5 * (pmy + my) - (v[1] - pvy) / dt) - dy)
             dist = np.array([dx, dy])
 
-        # x channel (relative degree 4): x'' = theta G, x''' = theta' G + theta z'''.
-        x2, x3 = mx - dx, theta1 * G + theta * z3
+        # x, y channels (relative degree 4) on world-frame errors (eqs. 31-32, 49-50).
+        x2, y2 = mx - dx, my - dy
+        x3, y3 = (
+            cps * (hd1 - psi1 * h2) - sps * (hd2 + psi1 * h1),
+            sps * (hd1 - psi1 * h2) + cps * (hd2 + psi1 * h1),
+        )
         ex = (p[0] - rd[0][0], v[0] - rd[1][0], x2 - rd[2][0], x3 - rd[3][0])
         s_x, v2 = _chain(ex, rd[4][0], b2, alpha[1], sws[1])
-        u2 = (Iy / arm) * _angle_acc(v2, x2, x3, G, z3, z4)
-
-        # y channel: y'' = -phi G, y''' = -(phi' G + phi z''').
-        y2, y3 = my - dy, -(phi1 * G + phi * z3)
         ey = (p[1] - rd[0][1], v[1] - rd[1][1], y2 - rd[2][1], y3 - rd[3][1])
         s_y, v3 = _chain(ey, rd[4][1], b2, alpha[2], sws[2])
-        u3 = (Ix / arm) * -_angle_acc(v3, y2, y3, G, z3, z4)
 
-        # yaw channel (ours): psi'' = l u4 / Iz.
-        e4, e4d = wrap_angle(psi - psi_d), psi1 - psi_d1
-        s_psi = e4d + gk.b41 * e4
-        v4 = psi_d2 - gk.b41 * e4d - alpha[3] * sws[3](s_psi)
-        u4 = (Iz / arm) * v4
+        # Back to the heading frame: the world snap command (v2, v3) = (R h)'' fixes
+        # h'' = R(-psi)(v2, v3) - 2 psi' J h' - psi'' J h + psi'^2 h (psi'' := psi_d''), then eqs.
+        # (28-29) invert theta = h1/G, phi = -h2/G with the disturbance-corrected acceleration.
+        k1, k2 = cps * x2 + sps * y2, -sps * x2 + cps * y2
+        w2 = psi1 * psi1
+        hdd1 = cps * v2 + sps * v3 + 2.0 * psi1 * hd2 + psi_d2 * h2 + w2 * h1
+        hdd2 = -sps * v2 + cps * v3 - 2.0 * psi1 * hd1 - psi_d2 * h1 + w2 * h2
+        u2 = (Iy / arm) * _angle_acc(hdd1, k1, hd1, G, z3, z4)
+        u3 = (Ix / arm) * -_angle_acc(hdd2, k2, hd2, G, z3, z4)
 
         # Paper torque (l u3, l u2, l u4) about FLU is (l u3, -l u2, -l u4) about FRD.
-        torque = (arm * u3, -(arm * u2), -(arm * u4))
+        torque = paper_torque_to_frd_f(u2, u3, u4, arm)
         rp, rv = rd[0], rd[1]
         new_state = Smc4State(state.t_s, np.array(v), np.array([mx, my]), dist)
         return finish_torque(
