@@ -49,14 +49,29 @@ def session(request: pytest.FixtureRequest) -> Iterator[tuple[Emulator, Any, Any
         em.stop()
 
 
-def _fly(em: Emulator, telemetry: Any, action: Any, offboard: Any, hold: FlightMode) -> None:
+def _stream_ran(em: Emulator, min_age_ns: int) -> bool:
+    """The emulator has seen an unbroken setpoint stream for at least `min_age_ns`."""
+    age = em.personality.setpoint_stream_age_ns()
+    return age is not None and age >= min_age_ns
+
+
+def _fly(
+    em: Emulator,
+    telemetry: Any,
+    action: Any,
+    offboard: Any,
+    hold: FlightMode,
+    min_stream_ns: int,
+) -> None:
     action.arm()
     assert _until(telemetry.armed, 3.0)
     action.takeoff()
     assert _until(lambda: em.sim.truth.pos_ned_m[2] < -1.0, 8.0), "no takeoff"
     assert _until(lambda: telemetry.flight_mode() == hold, 5.0)
     offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.5))
-    time.sleep(1.3)  # MAVSDK re-sends at 20 Hz: PX4 needs > 1 s of stream before OFFBOARD
+    # MAVSDK re-sends at 20 Hz; wait (bounded) until the emulator has seen the stream run as
+    # long as the autopilot demands before it accepts OFFBOARD (PX4: 1 s)
+    assert _until(lambda: _stream_ran(em, min_stream_ns), 5.0), "no setpoint stream"
     offboard.start()
     assert _until(lambda: telemetry.flight_mode() == FlightMode.OFFBOARD, 3.0)
     assert telemetry.armed()
@@ -75,7 +90,7 @@ def test_mavsdk_px4_connect_arm_takeoff_offboard(
     assert system.is_connected()
     assert _until(lambda: telemetry.flight_mode() == FlightMode.HOLD, 3.0)
     assert not telemetry.armed()
-    _fly(em, telemetry, action, offboard, FlightMode.HOLD)
+    _fly(em, telemetry, action, offboard, FlightMode.HOLD, min_stream_ns=1_000_000_000)
     assert em.personality.mode == "OFFBOARD"
 
 
@@ -92,5 +107,5 @@ def test_mavsdk_ardupilot_connect_arm_takeoff_offboard(
     assert _until(lambda: telemetry.flight_mode() == FlightMode.STABILIZED, 3.0)
     # MAVSDK's takeoff switches ArduPilot to GUIDED (shown as OFFBOARD) and sends a relative
     # altitude; ArduPilot's GUIDED keeps holding after the climb.
-    _fly(em, telemetry, action, offboard, FlightMode.OFFBOARD)
+    _fly(em, telemetry, action, offboard, FlightMode.OFFBOARD, min_stream_ns=0)
     assert em.personality.mode == "GUIDED"
