@@ -1,5 +1,6 @@
 """MCAP logging: cost on the loop thread per control step, bytes per second of flight, and how
-fast a log is read back and summarised (x real time).
+fast a log is read back and summarised (x real time), and how closely `gcs replay --to` keeps
+the recorded timing at speed 1 (measured at a receiving socket, as a viewer would see it).
 
 The flight is the logging helper's synthetic 250 Hz flight (`gcs.flightlog.synthetic`: the same
 calls the flight loop makes per step - MAVLink frames in and out, the controller step record,
@@ -9,18 +10,25 @@ pose and reference). Steps are generated before timing; the loop-thread row then
 
 from __future__ import annotations
 
+import json
+import socket
+import subprocess
 import tempfile
 import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from benchmarks.harness import Bench, Context, Measurement, RowSpec, Skip, Target, require
+from benchmarks.procs import LOOPBACK, script, stop
 
 STEP = "logging.step_cost_loop_thread"
 BYTES = "logging.bytes_per_s_of_flight"
 READ = "logging.read_speed"
 SUMMARY = "logging.replay_summary_speed"
+REEMIT = "logging.reemit_timing_error_ms"
 RATE_HZ = 250.0
 
 
@@ -112,7 +120,75 @@ def bench_logging(ctx: Context) -> Mapping[str, Measurement | str]:
                 speeds,
                 {"flight_s": long_s, "function": summarize.__qualname__},
             )
+        try:
+            out[REEMIT] = _reemit_timing(ctx, Path(tmp))
+        except Skip as exc:
+            out[REEMIT] = str(exc)
     return out
+
+
+def _reemit_timing(ctx: Context, tmp: Path) -> Measurement:
+    """`gcs replay LOG --to udpout:...` at speed 1 against a plain socket on 127.0.0.1.
+
+    Each datagram is time-stamped on arrival; its error is (arrival - log time) minus the median
+    of that difference (the constant transport latency), in ms.
+    """
+    fl = require("gcs.flightlog", "FlightLogWriter", "read_log")
+    syn = require("gcs.flightlog.synthetic", "write_synthetic_flight")
+    rp = require("gcs.flightlog.replay", "vehicle_frames")
+    flight_s = ctx.pickf(10.0, 2.0)
+    path = tmp / "reemit.mcap"
+    with fl.FlightLogWriter(path) as writer:
+        syn.write_synthetic_flight(writer, flight_s, RATE_HZ)
+    frames = rp.vehicle_frames(fl.read_log(path))
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+    sock.bind((LOOPBACK, 0))
+    sock.settimeout(0.5)
+    port = int(sock.getsockname()[1])
+    argv = [*script("gcs"), "replay", str(path), "--to", f"udpout:{LOOPBACK}:{port}", "--json"]
+    proc = subprocess.Popen(
+        argv,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    arrivals: list[int] = []
+    datagrams: list[bytes] = []
+    deadline = time.monotonic() + flight_s + 60.0
+    try:
+        while len(arrivals) < len(frames) and time.monotonic() < deadline:
+            try:
+                data = sock.recv(65535)
+            except TimeoutError:
+                if proc.poll() is not None:
+                    break
+                continue
+            arrivals.append(time.perf_counter_ns())
+            datagrams.append(data)
+        out, err = proc.communicate(timeout=30.0)
+    finally:
+        stop(proc)
+        sock.close()
+    if proc.returncode != 0:
+        raise RuntimeError(f"gcs replay --to exited {proc.returncode}: {err.decode().strip()}")
+    n = min(len(arrivals), len(frames))
+    lag = np.array([arrivals[i] - frames[i][0] for i in range(n)], dtype=np.int64)
+    err_ms = np.abs(lag - np.median(lag)) * 1e-6
+    reemit = json.loads(out)["reemit"]
+    return Measurement(
+        err_ms,
+        {
+            "flight_s": flight_s,
+            "frames_sent": len(frames),
+            "frames_received": len(arrivals),
+            "in_order_byte_identical": datagrams == [raw for _t, raw in frames],
+            "max_ms": round(float(err_ms.max()), 3) if n else None,
+            "sender_max_late_ms": reemit["max_late_ms"],
+        },
+        include_p99=True,
+    )
 
 
 BENCHES = [
@@ -128,6 +204,12 @@ BENCHES = [
             RowSpec(BYTES, "B/s", description="MCAP file size per second of 250 Hz flight"),
             RowSpec(READ, "x", description="read_log of a 250 Hz flight, x real time"),
             RowSpec(SUMMARY, "x", description="replay summary of a 250 Hz flight, x real time"),
+            RowSpec(
+                REEMIT,
+                "ms",
+                target=Target("<=", 5.0, stat="p99"),  # issue 6: within 5 ms at speed 1
+                description="gcs replay --to at speed 1: arrival minus log time, minus its median",
+            ),
         ),
         bench_logging,
     ),
