@@ -18,6 +18,7 @@ from functools import cached_property
 
 import numpy as np
 
+from gcs.errors import UserError
 from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import finish_attitude, floats, limits_from_gains, time_step
@@ -53,7 +54,12 @@ class Smc2Gains:
         integral = doc.flag("smc2.integral")
         c1, c0, k, alpha, tau = [], [], [], [], []
         for axis in ("xy", "xy", "z"):
-            poles = doc.poles(f"smc2.{axis}.poles_rad_s", 2)
+            # (s + p1)(s + p2) with the integral term; one pole (c1 = p1, c0 = 0) without it
+            try:
+                poles = doc.poles(f"smc2.{axis}.poles_rad_s", 2 if integral else 1)
+            except UserError as exc:
+                mode = "true takes two poles" if integral else "false takes one pole"
+                raise UserError(f"{exc} (smc2.integral = {mode})") from None
             if integral:
                 a1, a0 = poly_from_poles(poles)
             else:

@@ -98,13 +98,15 @@ def validate_attitude_f(
     w, x, y, z = q[0], q[1], q[2], q[3]
     p, r, yr = omega[0], omega[1], omega[2]
     fin = math.isfinite
-    norm = 0.0
-    if fin(w) and fin(x) and fin(y) and fin(z) and fin(p) and fin(r) and fin(yr) and fin(thrust_n):
-        norm = math.sqrt(w * w + x * x + y * y + z * z)
+    finite = (
+        fin(w) and fin(x) and fin(y) and fin(z) and fin(p) and fin(r) and fin(yr) and fin(thrust_n)
+    )
+    norm = math.sqrt(w * w + x * x + y * y + z * z) if finite else 0.0
     if norm < 1e-9:
         yaw = euler_from_quat(measured_q_ned_frd)[2]
         level = quat_from_rotmat_f(*attitude_from_thrust_axis_f(0.0, 0.0, 1.0, yaw))
-        reasons.append("non-finite setpoint replaced by level hover")
+        what = "zero quaternion" if finite else "non-finite setpoint"
+        reasons.append(f"{what} replaced by level hover")
         return level, (0.0, 0.0, 0.0), limits.hover_thrust_n, reasons
     if abs(norm - 1.0) > 1e-6:
         reasons.append(f"quaternion norm {norm:.6g} renormalised")

@@ -9,10 +9,16 @@ import pytest
 
 from gcs.frames import (
     euler_rates_from_body_rates,
+    flu_to_frd,
+    frd_to_flu,
     ned_to_paper,
     paper_euler,
+    paper_euler_f,
     paper_to_ned,
     paper_torque_to_frd,
+    paper_torque_to_frd_f,
+    reflect_c,
+    reflect_c_f,
 )
 from gcs.laws import make_law
 from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
@@ -72,6 +78,37 @@ def test_paper_pitch_torque_is_nose_down_in_frd() -> None:
     assert paper_torque_to_frd(0.0, 0.0, 1.0, 0.2) == pytest.approx([0.0, 0.0, -0.2])
 
 
+def test_one_reflection_for_every_conversion() -> None:
+    v = np.array([0.3, -0.7, 1.1])
+    for convert in (ned_to_paper, paper_to_ned, frd_to_flu, flu_to_frd):
+        assert convert is reflect_c
+    assert reflect_c_f(0.3, -0.7, 1.1) == tuple(reflect_c(v)) == (0.3, 0.7, -1.1)
+
+
+@pytest.mark.parametrize(
+    ("euler", "omega"),
+    [
+        ((0.0, math.radians(10.0), 0.0), (0.0, 0.0, 0.0)),
+        ((0.2, -0.3, 0.5), (0.4, -0.7, 0.9)),
+        ((-0.4, 0.6, -2.9), (-1.0, 0.2, -0.3)),
+    ],
+)
+def test_float_fast_paths_match_the_array_functions(
+    euler: tuple[float, float, float], omega: tuple[float, float, float]
+) -> None:
+    q = quat_from_euler(*euler)
+    angles, rates = paper_euler(q, np.array(omega))
+    fast = paper_euler_f(tuple(q.tolist()), omega)
+    assert fast == pytest.approx([*angles, *rates], abs=1e-15)
+    # paper psi = -yaw and psi' = -yaw' (the fast path smc4 uses)
+    assert fast[2] == pytest.approx(-euler[2])
+    assert paper_torque_to_frd_f(1.0, 2.0, 3.0, 0.2) == tuple(
+        paper_torque_to_frd(1.0, 2.0, 3.0, 0.2)
+    )
+    assert paper_torque_to_frd_f(1.0, 0.0, 0.0, 0.2) == pytest.approx((0.0, -0.2, 0.0))
+
+
+Z3 = np.zeros(3)
 NORTH = FlatOutput(
     0.0, np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0]), np.zeros(3), np.zeros(3)
 )
@@ -131,6 +168,18 @@ def _fly_smc4(
         p, v = p + v * dt, v + acc * dt
         q, w = quat_integrate(q, w, dt), w + w_dot * dt
     return VehicleState(t_end, p, v, q, w)
+
+
+def test_smc4_north_error_at_yaw_90_is_a_roll_torque(model: ControllerModel) -> None:
+    # Facing east (yaw 90 deg), a north acceleration command is a leftward one in the body:
+    # roll left (negative FRD roll torque), no pitch torque.
+    law = make_law("smc4", model)
+    ref = FlatOutput(0.0, Z3, Z3, np.array([1.0, 0.0, 0.0]), Z3, Z3, math.pi / 2)
+    st = VehicleState(0.0, Z3, Z3, quat_from_euler(0.0, 0.0, math.pi / 2), Z3)
+    sp = law.step(law.initial_state(), st, ref).setpoint
+    assert isinstance(sp, TorqueThrustSetpoint)
+    assert sp.torque_frd_nm[0] < 0.0
+    assert abs(sp.torque_frd_nm[1]) < 1e-9 * abs(sp.torque_frd_nm[0])
 
 
 def test_paper_frame_law_and_ned_plant_agree(model: ControllerModel) -> None:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -76,6 +78,28 @@ def test_bad_gains_name_file_key_and_value(
         make_law(law, model, write(tmp_path, text))
 
 
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        (
+            "[smc2]\nintegral = false\n",
+            r"default.toml: smc2.xy.poles_rad_s = \[1.5, 1.5\]: expected 1 .*integral = false",
+        ),
+        (
+            "[smc2.xy]\npoles_rad_s = [1.5]\n",
+            r"smc2.xy.poles_rad_s = \[1.5\]: expected 2 .*integral = true",
+        ),
+    ],
+)
+def test_smc2_pole_count_follows_the_integral_mode(
+    tmp_path: Path, model: ControllerModel, text: str, match: str
+) -> None:
+    with pytest.raises(UserError, match=match):
+        make_law("smc2", model, write(tmp_path, text))
+    ok = "[smc2]\nintegral = false\n[smc2.xy]\npoles_rad_s = [2.0]\n[smc2.z]\npoles_rad_s = [3.0]\n"
+    assert make_law("smc2", model, write(tmp_path, ok)).output_kind == "attitude"
+
+
 def test_missing_gains_file(tmp_path: Path, model: ControllerModel) -> None:
     with pytest.raises(UserError, match="not found"):
         make_law("smc2", model, tmp_path / "nope.toml")
@@ -117,24 +141,59 @@ def test_hover_reference_at_the_vehicle_is_a_fixed_point(name: str, model: Contr
     assert np.allclose(out.diagnostics.pos_err_ned_m, 0.0)
 
 
+def fields(value: Any) -> dict[str, Any]:
+    """Every field of a (frozen) dataclass, nested dataclasses flattened; arrays copied."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(value):
+        item = getattr(value, f.name)
+        if dataclasses.is_dataclass(item) and not isinstance(item, type):
+            out.update({f"{f.name}.{k}": v for k, v in fields(item).items()})
+        else:
+            out[f.name] = np.array(item, copy=True) if isinstance(item, np.ndarray) else item
+    return out
+
+
+def assert_same(a: dict[str, Any], b: dict[str, Any]) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        if isinstance(a[key], np.ndarray) or isinstance(b[key], np.ndarray):
+            assert np.array_equal(a[key], b[key], equal_nan=True), key
+        else:
+            assert a[key] == b[key], key
+
+
 @pytest.mark.parametrize("name", LAW_NAMES)
 def test_step_is_pure(name: str, model: ControllerModel) -> None:
-    law = make_law(name, model)
-    s0 = law.initial_state()
+    # Observer on, so that smc4's state carries every field it has.
+    law = make_law(name, model, overrides={"smc4.observer_time_constant_s": 0.05})
     ref = FlatOutput(
         0.1,
         np.array([0.2, -0.1, -1.0]),
         np.array([0.1, 0.0, 0.0]),
         np.array([0.3, 0.1, -0.2]),
-        Z,
-        Z,
+        np.array([0.5, -0.2, 0.1]),
+        np.array([-1.0, 0.4, 0.3]),
         0.2,
+        0.3,
+        -0.1,
     )
-    st = state(0.1, pos=(0.0, 0.1, -0.9))
-    a = law.step(law.step(s0, state(0.0), ref).law_state, st, ref)
-    b = law.step(law.step(s0, state(0.0), ref).law_state, st, ref)
-    assert a.setpoint.thrust_n == b.setpoint.thrust_n
-    assert a.diagnostics.pos_err_ned_m == pytest.approx(b.diagnostics.pos_err_ned_m)
+    q = np.array([0.99, 0.05, -0.08, 0.1])
+    st = VehicleState(
+        0.1,
+        np.array([0.0, 0.1, -0.9]),
+        np.array([0.2, -0.1, 0.05]),
+        q / np.linalg.norm(q),
+        np.array([0.1, -0.2, 0.3]),
+    )
+    s1 = law.step(law.initial_state(), state(0.0), ref).law_state
+    before = fields(s1)
+    a = law.step(s1, st, ref)
+    assert_same(fields(s1), before)  # the input state is not mutated
+    b = law.step(s1, st, ref)
+    for part in ("setpoint", "raw_setpoint", "law_state", "diagnostics"):
+        assert_same(fields(getattr(a, part)), fields(getattr(b, part)))
+    assert type(a.law_state) is type(s1)
+    assert fields(a.law_state) != {} and a.law_state.t_s == 0.1
 
 
 def test_smc4_sliding_surfaces_in_ned(model: ControllerModel) -> None:

@@ -37,6 +37,14 @@ def test_nan_becomes_level_hover_at_measured_yaw(limits: Limits, model: Controll
     assert why and np.all(np.isfinite(t_sp.torque_frd_nm)) and math.isfinite(t_sp.thrust_n)
 
 
+def test_zero_quaternion_is_reported_as_such(limits: Limits, model: ControllerModel) -> None:
+    raw = AttitudeThrustSetpoint(np.zeros(4), np.zeros(3), 3.0)
+    sp, why = validate_attitude(raw, limits, quat_from_euler(0.0, 0.0, -0.5))
+    assert why == ["zero quaternion replaced by level hover"]
+    assert euler_from_quat(sp.q_ned_frd) == pytest.approx((0.0, 0.0, -0.5))
+    assert sp.thrust_n == pytest.approx(model.hover_thrust_n)
+
+
 def test_quaternion_renormalised(limits: Limits) -> None:
     sp, why = validate_attitude(AttitudeThrustSetpoint(2 * LEVEL, np.zeros(3), 5.0), limits, LEVEL)
     assert np.linalg.norm(sp.q_ned_frd) == pytest.approx(1.0) and "renormalised" in why[0]
