@@ -316,17 +316,30 @@ class Personality:
         return self.t_ns - self._last_setpoint_ns
 
     # ------------------------------------------------------------------ modes & navigation
-    def enter_mode(self, mode: str, *, announce: bool = True, reason: str = "") -> None:
-        """Switch mode, start its navigator, say so in a STATUSTEXT."""
+    def enter_mode(
+        self,
+        mode: str,
+        *,
+        announce: bool = True,
+        reason: str = "",
+        hold_at: PositionTarget | None = None,
+    ) -> None:
+        """Switch mode, start its navigator, say so in a STATUSTEXT.
+
+        `hold_at` (hold modes only) keeps the position controller running toward that target
+        instead of resetting it and holding the current position (PX4 takeoff -> loiter).
+        """
         previous = self.mode
         self.mode = mode
         nav = self.nav_mode_for(mode)
         pos = np.array(self._meas.pos_ned_m, dtype=float)
         yaw = self.yaw_rad()
-        if nav in ("hold", "takeoff", "land", "rtl", "idle"):
+        if nav in ("hold", "takeoff", "land", "rtl", "idle") and not (
+            nav == "hold" and hold_at is not None
+        ):
             self.pos_ctrl.reset(yaw)
         if nav == "hold":
-            self._nav = NavState("hold", PositionTarget.hold(pos, yaw))
+            self._nav = NavState("hold", hold_at or PositionTarget.hold(pos, yaw))
         elif nav == "land":
             self._nav = NavState("land", self._land_target(pos, yaw))
         elif nav == "rtl":
@@ -375,13 +388,17 @@ class Personality:
     def takeoff_reached(self) -> None:
         """Called once when a takeoff reaches its altitude."""
 
+    def takeoff_acceptance_m(self) -> float:
+        """Altitude error below which a takeoff counts as complete."""
+        return 0.15
+
     def _step_navigator(self, dt_s: float) -> None:
         nav = self._nav
         if nav is None:
             return
         pos = self._meas.pos_ned_m
         if nav.kind == "takeoff" and not nav.done:
-            if abs(pos[2] - nav.target.pos_ned_m[2]) < 0.15:
+            if abs(pos[2] - nav.target.pos_ned_m[2]) < self.takeoff_acceptance_m():
                 nav.done = True
                 self.takeoff_reached()
         elif nav.kind == "rtl_climb":

@@ -17,6 +17,7 @@ from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
 from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
 from sitl_plant.params_store import ParamSpec
 from sitl_plant.personality.base import HOME_ALT_AMSL_M, InnerSetpoint, Personality
+from sitl_plant.position_control import PositionTarget
 
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO = 1, 2, 3, 4
 MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 5, 6, 7
@@ -72,6 +73,7 @@ class Px4Personality(Personality):
             ParamSpec("COM_DISARM_LAND", 2.0, F32, -1.0, 20.0),
             ParamSpec("COM_DISARM_PRFLT", 10.0, F32, -1.0, 30.0),
             ParamSpec("MIS_TAKEOFF_ALT", 2.5, F32, 0.0, 100.0),
+            ParamSpec("NAV_MC_ALT_RAD", 0.8, F32, 0.05, 200.0),
             ParamSpec("MPC_TKO_SPEED", 1.5, F32, 1.0, 5.0),
             ParamSpec("MPC_LAND_SPEED", 0.7, F32, 0.6, 10.0),
             ParamSpec("MPC_XY_CRUISE", 5.0, F32, 3.0, 20.0),
@@ -227,8 +229,20 @@ class Px4Personality(Personality):
         elif self.mode in ("HOLD", "POSCTL"):
             self.enter_mode(self.mode, announce=False)
 
+    def takeoff_acceptance_m(self) -> float:
+        return self.params.get("NAV_MC_ALT_RAD")
+
     def takeoff_reached(self) -> None:
-        self.enter_mode("HOLD")
+        # PX4 navigator (takeoff.cpp / mission_block.cpp set_loiter_item): once the takeoff
+        # item is reached (altitude within NAV_MC_ALT_RAD) it switches to AUTO.LOITER, which
+        # loiters at the current position *setpoint*, i.e. the takeoff target (x, y of the
+        # takeoff start, takeoff altitude), not where the vehicle happens to be.
+        nav = self._nav
+        if nav is None or nav.kind != "takeoff":
+            self.enter_mode("HOLD")
+            return
+        t = nav.target
+        self.enter_mode("HOLD", hold_at=PositionTarget.hold(t.pos_ned_m, t.yaw_rad))
 
     def handle_takeoff(self, p: Any) -> int:
         alt_amsl = p[6]

@@ -106,3 +106,17 @@ def test_set_message_interval_honours_500_hz() -> None:
     for _ in range(10):  # 100 ms of vehicle time
         em.step()
     assert len(_sent(em, "ODOMETRY")) == 50
+
+
+def test_takeoff_ends_in_hold_at_the_takeoff_altitude() -> None:
+    # PX4 loiters at the takeoff *target* once the takeoff is reached, not where it is then.
+    em = _emulator()
+    _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    start = em.sim.truth.pos_ned_m.copy()
+    assert _cmd(em, mav.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), 488.0 + 2.5) == 0
+    for _ in range(1500):  # 15 s of vehicle time
+        em.step()
+    assert em.personality.mode == "HOLD"
+    pos = em.sim.truth.pos_ned_m
+    assert -pos[2] == pytest.approx(2.5, abs=0.05)
+    assert math.hypot(pos[0] - start[0], pos[1] - start[1]) < 0.05
