@@ -50,7 +50,7 @@ class ArduPilotPersonality(Personality):
     PARAM_ENCODING = "ardupilot"
 
     def param_specs(self) -> list[ParamSpec]:
-        hover = super().hover_norm()
+        hover = self.truth_hover_norm()
         return [
             ParamSpec("GUID_OPTIONS", 0, I32, 0, 1 << 20),
             ParamSpec("GUID_TIMEOUT", 3.0, F32, 0.1, 5.0),
@@ -72,7 +72,7 @@ class ArduPilotPersonality(Personality):
     def hover_norm(self) -> float:
         if "MOT_THST_HOVER" in self.params:
             return self.params.get("MOT_THST_HOVER")
-        return super().hover_norm()
+        return self.truth_hover_norm()
 
     def boot_mode(self) -> str:
         return "STABILIZE"

@@ -17,7 +17,7 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.params import PlantParams, hover_thrust_norm, thrust_n_from_norm
+from sitl_plant.params import PlantParams
 from sitl_plant.params_store import (
     MAV_PARAM_TYPE_INT32,
     MAV_PARAM_TYPE_REAL32,
@@ -261,10 +261,21 @@ class Personality:
 
     # ------------------------------------------------------------------ helpers
     def hover_norm(self) -> float:
-        return hover_thrust_norm(self.truth)
+        return self.truth_hover_norm()
+
+    def truth_hover_norm(self) -> float:
+        """Collective command that hovers the (possibly perturbed) truth vehicle.
+
+        Linear, because both autopilots linearise the motor thrust curve downstream of the
+        collective command (PX4 FunctionMotors inverts THR_MDL_FAC, ArduPilot's
+        Thrust_Linearization inverts MOT_THST_EXPO), so command = F / F_max.
+        """
+        return self.truth.hover_thrust_n / self.truth.max_collective_thrust_n
 
     def thrust_n(self, thrust_norm: float) -> float:
-        return thrust_n_from_norm(self.truth, thrust_norm)
+        """Collective thrust for a normalised command: F = F_max * t, t clipped to [0, 1]."""
+        t = min(1.0, max(0.0, float(thrust_norm)))
+        return t * self.truth.max_collective_thrust_n
 
     @property
     def measurement(self) -> Any:

@@ -62,7 +62,7 @@ class Px4Personality(Personality):
     PARAM_ENCODING = "px4"
 
     def param_specs(self) -> list[ParamSpec]:
-        hover = self.hover_norm_truth()
+        hover = self.truth_hover_norm()
         return [
             ParamSpec("MPC_THR_HOVER", round(hover, 4), F32, 0.1, 0.8),
             ParamSpec("THR_MDL_FAC", self.truth.thrust_model_factor, F32, 0.0, 1.0),
@@ -86,13 +86,10 @@ class Px4Personality(Personality):
             ParamSpec("MAV_TYPE", mav.MAV_TYPE_QUADROTOR, I32, 0, 40, True),
         ]
 
-    def hover_norm_truth(self) -> float:
-        return super().hover_norm()
-
     def hover_norm(self) -> float:
         if "MPC_THR_HOVER" in self.params:
             return self.params.get("MPC_THR_HOVER")
-        return self.hover_norm_truth()
+        return self.truth_hover_norm()
 
     def boot_mode(self) -> str:
         return "HOLD"

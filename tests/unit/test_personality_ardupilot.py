@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from sitl_plant.endpoint import Emulator, EmulatorConfig
@@ -92,3 +93,23 @@ def test_guid_timeout_levels_the_vehicle() -> None:
     assert abs(2 * math.asin(min(1.0, abs(qt[1])))) < 0.05
     assert abs(em.sim.truth.vel_ned_m_s[2]) < 0.3
     assert np.isfinite(em.sim.truth.pos_ned_m).all()
+
+
+def test_guided_thrust_option_is_linear_in_newtons() -> None:
+    # GUID_OPTIONS bit 3: thrust goes to the motors, whose MOT_THST_EXPO curve ArduPilot
+    # linearises (Thrust_Linearization), so F = thrust * F_max and MOT_THST_HOVER = F_hover/F_max.
+    em = _emulator(vehicle="x500", params=(("GUID_OPTIONS", 8.0),))
+    f_max = em.truth.max_collective_thrust_n
+    hover = em.personality.params.get("MOT_THST_HOVER")
+    assert hover == pytest.approx(em.truth.hover_thrust_n / f_max, abs=1e-4)
+    _guided_armed(em)
+    calls: list[float] = []
+    real = em.sim.command_attitude
+
+    def spy(q: object, thrust_n: float, ff: object = None) -> None:
+        calls.append(thrust_n)
+        real(q, thrust_n, ff)  # type: ignore[arg-type]
+
+    em.sim.command_attitude = spy  # type: ignore[method-assign,assignment]
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.25))
+    assert calls[-1] == pytest.approx(0.25 * f_max)

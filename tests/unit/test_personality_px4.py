@@ -120,3 +120,35 @@ def test_takeoff_ends_in_hold_at_the_takeoff_altitude() -> None:
     pos = em.sim.truth.pos_ned_m
     assert -pos[2] == pytest.approx(2.5, abs=0.05)
     assert math.hypot(pos[0] - start[0], pos[1] - start[1]) < 0.05
+
+
+def _offboard_armed(em: Emulator, thrust: float = 0.05) -> None:
+    for _ in range(120):  # > 1 s of setpoints before the switch
+        _att(em, thrust=thrust)
+    assert _cmd(em, mav.MAV_CMD_DO_SET_MODE, 1, 6) == mav.MAV_RESULT_ACCEPTED
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_ACCEPTED
+
+
+def _record_attitude_commands(em: Emulator) -> list[tuple[object, float, object]]:
+    calls: list[tuple[object, float, object]] = []
+    real = em.sim.command_attitude
+
+    def spy(q: object, thrust_n: float, ff: object = None) -> None:
+        calls.append((q, thrust_n, ff))
+        real(q, thrust_n, ff)  # type: ignore[arg-type]
+
+    em.sim.command_attitude = spy  # type: ignore[method-assign,assignment]
+    return calls
+
+
+def test_collective_thrust_is_linear_despite_thr_mdl_fac() -> None:
+    # PX4's FunctionMotors inverts THR_MDL_FAC, so the offboard thrust is linear in newtons.
+    em = _emulator(vehicle="x500")
+    p = em.personality
+    f_max = em.truth.max_collective_thrust_n
+    assert p.params.get("THR_MDL_FAC") == pytest.approx(0.3)
+    assert p.params.get("MPC_THR_HOVER") == pytest.approx(em.truth.hover_thrust_n / f_max, abs=1e-4)
+    _offboard_armed(em)
+    calls = _record_attitude_commands(em)
+    _att(em, thrust=0.25)
+    assert calls[-1][1] == pytest.approx(0.25 * f_max)
