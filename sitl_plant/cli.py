@@ -2,6 +2,7 @@
 
 Example:
     sitl-plant --listen udpin:127.0.0.1:14550 --autopilot px4 --lockstep --lockstep-rate 250
+    sitl-plant --lockstep --log vehicle.mcap   # every frame in/out and the true state
 """
 
 from __future__ import annotations
@@ -43,6 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="set an autopilot or SIM_ parameter at start-up (repeatable)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--model", choices=("full", "paper"), default="full")
+    p.add_argument("--log", default=None, metavar="FILE.mcap",
+                   help="write every MAVLink frame and the true state to an MCAP file")  # fmt: skip
+    p.add_argument("--log-rate", type=float, default=50.0, metavar="HZ",
+                   help="truth samples per vehicle second in --log (default 50)")  # fmt: skip
     return p
 
 
@@ -108,6 +113,8 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         params=_parse_params(args.param),
         seed=args.seed,
         model=args.model,
+        log_path=args.log,
+        log_rate_hz=args.log_rate,
     )
 
 

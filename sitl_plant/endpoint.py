@@ -25,7 +25,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -37,6 +37,9 @@ from sitl_plant.personality import PERSONALITIES, Personality
 from sitl_plant.personality.base import TICK_MESSAGES, emulator_param_specs
 from sitl_plant.simulator import Simulator
 from sitl_plant.vehicle_clock import RealtimeClock
+
+if TYPE_CHECKING:
+    from sitl_plant.truth_log import TruthLog
 
 DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
 DEFAULT_NOISE = NoiseConfig(
@@ -73,6 +76,8 @@ class EmulatorConfig:
     model: str = "full"
     sysid: int = 1
     compid: int = 1
+    log_path: str | None = None  # MCAP truth + wire log (sitl_plant/truth_log.py)
+    log_rate_hz: float = 50.0  # truth samples per vehicle second
 
     def __post_init__(self) -> None:
         if self.autopilot not in PERSONALITIES:
@@ -84,6 +89,8 @@ class EmulatorConfig:
         for name, pct in (("mass", self.perturb_mass_pct), ("inertia", self.perturb_inertia_pct)):
             if not (math.isfinite(pct) and pct > -90.0):
                 raise EmulatorError(f"perturb-{name} {pct!r} %: must be > -90")
+        if not (math.isfinite(self.log_rate_hz) and 0.0 < self.log_rate_hz <= 10_000):
+            raise EmulatorError(f"log rate {self.log_rate_hz!r} Hz: need 0 < rate <= 1e4")
         parse_url(self.listen)
 
     @property
@@ -296,6 +303,7 @@ class Emulator:
             "SIM_CUT": 1.0 if config.uplink.cut else 0.0,
         }
         startup.update(overrides)
+        self._startup_params = startup
         try:
             self.personality: Personality = cls(
                 self.sim,
@@ -326,6 +334,7 @@ class Emulator:
         self._stop: Any = threading.Event()  # a multiprocessing.Event in a child process
         self._ready = threading.Event()
         self._error: BaseException | None = None
+        self._log: TruthLog | None = None  # opened by run(), in the serving process
         self.personality.on_time(self.t_ns)
 
     # ---------------------------------------------------------------- lifecycle
@@ -385,11 +394,38 @@ class Emulator:
     def run(self) -> None:
         """Serve until `stop()` (blocking)."""
         self.bind()
+        if self.config.log_path is not None:
+            self._open_log(self.config.log_path)
         self._ready.set()
-        if self.config.lockstep:
-            self._run_lockstep()
-        else:
-            self._run_realtime()
+        try:
+            if self.config.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        finally:
+            if self._log is not None:
+                log, self._log = self._log, None
+                log.close()
+
+    def _open_log(self, path: str) -> None:
+        from sitl_plant.truth_log import TruthLog, emulator_metadata
+
+        try:
+            self._log = TruthLog(path, truth_rate_hz=self.config.log_rate_hz)
+        except OSError as exc:
+            raise EmulatorError(f"log {path!r}: {exc.strerror or exc}") from None
+        noise = DEFAULT_NOISE if self._startup_params["SIM_NOISE"] else None
+        for name, data in emulator_metadata(self.config, self._startup_params, noise).items():
+            self._log.metadata(name, data)
+        self._log_truth()
+        self._log.flush()
+
+    def _log_truth(self) -> None:
+        assert self._log is not None
+        p = self.personality
+        self._log.truth(self.sim.t_ns, self.sim.truth, self.sim.wind_ned_m_s,
+                        landed=self.sim.landed, armed=p.armed, mode=p.mode_name(),
+                        custom_mode=p.custom_mode())  # fmt: skip
 
     def stop(self, timeout_s: float = 5.0) -> None:
         self._stop.set()
@@ -425,6 +461,8 @@ class Emulator:
             chunks = self._transport.poll(0.05)
             for chunk in chunks:
                 self._receive_chunk(chunk)
+            if self._log is not None:
+                self._log.maybe_flush(self.stats.lockstep_steps)
             now = time.monotonic()
             if chunks:
                 last_activity = now
@@ -448,6 +486,8 @@ class Emulator:
             wait_s = (clock.wall_ns_for(nxt) - time.monotonic_ns()) * 1e-9
             for chunk in self._transport.poll(min(max(wait_s, 0.0), 0.02)):
                 self._receive_chunk(chunk)
+            if self._log is not None:
+                self._log.maybe_flush()
 
     def _next_event_ns(self) -> int:
         nxt = self.personality.next_event_ns()
@@ -466,6 +506,8 @@ class Emulator:
             self.t_ns = nxt
             self._deliver_uplink()
             self.personality.on_time(self.t_ns)
+            if self._log is not None and self._log.truth_due(self.sim.t_ns):
+                self._log_truth()
             self._flush()
 
     def step(self) -> None:
@@ -505,6 +547,8 @@ class Emulator:
             self.stats.bad_packets += 1
             return
         self.stats.received_messages += 1
+        if self._log is not None:
+            self._log.frame("in", self.t_ns, msg.get_msgbuf())
         if self.config.lockstep and name == "HEARTBEAT":
             # Vehicle time may stand still: answer a GCS heartbeat so clients can connect.
             self.personality.send(self.personality.msg_heartbeat())
@@ -541,9 +585,12 @@ class Emulator:
         due = self.downlink.pop_due(self.t_ns)
         if self._transport is None:
             return  # in-process use without a socket: `outgoing` records what was sent
+        log = self._log
         for packet in due:
             self._transport.send(packet)
             self.stats.sent_packets += 1
+            if log is not None:
+                log.frame("out", self.t_ns, packet)
 
     # ---------------------------------------------------------------- parameters
     def _param_changed(self, name: str, value: float) -> None:
