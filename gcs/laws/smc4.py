@@ -6,7 +6,9 @@ phi'' = l u3/Ix (eqs. 7-11), with G = g + z''. Sliding surfaces (30-32), reachin
 corrected flat-output derivatives v1..v3 (48-50) fed to the flatness inversion (16, 28, 29).
 The paper leaves yaw uncontrolled; we add psi'' = l u4/Iz (eq. 6 without coupling) with the
 surface s_psi = e4' + b41 e4. e2'' and e2''' come from the measured attitude through the model:
-x'' = theta G, x''' = theta' G + theta z''' (z''' := zd'''). See docs/theory.md (Part III).
+x'' = theta G, x''' = theta' G + theta z''' (z''' := zd'''). At any yaw the model is eqs. 1-2
+linearised at the measured psi: (theta G, -phi G) is the acceleration in the heading frame,
+rotated into the world frame with the exact psi' terms. See docs/theory.md (Part III, 3).
 """
 
 from __future__ import annotations
