@@ -94,6 +94,9 @@ class InnerSetpoint:
     climb_rate_up_m_s: float = math.nan
     torque_norm_frd: FloatArray | None = None
     position: PositionTarget | None = None
+    # PX4: yaw-rate feed-forward about the WORLD z axis (AttitudeControl.cpp), mapped into the
+    # body with the current attitude every control tick; 0 = none.
+    yaw_rate_world_rad_s: float = 0.0
 
 
 @dataclass
@@ -483,8 +486,13 @@ class Personality:
         if sp.kind == "rates":
             self.sim.command_rates(sp.omega_frd_rad_s, self.thrust_n(thrust_norm))
         elif sp.q_ned_frd is not None:
-            self.sim.command_attitude(sp.q_ned_frd, self.thrust_n(thrust_norm), sp.omega_frd_rad_s)
-            self._last_attitude_target = (sp.q_ned_frd, sp.omega_frd_rad_s, thrust_norm)
+            omega_ff = sp.omega_frd_rad_s
+            if sp.yaw_rate_world_rad_s != 0.0:
+                # rate_sp += q.inversed().dcm_z() * yawspeed: world z in body axes, current q.
+                e_z_frd = rotmat_from_quat(self._meas.q_ned_frd)[2, :]
+                omega_ff = omega_ff + e_z_frd * sp.yaw_rate_world_rad_s
+            self.sim.command_attitude(sp.q_ned_frd, self.thrust_n(thrust_norm), omega_ff)
+            self._last_attitude_target = (sp.q_ned_frd, omega_ff, thrust_norm)
 
     def _climb_rate_thrust(self, sp: InnerSetpoint, dt_s: float) -> float:
         """Vertical velocity PI loop (ArduPilot guided angle mode): climb rate -> thrust."""
@@ -572,7 +580,11 @@ class Personality:
             return
         if self.setpoint_allowed_mode() and self._setpoint is not None and self._nav_is_offboard():
             sp = self._setpoint
-            fixed = sp.kind != "position" and math.isfinite(sp.thrust_norm)
+            fixed = (
+                sp.kind != "position"
+                and math.isfinite(sp.thrust_norm)
+                and sp.yaw_rate_world_rad_s == 0.0
+            )
             if not (fixed and sp is self._applied):  # a fixed setpoint stays held by the sim
                 self._fly_setpoint(sp, dt_s)
             return

@@ -302,10 +302,11 @@ class Px4Personality(Personality):
             self.reject_setpoint("Attitude target yaw rate not finite: ignored")
             return None
         q = q / n
-        # With an attitude, PX4 ignores roll/pitch rates; the yaw rate is a feed-forward.
+        # With an attitude, PX4 ignores roll/pitch rates; body_yaw_rate becomes
+        # yaw_sp_move_rate (mavlink_receiver.cpp), a feed-forward about the WORLD z axis
+        # (AttitudeControl.cpp: rate_sp += q.inversed().dcm_z() * yawspeed).
         return InnerSetpoint(
-            "attitude", q_ned_frd=q, omega_frd_rad_s=np.array([0.0, 0.0, yaw_rate]),
-            thrust_norm=thrust,
+            "attitude", q_ned_frd=q, thrust_norm=thrust, yaw_rate_world_rad_s=yaw_rate,
         )  # fmt: skip
 
     def setpoint_loss_check(self) -> None:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
@@ -152,3 +154,18 @@ def test_collective_thrust_is_linear_despite_thr_mdl_fac() -> None:
     calls = _record_attitude_commands(em)
     _att(em, thrust=0.25)
     assert calls[-1][1] == pytest.approx(0.25 * f_max)
+
+
+def test_yaw_rate_is_a_world_z_feed_forward() -> None:
+    # PX4 AttitudeControl: rate_sp += q.inversed().dcm_z() * yawspeed (current attitude q).
+    em = _emulator()
+    _offboard_armed(em)
+    calls = _record_attitude_commands(em)
+    roll = 0.4
+    tilted = np.array([math.cos(roll / 2), math.sin(roll / 2), 0.0, 0.0])
+    p = em.personality
+    p._meas = dataclasses.replace(p._meas, q_ned_frd=tilted)
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 3, [1, 0, 0, 0], 0, 0, 0.7, 0.5))
+    ff = np.asarray(calls[0][2])
+    # world z seen from a body rolled by 0.4 rad: (0, sin, cos)
+    assert ff == pytest.approx([0.0, 0.7 * math.sin(roll), 0.7 * math.cos(roll)], abs=1e-6)
