@@ -19,8 +19,9 @@ from sitl_plant.params_store import MAV_PARAM_TYPE_INT16 as I16
 from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
 from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
 from sitl_plant.params_store import ParamSpec
-from sitl_plant.personality.base import InnerSetpoint, Personality
-from trajectories.rotations import euler_from_quat, quat_from_euler
+from sitl_plant.personality.base import InnerSetpoint, NavState, Personality
+from sitl_plant.position_control import PositionTarget
+from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler
 
 COPTER_MODES = {
     0: "STABILIZE",
@@ -233,52 +234,61 @@ class ArduPilotPersonality(Personality):
 
     _guid_timed_out = False
 
+    def _guided_init_hold(self) -> None:
+        """ArduPilot `mode_guided.init(true)` on an invalid target: stop and hold here, no text."""
+        self._setpoint = None
+        self._applied = None
+        pos = np.array(self.measurement.pos_ned_m, dtype=float)
+        self.pos_ctrl.reset(self.yaw_rad())
+        self._nav = NavState("hold", PositionTarget.hold(pos, self.yaw_rad()))
+
     def parse_attitude_target(self, msg: Any) -> InnerSetpoint | None:
+        """GCS_Mavlink.cpp handle_message_set_attitude_target, rule for rule."""
         if self.mode not in GUIDED_MODES:
             return None  # ArduPilot drops it silently, no ACK, no text
         tm = int(msg.type_mask)
         rate_bits = tm & 0b111
         attitude_ignore = bool(tm & 128)
-        throttle_ignore = bool(tm & 64)
-        if rate_bits not in (0, 0b111):
-            self.reject_setpoint("Attitude target: give all body rates or none")
+        if tm & 64:  # throttle ignored: "the throttle input is not defined"
+            self._guided_init_hold()
             return None
-        if attitude_ignore and rate_bits != 0:
-            self.reject_setpoint("Attitude target: neither attitude nor rates")
-            return None
-        if throttle_ignore:
-            self.reject_setpoint("Attitude target: thrust ignored, not supported")
-            return None
-        thrust = float(msg.thrust)
-        if not math.isfinite(thrust) or not 0.0 <= thrust <= 1.0:
-            self.reject_setpoint("Attitude target thrust invalid: ignored")
-            return None
+        q: FloatArray | None = None
+        if not attitude_ignore:
+            q = np.array([float(v) for v in msg.q])
+            # Quaternion::is_unit_length(): |q|^2 within 1e-3 of 1 (NaN fails the test).
+            if not abs(float(q @ q) - 1.0) < 1e-3:
+                self._guided_init_hold()
+                return None
         omega = np.zeros(3)
         if rate_bits == 0:
             omega = np.array(
                 [float(msg.body_roll_rate), float(msg.body_pitch_rate), float(msg.body_yaw_rate)]
             )
             if not np.all(np.isfinite(omega)):
-                self.reject_setpoint("Attitude target rates not finite: ignored")
+                # Emulator deviation (safety): ArduPilot passes non-finite rates on.
+                self._guided_init_hold()
                 return None
+        elif rate_bits != 0b111:  # "the body rates are ill-defined"
+            self._guided_init_hold()
+            return None
+        thrust = float(msg.thrust)
         if self.params.get_int("GUID_OPTIONS") & GUID_OPTION_THRUST:
-            thrust_norm, climb = thrust, math.nan
+            # constrain_float(thrust, -1, 1); AP_Math's constrain maps NaN to the midpoint.
+            thrust_norm = 0.0 if math.isnan(thrust) else min(max(thrust, -1.0), 1.0)
+            climb = math.nan
         else:
+            t = 0.5 if math.isnan(thrust) else min(max(thrust, 0.0), 1.0)
             up = self.params.get("WPNAV_SPEED_UP") / 100.0
             dn = self.params.get("WPNAV_SPEED_DN") / 100.0
-            climb = (thrust - 0.5) * 2.0 * (up if thrust >= 0.5 else dn)
+            climb = (t - 0.5) * 2.0 * (up if t >= 0.5 else dn)
             thrust_norm = math.nan
-        if attitude_ignore:
+        if q is None:  # attitude ignored: rate control (zero rates if all rates ignored)
             return InnerSetpoint(
                 "rates", omega_frd_rad_s=omega, thrust_norm=thrust_norm, climb_rate_up_m_s=climb
             )
-        q = np.array([float(v) for v in msg.q])
-        if not np.all(np.isfinite(q)) or abs(float(np.linalg.norm(q)) - 1.0) > 1e-3:
-            self.reject_setpoint("Attitude target quaternion not unit: ignored")
-            return None
         return InnerSetpoint(
-            "attitude", q_ned_frd=q, omega_frd_rad_s=omega, thrust_norm=thrust_norm,
-            climb_rate_up_m_s=climb,
+            "attitude", q_ned_frd=q / math.sqrt(float(q @ q)), omega_frd_rad_s=omega,
+            thrust_norm=thrust_norm, climb_rate_up_m_s=climb,
         )  # fmt: skip
 
     def parse_position_target(self, msg: Any) -> InnerSetpoint | None:
@@ -308,7 +318,6 @@ class ArduPilotPersonality(Personality):
         self._setpoint = InnerSetpoint(
             "attitude", q_ned_frd=quat_from_euler(0.0, 0.0, yaw), climb_rate_up_m_s=0.0
         )
-        self.statustext(mav.MAV_SEVERITY_WARNING, "Guided: setpoint timeout, levelling")
 
     def gcs_loss_timeout_ns(self) -> int | None:
         if self.params.get_int("FS_GCS_ENABLE") == 0:

@@ -272,21 +272,28 @@ class Px4Personality(Personality):
         return self.mode == "OFFBOARD"
 
     def parse_attitude_target(self, msg: Any) -> InnerSetpoint | None:
+        """mavlink_receiver.cpp handle_message_set_attitude_target + mc_att_control.
+
+        PX4 validates nothing here: thrust goes to `thrust_body[2] = -thrust` unclamped (the
+        allocator saturates the motors, so effectively 0..1), THROTTLE_IGNORE leaves
+        thrust_body at 0, q is normalised by AttitudeControl::setAttitudeSetpoint, a
+        non-finite yaw rate means no feed-forward. Emulator deviations (safety): non-finite
+        thrust / q / body rates and a zero q are rejected with a STATUSTEXT.
+        """
         tm = int(msg.type_mask)
-        thrust = float(msg.thrust)
-        if tm & TYPEMASK_THROTTLE_IGNORE:
-            prev = self._setpoint
-            if prev is None or not math.isfinite(prev.thrust_norm):
-                self.reject_setpoint("Attitude target without thrust: ignored")
-                return None
-            thrust = prev.thrust_norm
-        if not math.isfinite(thrust) or not 0.0 <= thrust <= 1.0:
+        attitude = not tm & TYPEMASK_ATTITUDE_IGNORE
+        if not attitude and tm & (TYPEMASK_ROLL_RATE_IGNORE | TYPEMASK_PITCH_RATE_IGNORE):
+            return None  # PX4 publishes nothing at all (not even offboard_control_mode)
+        thrust = 0.0 if tm & TYPEMASK_THROTTLE_IGNORE else float(msg.thrust)
+        if not math.isfinite(thrust):
             self.reject_setpoint("Attitude target thrust invalid: ignored")
             return None
+        thrust = min(max(thrust, 0.0), 1.0)  # what the saturating allocator makes of it
         rates = [float(msg.body_roll_rate), float(msg.body_pitch_rate), float(msg.body_yaw_rate)]
-        if tm & TYPEMASK_ATTITUDE_IGNORE:
+        if not attitude:
+            # Yaw ignored: PX4 sends NaN (the rate controller's business); here: 0 rad/s.
             omega = np.array(
-                [0.0 if tm & bit else r for bit, r in zip((1, 2, 4), rates, strict=True)]
+                [rates[0], rates[1], 0.0 if tm & TYPEMASK_YAW_RATE_IGNORE else rates[2]]
             )
             if not np.all(np.isfinite(omega)):
                 self.reject_setpoint("Rate target not finite: ignored")
@@ -294,19 +301,17 @@ class Px4Personality(Personality):
             return InnerSetpoint("rates", omega_frd_rad_s=omega, thrust_norm=thrust)
         q = np.array([float(v) for v in msg.q])
         n = float(np.linalg.norm(q)) if np.all(np.isfinite(q)) else math.nan
-        if not math.isfinite(n) or not 0.5 < n < 1.5:
+        if not math.isfinite(n) or n < 1e-6:
             self.reject_setpoint("Attitude target quaternion invalid: ignored")
             return None
         yaw_rate = 0.0 if tm & TYPEMASK_YAW_RATE_IGNORE else rates[2]
         if not math.isfinite(yaw_rate):
-            self.reject_setpoint("Attitude target yaw rate not finite: ignored")
-            return None
-        q = q / n
+            yaw_rate = 0.0  # AttitudeControl: `if (std::isfinite(_yawspeed_setpoint))`
         # With an attitude, PX4 ignores roll/pitch rates; body_yaw_rate becomes
         # yaw_sp_move_rate (mavlink_receiver.cpp), a feed-forward about the WORLD z axis
         # (AttitudeControl.cpp: rate_sp += q.inversed().dcm_z() * yawspeed).
         return InnerSetpoint(
-            "attitude", q_ned_frd=q, thrust_norm=thrust, yaw_rate_world_rad_s=yaw_rate,
+            "attitude", q_ned_frd=q / n, thrust_norm=thrust, yaw_rate_world_rad_s=yaw_rate,
         )  # fmt: skip
 
     def setpoint_loss_check(self) -> None:

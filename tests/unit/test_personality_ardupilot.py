@@ -57,16 +57,37 @@ def test_arming_refused_in_land_with_reason() -> None:
     assert any("not armable" in t.text for t in _sent(em, "STATUSTEXT"))  # type: ignore[attr-defined]
 
 
-def test_non_unit_quaternion_and_partial_rates_are_rejected() -> None:
+def test_invalid_targets_make_guided_hold_position_silently() -> None:
+    # GCS_Mavlink.cpp: non-unit q (|q|^2 off by >= 1e-3), partial rates or throttle ignored ->
+    # mode_guided.init(true): stop and hold, no STATUSTEXT.
     em = _emulator()
     _guided_armed(em)
-    q_bad = [1.002, 0.0, 0.0, 0.0]
-    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, q_bad, 0, 0, 0, 0.5))
-    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 0b011, [1, 0, 0, 0], 0, 0, 0, 0.5))
-    assert em.personality.setpoint_silence_ns() is None
-    q_ok = [1.0005, 0.0, 0.0, 0.0]
+    p = em.personality
+    bad = [
+        (7, [1.002, 0.0, 0.0, 0.0]),
+        (0b011, [1.0, 0.0, 0.0, 0.0]),
+        (7 | 64, [1.0, 0.0, 0.0, 0.0]),
+        (7, [math.nan, 0.0, 0.0, 0.0]),
+    ]
+    for mask, q in bad:
+        em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, mask, q, 0, 0, 0, 0.5))
+        assert p.setpoint_silence_ns() is None
+        assert p._nav is not None and p._nav.kind == "hold"
+    assert not _sent(em, "STATUSTEXT")[2:]  # only "Mode GUIDED" and "Armed by GCS"
+    q_ok = [1.0004, 0.0, 0.0, 0.0]
     em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, q_ok, 0, 0, 0, 0.5))
-    assert em.personality.setpoint_silence_ns() == em.config.lockstep_period_ns
+    assert p.setpoint_silence_ns() == em.config.lockstep_period_ns
+
+
+def test_thrust_is_constrained_not_rejected() -> None:
+    em = _emulator(params=(("GUID_OPTIONS", 8.0),))
+    _guided_armed(em)
+    for thrust, want in ((7.0, 1.0), (-3.0, -1.0), (math.nan, 0.0)):
+        em.inject(
+            mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, thrust)
+        )
+        sp = em.personality._setpoint
+        assert sp is not None and sp.thrust_norm == want
 
 
 def test_auto_disarm_after_disarm_delay_without_takeoff() -> None:

@@ -85,14 +85,26 @@ def test_takeoff_nan_altitude_uses_mis_takeoff_alt() -> None:
     assert -em.sim.truth.pos_ned_m[2] == pytest.approx(1.5, abs=0.2)
 
 
-def test_invalid_attitude_targets_are_ignored() -> None:
+def test_non_finite_and_zero_quaternion_targets_are_ignored() -> None:
+    # Emulator deviation for safety: PX4 itself would pass NaN on.
     em = _emulator()
     _att(em, thrust=math.nan)
-    _att(em, thrust=1.5)
     _att(em, q=(0.0, 0.0, 0.0, 0.0))
     assert em.personality.setpoint_silence_ns() is None
     texts = [t.text for t in _sent(em, "STATUSTEXT")]  # type: ignore[attr-defined]
     assert any("invalid" in t for t in texts)
+
+
+def test_px4_passes_out_of_range_thrust_and_non_unit_q_on() -> None:
+    # mavlink_receiver.cpp validates neither; the allocator saturates thrust, q is normalised.
+    em = _emulator()
+    _att(em, thrust=1.5, q=(2.0, 0.0, 0.0, 0.0))
+    sp = em.personality._setpoint
+    assert sp is not None and sp.thrust_norm == 1.0
+    assert sp.q_ned_frd is not None and sp.q_ned_frd[0] == pytest.approx(1.0)
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7 | 64, [1, 0, 0, 0], 0, 0, 0, 0.6))
+    sp = em.personality._setpoint
+    assert sp is not None and sp.thrust_norm == 0.0  # THROTTLE_IGNORE: thrust_body stays 0
 
 
 def test_unknown_command_is_unsupported_not_silent() -> None:
