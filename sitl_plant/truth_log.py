@@ -213,9 +213,11 @@ class TruthLog:
         return cid
 
     def _emit(self, cid: int, t_ns: int, obj: dict[str, Any]) -> None:
+        self._emit_text(cid, t_ns, json.dumps(obj, separators=(",", ":"), allow_nan=False).encode())
+
+    def _emit_text(self, cid: int, t_ns: int, data: bytes) -> None:
         seq = self._seq[cid]
         self._seq[cid] = seq + 1
-        data = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
         self._mcap.add_message(cid, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
         self.messages_written += 1
 
@@ -231,19 +233,14 @@ class TruthLog:
         cls = mavlink.mavlink_map.get(msgid)
         mtype = cls.msgname if cls is not None else "UNKNOWN"
         self.frames[direction] += 1
-        self._emit(
-            self._channel(TOPIC_RAW, MAVLINK_RAW_SCHEMA),
-            t_ns,
-            {
-                "direction": direction,
-                "type": mtype,
-                "sysid": sysid,
-                "compid": compid,
-                "seq": seq,
-                "msgid": msgid,
-                "frame_b64": base64.b64encode(raw).decode("ascii"),
-            },
+        # Every value is an int or plain ASCII, so the JSON is built directly (this runs for
+        # every frame; same text as json.dumps with compact separators).
+        b64 = base64.b64encode(raw).decode("ascii")
+        text = (
+            f'{{"direction":"{direction}","type":"{mtype}","sysid":{sysid},"compid":{compid},'
+            f'"seq":{seq},"msgid":{msgid},"frame_b64":"{b64}"}}'
         )
+        self._emit_text(self._channel(TOPIC_RAW, MAVLINK_RAW_SCHEMA), t_ns, text.encode())
 
     def truth_due(self, t_ns: int) -> bool:
         """True when the truth sample of the grid point at or before `t_ns` is still owed."""
