@@ -33,8 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--connect",
         metavar="URL",
-        help="pymavlink URL (udpin:, udpout:, tcp:, "
-        "serial:/dev/ttyUSB0:57600); default: start the built-in emulator",
+        help="udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT "
+        "or a serial device[,baud] (/dev/ttyUSB0,57600); default: start the built-in emulator",
     )
     p.add_argument(
         "--autopilot",
@@ -64,7 +64,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="allow gcs to set ArduPilot GUID_OPTIONS bit 3 (thrust, not climb rate)",
     )
-    p.add_argument("--connect-timeout", type=float, default=10.0, metavar="S")
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="give up (exit 3) when no vehicle answers within S seconds (default 10; > 0)",
+    )
     p.add_argument(
         "--max-error",
         type=float,
@@ -99,7 +105,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--invert-thr-mdl-fac",
         action="store_true",
-        help="PX4: invert THR_MDL_FAC in the GCS (only if the autopilot does not)",
+        help="PX4: invert THR_MDL_FAC in the GCS; only for a setup whose thrust command is "
+        "not linearised downstream (PX4's own mixer already does it; see docs)",
+    )
+    p.add_argument(
+        "--hover-thrust",
+        type=float,
+        metavar="T",
+        help="hover thrust command in (0, 1), used only when the autopilot's MPC_THR_HOVER / "
+        "MOT_THST_HOVER cannot be read (otherwise the preflight refuses to fly)",
     )
     p.add_argument("--no-status", action="store_true", help="no live status line")
     emu = p.add_argument_group("built-in emulator (without --connect)")
@@ -118,16 +132,52 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gcs.errors import UserError
-    from gcs.flight import EXIT_LINK, EXIT_REFUSED, default_log_path
-    from gcs.flightlog import FlightLogWriter, toml_metadata
-    from gcs.link import LinkError
-    from gcs.link.transport import LockstepClock, SystemClock
-    from gcs.mission import DEFAULT_MISSION, load_mission
+
+    state: dict[str, Any] = {"log": None}
+    try:
+        return _run(args, state)
+    except UserError as exc:
+        # --json: a machine reads stdout, so a refusal or a link failure is one JSON object
+        # too (the one-line error still goes to stderr, printed by gcs.cli)
+        if args.json:
+            log = state["log"]
+            out = {"completed": False, "exit_code": exc.exit_code, "error": str(exc),
+                   "log": str(log) if log is not None else None}  # fmt: skip
+            print(json.dumps(out))
+        raise
+
+
+def validate_options(args: argparse.Namespace) -> None:
+    """Numbers and the URL, before anything is opened or written (UserError, exit 2)."""
+    import math
+
+    from gcs.errors import UserError
+    from gcs.link.url import parse_connect_url
 
     if not args.rate > 0 or args.rate > 1000:
         raise UserError(f"--rate {args.rate}: must be in (0, 1000] Hz")
+    positive = {"--connect-timeout": args.connect_timeout, "--max-error": args.max_error,
+                "--stale-after": args.stale_after, "--fence-radius": args.fence_radius,
+                "--fence-height": args.fence_height}  # fmt: skip
+    for name, value in positive.items():
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise UserError(f"{name} {value:g}: must be a positive number")
+    if args.hover_thrust is not None and not 0.0 < args.hover_thrust < 1.0:
+        raise UserError(f"--hover-thrust {args.hover_thrust:g}: must be in (0, 1)")
+    if args.connect is not None:
+        parse_connect_url(args.connect)
     if args.lockstep and args.connect and args.backend == "mavsdk":
         raise UserError("--lockstep needs the pymavlink backend (MAVSDK re-sends on its own)")
+
+
+def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
+    from gcs.errors import UserError
+    from gcs.flight import EXIT_REFUSED, default_log_path
+    from gcs.flightlog import FlightLogWriter, toml_metadata
+    from gcs.link.transport import LockstepClock, SystemClock
+    from gcs.mission import DEFAULT_MISSION, load_mission
+
+    validate_options(args)
     mission = load_mission(args.mission if args.mission is not None else DEFAULT_MISSION)
     log_path = args.log if args.log is not None else default_log_path(DEFAULT_RUNS_DIR)
     log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -135,6 +185,7 @@ def run(args: argparse.Namespace) -> int:
         log = FlightLogWriter(log_path)
     except OSError as exc:
         raise UserError(f"{log_path}: cannot write the log: {exc}") from None
+    state["log"] = log_path
     # One clock stamps the whole log: the link's (vehicle ticks in lockstep, else monotonic).
     clock: Clock = LockstepClock() if args.lockstep else SystemClock()
     emulator: Any = None
@@ -164,11 +215,7 @@ def run(args: argparse.Namespace) -> int:
             result = _fly_pymavlink(
                 url, autopilot, law, mission, args, log, emulator is not None, clock
             )
-    except LinkError as exc:
-        log.event(clock.monotonic_ns(), "error", str(exc))
-        print(f"gcs fly: error: {exc}", file=sys.stderr)
-        return EXIT_LINK
-    except UserError as exc:
+    except UserError as exc:  # LinkError (exit 3) is one too
         log.event(clock.monotonic_ns(), "error", str(exc))
         raise
     finally:
@@ -241,7 +288,7 @@ def _fly_pymavlink(
     embedded: bool, clock: Clock,
 ) -> Any:  # fmt: skip
     from gcs.flight import FlightConfig, FlightRunner
-    from gcs.link import MavlinkLink, PymavlinkTransport
+    from gcs.link import MavlinkLink, open_transport
 
     config = FlightConfig(
         rate_hz=args.rate,
@@ -257,9 +304,10 @@ def _fly_pymavlink(
         stale_after_s=args.stale_after,
         geofence=geofence_for(mission, args.fence_radius, args.fence_height),
         invert_thr_mdl_fac=args.invert_thr_mdl_fac,
+        hover_thrust_norm=args.hover_thrust,
         status=not args.no_status and not args.json and sys.stderr.isatty(),
     )
-    link = MavlinkLink(PymavlinkTransport(url), clock=clock)
+    link = MavlinkLink(open_transport(url, args.connect_timeout), clock=clock)
     try:
         runner = FlightRunner(link, law, mission.vehicle_model, config, log, is_emulator=embedded)
         return runner.run(args.connect_timeout)

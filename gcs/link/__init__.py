@@ -18,12 +18,16 @@ from gcs.link.transport import (
     MockTransport,
     PymavlinkTransport,
     SystemClock,
+    TcpTransport,
     Transport,
+    open_transport,
 )
+from gcs.link.url import ConnectUrl, parse_connect_url
 
 __all__ = [
     "Clock",
     "CommandResult",
+    "ConnectUrl",
     "FakeClock",
     "LinkError",
     "LockstepClock",
@@ -32,11 +36,14 @@ __all__ = [
     "PymavlinkTransport",
     "SetpointError",
     "SystemClock",
+    "TcpTransport",
     "TimesyncEstimator",
     "Transport",
     "decode_param_value",
     "encode_actuator_control_target",
     "encode_attitude_target",
+    "open_transport",
+    "parse_connect_url",
     "validate_actuator_controls",
     "validate_attitude_target",
 ]

@@ -10,6 +10,8 @@ from __future__ import annotations
 import contextlib
 import os
 import select
+import socket
+import sys
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -69,9 +71,12 @@ class Transport(Protocol):
 
 
 class PymavlinkTransport:
-    """A transport over `pymavlink.mavutil.mavlink_connection` (udpin:, udpout:, tcp:, serial).
+    """A transport over `pymavlink.mavutil.mavlink_connection` (udpin:, udpout:, udp:, tcpin:,
+    serial). Only pymavlink's socket/serial handling is used; its own parser is bypassed.
 
-    Only pymavlink's socket/serial handling is used; its own parser is bypassed.
+    pymavlink prints diagnostics to stdout; while it opens the endpoint they go to stderr, so
+    stdout stays the command's output (one JSON object under --json). `tcp:` goes through
+    `TcpTransport` instead (pymavlink's TCP client retries with "sleeping" prints).
     """
 
     def __init__(self, url: str, baud: int = 57600) -> None:
@@ -80,12 +85,16 @@ class PymavlinkTransport:
 
         self.url = url
         try:
-            self._conn: Any = mavutil.mavlink_connection(
-                url, baud=baud, source_system=255, source_component=190, autoreconnect=False
-            )
-        except (OSError, ValueError) as exc:
-            raise LinkError(f"cannot open {url}: {exc}") from None
-        except Exception as exc:  # pymavlink raises bare Exceptions for bad URLs
+            with contextlib.redirect_stdout(sys.stderr):
+                self._conn: Any = mavutil.mavlink_connection(
+                    url,
+                    baud=baud,
+                    source_system=255,
+                    source_component=190,
+                    autoreconnect=False,
+                    retries=0,
+                )
+        except Exception as exc:  # OSError, ValueError, and pymavlink's bare Exceptions
             raise LinkError(f"cannot open {url}: {exc}") from None
 
     def write(self, data: bytes) -> None:
@@ -113,6 +122,57 @@ class PymavlinkTransport:
     def close(self) -> None:
         with contextlib.suppress(OSError):
             self._conn.close()
+
+
+class TcpTransport:
+    """A TCP client (`tcp:HOST:PORT`, e.g. ArduPilot SITL's 5760): one connection attempt
+    bounded by `connect_timeout_s`, no silent reconnects; a closed peer is a LinkError."""
+
+    def __init__(self, host: str, port: int, connect_timeout_s: float) -> None:
+        self.url = f"tcp:{host}:{port}"
+        try:
+            self._sock = socket.create_connection((host, port), timeout=connect_timeout_s)
+        except OSError as exc:
+            raise LinkError(f"cannot connect to {self.url}: {exc}") from None
+        # reads wait in select(); a write blocks at most WRITE_TIMEOUT_S (a full send buffer
+        # means the peer stopped reading: a link failure, not a frame silently cut in half)
+        self._sock.settimeout(self.WRITE_TIMEOUT_S)
+        self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+    WRITE_TIMEOUT_S = 1.0
+
+    def write(self, data: bytes) -> None:
+        try:
+            self._sock.sendall(data)
+        except OSError as exc:
+            raise LinkError(f"{self.url}: write failed: {exc}") from None
+
+    def read(self, timeout_s: float) -> bytes:
+        ready, _, _ = select.select([self._sock], [], [], max(timeout_s, 0.0))
+        if not ready:
+            return b""
+        try:
+            data = self._sock.recv(65536)
+        except OSError as exc:
+            raise LinkError(f"{self.url}: read failed: {exc}") from None
+        if not data:
+            raise LinkError(f"{self.url}: the vehicle closed the connection")
+        return data
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._sock.close()
+
+
+def open_transport(url: str, connect_timeout_s: float) -> Transport:
+    """The transport for a `--connect` URL, validated first (UserError, exit 2, when malformed;
+    LinkError, exit 3, when it cannot be opened)."""
+    from gcs.link.url import parse_connect_url
+
+    parsed = parse_connect_url(url)
+    if parsed.scheme == "tcp":
+        return TcpTransport(parsed.host, parsed.port, connect_timeout_s)
+    return PymavlinkTransport(parsed.pymavlink_url, baud=parsed.baud)
 
 
 Handler = Callable[[Any], Iterable[Any]]

@@ -112,3 +112,71 @@ def test_unreachable_vehicle_is_one_line_and_exit_3(free_udp_port: int, tmp_path
     assert_one_line_error(p, "gcs fly", "no vehicle heartbeat within 1 s")
     assert p.returncode == 3
     assert log.stat().st_size > 0  # the log of the failed attempt is kept
+
+
+def closed_tcp_port() -> int:
+    """A loopback TCP port nobody listens on (bound, then closed)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_refused_tcp_is_exit_3_with_one_json_object_and_nothing_else(tmp_path: Path) -> None:
+    import json
+
+    log = tmp_path / "x.mcap"
+    port = closed_tcp_port()
+    p = run(["gcs", "fly", "--connect", f"tcp:127.0.0.1:{port}", "--json",
+             "--connect-timeout", "2", "--log", str(log)], tmp_path)  # fmt: skip
+    assert_one_line_error(p, "gcs fly", f"tcp:127.0.0.1:{port}", "refused")
+    assert p.returncode == 3
+    assert "sleeping" not in p.stdout + p.stderr  # no pymavlink retry loop
+    lines = p.stdout.strip().splitlines()
+    assert len(lines) == 1, p.stdout  # stdout is exactly the JSON object
+    out = json.loads(lines[0])
+    assert out["completed"] is False and out["exit_code"] == 3
+    assert "refused" in out["error"] and out["log"] == str(log)
+
+
+@pytest.mark.parametrize(
+    ("argv", "names"),
+    [
+        (["--connect", "bogus:xyz"], ["bogus:xyz", "unknown kind of endpoint"]),
+        (["--connect", "tcp:127.0.0.1:xyz"], ["port 'xyz'"]),
+        (["--connect", "udpin:0.0.0.0"], ["udpin:HOST:PORT"]),
+        (["--connect-timeout", "-1"], ["--connect-timeout -1", "positive"]),
+        (["--connect-timeout", "0", "--connect", "udpin:0.0.0.0:14540"], ["--connect-timeout"]),
+        (["--hover-thrust", "1.5"], ["--hover-thrust 1.5"]),
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else "",
+)
+def test_bad_connect_options_are_exit_2_and_json_under_json(
+    argv: list[str], names: list[str], tmp_path: Path
+) -> None:
+    import json
+
+    p = run(["gcs", "fly", *argv], tmp_path)
+    assert_one_line_error(p, "gcs fly", *names)
+    assert p.returncode == 2 and p.stdout == ""
+    assert list(tmp_path.iterdir()) == []  # refused before any log or runs/ directory
+    pj = run(["gcs", "fly", *argv, "--json"], tmp_path)
+    assert pj.returncode == 2
+    out = json.loads(pj.stdout)
+    assert out == {"completed": False, "exit_code": 2, "error": out["error"], "log": None}
+    assert names[0] in out["error"]
+
+
+def test_unreachable_vehicle_under_json_is_one_json_object(
+    free_udp_port: int, tmp_path: Path
+) -> None:
+    import json
+
+    log = tmp_path / "x.mcap"
+    p = run(["gcs", "fly", "--connect", f"udpout:127.0.0.1:{free_udp_port}", "--json",
+             "--connect-timeout", "0.5", "--log", str(log)], tmp_path)  # fmt: skip
+    assert p.returncode == 3
+    out = json.loads(p.stdout)
+    assert out["completed"] is False and out["exit_code"] == 3 and out["log"] == str(log)
+    assert "no vehicle heartbeat within 0.5 s" in out["error"]
