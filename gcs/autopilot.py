@@ -120,8 +120,24 @@ class AutopilotFacts:
     def takeoff_params(self, altitude_m: float, home_amsl_m: float | None) -> list[float]:
         raise NotImplementedError
 
-    def thrust_map(self, params: dict[str, float], hover_thrust_n: float) -> ThrustMap:
+    def thrust_map(
+        self, params: dict[str, float], hover_thrust_n: float, hover_override: float | None = None
+    ) -> ThrustMap:
+        """The force -> command map. The hover command is the autopilot's parameter; only when
+        it could not be read, `hover_override` (`--hover-thrust`); neither: UserError, since a
+        guessed hover thrust on a real vehicle climbs or drops at full authority."""
         raise NotImplementedError
+
+    def hover_norm(self, params: dict[str, float], hover_override: float | None) -> float:
+        value = params.get(self.hover_param)
+        if value is not None:
+            return value
+        if hover_override is not None:
+            return hover_override
+        raise UserError(
+            f"{self.kind.value}: parameter {self.hover_param} could not be read; refusing to "
+            "guess the hover thrust: pass --hover-thrust T (the vehicle's hover command, 0..1)"
+        )
 
     def thrust_is_climb_rate(self, params: dict[str, float]) -> bool:
         return False
@@ -136,9 +152,10 @@ class Px4Facts(AutopilotFacts):
     needs_prestream = True
 
     def __init__(self, invert_thr_mdl_fac: bool = False) -> None:
-        # PX4's mixer already inverts THR_MDL_FAC on the motor outputs, so on a real PX4 the
-        # collective command is linear in thrust; invert it here only for a vehicle whose
-        # command is not compensated downstream (see docs/guide_px4_sitl.md).
+        # PX4's mixer (FunctionMotors) already inverts THR_MDL_FAC on the motor outputs, so the
+        # collective command is linear in thrust: t = F / (m g) * MPC_THR_HOVER. Invert it here
+        # only for a setup whose command is not compensated downstream (--invert-thr-mdl-fac,
+        # see docs/guide_px4_sitl.md).
         self.invert_thr_mdl_fac = invert_thr_mdl_fac
 
     def decode_mode(self, custom_mode: int) -> tuple[Mode, str]:
@@ -184,8 +201,10 @@ class Px4Facts(AutopilotFacts):
         alt = math.nan if home_amsl_m is None else home_amsl_m + altitude_m
         return [-1.0, 0.0, 0.0, math.nan, math.nan, math.nan, alt]
 
-    def thrust_map(self, params: dict[str, float], hover_thrust_n: float) -> ThrustMap:
-        hover = params.get("MPC_THR_HOVER", 0.5)
+    def thrust_map(
+        self, params: dict[str, float], hover_thrust_n: float, hover_override: float | None = None
+    ) -> ThrustMap:
+        hover = self.hover_norm(params, hover_override)
         k = params.get("THR_MDL_FAC", 0.0) if self.invert_thr_mdl_fac else 0.0
         return ThrustMap(hover, hover_thrust_n, k)
 
@@ -230,9 +249,11 @@ class ArduPilotFacts(AutopilotFacts):
     def takeoff_params(self, altitude_m: float, home_amsl_m: float | None) -> list[float]:
         return [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, altitude_m]  # param7: relative altitude
 
-    def thrust_map(self, params: dict[str, float], hover_thrust_n: float) -> ThrustMap:
+    def thrust_map(
+        self, params: dict[str, float], hover_thrust_n: float, hover_override: float | None = None
+    ) -> ThrustMap:
         # ArduPilot linearises its motors itself (MOT_THST_EXPO): linear around MOT_THST_HOVER
-        return ThrustMap(params.get("MOT_THST_HOVER", 0.39), hover_thrust_n, 0.0)
+        return ThrustMap(self.hover_norm(params, hover_override), hover_thrust_n, 0.0)
 
     def thrust_is_climb_rate(self, params: dict[str, float]) -> bool:
         return not guid_options_thrust_ok(params.get("GUID_OPTIONS", 0.0))

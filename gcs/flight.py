@@ -32,7 +32,6 @@ from gcs.autopilot import (
     AutopilotFacts,
     AutopilotKind,
     Mode,
-    Px4Facts,
     ThrustMap,
     guid_options_with_thrust,
     is_armed,
@@ -90,8 +89,9 @@ UNUSED_STREAMS = {
 MAV_LANDED_STATE_ON_GROUND = 1
 MAV_FRAME_BODY_FRD = 12
 MAV_FRAME_BODY_NED = 8
-EMULATOR_VENDOR_ID = 0xF1A7  # the agreed marker in AUTOPILOT_VERSION.vendor_id
-EMULATOR_UID_PREFIX = 0x464C41545350  # "FLATSP": sitl_plant's AUTOPILOT_VERSION.uid prefix
+EMULATOR_VENDOR_ID = 0xF1A7  # sitl_plant's AUTOPILOT_VERSION.vendor_id: the emulator marker
+# transitional: emulator builds before vendor_id 0xF1A7 are known by their uid prefix "FLATSP"
+EMULATOR_UID_PREFIX = 0x464C41545350
 
 EXIT_OK = 0
 EXIT_ABORTED = 1  # the flight started and was aborted (vehicle handed to HOLD/LAND or pilot)
@@ -103,6 +103,9 @@ PRESTREAM_S = 1.2  # PX4 wants > 2 Hz for > 1 s before OFFBOARD
 HOLD_SETTLE_S = 1.0
 TRACK_SETTLE_S = 0.5  # hover at the end point before handing over
 TAKEOFF_TIMEOUT_S = 30.0
+TAKEOFF_MIN_TOLERANCE_M = 0.2  # a real vehicle's altitude hold wanders by about 0.1 m
+TAKEOFF_REL_TOLERANCE = 0.1
+TAKEOFF_STILL_M_S = 0.3  # hovering on a real estimator: velocity noise ~0.1 m/s
 LAND_TIMEOUT_S = 60.0
 MODE_TIMEOUT_S = 3.0
 HANDOVER_TIMEOUT_S = 3.0
@@ -146,6 +149,7 @@ class FlightConfig:
     geofence: Geofence | None = None
     heartbeat_timeout_s: float = 3.0
     invert_thr_mdl_fac: bool = False
+    hover_thrust_norm: float | None = None  # --hover-thrust: only if the parameter is unreadable
     status: bool = True
 
 
@@ -393,6 +397,7 @@ class FlightRunner:
         self._handover_deadline_s = 0.0
         self._last_timesync_tick = 0
         self._mode_ok_since_s: float | None = None
+        self._takeoff_mode_seen = False
         self.started_wall = time.monotonic()
         link.observers.append(self._log_mavlink)
         self.lockstep_clock: LockstepClock | None = None
@@ -576,11 +581,7 @@ class FlightRunner:
         vendor = int(version.vendor_id) if version is not None else -1
         uid = int(version.uid) if version is not None else 0
         if vendor == EMULATOR_VENDOR_ID or (uid >> 16) == EMULATOR_UID_PREFIX:
-            self.is_emulator = True
-        if self.is_emulator and isinstance(self.facts, Px4Facts):
-            # the emulator applies the THR_MDL_FAC curve to the command itself (no mixer
-            # compensation), so the GCS inverts it; a real PX4 mixer already does
-            self.facts.invert_thr_mdl_fac = True
+            self.is_emulator = True  # (it only unlocks smc4's torque commands)
         if self.law.output_kind == "torque" and not (
             self.is_emulator or self.cfg.allow_torque_control
         ):
@@ -592,9 +593,14 @@ class FlightRunner:
         self.params = link.read_params(self.facts.params)
         self.event("info", f"parameters: {self.params}")
         hover_n = self.model.hover_thrust_n
-        if self.facts.hover_param not in self.params:
-            self.event("warning", f"{self.facts.hover_param} not readable: using the default")
-        self.thrust_map = self.facts.thrust_map(self.params, hover_n)
+        if self.facts.hover_param not in self.params and self.cfg.hover_thrust_norm is not None:
+            self.event(
+                "warning",
+                f"{self.facts.hover_param} not readable: --hover-thrust "
+                f"{self.cfg.hover_thrust_norm:g}",
+            )
+        # refuses (UserError) when the hover command is neither readable nor given
+        self.thrust_map = self.facts.thrust_map(self.params, hover_n, self.cfg.hover_thrust_norm)
         if self.law.output_kind == "attitude" and self.facts.thrust_is_climb_rate(self.params):
             current = self.params.get("GUID_OPTIONS", 0.0)
             if not self.cfg.allow_set_guid_options:
@@ -816,9 +822,10 @@ class FlightRunner:
             if cmd is not None and cmd.result is not None and cmd.result != MAV_RESULT_ACCEPTED:
                 self.feed(Abort(AbortReason.TAKEOFF_FAILED, f"takeoff {_result_name(cmd)}"))
             elif st is not None:
+                if self.tel.mode is Mode.TAKEOFF:
+                    self._takeoff_mode_seen = True
                 height = float(self.home_ned_m[2] - st.pos_ned_m[2])
-                speed = float(np.linalg.norm(st.vel_ned_m_s))
-                if height >= self.cfg.takeoff_altitude_m - 0.1 and speed < 0.15:
+                if self._takeoff_done(height, float(np.linalg.norm(st.vel_ned_m_s))):
                     self.feed(TakeoffReached())
                 elif in_phase_s > TAKEOFF_TIMEOUT_S:
                     self.feed(Abort(AbortReason.TAKEOFF_FAILED, f"at {height:.2f} m after 30 s"))
@@ -856,6 +863,23 @@ class FlightRunner:
                 self.feed(Disarmed())
             elif cmd is not None and cmd.result == -1:
                 self._start_command(MAV_CMD_COMPONENT_ARM_DISARM, [0.0, 0.0])
+
+    def _takeoff_done(self, height_m: float, speed_m_s: float) -> bool:
+        """The autopilot's own takeoff is over: PX4 has left AUTO.TAKEOFF for AUTO.LOITER
+        (it does so within NAV_MC_ALT_RAD and then holds the target altitude); ArduPilot has
+        reached the altitude. Either way at the target within max(0.2 m, 10 %), nearly still."""
+        target = self.cfg.takeoff_altitude_m
+        if target <= 0.0:
+            return True  # no takeoff commanded: the trajectory itself lifts off
+        if abs(height_m - target) > takeoff_tolerance_m(target) or speed_m_s > TAKEOFF_STILL_M_S:
+            return False
+        if self.kind is AutopilotKind.PX4:
+            # HOLD before the takeoff started does not count (heartbeats are 1 Hz: a short
+            # takeoff may pass unseen, so a vehicle clearly up in HOLD counts too)
+            return self.tel.mode is Mode.HOLD and (
+                self._takeoff_mode_seen or height_m > 0.5 * target
+            )
+        return True
 
     def _on_ground(self) -> bool:
         """EXTENDED_SYS_STATE says on ground (or, without it, within 10 cm of home, still)."""
@@ -915,7 +939,7 @@ class FlightRunner:
         ref = self._reference(now_s)
         try:
             step = self.law.step(self.law_state, est, ref)
-            msg = self._encode(step)
+            msg = self._encode(step, ref)
         except (SetpointError, ValueError, FloatingPointError) as exc:
             self.feed(Abort(AbortReason.INTERNAL_ERROR, f"{self.law.name}: {exc}"))
             return
@@ -956,7 +980,7 @@ class FlightRunner:
         self.log.vehicle_pose(t_ns, st.pos_ned_m, st.q_ned_frd)
         self.log.reference_point(t_ns, ref.pos_ned_m)
 
-    def _encode(self, step: LawStep) -> Any:
+    def _encode(self, step: LawStep, ref: FlatOutput) -> Any:
         sp = step.setpoint
         tm = self.thrust_map
         assert tm is not None
@@ -964,6 +988,16 @@ class FlightRunner:
         t_ms = int(self.vehicle_now_s() * 1000)
         if isinstance(sp, AttitudeThrustSetpoint):
             thrust = min(max(tm.norm_from_force(sp.thrust_n), 0.0), 1.0)
+            if self.kind is AutopilotKind.PX4:
+                # PX4 takes body_yaw_rate (with an attitude) as a WORLD-z yaw rate
+                # (rate_sp += q^-1 * e_z * yawspeed) and ignores roll/pitch rates: send the
+                # reference's psi', not the body omega_z
+                rates = [0.0, 0.0, float(ref.yaw_rate_rad_s)]
+                return encode_attitude_target(
+                    link.mav, link.target_system, link.target_component, t_ms,
+                    sp.q_ned_frd, rates, thrust, yaw_rate_only=True,
+                )  # fmt: skip
+            # ArduPilot: attitude + all three body rates as feed-forward
             return encode_attitude_target(
                 link.mav,
                 link.target_system,
@@ -1111,6 +1145,11 @@ def _rate(times_ns: list[int]) -> float:
     if len(times_ns) < 2 or times_ns[-1] <= times_ns[0]:
         return float("nan")
     return (len(times_ns) - 1) / ((times_ns[-1] - times_ns[0]) / 1e9)
+
+
+def takeoff_tolerance_m(target_m: float) -> float:
+    """How close to the takeoff altitude counts as there: max(0.2 m, 10 % of it)."""
+    return max(TAKEOFF_MIN_TOLERANCE_M, TAKEOFF_REL_TOLERANCE * target_m)
 
 
 def default_log_path(runs_dir: Path) -> Path:

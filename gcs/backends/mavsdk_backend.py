@@ -155,8 +155,12 @@ def fly_mavsdk(
                 log.event(time.monotonic_ns(), "warning", f"param {name}: {exc}")
         log.metadata("autopilot", {"kind": "px4", "backend": "mavsdk"})
         log.metadata("autopilot_params", {k: repr(v) for k, v in params.items()})
-        facts = Px4Facts(invert_thr_mdl_fac=args.connect is None or args.invert_thr_mdl_fac)
-        thrust_map = facts.thrust_map(params, mission.vehicle_model.hover_thrust_n)
+        # PX4's mixer inverts THR_MDL_FAC itself: linear around MPC_THR_HOVER unless asked;
+        # an unreadable MPC_THR_HOVER without --hover-thrust is refused (no guessed hover)
+        facts = Px4Facts(invert_thr_mdl_fac=args.invert_thr_mdl_fac)
+        thrust_map = facts.thrust_map(
+            params, mission.vehicle_model.hover_thrust_n, getattr(args, "hover_thrust", None)
+        )
         latest: dict[str, Any] = {}
         lock = threading.Lock()
 

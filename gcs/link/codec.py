@@ -83,14 +83,22 @@ def encode_attitude_target(
     q_ned_frd: Sequence[float] | np.ndarray[Any, Any],
     body_rates_frd_rad_s: Sequence[float] | np.ndarray[Any, Any] | None,
     thrust_norm: float,
+    yaw_rate_only: bool = False,
 ) -> Any:
     """A validated SET_ATTITUDE_TARGET: q NED->FRD (w first), optional body-rate feed-forward
     (all three or none, as ArduPilot requires), normalised thrust (or climb-rate for ArduPilot
-    without GUID_OPTIONS bit 3 — the caller decides what the number means)."""
+    without GUID_OPTIONS bit 3 — the caller decides what the number means).
+
+    `yaw_rate_only` (PX4): only the third rate is sent, roll/pitch rates masked out; PX4 reads
+    body_yaw_rate with an attitude as a world-z yaw-rate feed-forward, so the caller puts the
+    reference's psi' there, not the body omega_z."""
     q, checked_rates = _validated_attitude_target(q_ned_frd, body_rates_frd_rad_s, thrust_norm)
     if checked_rates is None:
         mask = IGNORE_ROLL_RATE | IGNORE_PITCH_RATE | IGNORE_YAW_RATE
         rates = [0.0, 0.0, 0.0]
+    elif yaw_rate_only:
+        mask = IGNORE_ROLL_RATE | IGNORE_PITCH_RATE
+        rates = [0.0, 0.0, checked_rates[2]]
     else:
         mask = 0
         rates = checked_rates

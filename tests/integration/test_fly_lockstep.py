@@ -20,6 +20,7 @@ pytestmark = pytest.mark.integration
 
 ROUGH = {"perturb_mass_pct": 20.0, "perturb_inertia_pct": 20.0, "noise": True}
 DELAY = ImpairmentConfig(delay_ns=10_000_000)
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
 
 @pytest.fixture
@@ -68,9 +69,28 @@ def test_ardupilot_refuses_climb_rate_thrust_without_yes(
 ) -> None:
     f = start(flights, autopilot="ardupilot")
     code, s = f.fly(tmp_path, capsys)
-    assert code == 2 and s is None
+    assert code == 2
+    # --json: the refusal is one JSON object on stdout too
+    assert s["completed"] is False and s["exit_code"] == 2 and "GUID_OPTIONS" in s["error"]
+    assert s["log"] == str(f.log)
     assert "GUID_OPTIONS" in f.err and len(f.err.strip().splitlines()) == 1
     assert not f.emulator.personality.armed
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_figure8_with_autopilot_takeoff_completes(
+    autopilot: str, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """missions/figure8.toml takes off to 1.5 m with the autopilot's own takeoff first: PX4
+    holds at the takeoff target after AUTO.TAKEOFF, ArduPilot climbs to it in GUIDED."""
+    f = start(flights, autopilot=autopilot)
+    code, s = f.fly(tmp_path, capsys, str(MISSIONS / "figure8.toml"), "--yes")
+    assert code == 0 and s["completed"], (s, f.err)
+    phases = [p["phase"] for p in s["phases"]]
+    assert phases[phases.index("takeoff") + 1] == "prestream"
+    assert phases[-4:] == ["hold", "land", "disarm", "done"]
+    assert s["rms_pos_err_m"] < 0.1
+    assert_landed_and_logged(f, s)
 
 
 @pytest.mark.parametrize("law", ["smc4", "pid", "se3"])

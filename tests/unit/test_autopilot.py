@@ -98,3 +98,20 @@ def test_takeoff_altitude_conventions() -> None:
     assert Px4Facts().takeoff_params(2.0, 488.0)[6] == pytest.approx(490.0)  # AMSL
     assert math.isnan(Px4Facts().takeoff_params(2.0, None)[6])  # NaN: MIS_TAKEOFF_ALT
     assert ArduPilotFacts().takeoff_params(2.0, 488.0)[6] == 2.0  # relative
+
+
+def test_px4_thrust_is_linear_around_mpc_thr_hover() -> None:
+    # PX4's mixer inverts THR_MDL_FAC itself: t = F / (m g) * MPC_THR_HOVER, whatever the factor
+    tm = Px4Facts().thrust_map({"MPC_THR_HOVER": 0.42, "THR_MDL_FAC": 0.3}, 5.0)
+    assert tm.norm_from_force(5.0) == pytest.approx(0.42)
+    assert tm.norm_from_force(7.5) == pytest.approx(0.42 * 1.5)
+
+
+@pytest.mark.parametrize("facts", [Px4Facts(), ArduPilotFacts()], ids=["px4", "ardupilot"])
+def test_unreadable_hover_thrust_is_refused_unless_given(facts: Px4Facts) -> None:
+    with pytest.raises(UserError, match=f"{facts.hover_param}.*--hover-thrust"):
+        facts.thrust_map({}, 5.0)
+    assert facts.thrust_map({}, 5.0, hover_override=0.44).hover_thrust_norm == 0.44
+    # a readable parameter wins over the option (the option is the fallback only)
+    read = facts.thrust_map({facts.hover_param: 0.37}, 5.0, hover_override=0.44)
+    assert read.hover_thrust_norm == 0.37
