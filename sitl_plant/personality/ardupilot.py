@@ -49,6 +49,8 @@ class ArduPilotPersonality(Personality):
     AUTOPILOT_ID = mav.MAV_AUTOPILOT_ARDUPILOTMEGA
     NAME = "ardupilot"
     PARAM_ENCODING = "ardupilot"
+    HOVER_PARAM = "MOT_THST_HOVER"
+    EKF_NOT_READY_TEXT = "PreArm: EKF not ready (waiting for GPS)"
 
     def param_specs(self) -> list[ParamSpec]:
         hover = self.truth_hover_norm()
@@ -69,11 +71,6 @@ class ArduPilotPersonality(Personality):
             ParamSpec("PILOT_TKOFF_ALT", 0.0, F32, 0.0, 1000.0),
             ParamSpec("ANGLE_MAX", 3000.0, I16, 1000, 8000),
         ]
-
-    def hover_norm(self) -> float:
-        if "MOT_THST_HOVER" in self.params:
-            return self.params.get("MOT_THST_HOVER")
-        return self.truth_hover_norm()
 
     def boot_mode(self) -> str:
         return "STABILIZE"
@@ -142,17 +139,10 @@ class ArduPilotPersonality(Personality):
     def rtl_speed_m_s(self) -> float:
         return self.params.get("WPNAV_SPEED") / 100.0
 
-    def on_param_changed(self, name: str, value: float) -> None:
-        if name == "MOT_THST_HOVER":
-            self.pos_ctrl.config = self.pos_ctrl.config.with_hover(value)
-
     # ---------------------------------------------------------------- arming & modes
     def arming_check(self) -> str | None:
-        if (
-            self.params.get_int("SIM_EKF_OK") == 0
-            or self.t_ns < self.params.get("SIM_ARM_DELAY") * 1e9
-        ):
-            return "PreArm: EKF not ready (waiting for GPS)"
+        if self.estimator_not_ready():
+            return self.EKF_NOT_READY_TEXT
         if self.mode not in ARMABLE_MODES:
             return "Arm: Mode not armable"
         return None

@@ -30,6 +30,7 @@ from sitl_plant.position_control import (
     PositionController,
     PositionTarget,
 )
+from sitl_plant.simulator import Measurement
 from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler, rotmat_from_quat
 
 # Home: PX4 SITL's default field near Zurich (Irchel park), also used for ArduPilot.
@@ -39,6 +40,7 @@ HOME_ALT_AMSL_M = 488.0
 EARTH_RADIUS_M = 6_378_137.0
 UNIX_EPOCH_AT_BOOT_US = 1_704_067_200_000_000  # 2024-01-01T00:00:00Z: deterministic wall time
 
+EMULATOR_VENDOR_ID = 0xF1A7  # AUTOPILOT_VERSION.vendor_id: the agreed "this is sitl-plant" marker
 CONTROL_PERIOD_NS = 4_000_000  # autopilot navigation/failsafe loop: 250 Hz
 MIN_MESSAGE_INTERVAL_US = 1000  # SET_MESSAGE_INTERVAL honoured up to 1 kHz
 SETPOINT_STREAM_GAP_NS = 500_000_000  # a gap > 0.5 s (below 2 Hz) breaks a setpoint stream
@@ -50,23 +52,13 @@ TICK_MESSAGES = frozenset(
 """Setpoint messages; with SYSTEM_TIME they are the lockstep clock ticks."""
 
 
-class Measurement(Protocol):
-    t_ns: int
-    pos_ned_m: FloatArray
-    vel_ned_m_s: FloatArray
-    q_ned_frd: FloatArray
-    omega_frd_rad_s: FloatArray
-    specific_force_frd_m_s2: FloatArray
-    landed: bool
-
-
 class SimulatorLike(Protocol):
     """The part of `sitl_plant.simulator.Simulator` a personality drives."""
 
     @property
     def t_ns(self) -> int: ...
 
-    def measure(self) -> Any: ...
+    def measure(self) -> Measurement: ...
 
     def command_torque(self, thrust_n: float, torque_frd_nm: FloatArray) -> None: ...
 
@@ -128,6 +120,9 @@ class Personality:
     AUTOPILOT_ID: int = mav.MAV_AUTOPILOT_GENERIC
     NAME: str = "generic"
     PARAM_ENCODING: str = "px4"
+    HOVER_PARAM: str = ""
+    """The autopilot's hover-thrust parameter (MPC_THR_HOVER / MOT_THST_HOVER), "" = none."""
+    EKF_NOT_READY_TEXT: str = "Arming denied: estimator not ready"
 
     def __init__(
         self,
@@ -154,6 +149,15 @@ class Personality:
                 self.params.set(name, value, force=True)
             except ParamError as exc:
                 raise ValueError(f"--param {name}={value:g}: {exc}") from None
+        if (
+            self.HOVER_PARAM in self.params
+            and "SIM_HOVER_NOM" in self.params
+            and self.params.get_int("SIM_HOVER_NOM") == 1
+            and self.HOVER_PARAM not in (param_overrides or {})
+        ):
+            # Publish the nominal (unperturbed) hover thrust instead of the truth's.
+            nominal = self.truth_hover_norm() / (1.0 + self.params.get("SIM_MASS_PCT") / 100.0)
+            self.params.set(self.HOVER_PARAM, round(nominal, 4), force=True)
         self.param_listeners: list[Callable[[str, float], None]] = []
         self.params.on_change(self._param_changed)
 
@@ -264,6 +268,9 @@ class Personality:
 
     # ------------------------------------------------------------------ helpers
     def hover_norm(self) -> float:
+        """The hover thrust the autopilot believes in: its hover parameter, else the truth."""
+        if self.HOVER_PARAM and self.HOVER_PARAM in self.params:
+            return self.params.get(self.HOVER_PARAM)
         return self.truth_hover_norm()
 
     def truth_hover_norm(self) -> float:
@@ -307,7 +314,16 @@ class Personality:
         self.on_param_changed(name, value)
 
     def on_param_changed(self, name: str, value: float) -> None:
-        """React to a parameter change (e.g. hover throttle -> position controller)."""
+        """React to a parameter change: the hover parameter retunes the position controller."""
+        if name == self.HOVER_PARAM and hasattr(self, "pos_ctrl"):
+            self.pos_ctrl.config = self.pos_ctrl.config.with_hover(value)
+
+    def estimator_not_ready(self) -> bool:
+        """SIM_EKF_OK = 0, or less than SIM_ARM_DELAY s of vehicle time since boot."""
+        return (
+            self.params.get_int("SIM_EKF_OK") == 0
+            or self.t_ns < self.params.get("SIM_ARM_DELAY") * 1e9
+        )
 
     def yaw_rad(self) -> float:
         return euler_from_quat(self._meas.q_ned_frd)[2]
@@ -1037,7 +1053,7 @@ class Personality:
     def msg_autopilot_version(self) -> Any:
         return mav.MAVLink_autopilot_version_message(
             self.capabilities(), self.flight_sw_version(), 0, 0, 0,
-            [0] * 8, [0] * 8, [0] * 8, 0x26AC, 0x0011, 0x464C41545350_0001,
+            [0] * 8, [0] * 8, [0] * 8, EMULATOR_VENDOR_ID, 0x0011, 0x464C41545350_0001,
         )  # fmt: skip
 
     def msg_system_time(self) -> Any:
@@ -1166,4 +1182,5 @@ def emulator_param_specs() -> list[ParamSpec]:
         ParamSpec("SIM_CUT", 0, i32, 0, 1, description="1 = link cut (both directions)"),
         ParamSpec("SIM_ARM_DELAY", 0.0, f32, 0, 3600, description="s before EKF allows arming"),
         ParamSpec("SIM_EKF_OK", 1, i32, 0, 1, description="0 = estimator not ready"),
+        ParamSpec("SIM_HOVER_NOM", 0, i32, 0, 1, True, "1 = hover param from nominal mass"),
     ]

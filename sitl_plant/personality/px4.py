@@ -60,6 +60,7 @@ class Px4Personality(Personality):
     AUTOPILOT_ID = mav.MAV_AUTOPILOT_PX4
     NAME = "px4"
     PARAM_ENCODING = "px4"
+    HOVER_PARAM = "MPC_THR_HOVER"
 
     def param_specs(self) -> list[ParamSpec]:
         hover = self.truth_hover_norm()
@@ -85,11 +86,6 @@ class Px4Personality(Personality):
             ParamSpec("MAV_SYS_ID", 1, I32, 1, 250, True),
             ParamSpec("MAV_TYPE", mav.MAV_TYPE_QUADROTOR, I32, 0, 40, True),
         ]
-
-    def hover_norm(self) -> float:
-        if "MPC_THR_HOVER" in self.params:
-            return self.params.get("MPC_THR_HOVER")
-        return self.truth_hover_norm()
 
     def boot_mode(self) -> str:
         return "HOLD"
@@ -161,17 +157,10 @@ class Px4Personality(Personality):
     def rtl_speed_m_s(self) -> float:
         return self.params.get("MPC_XY_CRUISE")
 
-    def on_param_changed(self, name: str, value: float) -> None:
-        if name == "MPC_THR_HOVER":
-            self.pos_ctrl.config = self.pos_ctrl.config.with_hover(value)
-
     # ---------------------------------------------------------------- arming & modes
     def arming_check(self) -> str | None:
-        if (
-            self.params.get_int("SIM_EKF_OK") == 0
-            or self.t_ns < self.params.get("SIM_ARM_DELAY") * 1e9
-        ):
-            return "Arming denied: estimator not ready"
+        if self.estimator_not_ready():
+            return self.EKF_NOT_READY_TEXT
         if self.mode in ("RTL", "LAND"):
             return f"Arming denied: not possible in {self.mode_name()}"
         if self.mode == "OFFBOARD" and not self._offboard_available():

@@ -181,3 +181,18 @@ def test_yaw_rate_is_a_world_z_feed_forward() -> None:
     ff = np.asarray(calls[0][2])
     # world z seen from a body rolled by 0.4 rad: (0, sin, cos)
     assert ff == pytest.approx([0.0, 0.7 * math.sin(roll), 0.7 * math.cos(roll)], abs=1e-6)
+
+
+def test_autopilot_version_carries_the_emulator_vendor_id() -> None:
+    em = _emulator()
+    assert _cmd(em, mav.MAV_CMD_REQUEST_MESSAGE, 148) == mav.MAV_RESULT_ACCEPTED
+    av = _sent(em, "AUTOPILOT_VERSION")[-1]
+    assert av.vendor_id == 0xF1A7  # type: ignore[attr-defined]
+    assert av.uid >> 16 == 0x464C41545350  # type: ignore[attr-defined]  # "FLATSP"
+
+
+def test_sim_hover_nom_publishes_the_nominal_hover_thrust() -> None:
+    nominal = _emulator().personality.params.get("MPC_THR_HOVER")
+    heavy = _emulator(perturb_mass_pct=20.0, params=(("SIM_HOVER_NOM", 1.0),))
+    assert heavy.personality.params.get("MPC_THR_HOVER") == pytest.approx(nominal, abs=1e-4)
+    assert heavy.personality.pos_ctrl.config.hover_thrust_norm == pytest.approx(nominal, abs=1e-4)
