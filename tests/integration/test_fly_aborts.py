@@ -175,3 +175,25 @@ def test_smc4_refused_against_a_real_autopilot(
     flights.append(f)
     code, _ = f.fly(tmp_path, capsys, "--law", "smc4")
     assert code == 2 and "only the built-in emulator" in f.err
+
+
+def test_unreadable_hover_thrust_is_refused_unless_given(
+    flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    import gcs.autopilot
+
+    # the preflight never gets MPC_THR_HOVER (as when a vehicle does not answer for it)
+    without = tuple(p for p in gcs.autopilot.Px4Facts.params if p != "MPC_THR_HOVER")
+    monkeypatch.setattr(gcs.autopilot.Px4Facts, "params", without)
+    f = Flight()
+    flights.append(f)
+    code, s = f.fly(tmp_path, capsys)
+    assert code == 2 and s["completed"] is False and s["exit_code"] == 2
+    assert "MPC_THR_HOVER" in f.err and "--hover-thrust" in f.err
+    assert len(f.err.strip().splitlines()) == 1
+    assert not f.emulator.personality.armed  # refused before arming
+    # with the user's hover thrust (the emulator's own value) the same flight completes
+    hover = f.emulator.personality.params.get("MPC_THR_HOVER")
+    code, s = f.fly(tmp_path, capsys, "--hover-thrust", f"{hover:.4f}")
+    assert code == 0 and s["completed"], s

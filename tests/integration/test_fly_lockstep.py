@@ -91,6 +91,22 @@ def test_figure8_with_autopilot_takeoff_completes(
     assert phases[-4:] == ["hold", "land", "disarm", "done"]
     assert s["rms_pos_err_m"] < 0.1
     assert_landed_and_logged(f, s)
+    # the yaw feed-forward each autopilot understands (the figure eight turns up to ~1 rad/s)
+    log = read_log(f.log)
+    steps = [d for _, d in log.iter_json("/controller/step")]
+    sent = [d for _, d in log.iter_json("/mavlink/out/SET_ATTITUDE_TARGET")]
+    assert len(steps) == len(sent) > 0
+    for step, msg in zip(steps, sent, strict=True):
+        if autopilot == "px4":
+            # PX4: body_yaw_rate is a world-z yaw rate: the reference psi', roll/pitch masked
+            assert msg["type_mask"] == 3
+            assert msg["body_yaw_rate"] == pytest.approx(step["reference"]["yaw_rate_rad_s"])
+        else:
+            # ArduPilot: attitude + all three body rates
+            assert msg["type_mask"] == 0
+            rates = [msg["body_roll_rate"], msg["body_pitch_rate"], msg["body_yaw_rate"]]
+            assert rates == pytest.approx(step["setpoint"]["omega_ff_frd_rad_s"], abs=1e-6)
+    assert max(abs(d["body_yaw_rate"]) for d in sent) > 0.5
 
 
 @pytest.mark.parametrize("law", ["smc4", "pid", "se3"])

@@ -83,3 +83,12 @@ def test_bad_actuator_controls_are_rejected(controls: list[float]) -> None:
 def test_actuator_controls_group_0() -> None:
     msg = encode_actuator_control_target(MAV, 1, 1, 5, [0.1, -0.2, 0.0, 0.5])
     assert msg.group_mlx == 0 and list(msg.controls[:4]) == pytest.approx([0.1, -0.2, 0, 0.5])
+
+
+def test_yaw_rate_only_masks_roll_and_pitch_rates() -> None:
+    # PX4: with an attitude only the yaw rate is read (as a world-z feed-forward)
+    msg = encode_attitude_target(MAV, 1, 1, 0, UNIT_Q, [0.3, -0.2, 0.7], 0.5, yaw_rate_only=True)
+    assert msg.type_mask == 3  # IGNORE_ROLL_RATE | IGNORE_PITCH_RATE, yaw rate kept
+    assert (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate) == (0.0, 0.0, 0.7)
+    full = encode_attitude_target(MAV, 1, 1, 0, UNIT_Q, [0.3, -0.2, 0.7], 0.5)
+    assert full.type_mask == 0 and full.body_roll_rate == pytest.approx(0.3)
