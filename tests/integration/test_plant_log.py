@@ -28,6 +28,8 @@ from pymavlink.dialects.v20 import common as mav
 
 from gcs.cli import main as gcs_main
 from gcs.flightlog import read_log
+from gcs.flightlog import schemas as gcs_schemas
+from sitl_plant import truth_log
 from sitl_plant.endpoint import Emulator, EmulatorConfig
 from sitl_plant.testing import PlantClient, px4_mode
 
@@ -153,6 +155,26 @@ def test_lockstep_log_has_every_frame_and_the_truth(tmp_path: Path, serve: str) 
 
     # The GCS's replay reads a vehicle-side log without crashing (it has no controller steps).
     assert gcs_main(["replay", str(path), "--json"]) == 0
+
+
+def test_shared_channels_use_the_gcs_logs_schemas_and_frames() -> None:
+    """sitl_plant cannot import gcs, so it keeps copies: they must not drift apart."""
+    assert truth_log.MAVLINK_RAW_SCHEMA == gcs_schemas.MAVLINK_RAW_SCHEMA
+    for ours, theirs in (
+        (truth_log.FRAME_TRANSFORM_SCHEMA, gcs_schemas.FRAME_TRANSFORM_SCHEMA),
+        (truth_log.POSE_IN_FRAME_SCHEMA, gcs_schemas.POSE_IN_FRAME_SCHEMA),
+    ):
+        assert ours["title"] == theirs["title"] and ours["required"] == theirs["required"]
+    assert (truth_log.TOPIC_RAW, truth_log.TOPIC_TF, truth_log.TOPIC_POSE) == (
+        gcs_schemas.TOPIC_MAVLINK_RAW,
+        gcs_schemas.TOPIC_TF,
+        gcs_schemas.TOPIC_POSE,
+    )
+    assert (truth_log.FRAME_MAP, truth_log.FRAME_NED, truth_log.FRAME_BODY) == (
+        gcs_schemas.FRAME_MAP,
+        gcs_schemas.FRAME_NED,
+        gcs_schemas.FRAME_BODY,
+    )
 
 
 def test_sigkill_of_a_realtime_plant_loses_at_most_the_last_second(tmp_path: Path) -> None:
