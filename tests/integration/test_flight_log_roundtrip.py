@@ -321,7 +321,8 @@ def test_phases_are_logged_in_the_order_the_flight_went_through_them(
 
 def test_sent_setpoints_are_the_logged_ones(log: McapContent) -> None:
     """SET_ATTITUDE_TARGET i carries step i's validated setpoint: same time, same quaternion,
-    thrust normalised by PX4's hover thrust (THR_MDL_FAC 0 in the emulator)."""
+    thrust normalised by PX4's hover thrust (linear in thrust: PX4's mixer inverts THR_MDL_FAC),
+    and the reference yaw rate as PX4's world-z yaw feed-forward."""
     md = log.metadata
     vehicle = tomllib.loads(md["vehicle"]["toml"])["vehicle"]
     hover_n = vehicle["mass_kg"] * vehicle["gravity_m_s2"]
@@ -334,7 +335,9 @@ def test_sent_setpoints_are_the_logged_ones(log: McapContent) -> None:
         assert np.allclose(sent["q"], sp["q_ned_frd"], rtol=0, atol=1e-7)
         want = min(max(sp["thrust_n"] * hover_norm / hover_n, 0.0), 1.0)
         assert sent["thrust"] == pytest.approx(want, abs=1e-12)
-        assert sent["body_yaw_rate"] == pytest.approx(sp["omega_ff_frd_rad_s"][2], abs=1e-12)
+        # PX4 reads body_yaw_rate (with an attitude) as a world-z yaw rate: the reference psi'
+        ref = step_msg.json()["reference"]
+        assert sent["body_yaw_rate"] == pytest.approx(ref["yaw_rate_rad_s"], abs=1e-12)
 
 
 # ------------------------------------------------------------------------------ schemas
