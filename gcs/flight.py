@@ -89,9 +89,7 @@ UNUSED_STREAMS = {
 MAV_LANDED_STATE_ON_GROUND = 1
 MAV_FRAME_BODY_FRD = 12
 MAV_FRAME_BODY_NED = 8
-EMULATOR_VENDOR_ID = 0xF1A7  # sitl_plant's AUTOPILOT_VERSION.vendor_id: the emulator marker
-# transitional: emulator builds before vendor_id 0xF1A7 are known by their uid prefix "FLATSP"
-EMULATOR_UID_PREFIX = 0x464C41545350
+EMULATOR_VENDOR_ID = 0xF1A7  # sitl_plant's AUTOPILOT_VERSION.vendor_id: the only emulator marker
 
 EXIT_OK = 0
 EXIT_ABORTED = 1  # the flight started and was aborted (vehicle handed to HOLD/LAND or pilot)
@@ -579,8 +577,7 @@ class FlightRunner:
         link = self.link
         version = link.request_message(MSG_AUTOPILOT_VERSION, timeout_s=0.3, retries=1)
         vendor = int(version.vendor_id) if version is not None else -1
-        uid = int(version.uid) if version is not None else 0
-        if vendor == EMULATOR_VENDOR_ID or (uid >> 16) == EMULATOR_UID_PREFIX:
+        if vendor == EMULATOR_VENDOR_ID:
             self.is_emulator = True  # (it only unlocks smc4's torque commands)
         if self.law.output_kind == "torque" and not (
             self.is_emulator or self.cfg.allow_torque_control

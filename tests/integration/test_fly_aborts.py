@@ -170,7 +170,6 @@ def test_smc4_refused_against_a_real_autopilot(
     import gcs.flight
 
     monkeypatch.setattr(gcs.flight, "EMULATOR_VENDOR_ID", -1)  # not recognised as emulator
-    monkeypatch.setattr(gcs.flight, "EMULATOR_UID_PREFIX", -1, raising=False)
     f = Flight()
     flights.append(f)
     code, _ = f.fly(tmp_path, capsys, "--law", "smc4")
