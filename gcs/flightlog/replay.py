@@ -58,15 +58,22 @@ class ReemitResult:
         }
 
 
+def is_vehicle_side_log(log: LogReadResult) -> bool:
+    """True for a `sitl-plant --log` file (it records the emulator's `personality`)."""
+    return "personality" in log.metadata
+
+
 def vehicle_frames(log: LogReadResult) -> list[tuple[int, bytes]]:
-    """(log time ns, raw frame) of every received frame, in logged order."""
+    """(log time ns, raw frame) of every frame the vehicle sent, in logged order: the frames a
+    ground station received ("in") in a gcs log, the frames sent ("out") in a vehicle-side log."""
+    vehicle_direction = "out" if is_vehicle_side_log(log) else "in"
     out: list[tuple[int, bytes]] = []
     for m in log.messages:
         if m.topic != sch.TOPIC_MAVLINK_RAW:
             continue
         try:
             d = json.loads(m.data)
-            if d.get("direction") == "in":
+            if d.get("direction") == vehicle_direction:
                 out.append((m.log_time_ns, base64.b64decode(d["frame_b64"], validate=True)))
         except (ValueError, KeyError, TypeError, AttributeError, binascii.Error):
             continue

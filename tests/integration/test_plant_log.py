@@ -153,8 +153,13 @@ def test_lockstep_log_has_every_frame_and_the_truth(tmp_path: Path, serve: str) 
     assert float(metadata["sim_params"]["SIM_MASS_PCT"]) == 10.0
     assert json.loads(metadata["emulator"]["log_rate_hz"]) == truth_hz
 
-    # The GCS's replay reads a vehicle-side log without crashing (it has no controller steps).
+    # The GCS's replay reads a vehicle-side log without crashing (it has no controller steps),
+    # and what it would re-emit (--to) is the vehicle's own stream: the frames it sent.
     assert gcs_main(["replay", str(path), "--json"]) == 0
+    from gcs.flightlog import read_log
+    from gcs.flightlog.replay import vehicle_frames
+
+    assert [frame for _, frame in vehicle_frames(read_log(path))] == frames_out
 
 
 def test_shared_channels_use_the_gcs_logs_schemas_and_frames() -> None:
