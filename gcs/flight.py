@@ -37,6 +37,10 @@ from gcs.autopilot import (
     is_armed,
 )
 from gcs.errors import UserError
+from gcs.flight_checks import REFUSALS as _REFUSALS
+from gcs.flight_checks import percentile_or_nan as _p
+from gcs.flight_checks import pilot_took_over, require_feasible
+from gcs.flight_checks import send_rate_hz as _rate
 from gcs.flightlog import ControllerStepRecord, FlightLogWriter
 from gcs.laws.base import ControlLaw, LawStep
 from gcs.link import LockstepClock, MavlinkLink, SetpointError
@@ -891,27 +895,10 @@ class FlightRunner:
     def _pilot_took_over(self, phase: Phase, in_phase_s: float) -> bool:
         """A mode we did not ask for while we are in charge: the pilot (or a failsafe) took
         over. Never fought."""
-        mode = self.tel.mode
-        if phase is Phase.TRACK:
-            return mode is not Mode.OFFBOARD
-        if phase is Phase.PRESTREAM:
-            # PX4 goes TAKEOFF -> LOITER by itself; ArduPilot stays GUIDED
-            return mode not in (Mode.OFFBOARD, Mode.HOLD, Mode.TAKEOFF)
-        if phase is Phase.HOLD:
-            return in_phase_s > 0.5 and mode not in (Mode.HOLD, Mode.OFFBOARD)
-        if phase is Phase.LAND:
-            return in_phase_s > 0.5 and mode not in (Mode.LAND, Mode.HOLD, Mode.OFFBOARD)
-        return False
+        return pilot_took_over(phase, self.tel.mode, in_phase_s)
 
     def _preflight_state_checks(self, st: VehicleState) -> None:
-        if self.cfg.feasibility is not None:
-            report = self.cfg.feasibility()
-            if not report.feasible:
-                v = report.violations[0]
-                raise UserError(
-                    f"trajectory not feasible for {self.model.name}: {v.name} {v.value:.3g} "
-                    f"{v.unit} beyond the limit {v.limit} at t={v.t_s:.2f} s"
-                )
+        require_feasible(self.cfg.feasibility, self.model.name)
 
     # ------------------------------------------------------------------ control
     def _reference(self, now_s: float) -> FlatOutput:
@@ -1120,28 +1107,12 @@ class FlightRunner:
         )
 
 
-_REFUSALS = frozenset(
-    {AbortReason.ARM_REFUSED, AbortReason.TAKEOFF_FAILED, AbortReason.OFFBOARD_REJECTED}
-)
-
-
 def _result_name(cmd: _PendingCommand) -> str:
     from gcs.link.connection import MAV_RESULT_NAMES
 
     if cmd.result == -1:
         return "no COMMAND_ACK"
     return MAV_RESULT_NAMES.get(cmd.result or 0, str(cmd.result))
-
-
-def _p(values: Any, q: float) -> float:
-    arr = np.asarray(values, dtype=float)
-    return float(np.percentile(arr, q)) if arr.size else float("nan")
-
-
-def _rate(times_ns: list[int]) -> float:
-    if len(times_ns) < 2 or times_ns[-1] <= times_ns[0]:
-        return float("nan")
-    return (len(times_ns) - 1) / ((times_ns[-1] - times_ns[0]) / 1e9)
 
 
 def takeoff_tolerance_m(target_m: float) -> float:
