@@ -252,24 +252,30 @@ class TelemetryTracker:
     def _odometry(self, m: Any) -> None:
         # the finiteness checks on the decoded floats (math.isfinite), before any array is
         # built: numpy reductions on 3-4 numbers cost more than the rest of this handler
+        isfinite = math.isfinite
         qs = m.q
+        if not all(map(isfinite, qs)):
+            return
+        q = np.array(qs, dtype=float)
+        # |q| as np.linalg.norm computes it for a 1-D float vector (sqrt of q.q), without its
+        # argument handling: bit-identical, a few microseconds cheaper
+        norm = math.sqrt(q.dot(q))
+        if abs(norm - 1.0) > 0.01:
+            return
         pos = [m.x, m.y, m.z]
         vel_l = [m.vx, m.vy, m.vz]
         omega = [m.rollspeed, m.pitchspeed, m.yawspeed]
-        if not all(map(math.isfinite, qs)):
-            return
-        q = np.array(qs, dtype=float)
-        norm = np.linalg.norm(q)
-        if abs(float(norm) - 1.0) > 0.01:
-            return
-        if not (all(map(math.isfinite, pos)) and all(map(math.isfinite, vel_l))
-                and all(map(math.isfinite, omega))):  # fmt: skip
+        if not (all(map(isfinite, pos)) and all(map(isfinite, vel_l))
+                and all(map(isfinite, omega))):  # fmt: skip
             return  # (a finite velocity rotated by a near-unit q stays finite)
         vel = np.array(vel_l, dtype=float)
         if m.child_frame_id in (MAV_FRAME_BODY_FRD, MAV_FRAME_BODY_NED):
             vel = quat_rotate(q, vel)  # PX4 sends the velocity in body axes
+        t_s = m.time_usec * 1e-6
+        if self.state is not None and t_s <= self.state.t_s:
+            return  # duplicate or reordered: keep the newest (what `_set` would decide)
         state = VehicleState(
-            t_s=m.time_usec * 1e-6,
+            t_s=t_s,
             pos_ned_m=np.array(pos, dtype=float),
             vel_ned_m_s=vel,
             q_ned_frd=q / norm,
@@ -901,13 +907,16 @@ class FlightRunner:
         require_feasible(self.cfg.feasibility, self.model.name)
 
     # ------------------------------------------------------------------ control
-    def _reference(self, now_s: float) -> FlatOutput:
+    def _reference_sample(self, now_s: float) -> tuple[FlatOutput, float, FlatOutput | None]:
+        """The reference at `now_s`, with the trajectory time and raw sample it came from (None
+        when holding), so the tracking error can reuse the sample when its time is the same."""
         if self.sup.tracking:
             traj = self.cfg.trajectory
             t = traj.t0_s + min(now_s - self.track_t0_s, traj.duration_s)
-            return shift_reference(traj.sample(t), self.origin_ned_m, self.yaw_offset_rad, now_s)
+            raw = traj.sample(t)
+            return shift_reference(raw, self.origin_ned_m, self.yaw_offset_rad, now_s), t, raw
         assert self.hold_ref is not None
-        return replace(self.hold_ref, t_s=now_s)
+        return replace(self.hold_ref, t_s=now_s), 0.0, None
 
     def _control_step(self, lateness_s: float) -> None:
         st = self.tel.state
@@ -920,7 +929,7 @@ class FlightRunner:
         self.latencies_s.append(now_s - st.t_s)
         est = extrapolate(st, now_s)
         est = replace(est, t_s=now_s)
-        ref = self._reference(now_s)
+        ref, t_ref, raw_ref = self._reference_sample(now_s)
         try:
             step = self.law.step(self.law_state, est, ref)
             msg = self._encode(step, ref)
@@ -939,7 +948,10 @@ class FlightRunner:
             # error of the measured state against the reference at the measurement's time
             traj = self.cfg.trajectory
             t_meas = traj.t0_s + min(max(st.t_s - self.track_t0_s, 0.0), traj.duration_s)
-            ref_meas = traj.sample(t_meas).pos_ned_m + self.origin_ned_m
+            # one trajectory sample per step when the state is of the reference's time (the
+            # lockstep case); the sample is a pure function of t, so reuse changes nothing
+            meas = raw_ref if raw_ref is not None and t_meas == t_ref else traj.sample(t_meas)
+            ref_meas = meas.pos_ned_m + self.origin_ned_m
             err = float(np.linalg.norm(st.pos_ned_m - ref_meas))
             self.pos_errs.append(err)
             self.send_wall_ns.append(time.monotonic_ns())
