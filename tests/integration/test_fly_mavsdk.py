@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -40,25 +42,86 @@ acc_ned_m_s2 = [0.0, 0.0, 0.0]
 """
 
 
-def test_mavsdk_backend_completes_against_px4(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+@pytest.fixture
+def emulator() -> Iterator[Emulator]:
+    """The emulator's PX4 personality on a free loopback port (its URL in `URLS`)."""
+    em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4"))
+    URLS[id(em)] = em.start()
+    yield em
+    em.stop()
+    del URLS[id(em)]
+
+
+URLS: dict[int, str] = {}
+
+
+def fly(emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+        *extra: str) -> tuple[int, dict[str, Any], str]:  # fmt: skip
+    """`gcs fly --backend mavsdk` of the hop mission; (exit code, --json summary, stderr)."""
     mission = tmp_path / "hop.toml"
     mission.write_text(HOP)
-    emulator = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4"))
-    url = emulator.start()
-    try:
-        log = tmp_path / "mavsdk.mcap"
-        code = main(["fly", str(mission), "--backend", "mavsdk", "--json", "--log", str(log),
-                     "--connect", "udpout:127.0.0.1:" + url.rpartition(":")[2]])  # fmt: skip
-        s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-        assert code == 0 and s["completed"], s
-        assert s["rms_pos_err_m"] < 0.1
-        assert s["setpoint_rate_hz"] > 50
-        assert not emulator.personality.armed and emulator.sim.landed
-        r = read_log(log)
-        assert r.readable and any(
-            t.startswith("/mavlink/out/SET_ATTITUDE_TARGET") for t in r.topics()
-        )
-    finally:
-        emulator.stop()
+    port = URLS[id(emulator)].rpartition(":")[2]
+    code = main(["fly", str(mission), "--backend", "mavsdk", "--json", "--log",
+                 str(tmp_path / "mavsdk.mcap"), "--connect", f"udpout:127.0.0.1:{port}",
+                 *extra])  # fmt: skip
+    out = capsys.readouterr()
+    return code, json.loads(out.out.strip().splitlines()[-1]), out.err
+
+
+def assert_aborted(emulator: Emulator, tmp_path: Path, code: int, s: dict[str, Any], err: str,
+                   reason: str, mode: str) -> None:  # fmt: skip
+    """Exit 1, the reason in the summary and on stderr, the vehicle in `mode` (still flying
+    or landed by the autopilot), and a complete log that records the abort."""
+    assert code == 1 and not s["completed"] and s["abort_reason"] == reason, s
+    assert s["phases"][-1]["phase"] == "aborted"
+    assert emulator.personality.mode == mode
+    assert emulator.personality.armed or emulator.sim.landed
+    assert f"flight aborted: {reason}" in err
+    r = read_log(tmp_path / "mavsdk.mcap")
+    assert r.readable and r.complete
+    assert any(f"abort: {reason}" in str(e) for _, e in r.iter_json("/events"))
+
+
+def test_mavsdk_backend_completes_against_px4(
+    emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, s, _ = fly(emulator, tmp_path, capsys)
+    assert code == 0 and s["completed"], s
+    # the supervisor's phases, HOLD and LAND each confirmed before the next one
+    phases = [p["phase"] for p in s["phases"]]
+    assert phases == ["preflight", "arm", "takeoff", "prestream", "offboard", "track", "hold",
+                      "land", "disarm", "done"]  # fmt: skip
+    assert s["rms_pos_err_m"] < 0.1
+    assert s["setpoint_rate_hz"] > 50
+    assert not emulator.personality.armed and emulator.sim.landed
+    r = read_log(tmp_path / "mavsdk.mcap")
+    assert r.readable and any(t.startswith("/mavlink/out/SET_ATTITUDE_TARGET") for t in r.topics())
+
+
+def test_mavsdk_geofence_breach_holds(
+    emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the hop goes 1.4 m from its origin: a 0.5 m fence is crossed a second into the track
+    code, s, err = fly(emulator, tmp_path, capsys, "--fence-radius", "0.5")
+    assert_aborted(emulator, tmp_path, code, s, err, "geofence breached", "HOLD")
+
+
+def test_mavsdk_pilot_mode_change_is_not_fought(
+    emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pers = emulator.personality
+    original = pers.on_time
+    offboard_since_ns: list[int] = []
+
+    def on_time(t_ns: int) -> None:  # the emulator's own thread: the pilot flips the switch
+        original(t_ns)
+        if pers.mode == "OFFBOARD":
+            if not offboard_since_ns:
+                offboard_since_ns.append(t_ns)
+            elif t_ns - offboard_since_ns[0] >= 1_000_000_000:
+                pers.enter_mode("POSCTL")
+
+    pers.on_time = on_time  # type: ignore[method-assign]
+    code, s, err = fly(emulator, tmp_path, capsys)
+    # we stopped streaming and commanded nothing: the vehicle stays in the pilot's mode
+    assert_aborted(emulator, tmp_path, code, s, err, "mode changed by pilot", "POSCTL")
