@@ -134,3 +134,51 @@ def test_unexpected_disarm_in_the_air_aborts_without_commands() -> None:
 def test_auto_disarm_after_touchdown_completes_the_flight(phase: Phase) -> None:
     state, actions = transition(run_to(phase), Disarmed(on_ground=True))
     assert state.completed and actions == ()
+
+
+# ------------------------------------------------- the checks both backends feed it with
+def test_pilot_mode_change_is_detected_where_we_are_in_charge() -> None:
+    from gcs.autopilot import Mode
+    from gcs.flight_checks import pilot_took_over
+
+    assert pilot_took_over(Phase.TRACK, Mode.MANUAL, 5.0)
+    assert not pilot_took_over(Phase.TRACK, Mode.OFFBOARD, 5.0)
+    assert not pilot_took_over(Phase.PRESTREAM, Mode.HOLD, 0.0)  # PX4 TAKEOFF -> LOITER
+    assert pilot_took_over(Phase.PRESTREAM, Mode.MANUAL, 0.0)
+    # HOLD / LAND: the mode we asked for may take a heartbeat to show
+    assert not pilot_took_over(Phase.HOLD, Mode.MANUAL, 0.2)
+    assert pilot_took_over(Phase.HOLD, Mode.MANUAL, 1.0)
+    assert not pilot_took_over(Phase.LAND, Mode.HOLD, 1.0)
+    assert pilot_took_over(Phase.LAND, Mode.RTL, 1.0)
+    assert not pilot_took_over(Phase.ARM, Mode.MANUAL, 9.0)  # on the ground: not ours yet
+
+
+def test_state_abort_stale_before_geofence_only_while_watched() -> None:
+    from gcs.flight_checks import state_abort
+
+    def breached() -> str:
+        return "3.0 m from the mission origin"
+
+    stale = state_abort(Phase.TRACK, 0.8, 0.5, breached)
+    assert stale is not None and stale.reason is AbortReason.STALE_TELEMETRY
+    fence = state_abort(Phase.HOLD, 0.1, 0.5, breached)
+    assert fence == Abort(AbortReason.GEOFENCE, "3.0 m from the mission origin")
+    assert state_abort(Phase.TRACK, 0.1, 0.5, lambda: "") is None
+    assert state_abort(Phase.TRACK, 0.1, 0.5, None) is None
+    assert state_abort(Phase.LAND, 9.0, 0.5, breached) is None  # the autopilot is landing it
+    # and the supervisor turns a geofence abort in TRACK into: stop streaming, then HOLD
+    s = SupervisorState(phase=Phase.TRACK, armed=True, streaming=True, tracking=True)
+    s, actions = transition(s, fence)
+    assert s.phase is Phase.ABORTED
+    assert actions == (Action.STOP_STREAMING, Action.COMMAND_HOLD)
+
+
+def test_mavsdk_flight_modes_map_to_the_supervisors() -> None:
+    from gcs.autopilot import Mode
+    from gcs.backends.mavsdk_backend import mode_from_mavsdk
+
+    assert mode_from_mavsdk("OFFBOARD") is Mode.OFFBOARD
+    assert mode_from_mavsdk("HOLD") is Mode.HOLD
+    assert mode_from_mavsdk("POSCTL") is Mode.MANUAL
+    assert mode_from_mavsdk("RETURN_TO_LAUNCH") is Mode.RTL
+    assert mode_from_mavsdk("UNKNOWN") is Mode.OTHER
