@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+import os
+import signal
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -106,22 +108,37 @@ def test_mavsdk_geofence_breach_holds(
     assert_aborted(emulator, tmp_path, code, s, err, "geofence breached", "HOLD")
 
 
+def after_offboard(emulator: Emulator, action: Callable[[], None]) -> None:
+    """Run `action` once on the emulator's own thread, 1 s of vehicle time into OFFBOARD."""
+    pers = emulator.personality
+    original = pers.on_time
+    since_ns: list[int] = []
+
+    def on_time(t_ns: int) -> None:
+        original(t_ns)
+        if pers.mode != "OFFBOARD" or len(since_ns) == 2:
+            return
+        if not since_ns:
+            since_ns.append(t_ns)
+        elif t_ns - since_ns[0] >= 1_000_000_000:
+            since_ns.append(t_ns)  # done: once only
+            action()
+
+    pers.on_time = on_time  # type: ignore[method-assign]
+
+
+def test_mavsdk_ctrl_c_holds(
+    emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    after_offboard(emulator, lambda: os.kill(os.getpid(), signal.SIGINT))
+    code, s, err = fly(emulator, tmp_path, capsys)
+    assert_aborted(emulator, tmp_path, code, s, err, "user interrupt", "HOLD")
+
+
 def test_mavsdk_pilot_mode_change_is_not_fought(
     emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    pers = emulator.personality
-    original = pers.on_time
-    offboard_since_ns: list[int] = []
-
-    def on_time(t_ns: int) -> None:  # the emulator's own thread: the pilot flips the switch
-        original(t_ns)
-        if pers.mode == "OFFBOARD":
-            if not offboard_since_ns:
-                offboard_since_ns.append(t_ns)
-            elif t_ns - offboard_since_ns[0] >= 1_000_000_000:
-                pers.enter_mode("POSCTL")
-
-    pers.on_time = on_time  # type: ignore[method-assign]
+    after_offboard(emulator, lambda: emulator.personality.enter_mode("POSCTL"))
     code, s, err = fly(emulator, tmp_path, capsys)
     # we stopped streaming and commanded nothing: the vehicle stays in the pilot's mode
     assert_aborted(emulator, tmp_path, code, s, err, "mode changed by pilot", "POSCTL")
