@@ -20,6 +20,7 @@ from gcs.link.transport import (
     SystemClock,
     TcpTransport,
     Transport,
+    UdpTransport,
     open_transport,
 )
 from gcs.link.url import ConnectUrl, parse_connect_url
@@ -39,6 +40,7 @@ __all__ = [
     "TcpTransport",
     "TimesyncEstimator",
     "Transport",
+    "UdpTransport",
     "decode_param_value",
     "encode_actuator_control_target",
     "encode_attitude_target",

@@ -124,6 +124,67 @@ class PymavlinkTransport:
             self._conn.close()
 
 
+class UdpTransport:
+    """`udpin:`/`udp:` (bind, answer every peer heard from) and `udpout:` (send to HOST:PORT)
+    on a plain socket, with pymavlink's `mavudp` semantics (a write error drops the datagram,
+    a refused or empty read is no data) but without `mavutil`: one `recvfrom` per read, no
+    per-call wrappers, and no 0.1 s import of both pymavlink dialects on the flight path."""
+
+    def __init__(self, scheme: str, host: str, port: int) -> None:
+        os.environ.setdefault("MAVLINK20", "1")  # as PymavlinkTransport, for later mavutil use
+        self.url = f"{scheme}:{host}:{port}"
+        self._server = scheme != "udpout"
+        self._dest: tuple[str, int] = (host, port)
+        self._resolved: str | None = None
+        self._clients: dict[tuple[str, int], None] = {}  # insertion-ordered set
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self._server:
+                self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                self._sock.bind((host, port))
+        except OSError as exc:
+            self._sock.close()
+            raise LinkError(f"cannot open {self.url}: {exc}") from None
+        self._sock.setblocking(False)
+
+    def write(self, data: bytes) -> None:
+        sock = self._sock
+        try:
+            if self._server:
+                for address in self._clients:
+                    sock.sendto(data, address)
+            else:
+                if self._resolved is None:
+                    self._dest = (socket.gethostbyname(self._dest[0]), self._dest[1])
+                    self._resolved = self._dest[0]
+                sock.sendto(data, self._dest)
+        except OSError:
+            pass  # as mavudp: a datagram that cannot be sent is lost, like on a radio
+
+    def read(self, timeout_s: float) -> bytes:
+        sock = self._sock
+        if timeout_s > 0:
+            ready, _, _ = select.select([sock], [], [], timeout_s)
+            if not ready:
+                return b""
+        try:
+            data, addr = sock.recvfrom(_UDP_MAX_PACKET_LEN)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            return b""
+        except OSError as exc:
+            raise LinkError(f"{self.url}: read failed: {exc}") from None
+        if self._server and addr not in self._clients:
+            self._clients[addr] = None
+        return data
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self._sock.close()
+
+
+_UDP_MAX_PACKET_LEN = 65535  # pymavlink's UDP_MAX_PACKET_LEN
+
+
 class TcpTransport:
     """A TCP client (`tcp:HOST:PORT`, e.g. ArduPilot SITL's 5760): one connection attempt
     bounded by `connect_timeout_s`, no silent reconnects; a closed peer is a LinkError."""
@@ -172,6 +233,8 @@ def open_transport(url: str, connect_timeout_s: float) -> Transport:
     parsed = parse_connect_url(url)
     if parsed.scheme == "tcp":
         return TcpTransport(parsed.host, parsed.port, connect_timeout_s)
+    if parsed.scheme in ("udpin", "udp", "udpout"):
+        return UdpTransport(parsed.scheme, parsed.host, parsed.port)
     return PymavlinkTransport(parsed.pymavlink_url, baud=parsed.baud)
 
 
