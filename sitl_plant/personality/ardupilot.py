@@ -50,6 +50,8 @@ class ArduPilotPersonality(Personality):
     NAME = "ardupilot"
     PARAM_ENCODING = "ardupilot"
     HOVER_PARAM = "MOT_THST_HOVER"
+    GCS_LOSS_ACTION_PARAM = "FS_GCS_ENABLE"
+    GCS_LOSS_TIMEOUT_PARAM = "FS_GCS_TIMEOUT"
     EKF_NOT_READY_TEXT = "PreArm: EKF not ready (waiting for GPS)"
 
     def param_specs(self) -> list[ParamSpec]:
@@ -177,13 +179,14 @@ class ArduPilotPersonality(Personality):
             return int(mav.MAV_RESULT_FAILED)
         if mode != self.mode:
             self.failsafe = False
-            self._setpoint = None
-            self._last_setpoint_ns = None
+            self._forget_setpoint()
             self.enter_mode(mode)
         return int(mav.MAV_RESULT_ACCEPTED)
 
-    def mode_name(self) -> str:
-        return self.mode
+    def _forget_setpoint(self) -> None:
+        """Drop the GUIDED target and its stream (a new mode or a takeoff starts afresh)."""
+        self._setpoint = None
+        self._last_setpoint_ns = None
 
     def handle_takeoff(self, p: Any) -> int:
         alt = p[6]
@@ -192,18 +195,9 @@ class ArduPilotPersonality(Personality):
             return int(mav.MAV_RESULT_FAILED)
         if not math.isfinite(alt) or alt <= 0.0:
             return int(mav.MAV_RESULT_FAILED)
-        self._setpoint = None  # a takeoff replaces any attitude/position target
-        self._last_setpoint_ns = None
+        self._forget_setpoint()  # a takeoff replaces any attitude/position target
         self.start_takeoff(float(alt))
         self.statustext(mav.MAV_SEVERITY_INFO, f"Takeoff to {alt:.1f} m")
-        return int(mav.MAV_RESULT_ACCEPTED)
-
-    def handle_land(self) -> int:
-        self.enter_mode("LAND")
-        return int(mav.MAV_RESULT_ACCEPTED)
-
-    def handle_rtl(self) -> int:
-        self.enter_mode("RTL")
         return int(mav.MAV_RESULT_ACCEPTED)
 
     def fly_manual(self) -> None:
@@ -286,10 +280,6 @@ class ArduPilotPersonality(Personality):
             return None
         return self._position_target_common(msg)
 
-    def parse_actuator_target(self, msg: Any) -> InnerSetpoint | None:
-        # Emulator extension: ArduPilot has no torque-level offboard input.
-        return super().parse_actuator_target(msg)
-
     def setpoint_loss_check(self) -> None:
         if self.mode not in GUIDED_MODES or self._setpoint is None or self._guid_timed_out:
             return
@@ -308,11 +298,6 @@ class ArduPilotPersonality(Personality):
         self._setpoint = InnerSetpoint(
             "attitude", q_ned_frd=quat_from_euler(0.0, 0.0, yaw), climb_rate_up_m_s=0.0
         )
-
-    def gcs_loss_timeout_ns(self) -> int | None:
-        if self.params.get_int("FS_GCS_ENABLE") == 0:
-            return None
-        return int(self.params.get("FS_GCS_TIMEOUT") * 1e9)
 
     def gcs_loss_action(self) -> None:
         self.failsafe = True

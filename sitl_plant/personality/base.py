@@ -233,8 +233,16 @@ class Personality:
     def gcs_loss_action(self) -> None:
         """GCS heartbeat-loss failsafe action (when enabled)."""
 
+    # GCS-loss failsafe parameters: an integer action (0 = failsafe off) and a timeout in seconds.
+    GCS_LOSS_ACTION_PARAM: str | None = None
+    GCS_LOSS_TIMEOUT_PARAM: str | None = None
+
     def gcs_loss_timeout_ns(self) -> int | None:
-        return None
+        """How long without GCS heartbeats before `gcs_loss_action` (None = failsafe off)."""
+        action, timeout = self.GCS_LOSS_ACTION_PARAM, self.GCS_LOSS_TIMEOUT_PARAM
+        if action is None or timeout is None or self.params.get_int(action) == 0:
+            return None
+        return int(self.params.get(timeout) * 1e9)
 
     def arming_check(self) -> str | None:
         """None if arming is allowed, else the STATUSTEXT reason."""
@@ -756,10 +764,14 @@ class Personality:
         return int(mav.MAV_RESULT_UNSUPPORTED)
 
     def handle_land(self) -> int:
-        raise NotImplementedError
+        """MAV_CMD_NAV_LAND: both autopilots switch to their LAND mode from any mode."""
+        self.enter_mode("LAND")
+        return int(mav.MAV_RESULT_ACCEPTED)
 
     def handle_rtl(self) -> int:
-        raise NotImplementedError
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH: both autopilots switch to their RTL mode."""
+        self.enter_mode("RTL")
+        return int(mav.MAV_RESULT_ACCEPTED)
 
     def _cmd_message_interval(self, msg_id_f: float, interval_us: float) -> int:
         if not _finite(msg_id_f, interval_us):
@@ -900,6 +912,7 @@ class Personality:
         return True
 
     def parse_actuator_target(self, msg: Any) -> InnerSetpoint | None:
+        """Emulator extension (neither PX4 nor ArduPilot has a torque-level offboard input)."""
         if not self.accepts_setpoint_messages():
             return None
         if msg.group_mlx != 0:

@@ -61,6 +61,8 @@ class Px4Personality(Personality):
     NAME = "px4"
     PARAM_ENCODING = "px4"
     HOVER_PARAM = "MPC_THR_HOVER"
+    GCS_LOSS_ACTION_PARAM = "NAV_DLL_ACT"
+    GCS_LOSS_TIMEOUT_PARAM = "COM_DL_LOSS_T"
 
     def param_specs(self) -> list[ParamSpec]:
         hover = self.truth_hover_norm()
@@ -248,14 +250,6 @@ class Px4Personality(Personality):
             self.start_takeoff(rel)
         return int(mav.MAV_RESULT_ACCEPTED)
 
-    def handle_land(self) -> int:
-        self.enter_mode("LAND")
-        return int(mav.MAV_RESULT_ACCEPTED)
-
-    def handle_rtl(self) -> int:
-        self.enter_mode("RTL")
-        return int(mav.MAV_RESULT_ACCEPTED)
-
     # ---------------------------------------------------------------- setpoints & failsafes
     def setpoint_allowed_mode(self) -> bool:
         return self.mode == "OFFBOARD"
@@ -318,11 +312,6 @@ class Px4Personality(Personality):
                 return
             target = OBL_ACTIONS.get(action, "HOLD")
             self.enter_mode(target, reason="Failsafe: offboard lost")
-
-    def gcs_loss_timeout_ns(self) -> int | None:
-        if self.params.get_int("NAV_DLL_ACT") == 0:
-            return None
-        return int(self.params.get("COM_DL_LOSS_T") * 1e9)
 
     def gcs_loss_action(self) -> None:
         action = self.params.get_int("NAV_DLL_ACT")
