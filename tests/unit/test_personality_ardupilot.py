@@ -6,27 +6,16 @@ import math
 
 import numpy as np
 import pytest
+from personality_helpers import command_result as _cmd
+from personality_helpers import make_emulator
+from personality_helpers import sent as _sent
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.endpoint import Emulator
 
 
 def _emulator(**kw: object) -> Emulator:
-    em = Emulator(EmulatorConfig(autopilot="ardupilot", lockstep=True, **kw))  # type: ignore[arg-type]
-    em.outgoing = []
-    return em
-
-
-def _sent(em: Emulator, name: str) -> list[object]:
-    assert em.outgoing is not None
-    return [m for m in em.outgoing if m.get_type() == name]
-
-
-def _cmd(em: Emulator, command: int, *p: float) -> int:
-    params = list(p) + [0.0] * (7 - len(p))
-    em.inject(mav.MAVLink_command_long_message(1, 1, command, 0, *params))
-    acks = [a for a in _sent(em, "COMMAND_ACK") if a.command == command]  # type: ignore[attr-defined]
-    return int(acks[-1].result)  # type: ignore[attr-defined]
+    return make_emulator("ardupilot", **kw)
 
 
 def _guided_armed(em: Emulator) -> None:

@@ -8,28 +8,17 @@ import struct
 
 import numpy as np
 import pytest
+from personality_helpers import command_result as _cmd
+from personality_helpers import make_emulator
+from personality_helpers import sent as _sent
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.endpoint import Emulator
 from sitl_plant.params_store import MAV_PARAM_TYPE_INT32, float_bits_from_int
 
 
 def _emulator(**kw: object) -> Emulator:
-    em = Emulator(EmulatorConfig(autopilot="px4", lockstep=True, lockstep_rate_hz=100, **kw))  # type: ignore[arg-type]
-    em.outgoing = []
-    return em
-
-
-def _sent(em: Emulator, name: str) -> list[object]:
-    assert em.outgoing is not None
-    return [m for m in em.outgoing if m.get_type() == name]
-
-
-def _cmd(em: Emulator, command: int, *p: float) -> int:
-    params = list(p) + [0.0] * (7 - len(p))
-    em.inject(mav.MAVLink_command_long_message(1, 1, command, 0, *params))
-    acks = [a for a in _sent(em, "COMMAND_ACK") if a.command == command]  # type: ignore[attr-defined]
-    return int(acks[-1].result)  # type: ignore[attr-defined]
+    return make_emulator("px4", lockstep_rate_hz=100, **kw)
 
 
 def _att(em: Emulator, thrust: float = 0.5, q: tuple[float, ...] = (1, 0, 0, 0)) -> None:

@@ -1,0 +1,32 @@
+"""In-process emulator helpers shared by the personality unit tests (no sockets).
+
+Test modules must not import each other; the PX4 and ArduPilot personality tests both drive an
+`Emulator` by injecting messages and reading what it sent, so those few steps live here.
+"""
+
+from __future__ import annotations
+
+from pymavlink.dialects.v20 import common as mav
+
+from sitl_plant.endpoint import Emulator, EmulatorConfig
+
+
+def make_emulator(autopilot: str, **kw: object) -> Emulator:
+    """A lockstep emulator that records what it sends in `outgoing` instead of a socket."""
+    em = Emulator(EmulatorConfig(autopilot=autopilot, lockstep=True, **kw))  # type: ignore[arg-type]
+    em.outgoing = []
+    return em
+
+
+def sent(em: Emulator, name: str) -> list[object]:
+    """The messages of type `name` the emulator has sent so far, oldest first."""
+    assert em.outgoing is not None
+    return [m for m in em.outgoing if m.get_type() == name]
+
+
+def command_result(em: Emulator, command: int, *p: float) -> int:
+    """Inject COMMAND_LONG(command, p..., zero-padded to 7) and return the last ACK's result."""
+    params = list(p) + [0.0] * (7 - len(p))
+    em.inject(mav.MAVLink_command_long_message(1, 1, command, 0, *params))
+    acks = [a for a in sent(em, "COMMAND_ACK") if a.command == command]  # type: ignore[attr-defined]
+    return int(acks[-1].result)  # type: ignore[attr-defined]
