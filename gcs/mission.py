@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,6 +52,7 @@ from numpy.typing import ArrayLike
 
 from gcs.errors import UserError
 from gcs.paths import bundled_data_dir
+from gcs.toml_files import load_toml_text
 from gcs.vehicle_model import ControllerModel, load_controller_model
 from trajectories import (
     COST_ORDERS,
@@ -439,16 +439,7 @@ def load_mission(path: Path) -> Mission:
     """Read and validate a mission file, build its trajectory (timed), merge its limits."""
     path = Path(path)
     ctx = _Ctx(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UserError(f"{path}: mission file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UserError(f"{path}: cannot read mission file: {exc}") from None
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: invalid TOML: {exc}") from None
+    text, doc = load_toml_text(path, "mission")
     _check_finite(ctx, doc)
     ctx.keys(doc, {"mission", "trajectory", "limits"}, "(top level)")
     m = ctx.table(doc, "mission", "[mission]", True)

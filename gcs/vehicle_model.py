@@ -7,7 +7,6 @@ ever sees these nominal values, as on a real vehicle.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -16,6 +15,7 @@ import numpy as np
 
 from gcs.errors import UserError
 from gcs.paths import bundled_data_dir
+from gcs.toml_files import load_toml
 from gcs.types import FloatArray
 
 BUNDLED_VEHICLES_DIR = bundled_data_dir("vehicles")
@@ -66,13 +66,7 @@ def load_controller_model(name_or_path: str | Path) -> ControllerModel:
     path = Path(name_or_path)
     if not path.suffix:
         path = BUNDLED_VEHICLES_DIR / f"{name_or_path}.toml"
-    try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise UserError(f"{path}: vehicle file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: invalid TOML: {exc}") from None
+    doc = load_toml(path, "vehicle")
     table: dict[str, Any] = doc.get("vehicle", {})
     wanted = {f.name for f in fields(ControllerModel)}
     values: dict[str, Any] = {}

@@ -8,7 +8,6 @@ a wrong type or a non-positive gain is a `UserError` naming the file, key and va
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,6 +17,7 @@ import numpy as np
 
 from gcs.errors import UserError
 from gcs.paths import bundled_data_dir
+from gcs.toml_files import load_toml
 from gcs.types import FloatArray
 
 DEFAULT_GAINS_FILE = bundled_data_dir("gains") / "default.toml"
@@ -113,16 +113,6 @@ class GainsDoc:
         return value
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        with path.open("rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise UserError(f"{path}: gains file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"{path}: invalid TOML: {exc}") from None
-
-
 def _overlay(
     base: dict[str, Any], top: dict[str, Any], path: Path, prefix: str, source: dict[str, Path]
 ) -> None:
@@ -144,10 +134,10 @@ def _overlay(
 def load_gains(gains_file: Path | None = None, overrides: dict[str, Any] | None = None) -> GainsDoc:
     """The bundled defaults, overlaid with `gains_file` if given, then with `overrides`
     (dotted keys, e.g. {"smc4.switching": "sgn"}: for sweeps that vary one gain)."""
-    tables = _read_toml(DEFAULT_GAINS_FILE)
+    tables = load_toml(DEFAULT_GAINS_FILE, "gains")
     source: dict[str, Path] = {}
     if gains_file is not None:
-        _overlay(tables, _read_toml(Path(gains_file)), Path(gains_file), "", source)
+        _overlay(tables, load_toml(Path(gains_file), "gains"), Path(gains_file), "", source)
     for dotted, value in (overrides or {}).items():
         nested: dict[str, Any] = {}
         node = nested
