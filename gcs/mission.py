@@ -53,7 +53,12 @@ from numpy.typing import ArrayLike
 from gcs.errors import UserError
 from gcs.paths import bundled_data_dir
 from gcs.toml_files import load_toml_text
-from gcs.vehicle_model import ControllerModel, load_controller_model
+from gcs.vehicle_model import (
+    BUNDLED_VEHICLES_DIR,
+    ControllerModel,
+    load_controller_model,
+    resolve_vehicle_path,
+)
 from trajectories import (
     COST_ORDERS,
     Bezier,
@@ -244,11 +249,12 @@ def _check_finite(ctx: _Ctx, node: object, table: str = "", label: str = "", key
 
 
 def _load_vehicle(ctx: _Ctx, value: str) -> tuple[str, ControllerModel]:
-    ref = value
-    if Path(value).suffix:
-        ref = str((ctx.path.parent / value).resolve())
+    path = resolve_vehicle_path(value, ctx.path.parent)
+    bundled = path == BUNDLED_VEHICLES_DIR / f"{value}.toml"
+    # a bundled vehicle keeps its name; a file is recorded by its absolute path
+    ref = value if bundled else str(path.resolve())
     try:
-        return ref, load_controller_model(ref)
+        return ref, load_controller_model(path)
     except UserError as exc:
         raise ctx.err("[mission].vehicle", value, str(exc)) from None
 

@@ -61,11 +61,22 @@ def thrust_norm_from_force(thrust_n: float, max_thrust_n: float, model_factor: f
 _VECTOR_KEYS = {"inertia_kg_m2", "max_torque_frd_nm"}
 
 
+def resolve_vehicle_path(name_or_path: str | Path, base_dir: Path = Path()) -> Path:
+    """Where a vehicle argument points.
+
+    A bare name (no directory part, no suffix) that is not an existing file under `base_dir` is
+    a bundled vehicle, `vehicles/NAME.toml` ("ardrone", "x500"); anything else is a path to a
+    TOML file, taken relative to `base_dir` (the working directory by default).
+    """
+    path = Path(name_or_path)
+    if len(path.parts) == 1 and not path.suffix and not (base_dir / path).is_file():
+        return BUNDLED_VEHICLES_DIR / f"{path}.toml"
+    return base_dir / path
+
+
 def load_controller_model(name_or_path: str | Path) -> ControllerModel:
     """Load `[vehicle]` from a TOML path, or from a bundled vehicle by name (e.g. "ardrone")."""
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = BUNDLED_VEHICLES_DIR / f"{name_or_path}.toml"
+    path = resolve_vehicle_path(name_or_path)
     doc = load_toml(path, "vehicle")
     table: dict[str, Any] = doc.get("vehicle", {})
     wanted = {f.name for f in fields(ControllerModel)}

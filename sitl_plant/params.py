@@ -224,12 +224,17 @@ class _Reader:
                 )
 
 
-def resolve_vehicle_path(name_or_path: str | Path) -> Path:
-    """A bundled vehicle name ("ardrone", "x500") or a path to a TOML file."""
+def resolve_vehicle_path(name_or_path: str | Path, base_dir: Path = Path()) -> Path:
+    """Where a vehicle argument points.
+
+    A bare name (no directory part, no suffix) that is not an existing file under `base_dir` is
+    a bundled vehicle, `vehicles/NAME.toml` ("ardrone", "x500"); anything else is a path to a
+    TOML file, taken relative to `base_dir` (the working directory by default).
+    """
     path = Path(name_or_path)
-    if not path.suffix and not path.exists():
-        path = BUNDLED_VEHICLES_DIR / f"{name_or_path}.toml"
-    return path
+    if len(path.parts) == 1 and not path.suffix and not (base_dir / path).is_file():
+        return BUNDLED_VEHICLES_DIR / f"{path}.toml"
+    return base_dir / path
 
 
 def load_plant_params(name_or_path: str | Path) -> PlantParams:

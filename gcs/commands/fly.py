@@ -232,12 +232,9 @@ def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
 
 def _vehicle_path(mission: Any) -> Path:
-    from gcs.vehicle_model import BUNDLED_VEHICLES_DIR
+    from gcs.vehicle_model import resolve_vehicle_path
 
-    v = Path(mission.vehicle)
-    if v.suffix:
-        return v if v.is_absolute() else (Path(mission.path).parent / v)
-    return BUNDLED_VEHICLES_DIR / f"{mission.vehicle}.toml"
+    return resolve_vehicle_path(mission.vehicle, Path(mission.path).parent)
 
 
 def _make_law(args: argparse.Namespace, mission: Any) -> tuple[Any, dict[str, str]]:
