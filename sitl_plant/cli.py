@@ -8,6 +8,7 @@ Example:
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 
@@ -77,7 +78,16 @@ def _parse_params(items: Sequence[str]) -> tuple[tuple[str, float], ...]:
     return tuple(out)
 
 
+def _check_finite(args: argparse.Namespace) -> None:
+    """NaN/inf options would otherwise surface as a misleading range error or a traceback."""
+    for name in ("perturb_mass", "perturb_inertia", "delay_ms", "jitter_ms"):
+        value = getattr(args, name)
+        if not math.isfinite(value):
+            raise EmulatorError(f"--{name.replace('_', '-')} {value!r}: not finite")
+
+
 def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
+    _check_finite(args)
     wind, turbulence = _parse_wind(args.wind)
     cuts = []
     for item in args.cut:
@@ -85,6 +95,8 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
             start_s, dur_s = (float(x) for x in item.split(":"))
         except ValueError:
             raise EmulatorError(f"--cut {item!r}: expected START:DURATION seconds") from None
+        if not (math.isfinite(start_s) and math.isfinite(dur_s)):
+            raise EmulatorError(f"--cut {item!r}: not finite")
         cuts.append((int(start_s * 1e9), int((start_s + dur_s) * 1e9)))
     try:
         link = ImpairmentConfig(

@@ -162,6 +162,13 @@ def validate_options(args: argparse.Namespace) -> None:
     for name, value in positive.items():
         if value is not None and not (math.isfinite(value) and value > 0):
             raise UserError(f"{name} {value:g}: must be a positive number")
+    for name, value in (("--perturb", args.perturb), ("--delay-ms", args.delay_ms)):
+        if not math.isfinite(value):
+            raise UserError(f"{name} {value:g}: not finite")
+    if not args.perturb > -90.0:
+        raise UserError(f"--perturb {args.perturb:g}: must be > -90 (%)")
+    if args.delay_ms < 0.0:
+        raise UserError(f"--delay-ms {args.delay_ms:g}: must be >= 0")
     if args.hover_thrust is not None and not 0.0 < args.hover_thrust < 1.0:
         raise UserError(f"--hover-thrust {args.hover_thrust:g}: must be in (0, 1)")
     if args.connect is not None:

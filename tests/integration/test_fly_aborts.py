@@ -131,6 +131,23 @@ def test_missing_and_invalid_mission(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert code == 2 and "bad.toml" in err and len(err.splitlines()) == 1
 
 
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["--perturb", "nan"], "--perturb nan: not finite"),
+        (["--perturb", "inf"], "--perturb inf: not finite"),
+        (["--perturb", "-95"], "--perturb -95: must be > -90 (%)"),
+        (["--delay-ms", "nan"], "--delay-ms nan: not finite"),
+    ],
+)
+def test_non_finite_emulator_options_are_named(
+    argv: list[str], expected: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, err = run(capsys, *argv, "--log", str(tmp_path / "f.mcap"))
+    assert code == 2 and err == f"gcs fly: error: {expected}"
+    assert not (tmp_path / "f.mcap").exists()
+
+
 def test_unreachable_endpoint_fails_within_the_timeout(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -98,3 +98,21 @@ def test_cli_prints_ready_line_and_rejects_bad_options() -> None:
     )
     assert bad.returncode == 2
     assert bad.stderr.count("\n") == 1 and "listen URL" in bad.stderr
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["--perturb-mass", "nan"], "--perturb-mass nan: not finite"),
+        (["--perturb-inertia=-inf"], "--perturb-inertia -inf: not finite"),
+        (["--delay-ms", "inf"], "--delay-ms inf: not finite"),
+        (["--cut", "nan:1"], "--cut 'nan:1': not finite"),
+    ],
+)
+def test_cli_names_non_finite_options(
+    argv: list[str], expected: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sitl_plant.cli import main
+
+    assert main(["--listen", "udpin:127.0.0.1:0", *argv]) == 2
+    assert capsys.readouterr().err == f"sitl-plant: error: {expected}\n"
