@@ -13,13 +13,11 @@ by the wall clock, so a SITL running slower than real time still flies the plann
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from types import FrameType
 from typing import Any, Literal, TextIO
 
 import numpy as np
@@ -42,6 +40,7 @@ from gcs.flight_checks import percentile_or_nan as _p
 from gcs.flight_checks import pilot_took_over, require_feasible
 from gcs.flight_checks import send_rate_hz as _rate
 from gcs.flightlog import ControllerStepRecord, FlightLogWriter
+from gcs.interrupts import InterruptCounter
 from gcs.laws.base import ControlLaw, LawStep
 from gcs.link import LockstepClock, MavlinkLink, SetpointError
 from gcs.link.codec import encode_actuator_control_target, encode_attitude_target
@@ -400,7 +399,7 @@ class FlightRunner:
         self.latencies_s: list[float] = []
         self.last_status_wall = 0.0
         self.last_diag: Any = None
-        self._interrupts = 0
+        self._interrupts = InterruptCounter()
         self._handover_mode: Mode | None = None
         self._handover_deadline_s = 0.0
         self._last_timesync_tick = 0
@@ -650,9 +649,9 @@ class FlightRunner:
 
     # ------------------------------------------------------------------ the loop
     def run(self, connect_timeout_s: float) -> FlightResult:
-        previous = self._install_sigint()
         try:
-            return self._run(connect_timeout_s)
+            with self._interrupts:
+                return self._run(connect_timeout_s)
         except BaseException as exc:
             # whatever went wrong, never leave the vehicle without a controller
             if self.facts is not None and (self.sup.airborne or self.sup.streaming):
@@ -662,22 +661,6 @@ class FlightRunner:
                 except Exception as handover_exc:  # pragma: no cover - best effort
                     self.event("error", f"handover failed: {handover_exc}")
             raise
-        finally:
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
-
-    def _install_sigint(self) -> Any:
-        import threading
-
-        if threading.current_thread() is not threading.main_thread():
-            return None
-
-        def handler(signum: int, frame: FrameType | None) -> None:
-            self._interrupts += 1
-            if self._interrupts >= 3:
-                raise KeyboardInterrupt
-
-        return signal.signal(signal.SIGINT, handler)
 
     def _run(self, connect_timeout_s: float) -> FlightResult:
         self.connect(connect_timeout_s)
@@ -687,7 +670,7 @@ class FlightRunner:
         self.tick_deadline_ns = self.link.now_ns()
         heartbeat_every = max(1, round(self.cfg.rate_hz))
         while not self._finished():
-            if self._interrupts and self.sup.abort_reason is None:
+            if self._interrupts.count and self.sup.abort_reason is None:
                 self.feed(Abort(AbortReason.USER_INTERRUPT, "Ctrl-C"))
                 if self._finished():
                     break
@@ -872,21 +855,14 @@ class FlightRunner:
                 self._start_command(MAV_CMD_COMPONENT_ARM_DISARM, [0.0, 0.0])
 
     def _takeoff_done(self, height_m: float, speed_m_s: float) -> bool:
-        """The autopilot's own takeoff is over: PX4 has left AUTO.TAKEOFF for AUTO.LOITER
-        (it does so within NAV_MC_ALT_RAD and then holds the target altitude); ArduPilot has
-        reached the altitude. Either way at the target within max(0.2 m, 10 %), nearly still."""
-        target = self.cfg.takeoff_altitude_m
-        if target <= 0.0:
-            return True  # no takeoff commanded: the trajectory itself lifts off
-        if abs(height_m - target) > takeoff_tolerance_m(target) or speed_m_s > TAKEOFF_STILL_M_S:
-            return False
-        if self.kind is AutopilotKind.PX4:
-            # HOLD before the takeoff started does not count (heartbeats are 1 Hz: a short
-            # takeoff may pass unseen, so a vehicle clearly up in HOLD counts too)
-            return self.tel.mode is Mode.HOLD and (
-                self._takeoff_mode_seen or height_m > 0.5 * target
-            )
-        return True
+        return takeoff_done(
+            self.cfg.takeoff_altitude_m,
+            height_m,
+            speed_m_s,
+            px4=self.kind is AutopilotKind.PX4,
+            mode=self.tel.mode,
+            takeoff_mode_seen=self._takeoff_mode_seen,
+        )
 
     def _on_ground(self) -> bool:
         """EXTENDED_SYS_STATE says on ground (or, without it, within 10 cm of home, still)."""
@@ -1130,6 +1106,29 @@ def _result_name(cmd: _PendingCommand) -> str:
 def takeoff_tolerance_m(target_m: float) -> float:
     """How close to the takeoff altitude counts as there: max(0.2 m, 10 % of it)."""
     return max(TAKEOFF_MIN_TOLERANCE_M, TAKEOFF_REL_TOLERANCE * target_m)
+
+
+def takeoff_done(
+    target_m: float,
+    height_m: float,
+    speed_m_s: float,
+    *,
+    px4: bool,
+    mode: Mode | None,
+    takeoff_mode_seen: bool,
+) -> bool:
+    """The autopilot's own takeoff is over: PX4 has left AUTO.TAKEOFF for AUTO.LOITER
+    (it does so within NAV_MC_ALT_RAD and then holds the target altitude); ArduPilot has
+    reached the altitude. Either way at the target within max(0.2 m, 10 %), nearly still."""
+    if target_m <= 0.0:
+        return True  # no takeoff commanded: the trajectory itself lifts off
+    if abs(height_m - target_m) > takeoff_tolerance_m(target_m) or speed_m_s > TAKEOFF_STILL_M_S:
+        return False
+    if px4:
+        # HOLD before the takeoff started does not count (heartbeats are 1 Hz: a short
+        # takeoff may pass unseen, so a vehicle clearly up in HOLD counts too)
+        return mode is Mode.HOLD and (takeoff_mode_seen or height_m > 0.5 * target_m)
+    return True
 
 
 def default_log_path(runs_dir: Path) -> Path:

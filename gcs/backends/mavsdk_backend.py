@@ -26,12 +26,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
-import signal
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from types import FrameType
 from typing import Any, Literal
 
 import numpy as np
@@ -47,14 +45,13 @@ from gcs.flight import (
     LAND_TIMEOUT_S,
     MODE_TIMEOUT_S,
     PRESTREAM_S,
-    TAKEOFF_STILL_M_S,
     TAKEOFF_TIMEOUT_S,
     TRACK_SETTLE_S,
     FlightResult,
     Geofence,
     extrapolate,
     shift_reference,
-    takeoff_tolerance_m,
+    takeoff_done,
 )
 from gcs.flight_checks import (
     REFUSALS,
@@ -65,6 +62,7 @@ from gcs.flight_checks import (
     state_abort,
 )
 from gcs.flightlog import ControllerStepRecord, FlightLogWriter
+from gcs.interrupts import InterruptCounter
 from gcs.link import LinkError, PymavlinkTransport
 from gcs.link.codec import validate_attitude_target
 from gcs.supervisor import (
@@ -310,7 +308,7 @@ class _MavsdkFlight:
         self.handover_mode: Mode | None = None
         self._mode_ok_since: float | None = None
         self._takeoff_mode_seen = False
-        self._interrupts = 0
+        self._interrupts = InterruptCounter()
         self.pos_errs: list[float] = []
         self.send_wall_ns: list[int] = []
         self.compute_s: list[float] = []
@@ -525,14 +523,14 @@ class _MavsdkFlight:
         return str(self.mission.vehicle_model.name)
 
     def _takeoff_done(self, height_m: float, speed_m_s: float) -> bool:
-        """As FlightRunner._takeoff_done for PX4: out of AUTO.TAKEOFF into HOLD, at the
-        altitude within max(0.2 m, 10 %), nearly still."""
-        target = float(self.mission.takeoff_altitude_m)
-        if target <= 0.0:
-            return True
-        if abs(height_m - target) > takeoff_tolerance_m(target) or speed_m_s > TAKEOFF_STILL_M_S:
-            return False
-        return self.tel.mode is Mode.HOLD and (self._takeoff_mode_seen or height_m > 0.5 * target)
+        return takeoff_done(
+            float(self.mission.takeoff_altitude_m),
+            height_m,
+            speed_m_s,
+            px4=True,  # this backend flies PX4 only
+            mode=self.tel.mode,
+            takeoff_mode_seen=self._takeoff_mode_seen,
+        )
 
     # ------------------------------------------------------------------ control
     def control_step(self) -> None:
@@ -596,9 +594,9 @@ class _MavsdkFlight:
 
     # ------------------------------------------------------------------ the loop
     def run(self) -> FlightResult:
-        previous = self._install_sigint()
         try:
-            return self._run()
+            with self._interrupts:
+                return self._run()
         except BaseException as exc:
             # whatever went wrong, never leave the vehicle without a controller
             if self.action is not None and (self.sup.airborne or self.sup.streaming):
@@ -608,25 +606,11 @@ class _MavsdkFlight:
                 except Exception as handover_exc:  # pragma: no cover - best effort
                     self.event("error", f"handover failed: {handover_exc}")
             raise
-        finally:
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
-
-    def _install_sigint(self) -> Any:
-        if threading.current_thread() is not threading.main_thread():
-            return None
-
-        def handler(signum: int, frame: FrameType | None) -> None:
-            self._interrupts += 1
-            if self._interrupts >= 3:
-                raise KeyboardInterrupt
-
-        return signal.signal(signal.SIGINT, handler)
 
     def _run(self) -> FlightResult:
         t_next = time.monotonic()
         while not self._finished():
-            if self._interrupts and self.sup.abort_reason is None:
+            if self._interrupts.count and self.sup.abort_reason is None:
                 self.feed(Abort(AbortReason.USER_INTERRUPT, "Ctrl-C"))
                 if self._finished():
                     break
