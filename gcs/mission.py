@@ -52,7 +52,13 @@ from numpy.typing import ArrayLike
 
 from gcs.errors import UserError
 from gcs.paths import bundled_data_dir
-from gcs.toml_files import load_toml_text
+from gcs.toml_files import (
+    as_float,
+    has_control_chars,
+    key_text,
+    load_toml_text,
+    short_repr,
+)
 from gcs.vehicle_model import (
     BUNDLED_VEHICLES_DIR,
     ControllerModel,
@@ -77,6 +83,16 @@ from trajectories import (
 )
 
 BUNDLED_MISSIONS_DIR = bundled_data_dir("missions")
+
+# Bounds for files from anyone (docs/reliability.md, "Untrusted files"): every number is at most
+# 1e6 in magnitude (1000 km, 11 days, 1e6 m/s), durations, time steps and limits at least 1e-3,
+# so the polynomial maths stays finite (snap <= 1e6 m / (1e-3 s)^4); a Bezier of order > 30 has
+# no meaningful shape in double precision, and 10,000 waypoints solve in about 0.7 s.
+MAX_MISSION_NUMBER = 1e6
+MIN_DURATION_S = 1e-3
+MIN_LIMIT = 1e-3
+MAX_BEZIER_ORDER = 30
+MAX_WAYPOINTS = 10_000
 DEFAULT_MISSION = BUNDLED_MISSIONS_DIR / "paper.toml"
 
 Origin = Literal["takeoff", "absolute"]
@@ -160,7 +176,7 @@ class _Ctx:
         self.path = path
 
     def err(self, key: str, value: object, why: str) -> UserError:
-        return UserError(f"{self.path}: {key} = {value!r}: {why}")
+        return UserError(f"{self.path}: {key} = {short_repr(value)}: {why}")
 
     def table(self, parent: dict[str, Any], key: str, name: str, required: bool) -> dict[str, Any]:
         if key not in parent:
@@ -176,7 +192,7 @@ class _Ctx:
         for key in table:
             if key not in allowed:
                 raise self.err(
-                    f"{name}.{key}",
+                    f"{name}.{key_text(key)}",
                     table[key],
                     f"unknown key (allowed: {', '.join(sorted(allowed))})",
                 )
@@ -191,7 +207,10 @@ class _Ctx:
         v = table[key]
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise self.err(f"{name}.{key}", v, "expected a number")
-        return float(v)
+        f = as_float(v)
+        if not abs(f) <= MAX_MISSION_NUMBER:
+            raise self.err(f"{name}.{key}", v, f"must be finite, at most {MAX_MISSION_NUMBER:g}")
+        return f
 
     def req_number(self, table: dict[str, Any], key: str, name: str) -> float:
         v = self.number(table, key, name)
@@ -206,6 +225,8 @@ class _Ctx:
         v = table[key]
         if not isinstance(v, str):
             raise self.err(f"{name}.{key}", v, "expected a string")
+        if has_control_chars(v):
+            raise self.err(f"{name}.{key}", v, "control characters are not allowed")
         return v
 
     def choice(self, table: dict[str, Any], key: str, name: str, options: tuple[str, ...]) -> str:
@@ -221,7 +242,10 @@ class _Ctx:
             or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
         ):
             raise self.err(name, value, "expected 3 numbers [north, east, down]")
-        return (float(value[0]), float(value[1]), float(value[2]))
+        x, y, z = (as_float(v) for v in value)
+        if not max(abs(x), abs(y), abs(z)) <= MAX_MISSION_NUMBER:
+            raise self.err(name, value, f"must be finite, at most {MAX_MISSION_NUMBER:g}")
+        return (x, y, z)
 
     def points(self, value: object, name: str) -> list[tuple[float, float, float]]:
         if not isinstance(value, list):
@@ -235,14 +259,14 @@ def _check_finite(ctx: _Ctx, node: object, table: str = "", label: str = "", key
         raise ctx.err(f"{label}.{key}" if label else key, node, "must be finite")
     if isinstance(node, dict):
         for k, v in node.items():
-            sub = f"{table}.{k}" if table else str(k)
+            sub = f"{table}.{key_text(k)}" if table else key_text(k)
             if isinstance(v, dict):
                 _check_finite(ctx, v, sub, f"[{sub}]")
             elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
                 for i, item in enumerate(v):
                     _check_finite(ctx, item, sub, f"[{sub}][{i}]")
             else:
-                _check_finite(ctx, v, table, label, str(k))
+                _check_finite(ctx, v, table, label, key_text(k))
     elif isinstance(node, list):
         for i, v in enumerate(node):
             _check_finite(ctx, v, table, label, f"{key}[{i}]")
@@ -281,19 +305,23 @@ def _conditions(ctx: _Ctx, table: dict[str, Any], name: str) -> list[tuple[float
 def _bezier(ctx: _Ctx, tr: dict[str, Any], yaw_rad: float) -> BezierTrajectory:
     name = "[trajectory]"
     duration = ctx.req_number(tr, "duration_s", name)
-    if duration <= 0.0:
-        raise ctx.err(f"{name}.duration_s", tr["duration_s"], "must be positive")
+    if duration < MIN_DURATION_S:
+        raise ctx.err(f"{name}.duration_s", tr["duration_s"], f"must be >= {MIN_DURATION_S:g} s")
     order: int | None = None
     if "order" in tr:
         o = tr["order"]
-        if isinstance(o, bool) or not isinstance(o, int) or o < 1:
-            raise ctx.err(f"{name}.order", o, "expected an integer >= 1")
+        if isinstance(o, bool) or not isinstance(o, int) or not 1 <= o <= MAX_BEZIER_ORDER:
+            raise ctx.err(f"{name}.order", o, f"expected an integer in 1..{MAX_BEZIER_ORDER}")
         order = o
     if "control_points_ned_m" in tr:
         ctx.keys(tr, _BEZIER_CP_KEYS, name)
         pts = ctx.points(tr["control_points_ned_m"], f"{name}.control_points_ned_m")
-        if len(pts) < 2:
-            raise ctx.err(f"{name}.control_points_ned_m", tr["control_points_ned_m"], "need >= 2")
+        if not 2 <= len(pts) <= MAX_BEZIER_ORDER + 1:
+            raise ctx.err(
+                f"{name}.control_points_ned_m",
+                tr["control_points_ned_m"],
+                f"need 2..{MAX_BEZIER_ORDER + 1} points",
+            )
         if order is not None and order != len(pts) - 1:
             raise ctx.err(
                 f"{name}.order", order, f"{len(pts)} control points make order {len(pts) - 1}"
@@ -306,6 +334,13 @@ def _bezier(ctx: _Ctx, tr: dict[str, Any], yaw_rad: float) -> BezierTrajectory:
         raise UserError(f"{ctx.path}: {name}.free_points_ned_m is missing (may be [])")
     free = ctx.points(tr["free_points_ned_m"], f"{name}.free_points_ned_m")
     a, b = len(start), len(end)
+    if a + b + len(free) - 1 > MAX_BEZIER_ORDER:
+        raise ctx.err(
+            f"{name}.free_points_ned_m",
+            f"{len(free)} points",
+            f"with the start/end conditions that is order {a + b + len(free) - 1}, "
+            f"above {MAX_BEZIER_ORDER}",
+        )
     if order is not None:
         if order < a + b - 1:
             raise ctx.err(
@@ -341,8 +376,8 @@ def _waypoints(
     raw = tr.get("waypoints")
     if not isinstance(raw, list) or not all(isinstance(w, dict) for w in raw):
         raise ctx.err("[[trajectory.waypoints]]", raw, "expected an array of tables")
-    if len(raw) < 2:
-        raise ctx.err("[[trajectory.waypoints]]", len(raw), "need at least 2 waypoints")
+    if not 2 <= len(raw) <= MAX_WAYPOINTS:
+        raise ctx.err("[[trajectory.waypoints]]", len(raw), f"need 2..{MAX_WAYPOINTS} waypoints")
     pos: list[tuple[float, float, float]] = []
     times: list[float] = []
     yaws: list[float] = []
@@ -358,8 +393,12 @@ def _waypoints(
             raise UserError(f"{ctx.path}: {wn}.t_s is missing (give t_s for all waypoints or none)")
         if has_t[i]:
             t = ctx.req_number(w, "t_s", wn)
-            if times and t <= times[-1]:
-                raise ctx.err(f"{wn}.t_s", w["t_s"], f"times must increase (previous {times[-1]})")
+            if times and t < times[-1] + MIN_DURATION_S:
+                raise ctx.err(
+                    f"{wn}.t_s",
+                    w["t_s"],
+                    f"times must increase by >= {MIN_DURATION_S:g} s (previous {times[-1]})",
+                )
             times.append(t)
         if yaw_policy == "trajectory":
             yaws.append(math.radians(ctx.req_number(w, "yaw_deg", wn)))
@@ -418,8 +457,8 @@ def _limits(ctx: _Ctx, doc: dict[str, Any], model: ControllerModel) -> Feasibili
     vals: dict[str, float | None] = {}
     for key in sorted(_LIMIT_KEYS):
         v = ctx.number(table, key, "[limits]", required=False)
-        if v is not None and (v < 0.0 or (v == 0.0 and key != "min_thrust_n")):
-            raise ctx.err(f"[limits].{key}", table[key], "must be positive")
+        if v is not None and (v < 0.0 or (v < MIN_LIMIT and key != "min_thrust_n")):
+            raise ctx.err(f"[limits].{key}", table[key], f"must be >= {MIN_LIMIT:g}")
         vals[key] = v
 
     def tighter(v: float | None, vehicle: float) -> float:

@@ -15,7 +15,7 @@ import numpy as np
 
 from gcs.errors import UserError
 from gcs.paths import bundled_data_dir
-from gcs.toml_files import load_toml
+from gcs.toml_files import as_float, has_control_chars, load_toml, short_repr
 from gcs.types import FloatArray
 
 BUNDLED_VEHICLES_DIR = bundled_data_dir("vehicles")
@@ -59,6 +59,10 @@ def thrust_norm_from_force(thrust_n: float, max_thrust_n: float, model_factor: f
 
 
 _VECTOR_KEYS = {"inertia_kg_m2", "max_torque_frd_nm"}
+# Every [vehicle] number but thrust_model_factor is a positive SI value in this range (a 10 g
+# micro drone's inertia is ~1e-5 kg m^2); past it the model's products and quotients overflow.
+MIN_VALUE = 1e-6
+MAX_VALUE = 1e6
 
 
 def resolve_vehicle_path(name_or_path: str | Path, base_dir: Path = Path()) -> Path:
@@ -78,7 +82,9 @@ def load_controller_model(name_or_path: str | Path) -> ControllerModel:
     """Load `[vehicle]` from a TOML path, or from a bundled vehicle by name (e.g. "ardrone")."""
     path = resolve_vehicle_path(name_or_path)
     doc = load_toml(path, "vehicle")
-    table: dict[str, Any] = doc.get("vehicle", {})
+    table = doc.get("vehicle", {})
+    if not isinstance(table, dict):
+        raise UserError(f"{path}: [vehicle] = {short_repr(table)}: expected a table")
     wanted = {f.name for f in fields(ControllerModel)}
     values: dict[str, Any] = {}
     for key in sorted(wanted):
@@ -86,22 +92,37 @@ def load_controller_model(name_or_path: str | Path) -> ControllerModel:
             raise UserError(f"{path}: [vehicle].{key} is missing")
         value = table[key]
         if key == "name":
-            values[key] = str(value)
+            if not isinstance(value, str) or has_control_chars(value):
+                raise UserError(
+                    f"{path}: [vehicle].name = {short_repr(value)}: expected a string "
+                    "without control characters"
+                )
+            values[key] = value
             continue
-        arr = np.asarray(value, dtype=float)
-        if key in _VECTOR_KEYS:
-            if arr.shape != (3,):
-                raise UserError(f"{path}: [vehicle].{key} = {value!r}: expected 3 numbers")
-        elif arr.shape != ():
-            raise UserError(f"{path}: [vehicle].{key} = {value!r}: expected a number")
-        if not np.all(np.isfinite(arr)):
-            raise UserError(f"{path}: [vehicle].{key} = {value!r}: not finite")
-        if key != "thrust_model_factor" and np.any(arr <= 0):
-            raise UserError(f"{path}: [vehicle].{key} = {value!r}: must be positive")
-        values[key] = arr if key in _VECTOR_KEYS else float(arr)
+        values[key] = _vehicle_number(path, key, value)
     if not 0.0 <= values["thrust_model_factor"] <= 1.0:
         raise UserError(
             f"{path}: [vehicle].thrust_model_factor = {values['thrust_model_factor']}: "
             "must be in [0, 1]"
         )
     return ControllerModel(**values)
+
+
+def _vehicle_number(path: Path, key: str, value: Any) -> Any:
+    """One checked `[vehicle]` value: a number, or 3 numbers for the vector keys."""
+    where = f"{path}: [vehicle].{key} = {short_repr(value)}"
+    if key in _VECTOR_KEYS:
+        if not (isinstance(value, list) and len(value) == 3 and all(map(_is_number, value))):
+            raise UserError(f"{where}: expected 3 numbers")
+    elif not _is_number(value):
+        raise UserError(f"{where}: expected a number")
+    arr = np.asarray([as_float(v) for v in value] if key in _VECTOR_KEYS else as_float(value))
+    if not np.all(np.isfinite(arr)):
+        raise UserError(f"{where}: not finite")
+    if key != "thrust_model_factor" and np.any((arr < MIN_VALUE) | (arr > MAX_VALUE)):
+        raise UserError(f"{where}: must be in [{MIN_VALUE:g}, {MAX_VALUE:g}]")
+    return arr if key in _VECTOR_KEYS else float(arr)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)

@@ -16,6 +16,9 @@ the key.
 from __future__ import annotations
 
 import math
+import os
+import reprlib
+import stat
 import sys
 import tomllib
 from dataclasses import dataclass, replace
@@ -45,6 +48,28 @@ FRAMES = ("quad_x",)
 # yaw reaction sign (+1: rotor turns counter-clockwise seen from above, body yaw torque +k F).
 _QUAD_X_POS_SIGNS = ((1.0, 1.0), (-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0))
 _QUAD_X_YAW_SIGNS = (1.0, 1.0, -1.0, -1.0)
+
+
+_MAX_TOML_BYTES = 1 << 20
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxstring, _REPR.maxother, _REPR.maxlong = 3, 6, 48, 48, 40
+
+
+def _in_range(x: float, strict: bool) -> bool:
+    """Within the bounds gcs/vehicle_model.py also applies: at most 1e6, and a strictly positive
+    value at least 1e-6 (SI units; the products and quotients of the model then stay finite)."""
+    return abs(x) <= 1e6 and (not strict or abs(x) >= 1e-6)
+
+
+_RANGE_TEXT = "1e-06 <= value <= 1e+06"
+
+
+def _as_float(value: float) -> float:
+    """float(value); an integer past the float range (tomllib's are unbounded) is +-inf."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 class PlantConfigError(ValueError):
@@ -190,13 +215,14 @@ class _Reader:
     def number(self, key: str, *, minimum: float = 0.0, strict: bool = True) -> float:
         value = self.raw(key)
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise PlantConfigError(f"{self.where(key)} = {value!r}: expected a number")
-        x = float(value)
+            raise PlantConfigError(f"{self.where(key)} = {_REPR.repr(value)}: expected a number")
+        x = _as_float(value)
         bad = x <= minimum if strict else x < minimum
-        if not math.isfinite(x) or bad:
+        if not math.isfinite(x) or bad or not _in_range(x, strict):
             rel = ">" if strict else ">="
             raise PlantConfigError(
-                f"{self.where(key)} = {value!r}: must be finite and {rel} {minimum:g}"
+                f"{self.where(key)} = {_REPR.repr(value)}: must be finite and {rel} {minimum:g}"
+                f" ({_RANGE_TEXT})"
             )
         return x
 
@@ -208,19 +234,23 @@ class _Reader:
             and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
         )
         if not ok:
-            raise PlantConfigError(f"{self.where(key)} = {value!r}: expected 3 numbers")
-        arr = np.array(value, dtype=float)
+            raise PlantConfigError(f"{self.where(key)} = {_REPR.repr(value)}: expected 3 numbers")
+        arr = np.array([_as_float(v) for v in value])
         bad = np.any(arr <= 0.0) if strict else np.any(arr < 0.0)
-        if not np.all(np.isfinite(arr)) or bad:
+        if not np.all(np.isfinite(arr)) or bad or not all(_in_range(v, strict) for v in arr):
             rel = "positive" if strict else "non-negative"
-            raise PlantConfigError(f"{self.where(key)} = {value!r}: must be finite and {rel}")
+            raise PlantConfigError(
+                f"{self.where(key)} = {_REPR.repr(value)}: must be finite and {rel} ({_RANGE_TEXT})"
+            )
         return arr
 
     def no_unknown(self, allowed: set[str]) -> None:
         for key in self.table:
             if key not in allowed:
+                shown = key if key.isprintable() and len(key) <= 48 else _REPR.repr(key)
                 raise PlantConfigError(
-                    f"{self.where(key)}: unknown key (expected one of {', '.join(sorted(allowed))})"
+                    f"{self.where(shown)}: unknown key "
+                    f"(expected one of {', '.join(sorted(allowed))})"
                 )
 
 
@@ -241,12 +271,28 @@ def load_plant_params(name_or_path: str | Path) -> PlantParams:
     """Load a vehicle's truth model from a bundled name or a TOML path."""
     path = resolve_vehicle_path(name_or_path)
     try:
-        with path.open("rb") as fh:
-            doc = tomllib.load(fh)
+        # bounded like gcs/toml_files.py (same 1 MiB; a FIFO or /dev/zero is refused)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise PlantConfigError(f"{path}: cannot read vehicle file: not a regular file")
+        with os.fdopen(fd, "rb") as fh:
+            data = fh.read(_MAX_TOML_BYTES + 1)
+        if len(data) > _MAX_TOML_BYTES:
+            raise PlantConfigError(f"{path}: cannot read vehicle file: larger than 1024 KiB")
+        doc = tomllib.loads(data.decode("utf-8"))
     except FileNotFoundError:
         raise PlantConfigError(f"{path}: vehicle file not found") from None
+    except OSError as exc:
+        raise PlantConfigError(f"{path}: cannot read vehicle file: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise PlantConfigError(
+            f"{path}: cannot read vehicle file: not UTF-8 (byte {exc.start})"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise PlantConfigError(f"{path}: invalid TOML: {exc}") from None
+    except RecursionError:
+        raise PlantConfigError(f"{path}: invalid TOML: arrays nested too deeply") from None
     tables: dict[str, _Reader] = {}
     for name in ("vehicle", "plant", "attitude_control"):
         table = doc.get(name)
@@ -259,10 +305,14 @@ def load_plant_params(name_or_path: str | Path) -> PlantParams:
 def _params_from_tables(veh: _Reader, plant: _Reader, att: _Reader) -> PlantParams:
     name = veh.raw("name")
     if not isinstance(name, str) or not name:
-        raise PlantConfigError(f"{veh.where('name')} = {name!r}: expected a non-empty string")
+        raise PlantConfigError(
+            f"{veh.where('name')} = {_REPR.repr(name)}: expected a non-empty string"
+        )
     description = veh.raw("description")
     if not isinstance(description, str):
-        raise PlantConfigError(f"{veh.where('description')} = {description!r}: expected a string")
+        raise PlantConfigError(
+            f"{veh.where('description')} = {_REPR.repr(description)}: expected a string"
+        )
     vs: dict[str, Any] = {}
     for key in _VEHICLE_SCALARS:
         strict = key != "thrust_model_factor"
@@ -277,7 +327,9 @@ def _params_from_tables(veh: _Reader, plant: _Reader, att: _Reader) -> PlantPara
     plant.no_unknown(_PLANT_KEYS)
     frame = plant.raw("frame")
     if frame not in FRAMES:
-        raise PlantConfigError(f"{plant.where('frame')} = {frame!r}: expected one of {FRAMES}")
+        raise PlantConfigError(
+            f"{plant.where('frame')} = {_REPR.repr(frame)}: expected one of {FRAMES}"
+        )
     ps: dict[str, Any] = {"frame": frame}
     for key in _PLANT_SCALARS:
         ps[key] = plant.number(key, strict=key == "yaw_moment_coefficient_m")

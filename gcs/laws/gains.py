@@ -17,7 +17,7 @@ import numpy as np
 
 from gcs.errors import UserError
 from gcs.paths import bundled_data_dir
-from gcs.toml_files import load_toml
+from gcs.toml_files import as_float, key_text, load_toml, short_repr
 from gcs.types import FloatArray
 
 DEFAULT_GAINS_FILE = bundled_data_dir("gains") / "default.toml"
@@ -73,13 +73,13 @@ class GainsDoc:
         table, _, leaf = key.rpartition(".")
         value = self.table(table)[leaf]
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise UserError(f"{self.where(key)} = {value!r}: expected a number")
-        v = float(value)
+            raise UserError(f"{self.where(key)} = {short_repr(value)}: expected a number")
+        v = as_float(value)
         if not math.isfinite(v):
-            raise UserError(f"{self.where(key)} = {value!r}: not finite")
+            raise UserError(f"{self.where(key)} = {short_repr(value)}: not finite")
         if positive and (v < 0.0 or (v == 0.0 and not allow_zero)):
             need = "must be >= 0" if allow_zero else "must be > 0"
-            raise UserError(f"{self.where(key)} = {value!r}: {need}")
+            raise UserError(f"{self.where(key)} = {short_repr(value)}: {need}")
         return v
 
     def poles(self, key: str, count: int) -> FloatArray:
@@ -90,11 +90,14 @@ class GainsDoc:
             or len(value) != count
             or not all(isinstance(p, int | float) and not isinstance(p, bool) for p in value)
         ):
-            raise UserError(f"{self.where(key)} = {value!r}: expected {count} numbers (rad/s)")
-        arr = np.asarray(value, dtype=float)
+            raise UserError(
+                f"{self.where(key)} = {short_repr(value)}: expected {count} numbers (rad/s)"
+            )
+        arr = np.array([as_float(p) for p in value])
         if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
             raise UserError(
-                f"{self.where(key)} = {value!r}: poles are given as positive rates p in (s + p)"
+                f"{self.where(key)} = {short_repr(value)}: "
+                "poles are given as positive rates p in (s + p)"
             )
         return arr
 
@@ -102,14 +105,16 @@ class GainsDoc:
         table, _, leaf = key.rpartition(".")
         value = self.table(table)[leaf]
         if value not in options:
-            raise UserError(f"{self.where(key)} = {value!r}: expected one of {', '.join(options)}")
+            raise UserError(
+                f"{self.where(key)} = {short_repr(value)}: expected one of {', '.join(options)}"
+            )
         return str(value)
 
     def flag(self, key: str) -> bool:
         table, _, leaf = key.rpartition(".")
         value = self.table(table)[leaf]
         if not isinstance(value, bool):
-            raise UserError(f"{self.where(key)} = {value!r}: expected true or false")
+            raise UserError(f"{self.where(key)} = {short_repr(value)}: expected true or false")
         return value
 
 
@@ -117,12 +122,12 @@ def _overlay(
     base: dict[str, Any], top: dict[str, Any], path: Path, prefix: str, source: dict[str, Path]
 ) -> None:
     for key, value in top.items():
-        dotted = f"{prefix}{key}"
+        dotted = f"{prefix}{key_text(key)}"
         if key not in base:
             raise UserError(f"{path}: {dotted}: unknown gains key")
         if isinstance(base[key], dict):
             if not isinstance(value, dict):
-                raise UserError(f"{path}: {dotted} = {value!r}: expected a table")
+                raise UserError(f"{path}: {dotted} = {short_repr(value)}: expected a table")
             _overlay(base[key], value, path, f"{dotted}.", source)
         else:
             if isinstance(value, dict):
