@@ -53,7 +53,34 @@ def _progress(i: int, n: int) -> None:
     print(f"\rre-emitting {i}/{n} frames", end="", file=sys.stderr, flush=True)
 
 
+def _escaped(obj: Any) -> Any:
+    """`obj` with control characters in every string shown as escapes (a log may come from
+    anyone: its texts must not drive the terminal or fake output lines)."""
+    if isinstance(obj, str):
+        return obj.translate(_CONTROL_ESCAPES) if not obj.isprintable() else obj
+    if isinstance(obj, dict):
+        return {_escaped(k): _escaped(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_escaped(v) for v in obj]
+    return obj
+
+
+_CONTROL_ESCAPES = {c: f"\\x{c:02x}" for c in (*range(0x20), *range(0x7F, 0xA0))}
+
+
 def run(args: argparse.Namespace) -> int:
+    from gcs.errors import UserError
+
+    try:
+        return _run(args)
+    except RecursionError:
+        # json's C decoder gives up on nesting deeper than the interpreter's recursion limit
+        raise UserError(
+            f"{args.log}: a message in the log is nested too deeply to decode"
+        ) from None
+
+
+def _run(args: argparse.Namespace) -> int:
     from gcs.errors import UserError
     from gcs.flightlog.reader import read_log
     from gcs.flightlog.summary import format_summary, json_ready, summarize
@@ -68,11 +95,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(log.warnings[0] if log.warnings else f"{args.log}: not a flight log")
     if not args.json:
         for w in log.warnings:
-            print(f"gcs replay: warning: {w}", file=sys.stderr)
+            print(f"gcs replay: warning: {_escaped(w)}", file=sys.stderr)
     summary = summarize(log)
     out: dict[str, Any] = {"summary": summary}
     if not args.json:
-        print(format_summary(summary))
+        print(format_summary(_escaped(summary)))
     code = 0
     if args.plot is not None:
         from gcs.flightlog.plot import plot_log

@@ -6,11 +6,21 @@ records of (opcode u8, length u64, body), chunks decompressed and checked agains
 It stops at the first record that is truncated, has an unknown opcode, a bad length, a CRC
 mismatch or fails to decompress/parse, keeps everything before it, and says how much it
 recovered in `warnings`. It never raises on bad file content.
+
+Logs may come from anyone, so reading one is bounded (docs/reliability.md, "Untrusted files"):
+only a regular file of at most `MAX_LOG_BYTES`; a chunk may claim at most `MAX_CHUNK_BYTES`
+uncompressed and is decompressed with its claim as a hard limit (a zstd frame's own content
+size is not trusted: python-zstandard would allocate whatever it says); all chunks together
+may expand to at most `MAX_EXPANSION` times the file size (or `MIN_EXPANSION_BUDGET`), so a
+small file cannot claim gigabytes; message log times must fit the int64 nanoseconds every
+flatsmc timestamp is. Past a bound the scan stops as at damage, keeping what came before.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import stat
 import struct
 import zlib
 from collections.abc import Callable, Collection, Iterator
@@ -29,6 +39,17 @@ OP_CHUNK = 0x06
 OP_METADATA = 0x0C
 OP_DATA_END = 0x0F
 _KNOWN_OPS = frozenset(range(0x01, 0x10))
+
+MAX_LOG_BYTES = 2 << 30
+"""2 GiB: about 2.5 h of a 250 Hz flight (230 kB/s, zstd). The reader holds the whole log and
+its decompressed payloads (about 3.5x the file) in memory."""
+MAX_CHUNK_BYTES = 64 << 20
+"""64 MiB uncompressed per chunk; flatsmc writes 4 MiB chunks, other MCAP writers 1-8 MiB."""
+MAX_EXPANSION = 32
+"""Chunks may decompress to 32x the file size in total (flatsmc logs: 3.4x)..."""
+MIN_EXPANSION_BUDGET = 256 << 20
+"""... or to 256 MiB, whichever is more (small logs)."""
+_MAX_LOG_TIME_NS = 2**63 - 1
 
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
@@ -97,7 +118,7 @@ class LogReadResult:
             if m.topic == topic:
                 try:
                     yield m.log_time_ns, json.loads(m.data)
-                except ValueError:
+                except (ValueError, RecursionError):  # RecursionError: nested too deeply
                     continue
 
     def iter_prefix(self, prefix: str) -> Iterator[LogMessage]:
@@ -131,17 +152,21 @@ def _string_map(buf: bytes, p: int, end: int) -> tuple[dict[str, str], int]:
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    """At most size + 1 bytes of the chunk's data (one more than claimed shows a lie)."""
     if compression == "":
         return data
     if compression == "zstd":
+        import io
+
         import zstandard
 
-        return bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+        reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data))
+        return bytes(reader.read(size + 1))
     if compression == "lz4":
         import lz4.frame
 
-        return bytes(lz4.frame.decompress(data))
-    raise DamageError(f"unsupported chunk compression {compression!r}")
+        return bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size + 1))
+    raise DamageError(f"unsupported chunk compression {compression[:40]!r}")
 
 
 class _Scanner:
@@ -151,6 +176,8 @@ class _Scanner:
         self.schemas: dict[int, tuple[str, str, bytes]] = {}
         self.wanted: dict[int, str] = {}  # channel id -> topic, for channels whose data we keep
         self.counts: dict[int, int] = {}
+        # bytes all chunks may still decompress to
+        self.expansion_left = max(MIN_EXPANSION_BUDGET, MAX_EXPANSION * result.bytes_total)
 
     def schema(self, buf: bytes, p: int, end: int) -> None:
         (sid,) = _U16.unpack_from(buf, p)
@@ -203,6 +230,8 @@ class _Scanner:
                     cid, seq, log_time, _pub = msg_unpack(buf, body)
                     if cid not in counts:
                         raise DamageError(f"message on unknown channel {cid}")
+                    if log_time > _MAX_LOG_TIME_NS:
+                        raise DamageError(f"message log time {log_time} ns is past 2^63")
                     counts[cid] += 1
                     if t_lo is None or log_time < t_lo:
                         t_lo = log_time
@@ -252,6 +281,16 @@ class _Scanner:
         (n,) = _U64.unpack_from(buf, q)
         if q + 8 + n > end:
             raise DamageError("chunk data past the end of its record")
+        if usize > MAX_CHUNK_BYTES:
+            raise DamageError(
+                f"chunk claims {usize} bytes uncompressed (the reader's bound is "
+                f"{MAX_CHUNK_BYTES >> 20} MiB per chunk)"
+            )
+        if usize > self.expansion_left:
+            raise DamageError(
+                f"chunks decompress past the reader's bound ({MAX_EXPANSION}x the file size)"
+            )
+        self.expansion_left -= usize
         try:
             data = _decompress(compression, buf[q + 8 : q + 8 + n], usize)
         except DamageError:
@@ -280,6 +319,24 @@ def _fmt_bytes(n: int) -> str:
     return f"{n / 1e6:.2f} MB" if n >= 1_000_000 else f"{n} bytes"
 
 
+def _read_file(path: Path) -> tuple[bytes, str | None]:
+    """The file's bytes, or why it is refused: not a regular file (a FIFO or /dev/zero would
+    be read forever), or larger than MAX_LOG_BYTES. OSError (missing, no permission) raises."""
+    # non-blocking: opening a FIFO for reading would otherwise wait for a writer
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    info = os.fstat(fd)
+    if not stat.S_ISREG(info.st_mode):
+        os.close(fd)
+        return b"", "not a regular file"
+    with os.fdopen(fd, "rb") as fh:
+        if info.st_size > MAX_LOG_BYTES:
+            return b"", (
+                f"{_fmt_bytes(info.st_size)}, larger than the reader's bound of "
+                f"{_fmt_bytes(MAX_LOG_BYTES)}"
+            )
+        return fh.read(MAX_LOG_BYTES + 1), None
+
+
 def read_log(
     source: Path | str | bytes | IO[bytes], *, topics: Collection[str] | None = None
 ) -> LogReadResult:
@@ -293,10 +350,21 @@ def read_log(
         name, raw = "<bytes>", bytes(source)
     elif isinstance(source, str | Path):
         name = str(source)
-        raw = Path(source).read_bytes()
+        raw, refused = _read_file(Path(source))
+        if refused is not None:
+            result = LogReadResult(source=name, readable=False, damaged=True)
+            result.warnings.append(f"{name}: {refused}")
+            return result
     else:
-        name, raw = getattr(source, "name", "<stream>"), source.read()
+        name, raw = getattr(source, "name", "<stream>"), source.read(MAX_LOG_BYTES + 1)
     result = LogReadResult(source=str(name), bytes_total=len(raw))
+    if len(raw) > MAX_LOG_BYTES:
+        result.readable = False
+        result.damaged = True
+        result.warnings.append(
+            f"{name}: larger than the reader's bound of {_fmt_bytes(MAX_LOG_BYTES)}"
+        )
+        return result
     if len(raw) < len(MAGIC) or raw[: len(MAGIC)] != MAGIC:
         result.readable = False
         result.damaged = True
