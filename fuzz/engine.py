@@ -34,7 +34,7 @@ import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from fuzz.known import classify
 from fuzz.registry import TARGETS, Target, TargetSpec
@@ -325,6 +325,35 @@ def run_atheris_child(
     atheris.Fuzz()
 
 
+def _follow_child(
+    stream: IO[bytes], name: str, engine: str, progress: bool
+) -> tuple[dict[str, int], list[bytes]]:
+    """Read a child's stderr: libFuzzer's last coverage figures and the last 40 lines."""
+    status: dict[str, int] = {}
+    tail: list[bytes] = []
+    last_print = 0.0
+    for line in stream:
+        tail = [*tail[-40:], line]
+        m = _LIBFUZZER_STATUS.search(line)
+        if m:
+            status = {
+                "edges": int(m[1]),
+                "features": int(m[2]),
+                "libfuzzer_exec_per_s": int(m[3]),
+                "libfuzzer_rss_mib": int(m[4]),
+            }
+            if progress and time.monotonic() - last_print > 10:
+                last_print = time.monotonic()
+                print(
+                    f"fuzz {name}: cov {m[1].decode()} ft {m[2].decode()} "
+                    f"exec/s {m[3].decode()} rss {m[4].decode()} MiB",
+                    file=sys.stderr,
+                )
+        elif engine == "random":
+            sys.stderr.buffer.write(line)
+    return status, tail
+
+
 def run_in_child(
     name: str,
     engine: str,
@@ -364,30 +393,9 @@ def run_in_child(
         cmd.append("--line-coverage")
     for c in corpus:
         cmd += ["--corpus", c]
-    status: dict[str, int] = {}
-    tail: list[bytes] = []
-    last_print = 0.0
     with subprocess.Popen(cmd, stderr=subprocess.PIPE) as proc:
         assert proc.stderr is not None
-        for line in proc.stderr:
-            tail = [*tail[-40:], line]
-            m = _LIBFUZZER_STATUS.search(line)
-            if m:
-                status = {
-                    "edges": int(m[1]),
-                    "features": int(m[2]),
-                    "libfuzzer_exec_per_s": int(m[3]),
-                    "libfuzzer_rss_mib": int(m[4]),
-                }
-                if progress and time.monotonic() - last_print > 10:
-                    last_print = time.monotonic()
-                    print(
-                        f"fuzz {name}: cov {m[1].decode()} ft {m[2].decode()} "
-                        f"exec/s {m[3].decode()} rss {m[4].decode()} MiB",
-                        file=sys.stderr,
-                    )
-            elif engine == "random":
-                sys.stderr.buffer.write(line)
+        status, tail = _follow_child(proc.stderr, name, engine, progress)
         code = proc.wait()
     try:
         report: dict[str, Any] = json.loads(report_path.read_text())

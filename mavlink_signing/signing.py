@@ -25,8 +25,10 @@ MAX_STREAMS = 16  # as the C library's MAVLINK_MAX_SIGNING_STREAMS
 MAX_TIMESTAMP = (1 << 48) - 1
 RADIO_STATUS = 109
 DEFAULT_ALLOW_UNSIGNED = frozenset({RADIO_STATUS})
-"""Message ids accepted without a valid signature: RADIO_STATUS is injected by SiK radios,
-which cannot sign (ArduPilot's GCS_MAVLINK accepts it unsigned for the same reason)."""
+"""Message ids accepted without a valid signature: RADIO_STATUS, which SiK (3DR) radios inject
+and cannot sign; the MAVLink signing guide recommends always accepting it. (PX4's own list,
+src/modules/mavlink/mavlink_sign_control.cpp, adds ADSB_VEHICLE and COLLISION, and HEARTBEAT in
+newer versions: an autopilot personality passes its own.)"""
 MAX_KEY_FILE_BYTES = 4096
 MIN_PASSPHRASE_CHARS = 8
 

@@ -319,6 +319,22 @@ def _fmt_bytes(n: int) -> str:
     return f"{n / 1e6:.2f} MB" if n >= 1_000_000 else f"{n} bytes"
 
 
+def _source_bytes(source: Path | str | bytes | IO[bytes]) -> tuple[str, bytes, str | None]:
+    """(name, bytes, why they are refused or None) of any source `read_log` takes."""
+    if isinstance(source, bytes | bytearray | memoryview):
+        name, raw = "<bytes>", bytes(source)
+    elif isinstance(source, str | Path):
+        raw, refused = _read_file(Path(source))
+        if refused is not None:
+            return str(source), b"", refused
+        name = str(source)
+    else:
+        name, raw = str(getattr(source, "name", "<stream>")), source.read(MAX_LOG_BYTES + 1)
+    if len(raw) > MAX_LOG_BYTES:
+        return name, b"", f"larger than the reader's bound of {_fmt_bytes(MAX_LOG_BYTES)}"
+    return name, raw, None
+
+
 def _read_file(path: Path) -> tuple[bytes, str | None]:
     """The file's bytes, or why it is refused: not a regular file (a FIFO or /dev/zero would
     be read forever), or larger than MAX_LOG_BYTES. OSError (missing, no permission) raises."""
@@ -346,29 +362,14 @@ def read_log(
     for bad content: an unreadable source gives `readable=False` and a warning; an unopenable
     path raises OSError (the CLI turns that into a one-line error).
     """
-    if isinstance(source, bytes | bytearray | memoryview):
-        name, raw = "<bytes>", bytes(source)
-    elif isinstance(source, str | Path):
-        name = str(source)
-        raw, refused = _read_file(Path(source))
-        if refused is not None:
-            result = LogReadResult(source=name, readable=False, damaged=True)
-            result.warnings.append(f"{name}: {refused}")
-            return result
-    else:
-        name, raw = getattr(source, "name", "<stream>"), source.read(MAX_LOG_BYTES + 1)
-    result = LogReadResult(source=str(name), bytes_total=len(raw))
-    if len(raw) > MAX_LOG_BYTES:
+    name, raw, refused = _source_bytes(source)
+    result = LogReadResult(source=name, bytes_total=len(raw))
+    if refused is None and (len(raw) < len(MAGIC) or raw[: len(MAGIC)] != MAGIC):
+        refused = "not an MCAP file (bad or missing magic bytes)"
+    if refused is not None:
         result.readable = False
         result.damaged = True
-        result.warnings.append(
-            f"{name}: larger than the reader's bound of {_fmt_bytes(MAX_LOG_BYTES)}"
-        )
-        return result
-    if len(raw) < len(MAGIC) or raw[: len(MAGIC)] != MAGIC:
-        result.readable = False
-        result.damaged = True
-        result.warnings.append(f"{name}: not an MCAP file (bad or missing magic bytes)")
+        result.warnings.append(f"{name}: {refused}")
         return result
     scanner = _Scanner(result, topics)
     p = len(MAGIC)
