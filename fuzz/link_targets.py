@@ -156,7 +156,6 @@ class GcsLinkTarget:
         self.autopilot = autopilot
         self.profile = LinkProfile(receiver=GCS, sender=VEHICLE, focus=GCS_FOCUS)
         self.factory = FrameFactory(ardupilotmega, self.profile)
-        self._dialect: Any = ardupilotmega
         self._mav: Any = ardupilotmega.MAVLink(None, 1, 1)
         self.side = gcs_link_adapter(autopilot, self.factory.genuine(self._heartbeat(armed=False)))
         self.frames = 0

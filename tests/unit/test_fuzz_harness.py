@@ -85,3 +85,15 @@ def test_memory_growth_fails_the_run(planted: Any, tmp_path: Path) -> None:
     assert report["fatal"] is None
     assert report["rss_growth_after_warmup_mib"] > engine.RSS_GROWTH_LIMIT_MIB
     assert not report["ok"] and "RSS grew" in report["memory_growth"]
+
+
+def test_cli_lists_targets_and_refuses_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
+    from fuzz.__main__ import main
+
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in ("gcs-link", "emulator-px4", "toml", "mcap"))
+    assert main(["run", "no-such-target", "--frames", "10"]) == 2
+    assert main(["run", "gcs-link"]) == 2  # no budget
+    err = capsys.readouterr().err
+    assert "unknown target 'no-such-target'" in err and "give --frames" in err
