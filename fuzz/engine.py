@@ -229,7 +229,7 @@ def run_random(
 ) -> dict[str, Any]:
     """The seeded engine, in this process. Deterministic for a given seed and count budget."""
     spec = TARGETS[name]
-    cov = _start_coverage() if line_coverage else None
+    cov = _start_coverage(sorted({m for m, _ in spec.measure})) if line_coverage else None
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         target = spec.make(seed)
@@ -250,10 +250,19 @@ def run_random(
     return report
 
 
-def _start_coverage() -> Any:
+def _start_coverage(modules: list[str]) -> Any:
+    """coverage.py measuring the folders of `modules` (named as source, so that installed
+    packages such as pymavlink are measured too; found without importing them)."""
+    import importlib.util
+
     import coverage
 
-    cov = coverage.Coverage(data_file=None, branch=False)
+    folders = set()
+    for name in modules:
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.origin is not None:
+            folders.add(os.path.dirname(spec.origin))
+    cov = coverage.Coverage(data_file=None, branch=False, source=sorted(folders))
     cov.start()
     return cov
 

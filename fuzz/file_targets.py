@@ -77,9 +77,16 @@ class TomlTarget:
         self._load(kind, path)
         return 1
 
+    def _every_law(self, path: Path) -> None:
+        from gcs.laws import LAW_NAMES, make_law
+        from gcs.vehicle_model import load_controller_model
+
+        model = load_controller_model("ardrone")
+        for name in LAW_NAMES:
+            make_law(name, model, path)
+
     def _load(self, kind: str, path: Path) -> None:
         from gcs.errors import UserError
-        from gcs.laws.gains import load_gains
         from gcs.mission import load_mission
         from gcs.vehicle_model import load_controller_model
         from sitl_plant.params import PlantConfigError, load_plant_params
@@ -88,7 +95,7 @@ class TomlTarget:
             "mission": lambda p: load_mission(p).feasibility(),  # what `gcs plan` does
             "vehicle": load_controller_model,
             "plant": load_plant_params,
-            "gains": load_gains,
+            "gains": self._every_law,  # what `gcs fly --gains FILE` does, for each law
         }
         try:
             loaders[kind](path)

@@ -120,6 +120,7 @@ TARGETS: dict[str, TargetSpec] = {
                 ("gcs.vehicle_model", "load_controller_model"),
                 ("gcs.laws.gains", "load_gains"),
                 ("gcs.laws.gains", "GainsDoc"),
+                ("gcs.laws", "make_law"),
                 ("sitl_plant.params", "load_plant_params"),
                 ("sitl_plant.params", "_Reader"),
             ),
