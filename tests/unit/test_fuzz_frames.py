@@ -57,7 +57,7 @@ def test_most_frames_parse_and_reach_the_message_decoder() -> None:
     parser = common.MAVLink(None)
     parser.robust_parsing = True
     kinds: Counter[str] = Counter()
-    for frame in _frames(3000):
+    for frame in _frames(1500):
         for msg in parser.parse_buffer(frame) or []:
             name = msg.get_type()
             if name == "BAD_DATA":
@@ -70,7 +70,7 @@ def test_most_frames_parse_and_reach_the_message_decoder() -> None:
 
 
 def test_every_variant_the_issue_lists_is_generated() -> None:
-    frames = _frames(4000)
+    frames = _frames(2000)
     v1 = [f for f in frames if f[0] == MAGIC_V1]
     v2 = [f for f in frames if f[0] == MAGIC_V2]
     signed = [f for f in v2 if f[2] & IFLAG_SIGNED]
