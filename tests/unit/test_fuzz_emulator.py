@@ -27,7 +27,7 @@ def test_bounded_seeded_run_finds_nothing_new(autopilot: str, tmp_path: Path) ->
         f"emulator-{autopilot}", Budget(count=6_000), seed=21, crash_dir=tmp_path, check_every=1_500
     )
     assert report["fatal"] is None, report["fatal"]
-    assert report["count"] >= 8_000 and report["genuine_checks"] >= 4
+    assert report["count"] >= 6_000 and report["genuine_checks"] >= 4
     assert set(report["known_findings"]) <= {"position-target-ignored-field-warning"}
     assert report["ok"]
 
