@@ -251,17 +251,19 @@ def run_random(
 
 
 def _start_coverage(modules: list[str]) -> Any:
-    """coverage.py measuring the folders of `modules` (named as source, so that installed
-    packages such as pymavlink are measured too; found without importing them)."""
+    """coverage.py measuring the top-level packages of `modules`, named as source so installed
+    ones (pymavlink) count too. Located without importing anything below the top level, so
+    the modules are imported, and their import-time statements counted, while it measures
+    (coverage.py's usual convention)."""
     import importlib.util
 
     import coverage
 
     folders = set()
-    for name in modules:
-        spec = importlib.util.find_spec(name)
-        if spec is not None and spec.origin is not None:
-            folders.add(os.path.dirname(spec.origin))
+    for top in {name.partition(".")[0] for name in modules}:
+        spec = importlib.util.find_spec(top)
+        if spec is not None and spec.submodule_search_locations:
+            folders.update(spec.submodule_search_locations)
     cov = coverage.Coverage(data_file=None, branch=False, source=sorted(folders))
     cov.start()
     return cov

@@ -10,6 +10,7 @@ its command line (`gcs.cli.main`), so the exit code and what reaches stderr are 
 from __future__ import annotations
 
 import contextlib
+import importlib
 import io
 import json
 import tempfile
@@ -43,11 +44,20 @@ class _TempDir:
         weakref.finalize(self, self._dir.cleanup)
 
 
+def _preload(*modules: str) -> None:
+    """Import the modules a target calls now, while the engine may be instrumenting imports
+    (atheris only instruments modules imported inside its context; the loaders import lazily)."""
+    for name in modules:
+        importlib.import_module(name)
+
+
 class TomlTarget:
     """Mission, vehicle (controller and plant side), gains and parameter TOML files."""
 
     def __init__(self) -> None:
         from gcs import toml_files
+
+        _preload("gcs.mission", "gcs.vehicle_model", "gcs.laws", "sitl_plant.params")
 
         self.seeds = seed_documents()
         self.tmp = _TempDir()
@@ -110,6 +120,16 @@ class McapTarget:
     """`gcs replay LOG --json` (and sometimes `--verify`) on mutated real flight logs."""
 
     def __init__(self) -> None:
+        _preload(
+            "gcs.cli",
+            "gcs.commands.replay",
+            "gcs.flightlog.summary",
+            "gcs.flightlog.verify",
+            "gcs.flightlog.replay",
+        )
+        from gcs.cli import build_parser
+
+        build_parser()  # imports every subcommand module
         self.mutator = McapMutator()
         self.tmp = _TempDir()
         self.codes: dict[int, int] = {}
