@@ -77,15 +77,18 @@ def test_a_chunk_claiming_more_than_the_bound_is_not_decompressed() -> None:
     assert log.damaged and f"{MAX_CHUNK_BYTES >> 20} MiB per chunk" in log.warnings[0]
 
 
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads Linux's VmHWM")
 def test_a_lying_bomb_stops_at_its_claimed_size_in_bounded_memory(tmp_path: Path) -> None:
     """The frame header says 256 MiB, the chunk header 1000 bytes: the reader decompresses at
     most 1001 bytes (python-zstandard's one-shot decompress would allocate the 256 MiB)."""
     path = tmp_path / "bomb.mcap"
     path.write_bytes(_bomb_log(claimed=1000))
+    # VmHWM: this process's own peak (ru_maxrss would include the forked pytest's RSS on Linux)
     probe = (
-        "import resource, sys; from gcs.flightlog.reader import read_log; "
+        "import sys; from gcs.flightlog.reader import read_log; "
         "r = read_log(sys.argv[1]); "
-        "print(r.damaged, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)"
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]; "
+        "print(r.damaged, int(hwm.split()[1]) // 1024)"
     )
     res = subprocess.run(
         [sys.executable, "-c", probe, str(path)],
