@@ -120,6 +120,7 @@ def _run(args: argparse.Namespace) -> int:
         unit = TARGETS[name].unit
         count = args.frames if unit == "frames" else args.files
         if count is None and args.seconds is None:
+            print(f"fuzz {name}: skipped (no --{unit} and no --seconds)", file=sys.stderr)
             continue
         budget = Budget(count, args.seconds)
         print(
