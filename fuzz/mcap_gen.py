@@ -65,7 +65,9 @@ class Chunk:
     def pack(self) -> bytes:
         c = self.compression.encode("utf-8", "surrogateescape")
         return (
-            struct.pack("<QQQII", self.t0, self.t1, self.usize, self.crc, len(c))
+            struct.pack(
+                "<QQQII", self.t0, self.t1, min(max(self.usize, 0), 2**64 - 1), self.crc, len(c)
+            )
             + c
             + struct.pack("<Q", len(self.data))
             + self.data
@@ -180,7 +182,11 @@ class McapMutator:
             chunks = [k for k, r in enumerate(records) if r.op == OP_CHUNK]
             if chunks:
                 k = ch.pick(chunks)
-                records[k] = Record(OP_CHUNK, self._chunk(ch, Chunk.parse(records[k].body)))
+                try:
+                    chunk = Chunk.parse(records[k].body)
+                except (struct.error, ValueError):  # an earlier mutation made it up
+                    return
+                records[k] = Record(OP_CHUNK, self._chunk(ch, chunk))
 
     def _chunk(self, ch: Choices, chunk: Chunk) -> bytes:
         kind = ch.below(8)

@@ -69,15 +69,23 @@ _CONTROL_ESCAPES = {c: f"\\x{c:02x}" for c in (*range(0x20), *range(0x7F, 0xA0))
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from gcs.errors import UserError
 
     try:
-        return _run(args)
+        # a log from anyone may hold inf/NaN where numbers belong: the summary shows them as
+        # null/nan rather than numpy printing warnings on the way
+        with np.errstate(all="ignore"):
+            return _run(args)
     except RecursionError:
         # json's C decoder gives up on nesting deeper than the interpreter's recursion limit
         raise UserError(
             f"{args.log}: a message in the log is nested too deeply to decode"
         ) from None
+    except OverflowError:
+        # e.g. Infinity where the summary expects an integer (gcs/flightlog/summary.py)
+        raise UserError(f"{args.log}: a message in the log holds a number out of range") from None
 
 
 def _run(args: argparse.Namespace) -> int:

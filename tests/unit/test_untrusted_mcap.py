@@ -182,6 +182,48 @@ def test_vehicle_frames_skips_a_deeply_nested_message() -> None:
     assert vehicle_frames(log) == []
 
 
+def _step(compute_time: str) -> bytes:
+    return (
+        '{"law":"demo","phase":"offboard","compute_time_s":' + compute_time + ","
+        '"state":{"pos_ned_m":[0,0,0]},"reference":{"pos_ned_m":[0,0,1]}}'
+    ).encode()
+
+
+_INF_SYSID = b'{"direction":"in","type":"HEARTBEAT","sysid":Infinity,"compid":1,"seq":0}'
+
+
+def test_out_of_range_numbers_are_one_line_errors_or_nulls(tmp_path: Path, capsys: Any) -> None:
+    path = tmp_path / "inf.mcap"
+    path.write_bytes(_raw_log(sch.TOPIC_MAVLINK_RAW, [_INF_SYSID]))
+    code, _, err = _replay(path, capsys)
+    assert code == 2 and err.count("\n") == 1 and "out of range" in err, err
+    path.write_bytes(_raw_log(sch.TOPIC_STEP, [_step("Infinity"), _step("0.001")]))
+    code, out, err = _replay(path, capsys, "--json")
+    assert code == 0 and err == "", err
+    assert json.loads(out)["summary"]["control_loop"]["compute_time_ms"]["p99"] is None
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="gcs/flightlog/summary.py _raw_head catches KeyError, TypeError and ValueError, not "
+    "the OverflowError of int(Infinity) (a JSON token Python's json accepts)",
+)
+def test_summary_skips_a_raw_frame_with_an_infinite_sysid() -> None:
+    log = read_log(_raw_log(sch.TOPIC_MAVLINK_RAW, [_INF_SYSID]))
+    assert summarize(log)["link"]["rx_frames"] == 0
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="gcs/flightlog/summary.py _stats_ms takes percentiles of compute times that may be "
+    "inf (a logged Infinity): numpy warns 'invalid value encountered in subtract' (an error "
+    "under -W error; gcs replay silences it with np.errstate)",
+)
+def test_summary_of_an_infinite_compute_time_is_quiet() -> None:
+    log = read_log(_raw_log(sch.TOPIC_STEP, [_step("Infinity"), _step("0.001")]))
+    assert summarize(log)["control_loop"]["steps"] == 2
+
+
 def test_texts_from_the_log_cannot_drive_the_terminal(tmp_path: Path, capsys: Any) -> None:
     event = {
         "t": {"sec": 1000, "nsec": 0},
