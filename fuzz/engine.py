@@ -139,6 +139,8 @@ class Runner:
             return
         if result is not None:
             self.tries.append(int(result.tries))
+            if result.known is not None:
+                self.known[result.known] = self.known.get(result.known, 0) + 1
 
     def _sample_rss(self) -> None:
         now = rss_mib()

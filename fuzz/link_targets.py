@@ -18,14 +18,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fuzz.choices import Choices
-from fuzz.mavlink_frames import Endpoint, FrameFactory, LinkProfile
+from fuzz.mavlink_frames import MAX_FRAME_LEN, Endpoint, FrameFactory, LinkProfile
 
-GENUINE_TRIES = 12
-"""Genuine frames (each its own read) a check may need before one is acted on. A hostile
-chunk may end inside a frame header that promises up to 280 bytes; pymavlink (like the C
-library) drops the bytes that frame swallows, and the remainder of a cut genuine frame can in
-turn hold a start marker. The number of tries used is reported; the bound only has to be
-finite: a receiver that never resyncs fails every try."""
+
+def tries_for(bytes_per_try: int) -> int:
+    """How often a check sends its genuine frame(s) (each try its own read) before it fails.
+
+    A hostile chunk may end inside a frame header that promises up to MAX_FRAME_LEN (280)
+    bytes; pymavlink, like the C library, drops the bytes that frame swallows, and then skips
+    the rest of the genuine frame it cut to the next start marker. So the tries must carry 280
+    bytes plus one whole try more: about 16 for a 21-byte HEARTBEAT. The number actually needed
+    is reported; a receiver that never resyncs fails every try.
+    """
+    return -(-(MAX_FRAME_LEN + bytes_per_try) // bytes_per_try) + 1
+
 
 VEHICLE = Endpoint(1, 1)
 GCS = Endpoint(255, 190)
@@ -46,10 +52,12 @@ class Finding(Exception):  # noqa: N818 (a fuzz finding, reported with the input
 
 @dataclass
 class CheckResult:
-    """One genuine-after-hostile check: how many tries it took (0 = failed)."""
+    """One genuine-after-hostile check: how many tries it took, and the id of a known finding
+    (fuzz/known.py) the check met and worked around, if any."""
 
     tries: int
     detail: str = ""
+    known: str | None = None
 
 
 # --------------------------------------------------------------------------- ground station
@@ -146,8 +154,8 @@ class GcsLinkTarget:
     Known latch (fuzz/known.py): the tracker keeps the newest state by the message's own
     timestamp, so one well-formed ODOMETRY from the vehicle's ids with a far-future `time_usec`
     makes it ignore every genuine one after it. A check that fails that way forgets the state,
-    checks a genuine ODOMETRY is then taken, and raises the known finding, so a long run counts
-    it and goes on testing everything else.
+    checks a genuine ODOMETRY is then taken, and reports the known finding in its result, so a
+    long run counts it and goes on testing everything else.
     """
 
     def __init__(self, autopilot: str = "px4") -> None:
@@ -181,7 +189,10 @@ class GcsLinkTarget:
 
     def genuine_check(self) -> CheckResult:
         """A genuine ARMED heartbeat and a genuine ODOMETRY are still taken."""
-        hb_tries = self._until(lambda: self._send_heartbeat(), "HEARTBEAT")
+        hb = self.factory.genuine(self._heartbeat(armed=True))
+        hb_tries = _tries(lambda: self._send_heartbeat(hb), tries_for(len(hb)))
+        if not hb_tries:
+            raise Finding(f"genuine HEARTBEAT not taken after {tries_for(len(hb))} tries")
         self.profile.genuine_clock_us += 2_000_000  # ahead of every plausible hostile stamp
         t_us = self.profile.genuine_clock_us
         pos = (1.25, -2.5, -3.75)
@@ -207,35 +218,29 @@ class GcsLinkTarget:
             s = self.side.state()
             return s is not None and abs(s[0] - t_us * 1e-6) < 1e-9 and s[1] == pos
 
-        tries = _tries(took_odometry)
+        budget = tries_for(len(raw))
+        tries = _tries(took_odometry, budget)
+        known = None
         if not tries:
             s = self.side.state()
             if s is not None and s[0] > t_us * 1e-6:
                 # the known latch: forget the hostile state, then the genuine frame must count
                 self.side.forget_state()
-                if _tries(took_odometry):
-                    raise Finding(
-                        f"odometry-future-timestamp-latch: tracker held t_s = {s[0]:.6g} s from "
-                        f"a hostile ODOMETRY and ignored a genuine one at {t_us * 1e-6:.6g} s"
-                    )
-            raise Finding(f"genuine ODOMETRY not taken after {GENUINE_TRIES} tries: {s}")
+                tries = _tries(took_odometry, budget)
+                known = "odometry-future-timestamp-latch"
+            if not tries:
+                raise Finding(f"genuine ODOMETRY not taken after {budget} tries: {s}")
         self.side.housekeeping()
-        return CheckResult(max(hb_tries, tries))
+        return CheckResult(max(hb_tries, tries), known=known)
 
-    def _send_heartbeat(self) -> bool:
-        self.side.feed(self.factory.genuine(self._heartbeat(armed=True)))
+    def _send_heartbeat(self, raw: bytes) -> bool:
+        self.side.feed(raw)
         custom = (6 << 16) if self.autopilot == "px4" else 4
         return self.side.heartbeat() == custom and self.side.armed()
 
-    def _until(self, attempt: Callable[[], bool], what: str) -> int:
-        tries = _tries(attempt)
-        if not tries:
-            raise Finding(f"genuine {what} not taken after {GENUINE_TRIES} tries")
-        return tries
 
-
-def _tries(attempt: Callable[[], bool]) -> int:
-    for i in range(1, GENUINE_TRIES + 1):
+def _tries(attempt: Callable[[], bool], budget: int) -> int:
+    for i in range(1, budget + 1):
         if attempt():
             return i
     return 0
@@ -360,10 +365,11 @@ class EmulatorTarget:
             )
             return bool(acks)
 
-        tries = _tries(acked)
+        budget = tries_for(len(hb) + len(arm))
+        tries = _tries(acked, budget)
         self._raise_errors()
         if not tries:
-            raise Finding(f"genuine arm command not ACKed after {GENUINE_TRIES} tries")
+            raise Finding(f"genuine arm command not ACKed after {budget} tries")
         result = int(acks[-1].result)
         if result == 0 and not self.emu.personality.armed:
             raise Finding("arm ACKed ACCEPTED but the vehicle is not armed")
