@@ -139,7 +139,7 @@ def test_ardupilot_angle_boost_is_refused_without_yes(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     f = start(flights, autopilot="ardupilot", params=(("GUID_OPTIONS", 8.0),))
-    code, s = f.fly(tmp_path, capsys, FIGURE8)
+    code, _ = f.fly(tmp_path, capsys, FIGURE8)
     assert code == 2 and "ATC_ANGLE_BOOST" in f.err and len(f.err.strip().splitlines()) == 1
     assert not f.emulator.personality.armed
 

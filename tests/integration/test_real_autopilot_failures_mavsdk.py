@@ -25,9 +25,7 @@ PAPER = str(Path(__file__).resolve().parents[2] / "missions" / "paper.toml")
 def test_mavsdk_paper_mission_from_the_ground_on_hardened_px4(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    em = Emulator(
-        EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4", estimator_error=True)
-    )
+    em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4", estimator_error=True))
     url = em.start()
     try:
         log = tmp_path / "mavsdk.mcap"
