@@ -222,5 +222,9 @@ class BezierTrajectory:
     def sample(self, t_s: float) -> FlatOutput:
         return self._poly.sample(t_s)
 
+    def sample_exact(self, t_s: float) -> FlatOutput:
+        """One sample, bit-identical to `sample_many` there (see PiecewisePolynomial)."""
+        return self._poly.sample_exact(t_s)
+
     def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
         return self._poly.sample_many(t_s)

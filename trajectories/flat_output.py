@@ -29,6 +29,39 @@ class FlatOutput:
     yaw_rate_rad_s: float = 0.0
     yaw_acc_rad_s2: float = 0.0
 
+    @classmethod
+    def of(
+        cls,
+        t_s: float,
+        pos_ned_m: FloatArray,
+        vel_ned_m_s: FloatArray,
+        acc_ned_m_s2: FloatArray,
+        jerk_ned_m_s3: FloatArray,
+        snap_ned_m_s4: FloatArray,
+        yaw_rad: float,
+        yaw_rate_rad_s: float,
+        yaw_acc_rad_s2: float,
+    ) -> FlatOutput:
+        """The same object as the constructor builds, built faster (the per-step path).
+
+        A frozen dataclass's `__init__` sets each of the 9 fields through
+        `object.__setattr__`, about 1 us per sample on a slow core; this fills the instance
+        dictionary in one call. The values are stored as given (no conversion in either).
+        """
+        out = object.__new__(cls)
+        out.__dict__.update(
+            t_s=t_s,
+            pos_ned_m=pos_ned_m,
+            vel_ned_m_s=vel_ned_m_s,
+            acc_ned_m_s2=acc_ned_m_s2,
+            jerk_ned_m_s3=jerk_ned_m_s3,
+            snap_ned_m_s4=snap_ned_m_s4,
+            yaw_rad=yaw_rad,
+            yaw_rate_rad_s=yaw_rate_rad_s,
+            yaw_acc_rad_s2=yaw_acc_rad_s2,
+        )
+        return out
+
     def derivative(self, order: int) -> FloatArray:
         """Position derivative of the given order (0 = position ... 4 = snap)."""
         return (

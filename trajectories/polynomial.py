@@ -77,6 +77,9 @@ class PiecewisePolynomial:
         self._tau_pow = np.arange(c.shape[1], dtype=float)
         self._knot_list = [float(x) for x in knots]
         self._dur_list = [float(x) for x in self._durations]
+        # For `sample_exact`: the divisors T_i^k exactly as `evaluate_all` computes them.
+        t_pow = self._durations[:, None] ** self._k_pow[None, :]  # (N, 5)
+        self._lanes = [_horner_lanes(stacked[i], t_pow[i]) for i in range(c.shape[0])]
 
     @property
     def knots_s(self) -> FloatArray:
@@ -138,7 +141,35 @@ class PiecewisePolynomial:
         if t < knots[0] or t > knots[-1]:
             out[4:] = 0.0
         yaw, yaw1, yaw2 = out[3:12:4].tolist()
-        return FlatOutput(t, out[0:3], out[4:7], out[8:11], out[12:15], out[16:19], yaw, yaw1, yaw2)
+        return FlatOutput.of(
+            t, out[0:3], out[4:7], out[8:11], out[12:15], out[16:19], yaw, yaw1, yaw2
+        )
+
+    def sample_exact(self, t_s: float) -> FlatOutput:
+        """One flat output, bit-identical to `sample_many([t_s]).at(0)`.
+
+        The same Horner recurrence and divisions as `evaluate_all`, element by element on plain
+        floats (IEEE arithmetic is the same in numpy and Python), so the wrappers that promise
+        `sample_many`'s values (`Shifted`, `FixedYaw`) can sample one point quickly. `sample`
+        evaluates differently (one row-times-matrix product) and agrees with this to ~1e-15
+        relative, not to the bit.
+        """
+        t = float(t_s)
+        if not math.isfinite(t):
+            return self.sample_many(np.array([t])).at(0)  # NaN/inf: numpy's own rules
+        knots = self._knot_list
+        i = min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
+        x = (t - knots[i]) / self._dur_list[i]
+        # np.clip(x, 0, 1): min(max(x, 0), 1) with numpy's tie rule (-0.0 becomes 0.0)
+        tau = x if x > 0.0 else 0.0
+        tau = tau if tau < 1.0 else 1.0
+        out = _horner(self._lanes[i], tau)
+        if t < knots[0] or t > knots[-1]:
+            out[4:] = [0.0] * 16
+        v = np.array(out)  # (5 * 4,): derivative k, axis a
+        return FlatOutput.of(
+            t, v[0:3], v[4:7], v[8:11], v[12:15], v[16:19], out[3], out[7], out[11]
+        )
 
     def evaluate_all(self, t_s: ArrayLike) -> FloatArray:
         """Derivatives 0..4 of all four axes in one pass: shape (len(t_s), 5, 4)."""
@@ -169,3 +200,42 @@ class PiecewisePolynomial:
             d[1][:, 3],
             d[2][:, 3],
         )
+
+
+_Lane = tuple[float, tuple[float, ...], float]
+"""One (derivative, axis) polynomial for `_horner`: the first Horner value, the remaining
+coefficients (highest power first) and the divisor T^k (1.0: no division)."""
+
+
+def _horner_lanes(stacked: FloatArray, t_pow: FloatArray) -> list[_Lane]:
+    """The 20 lanes (derivative k = 0..4, axis a = 0..3, k-major) of one segment.
+
+    `evaluate_all` runs Horner over the zero-padded (deg + 1)-row stack: `out = S[deg]`, then
+    `out = out * tau + S[j]`. Leading +0.0 coefficients (the padding, or true zeros) keep
+    `out = +0.0` exactly for tau in [0, 1], and the first other coefficient c then gives
+    `0.0 * tau + c = 0.0 + c`; so each lane starts at that value and skips the zeros, which
+    changes no bit. The divisor is the one `evaluate_all` uses (T^k, from numpy's power).
+    """
+    deg = stacked.shape[0] - 1
+    lanes: list[_Lane] = []
+    for k in range(stacked.shape[1]):
+        for a in range(stacked.shape[2]):
+            coeffs = stacked[:, k, a].tolist()
+            top = deg
+            while top > 0 and coeffs[top] == 0.0 and math.copysign(1.0, coeffs[top]) > 0.0:
+                top -= 1
+            first = coeffs[top] + 0.0 if top < deg else coeffs[top]
+            rest = tuple(coeffs[top - 1 :: -1]) if top > 0 else ()
+            lanes.append((first, rest, float(t_pow[k]) if k > 0 else 1.0))
+    return lanes
+
+
+def _horner(lanes: list[_Lane], tau: float) -> list[float]:
+    """Evaluate every lane at tau (see `_horner_lanes`), divided by its T^k."""
+    out: list[float] = []
+    for first, rest, divisor in lanes:
+        o = first
+        for c in rest:
+            o = o * tau + c
+        out.append(o / divisor if divisor != 1.0 else o)
+    return out

@@ -11,6 +11,19 @@ from numpy.typing import ArrayLike
 from trajectories.flat_output import FlatOutput, FlatOutputBatch, FloatArray, Trajectory
 
 
+def sample_exact(traj: Trajectory, t_s: float) -> FlatOutput:
+    """`traj` at one time, bit-identical to `traj.sample_many([t_s]).at(0)`.
+
+    Uses the trajectory's own single-point path when it has one (`sample_exact`: the bundled
+    trajectory types), else goes through `sample_many`.
+    """
+    fast = getattr(traj, "sample_exact", None)
+    if fast is not None:
+        out: FlatOutput = fast(t_s)
+        return out
+    return traj.sample_many(np.array([t_s], dtype=float)).at(0)
+
+
 class Shifted:
     """`base` translated by `offset_ned_m` and started at `t0_s` instead of `base.t0_s`."""
 
@@ -25,6 +38,7 @@ class Shifted:
         self.offset_ned_m = offset
         self._t0_s = float(t0_s)
         self._dt_s = float(t0_s) - base.t0_s
+        self._offset: tuple[float, float, float] = tuple(offset.tolist())
 
     @property
     def t0_s(self) -> float:
@@ -35,7 +49,24 @@ class Shifted:
         return self.base.duration_s
 
     def sample(self, t_s: float) -> FlatOutput:
-        return self.sample_many(np.array([t_s])).at(0)
+        """One sample, bit-identical to `sample_many` at that time (the per-step path)."""
+        t = float(t_s)
+        b = sample_exact(self.base, t - self._dt_s)
+        ox, oy, oz = self._offset
+        px, py, pz = b.pos_ned_m.tolist()
+        return FlatOutput.of(
+            t,
+            np.array((px + ox, py + oy, pz + oz)),
+            b.vel_ned_m_s,
+            b.acc_ned_m_s2,
+            b.jerk_ned_m_s3,
+            b.snap_ned_m_s4,
+            b.yaw_rad,
+            b.yaw_rate_rad_s,
+            b.yaw_acc_rad_s2,
+        )
+
+    sample_exact = sample
 
     def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
@@ -61,7 +92,21 @@ class FixedYaw:
         return self.base.duration_s
 
     def sample(self, t_s: float) -> FlatOutput:
-        return self.sample_many(np.array([t_s])).at(0)
+        """One sample, bit-identical to `sample_many` at that time (the per-step path)."""
+        b = sample_exact(self.base, t_s)
+        return FlatOutput.of(
+            b.t_s,
+            b.pos_ned_m,
+            b.vel_ned_m_s,
+            b.acc_ned_m_s2,
+            b.jerk_ned_m_s3,
+            b.snap_ned_m_s4,
+            self.yaw_rad,
+            0.0,
+            0.0,
+        )
+
+    sample_exact = sample
 
     def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
         b = self.base.sample_many(t_s)

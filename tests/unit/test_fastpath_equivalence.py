@@ -11,13 +11,23 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gcs.flatness import flat_attitude_f, flat_state
 from gcs.laws.validation import limit_tilt
+from gcs.mission import BUNDLED_MISSIONS_DIR, load_mission
 from gcs.types import FloatArray
 from sitl_plant.params import load_plant_params
 from sitl_plant.physics import RigidBodyState, motor_lag, physics_coeffs, rk4_step_f
-from trajectories import BezierTrajectory
+from trajectories import (
+    BezierTrajectory,
+    FixedYaw,
+    FlatOutput,
+    FlatOutputBatch,
+    Shifted,
+    Trajectory,
+)
 from trajectories.bezier import Bezier
 from trajectories.polynomial import PiecewisePolynomial
 from trajectories.rotations import (
@@ -253,3 +263,137 @@ def test_unrolled_rk4_matches_the_numpy_reference() -> None:
             s.tolist(), state.motor_thrust_n.tolist(), cmd.tolist(), c, lag, dt, *wind.tolist()
         )
         assert close(got_s, want_s, 10.0) and close(got_f, want_f)
+
+
+# ----------------------------------------------------------------------------- bit-identical
+# The single-point paths that promise `sample_many`'s values must give the same bits (a lockstep
+# flight digest or a replay would otherwise move): compared as raw float64 bytes, so even the
+# sign of a zero counts.
+
+
+def bits(sample: FlatOutput) -> bytes:
+    """Every float of a flat output as raw bytes (t, derivatives 0..4, yaw and its rates)."""
+    parts = [np.float64(sample.t_s).tobytes()]
+    parts += [
+        np.ascontiguousarray(sample.derivative(k), dtype=np.float64).tobytes() for k in range(5)
+    ]
+    parts += [
+        np.float64(v).tobytes()
+        for v in (sample.yaw_rad, sample.yaw_rate_rad_s, sample.yaw_acc_rad_s2)
+    ]
+    return b"".join(parts)
+
+
+def bundled_trajectories() -> list[tuple[str, Trajectory]]:
+    """Every bundled mission's trajectory, as loaded and as placed (Shifted) for a flight."""
+    out: list[tuple[str, Trajectory]] = []
+    for path in sorted(BUNDLED_MISSIONS_DIR.glob("*.toml")):
+        mission = load_mission(path)
+        out.append((path.stem, mission.trajectory))
+        out.append((f"{path.stem} placed", mission.placed([1.5, -2.25, -0.75], 1234.5678)))
+    return out
+
+
+def times_over(traj: Trajectory, rng: np.random.Generator, n: int) -> list[float]:
+    t0, t1 = traj.t0_s, traj.t0_s + traj.duration_s
+    edges = [
+        t0 - 1.0,
+        t0,
+        t1,
+        t1 + 1.0,
+        math.nextafter(t0, -math.inf),
+        math.nextafter(t1, math.inf),
+    ]
+    return edges + rng.uniform(t0, t1, n).tolist()
+
+
+def test_bundled_missions_sample_exactly_like_sample_many() -> None:
+    rng = np.random.default_rng(11)
+    trajs = bundled_trajectories()
+    assert {type(t).__name__ for _, t in trajs} >= {
+        "BezierTrajectory",
+        "PiecewisePolynomial",
+        "FixedYaw",
+        "Shifted",
+    }
+    for name, traj in trajs:
+        ts = times_over(traj, rng, 400)
+        batch = traj.sample_many(np.array(ts))
+        exact = traj.sample_exact
+        wrapper = isinstance(traj, Shifted | FixedYaw)
+        for i, t in enumerate(ts):
+            want = bits(batch.at(i))
+            assert bits(exact(t)) == want, (name, t)
+            if wrapper:  # the wrappers' own `sample` is the exact path (it always was)
+                assert bits(traj.sample(t)) == want, (name, t)
+
+
+class _BatchOnly:
+    """A Trajectory with no single-point path of its own: the wrappers must fall back."""
+
+    def __init__(self, inner: PiecewisePolynomial) -> None:
+        self.inner = inner
+
+    @property
+    def t0_s(self) -> float:
+        return self.inner.t0_s
+
+    @property
+    def duration_s(self) -> float:
+        return self.inner.duration_s
+
+    def sample(self, t_s: float) -> FlatOutput:
+        raise AssertionError("the wrappers must not use a base's `sample` (not bit-exact)")
+
+    def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
+        return self.inner.sample_many(t_s)
+
+
+def test_wrappers_fall_back_to_sample_many_for_other_trajectories() -> None:
+    rng = np.random.default_rng(12)
+    poly = PiecewisePolynomial([0.0, 1.0, 2.5], rng.normal(size=(2, 6, 4)))
+    for traj in (Shifted(_BatchOnly(poly), [1.0, 2.0, 3.0], 10.0), FixedYaw(_BatchOnly(poly), 0.3)):
+        for t in times_over(traj, rng, 50):
+            assert bits(traj.sample(t)) == bits(traj.sample_many(np.array([t])).at(0))
+
+
+# Coefficients with exact zeros of both signs (the Horner shortcut skips leading +0.0 only).
+_coeff = st.one_of(
+    st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False),
+    st.sampled_from([0.0, -0.0, 1.0, -1.0]),
+)
+
+
+@st.composite
+def polynomials(draw: st.DrawFn) -> PiecewisePolynomial:
+    n_seg = draw(st.integers(1, 4))
+    deg = draw(st.integers(0, 9))
+    durations = draw(st.lists(st.floats(0.05, 20.0), min_size=n_seg, max_size=n_seg))
+    t0 = draw(st.floats(-1e4, 1e4))
+    coeffs = draw(st.lists(_coeff, min_size=n_seg * (deg + 1) * 4, max_size=n_seg * (deg + 1) * 4))
+    knots = t0 + np.concatenate(([0.0], np.cumsum(durations)))
+    if np.any(np.diff(knots) <= 0.0):  # durations lost to rounding at a large t0
+        knots = t0 + np.arange(n_seg + 1, dtype=float)
+    return PiecewisePolynomial(knots, np.array(coeffs).reshape(n_seg, deg + 1, 4))
+
+
+@settings(max_examples=300, deadline=None)
+@given(poly=polynomials(), u=st.lists(st.floats(-0.2, 1.2), min_size=1, max_size=8))
+def test_piecewise_polynomial_sample_exact_is_sample_many(
+    poly: PiecewisePolynomial, u: list[float]
+) -> None:
+    ts = [poly.t0_s + x * poly.duration_s for x in u] + poly.knots_s.tolist()
+    batch = poly.sample_many(np.array(ts))
+    for i, t in enumerate(ts):
+        assert bits(poly.sample_exact(t)) == bits(batch.at(i)), t
+    shifted = Shifted(FixedYaw(poly, -0.7), [0.25, -0.5, 3.0], poly.t0_s + 17.0)
+    batch = shifted.sample_many(np.array(ts) + 17.0)
+    for i, t in enumerate(ts):
+        assert bits(shifted.sample(t + 17.0)) == bits(batch.at(i)), t
+
+
+def test_non_finite_times_follow_sample_many() -> None:
+    poly = PiecewisePolynomial([0.0, 1.0], np.arange(24.0).reshape(1, 6, 4))
+    for t in (math.inf, -math.inf):
+        assert bits(poly.sample_exact(t)) == bits(poly.sample_many(np.array([t])).at(0))
+    assert np.isnan(poly.sample_exact(math.nan).pos_ned_m).all()
