@@ -88,14 +88,78 @@ def _deriv(s: State12, u: tuple[float, float, float, float], c: PaperCoeffs) -> 
 def rk4_step_paper_f(
     s: State12, u: tuple[float, float, float, float], c: PaperCoeffs, dt_s: float
 ) -> State12:
-    """One RK4 step of eqs. (1)-(6) with the inputs held."""
+    """One RK4 step of eqs. (1)-(6) with the inputs held.
+
+    Classic RK4 on `_deriv`, unrolled on local floats: every stage and the final sum do the
+    same floating-point operations in the same order as the loop form (see
+    `tests/unit/test_fastpath_equivalence.py`, which checks the bits against it), without the
+    per-stage lists. The stage positions are never formed: `_deriv` does not read them.
+    """
     h, h2 = dt_s, 0.5 * dt_s
-    k1 = _deriv(s, u, c)
-    k2 = _deriv([s[i] + h2 * k1[i] for i in range(12)], u, c)
-    k3 = _deriv([s[i] + h2 * k2[i] for i in range(12)], u, c)
-    k4 = _deriv([s[i] + h * k3[i] for i in range(12)], u, c)
+    _, _, _, xd, yd, zd, phi, th, psi, phid, thd, psid = s
+    u1, u2, u3, u4 = u
+    sin, cos = math.sin, math.cos
+    g = c.gravity
+    a = u1 / c.mass
+    izy, izx, iyx = c.iz - c.iy, c.iz - c.ix, c.iy - c.ix
+    ix, iy, iz = c.ix, c.iy, c.iz
+    bx, by, bz = c.arm / ix * u3, c.arm / iy * u2, c.arm / iz * u4
+    # k1 at s (velocities and angular rates are the state's own).
+    sph, cph, sth, cth, sps, cps = sin(phi), cos(phi), sin(th), cos(th), sin(psi), cos(psi)
+    ax1 = a * (cps * sth * cph + sps * sph)
+    ay1 = a * (sps * sth * cph - cps * sph)
+    az1 = a * cth * cph - g
+    pa1 = thd * psid * izy / ix + bx
+    ta1 = phid * psid * izx / iy + by
+    sa1 = phid * thd * iyx / iz + bz
+    # k2 at s + h/2 k1.
+    xd2, yd2, zd2 = xd + h2 * ax1, yd + h2 * ay1, zd + h2 * az1
+    phi2, th2, psi2 = phi + h2 * phid, th + h2 * thd, psi + h2 * psid
+    phid2, thd2, psid2 = phid + h2 * pa1, thd + h2 * ta1, psid + h2 * sa1
+    sph, cph, sth, cth, sps, cps = sin(phi2), cos(phi2), sin(th2), cos(th2), sin(psi2), cos(psi2)
+    ax2 = a * (cps * sth * cph + sps * sph)
+    ay2 = a * (sps * sth * cph - cps * sph)
+    az2 = a * cth * cph - g
+    pa2 = thd2 * psid2 * izy / ix + bx
+    ta2 = phid2 * psid2 * izx / iy + by
+    sa2 = phid2 * thd2 * iyx / iz + bz
+    # k3 at s + h/2 k2.
+    xd3, yd3, zd3 = xd + h2 * ax2, yd + h2 * ay2, zd + h2 * az2
+    phi3, th3, psi3 = phi + h2 * phid2, th + h2 * thd2, psi + h2 * psid2
+    phid3, thd3, psid3 = phid + h2 * pa2, thd + h2 * ta2, psid + h2 * sa2
+    sph, cph, sth, cth, sps, cps = sin(phi3), cos(phi3), sin(th3), cos(th3), sin(psi3), cos(psi3)
+    ax3 = a * (cps * sth * cph + sps * sph)
+    ay3 = a * (sps * sth * cph - cps * sph)
+    az3 = a * cth * cph - g
+    pa3 = thd3 * psid3 * izy / ix + bx
+    ta3 = phid3 * psid3 * izx / iy + by
+    sa3 = phid3 * thd3 * iyx / iz + bz
+    # k4 at s + h k3.
+    xd4, yd4, zd4 = xd + h * ax3, yd + h * ay3, zd + h * az3
+    phi4, th4, psi4 = phi + h * phid3, th + h * thd3, psi + h * psid3
+    phid4, thd4, psid4 = phid + h * pa3, thd + h * ta3, psid + h * sa3
+    sph, cph, sth, cth, sps, cps = sin(phi4), cos(phi4), sin(th4), cos(th4), sin(psi4), cos(psi4)
+    ax4 = a * (cps * sth * cph + sps * sph)
+    ay4 = a * (sps * sth * cph - cps * sph)
+    az4 = a * cth * cph - g
+    pa4 = thd4 * psid4 * izy / ix + bx
+    ta4 = phid4 * psid4 * izx / iy + by
+    sa4 = phid4 * thd4 * iyx / iz + bz
     h6 = h / 6.0
-    return [s[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(12)]
+    return [
+        s[0] + h6 * (xd + 2.0 * (xd2 + xd3) + xd4),
+        s[1] + h6 * (yd + 2.0 * (yd2 + yd3) + yd4),
+        s[2] + h6 * (zd + 2.0 * (zd2 + zd3) + zd4),
+        xd + h6 * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+        yd + h6 * (ay1 + 2.0 * (ay2 + ay3) + ay4),
+        zd + h6 * (az1 + 2.0 * (az2 + az3) + az4),
+        phi + h6 * (phid + 2.0 * (phid2 + phid3) + phid4),
+        th + h6 * (thd + 2.0 * (thd2 + thd3) + thd4),
+        psi + h6 * (psid + 2.0 * (psid2 + psid3) + psid4),
+        phid + h6 * (pa1 + 2.0 * (pa2 + pa3) + pa4),
+        thd + h6 * (ta1 + 2.0 * (ta2 + ta3) + ta4),
+        psid + h6 * (sa1 + 2.0 * (sa2 + sa3) + sa4),
+    ]
 
 
 def paper_ground_contact_f(s: State12, prev: State12 | None = None) -> bool:
@@ -161,11 +225,29 @@ def quat_from_euler_f(roll: float, pitch: float, yaw: float) -> tuple[float, flo
 
 
 def ned_from_paper_f(s: State12) -> list[float]:
-    """The full model's 13 rigid-body floats from the paper state."""
+    """The full model's 13 rigid-body floats from the paper state.
+
+    `quat_from_euler_f` and `euler_rates_to_omega_frd` written out in place (the emulator's
+    attitude loop calls this every physics step): the same operations, so the same bits.
+    """
     x, y, z, xd, yd, zd, phi, th, psi, phid, thd, psid = s
     roll, pitch, yaw = phi, -th, -psi
-    qw, qx, qy, qz = quat_from_euler_f(roll, pitch, yaw)
-    p, q, r = euler_rates_to_omega_frd(roll, pitch, phid, -thd, -psid)
+    sin, cos = math.sin, math.cos
+    cr, sr = cos(roll / 2), sin(roll / 2)
+    cp, sp = cos(pitch / 2), sin(pitch / 2)
+    cy, sy = cos(yaw / 2), sin(yaw / 2)
+    qw = cr * cp * cy + sr * sp * sy
+    qx = sr * cp * cy - cr * sp * sy
+    qy = cr * sp * cy + sr * cp * sy
+    qz = cr * cp * sy - sr * sp * cy
+    if not qw >= 0.0:  # as quat_from_euler_f (a NaN flips too)
+        qw, qx, qy, qz = -qw, -qx, -qy, -qz
+    dpitch, dyaw = -thd, -psid
+    sr, cr = sin(roll), cos(roll)
+    sp, cp = sin(pitch), cos(pitch)
+    p = phid - dyaw * sp
+    q = dpitch * cr + dyaw * sr * cp
+    r = -dpitch * sr + dyaw * cr * cp
     return [x, -y, -z, xd, -yd, -zd, qw, qx, qy, qz, p, q, r]
 
 

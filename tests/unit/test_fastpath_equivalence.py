@@ -18,6 +18,15 @@ from gcs.flatness import flat_attitude_f, flat_state
 from gcs.laws.validation import limit_tilt
 from gcs.mission import BUNDLED_MISSIONS_DIR, load_mission
 from gcs.types import FloatArray
+from sitl_plant.paper_model import (
+    PaperCoeffs,
+    euler_rates_to_omega_frd,
+    ned_from_paper_f,
+    paper_coeffs,
+    quat_from_euler_f,
+    rk4_step_paper_f,
+)
+from sitl_plant.paper_model import _deriv as paper_deriv
 from sitl_plant.params import load_plant_params
 from sitl_plant.physics import RigidBodyState, motor_lag, physics_coeffs, rk4_step_f
 from trajectories import (
@@ -397,3 +406,46 @@ def test_non_finite_times_follow_sample_many() -> None:
     for t in (math.inf, -math.inf):
         assert bits(poly.sample_exact(t)) == bits(poly.sample_many(np.array([t])).at(0))
     assert np.isnan(poly.sample_exact(math.nan).pos_ned_m).all()
+
+
+def ref_rk4_paper(
+    s: list[float], u: tuple[float, float, float, float], c: PaperCoeffs, dt_s: float
+) -> list[float]:
+    """RK4 of eqs. (1)-(6) in loop form over `_deriv` (the paper model's step before it was
+    unrolled)."""
+    h, h2 = dt_s, 0.5 * dt_s
+    k1 = paper_deriv(s, u, c)
+    k2 = paper_deriv([s[i] + h2 * k1[i] for i in range(12)], u, c)
+    k3 = paper_deriv([s[i] + h2 * k2[i] for i in range(12)], u, c)
+    k4 = paper_deriv([s[i] + h * k3[i] for i in range(12)], u, c)
+    h6 = h / 6.0
+    return [s[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(12)]
+
+
+def ref_ned_from_paper(s: list[float]) -> list[float]:
+    """`ned_from_paper_f` through its two helpers (before they were written out in place)."""
+    x, y, z, xd, yd, zd, phi, th, psi, phid, thd, psid = s
+    roll, pitch, yaw = phi, -th, -psi
+    qw, qx, qy, qz = quat_from_euler_f(roll, pitch, yaw)
+    p, q, r = euler_rates_to_omega_frd(roll, pitch, phid, -thd, -psid)
+    return [x, -y, -z, xd, -yd, -zd, qw, qx, qy, qz, p, q, r]
+
+
+def float_bits(values: list[float]) -> bytes:
+    return np.array(values, dtype=np.float64).tobytes()
+
+
+@pytest.mark.parametrize("scale", [0.0, 0.05, 1.0, 4.0])
+def test_paper_model_fast_paths_are_bit_identical(scale: float) -> None:
+    rng = np.random.default_rng(21)
+    params = load_plant_params("ardrone")
+    for perturbed in (params, params.perturbed(1.2, np.array([1.2, 0.8, 1.5]))):
+        c = paper_coeffs(perturbed)
+        for _ in range(300):
+            s = (rng.normal(0.0, 1.0, 12) * scale).tolist()
+            u = (float(rng.uniform(0.0, 12.0)), *rng.normal(0.0, 0.05, 3).tolist())
+            dt = float(rng.choice([1e-3, 2e-3, 1.0 / 1024.0]))
+            assert float_bits(rk4_step_paper_f(s, u, c, dt)) == float_bits(
+                ref_rk4_paper(s, u, c, dt)
+            )
+            assert float_bits(ned_from_paper_f(s)) == float_bits(ref_ned_from_paper(s))
