@@ -16,6 +16,7 @@ import pytest
 from gcs.laws import make_law
 from gcs.sim import SimResult, compute_metrics, control_channels, run_closed_loop
 from gcs.vehicle_model import ControllerModel, load_controller_model
+from sitl_plant.environment import NoiseConfig
 from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.physics import RigidBodyState
 from sitl_plant.simulator import Simulator
@@ -229,3 +230,84 @@ def test_attitude_channels_are_normalised_by_tilt_and_rate_limits(
     assert np.allclose(u[:, 1], np.where(np.arange(N) % 2 == 0, 0.5, -0.5))
     assert np.allclose(u[:, 2:], 0.0, atol=1e-12)
     assert compute_metrics(res, model).chattering == pytest.approx(1.0 / DT_S, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------- truth vs estimate
+def test_truth_is_recorded_and_equals_the_measurement_without_noise(
+    model: ControllerModel, plant: PlantParams
+) -> None:
+    res = run_closed_loop(
+        make_law("smc2", model), Hover(HOVER_NED_M), hovering_sim(plant, HOVER_NED_M),
+        control_rate_hz=RATE_HZ, duration_s=0.5,
+    )  # fmt: skip
+    assert res.truth_pos_ned_m is not None and res.truth_pos_ned_m.shape == (len(res), 3)
+    assert res.truth_q_ned_frd is not None and res.truth_q_ned_frd.shape == (len(res), 4)
+    # no noise configured: the estimate is the truth, bit for bit, and so are the metrics
+    assert np.array_equal(res.truth_pos_ned_m, res.pos_ned_m)
+    assert np.array_equal(res.truth_vel_ned_m_s, res.vel_ned_m_s)
+    assert np.array_equal(res.truth_omega_frd_rad_s, res.omega_frd_rad_s)
+    m = compute_metrics(res, model)
+    assert m.rms_pos_err_truth_m == m.rms_pos_err_est_m == m.rms_pos_err_m
+    assert m.max_pos_err_truth_m == m.max_pos_err_m
+    assert m.final_pos_err_truth_m == m.final_pos_err_m
+
+
+def test_noisy_estimate_and_truth_are_reported_apart(
+    model: ControllerModel, plant: PlantParams
+) -> None:
+    """5 cm of position noise: the law sees ~5 cm of error per axis, the vehicle holds better."""
+    sim = Simulator(
+        plant,
+        initial_state=RigidBodyState.hovering(plant, HOVER_NED_M),
+        noise=NoiseConfig(pos_std_m=0.05),
+        seed=3,
+    )
+    res = run_closed_loop(
+        make_law("smc2", model), Hover(HOVER_NED_M), sim, control_rate_hz=RATE_HZ, duration_s=2.0
+    )
+    truth_err = res.pos_err_truth_ned_m
+    assert truth_err is not None
+    # the recorded estimate is the truth plus the noise the simulator added (std 5 cm)
+    noise = res.pos_ned_m - res.truth_pos_ned_m
+    assert float(np.std(noise)) == pytest.approx(0.05, rel=0.1)
+    m = compute_metrics(res, model)
+    assert m.rms_pos_err_est_m == m.rms_pos_err_m  # the historical field is the estimate's
+    assert m.rms_pos_err_est_m == pytest.approx(math.sqrt(3) * 0.05, rel=0.25)
+    assert m.rms_pos_err_truth_m < 0.5 * m.rms_pos_err_est_m
+    assert m.rms_pos_err_truth_m == pytest.approx(
+        float(np.sqrt(np.mean(np.sum(truth_err**2, axis=1)))), rel=1e-12
+    )
+
+
+def test_a_simulator_without_truth_gives_nan_truth_metrics(
+    model: ControllerModel, plant: PlantParams
+) -> None:
+    class MeasuredOnly:
+        """Only the SimulatorLike protocol (no `truth`), as an external plant might offer."""
+
+        def __init__(self, sim: Simulator) -> None:
+            self._sim = sim
+
+        @property
+        def t_ns(self) -> int:
+            return self._sim.t_ns
+
+        def measure(self) -> Any:
+            return self._sim.measure()
+
+        def advance(self, duration_ns: int) -> None:
+            self._sim.advance(duration_ns)
+
+        def command_torque(self, thrust_n: float, torque_frd_nm: Any) -> None:
+            self._sim.command_torque(thrust_n, torque_frd_nm)
+
+        def command_attitude(self, q: Any, thrust_n: float, omega: Any = None) -> None:
+            self._sim.command_attitude(q, thrust_n, omega)
+
+    res = run_closed_loop(
+        make_law("smc2", model), Hover(HOVER_NED_M),
+        MeasuredOnly(hovering_sim(plant, HOVER_NED_M)), control_rate_hz=RATE_HZ, duration_s=0.2,
+    )  # fmt: skip
+    assert res.truth_pos_ned_m is None and res.pos_err_truth_ned_m is None
+    m = compute_metrics(res, model)
+    assert math.isfinite(m.rms_pos_err_m) and math.isnan(m.rms_pos_err_truth_m)
