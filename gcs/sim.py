@@ -136,10 +136,9 @@ def run_closed_loop(
         raise ValueError(f"control_rate_hz = {control_rate_hz!r}: must be > 0")
     dt_ns = round(1e9 / control_rate_hz)
     n = max(1, round(duration_s * 1e9 / dt_ns))
-    rows: dict[str, list[Any]] = {k: [] for k in _COLUMNS}
-    columns = [rows[k].append for k in _COLUMNS]
+    rows: list[tuple[Any, ...]] = []  # one tuple per step, in the order of _COLUMNS
     with_truth = hasattr(simulator, "truth")
-    truth_rows: list[list[Any]] = [[], [], [], []]
+    truth_rows: list[tuple[FloatArray, ...]] = []
     reasons: list[str] = []
     law_state = law.initial_state()
     report_every = max(1, n // 20)
@@ -149,9 +148,7 @@ def run_closed_loop(
         st = state_from_measurement(simulator.measure())
         if with_truth:
             tr: _TrueState = simulator.truth  # type: ignore[attr-defined]
-            true_row = (tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, tr.omega_frd_rad_s)
-            for col, v in zip(truth_rows, true_row, strict=True):
-                col.append(v)
+            truth_rows.append((tr.pos_ned_m, tr.vel_ned_m_s, tr.q_ned_frd, tr.omega_frd_rad_s))
         ref: FlatOutput = sample(st.t_s)
         out = law.step(law_state, st, ref)
         law_state = out.law_state
@@ -166,22 +163,22 @@ def run_closed_loop(
         d = out.diagnostics
         if d.clamped and d.clamp_reason not in reasons:
             reasons.append(d.clamp_reason)
-        row = (
+        rows.append((
             st.t_s, st.pos_ned_m, st.vel_ned_m_s, st.q_ned_frd, st.omega_frd_rad_s,
             ref.pos_ned_m, ref.vel_ned_m_s, ref.acc_ned_m_s2, ref.yaw_rad, sp.thrust_n,
             torque, q_sp, w_ff, out.raw_setpoint.thrust_n, d.sliding_surface, d.v, d.clamped,
-        )  # fmt: skip
-        for append, value in zip(columns, row, strict=True):  # the order of _COLUMNS
-            append(value)
+        ))  # fmt: skip
         simulator.advance(dt_ns)
         if progress is not None and (i + 1) % report_every == 0:
             progress((i + 1) / n)
-    arrays = {k: np.array(v, dtype=bool if k == "clamped" else float) for k, v in rows.items()}
+    arrays = {
+        k: np.array(v, dtype=bool if k == "clamped" else float)
+        for k, v in zip(_COLUMNS, zip(*rows, strict=True), strict=True)
+    }
     truth: dict[str, Any] = {}
     if with_truth:
-        truth = {
-            k: np.array(v, dtype=float) for k, v in zip(_TRUTH_COLUMNS, truth_rows, strict=True)
-        }
+        columns = zip(*truth_rows, strict=True)
+        truth = {k: np.array(v, dtype=float) for k, v in zip(_TRUTH_COLUMNS, columns, strict=True)}
     return SimResult(
         law=law.name, output_kind=law.output_kind, clamp_reasons=tuple(reasons), **arrays, **truth
     )

@@ -2,7 +2,8 @@
 
 `--quick --json` is the smoke run (smc4 and smc2, nominal and +-20 %, plus smc4 with sgn
 switching); `--out DIR --json` is the full sweep (every law), the one that writes the figures.
-About 8 s and 20 s of CPU.
+The runs go to a process pool; a serial run (`--jobs 1`) must give the same results to the bit.
+About 4 s, 3 s and 10 s of CPU.
 """
 
 from __future__ import annotations
@@ -13,15 +14,27 @@ import struct
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from gcs.cli import main
+from gcs.commands.paper import Case, sweep
 
 pytestmark = pytest.mark.slow
 
 PERTURBATIONS = {0.0, 0.2, -0.2}
 ALL_LAWS = ("smc4", "smc2", "ff", "pid", "se3")
-METRIC_KEYS = ("rms_pos_err_m", "max_pos_err_m", "final_pos_err_m", "chattering", "effort")
+METRIC_KEYS = (
+    "rms_pos_err_m",
+    "max_pos_err_m",
+    "final_pos_err_m",
+    "chattering",
+    "effort",
+    "rms_pos_err_est_m",
+    "rms_pos_err_truth_m",
+    "max_pos_err_truth_m",
+    "final_pos_err_truth_m",
+)
 FIGURES = ("fig3_position.png", "fig4_attitude.png", "fig5_path3d.png", "fig6_inputs_surfaces.png")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -53,6 +66,9 @@ def check_rows(doc: dict[str, Any], laws: tuple[str, ...]) -> None:
         )
         assert r["effort"] > 0.0  # it flew: the thrust carried the weight
         assert r["model"] == doc["model"] == "paper"
+        # the historical figure is the estimate's; the emulator adds no noise here, so the
+        # error against the truth is the same number
+        assert r["rms_pos_err_m"] == r["rms_pos_err_est_m"] == r["rms_pos_err_truth_m"]
 
 
 def test_quick_json_has_every_case_and_metric(capsys: pytest.CaptureFixture[str]) -> None:
@@ -61,6 +77,25 @@ def test_quick_json_has_every_case_and_metric(capsys: pytest.CaptureFixture[str]
     assert doc["figures"] == []  # --quick draws nothing
     n = len(expected_cases(("smc4", "smc2")))
     assert sum(1 for line in err.splitlines() if line.startswith("[")) == n  # progress shown
+
+
+def test_pool_results_are_the_serial_results_to_the_bit() -> None:
+    todo = [Case("smc4", "default", 0.0), Case("smc2", "default", 0.2), Case("smc4", "sgn", -0.2)]
+    rows_1, serial, _ = sweep("paper", None, todo, progress=False, jobs=1)
+    rows_2, pooled, _ = sweep("paper", None, todo, progress=False, jobs=2)
+    assert rows_1 == rows_2
+    for case in todo:
+        a, b = serial[case], pooled[case]
+        for name, value in vars(a).items():
+            if isinstance(value, np.ndarray):
+                assert value.tobytes() == getattr(b, name).tobytes(), (case, name)
+            else:
+                assert value == getattr(b, name), (case, name)
+
+
+def test_jobs_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["paper", "--quick", "--jobs", "0"]) != 0
+    assert "--jobs 0: must be >= 1" in capsys.readouterr().err
 
 
 def png_size(data: bytes) -> tuple[int, int]:
