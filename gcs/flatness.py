@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numpy as np
 
 from gcs.types import FloatArray
-from trajectories.rotations import Mat33, Quat, euler_from_quat, quat_from_rotmat_f
+from trajectories.rotations import Mat33, Quat, quat_from_rotmat_f
 
 Vec3 = tuple[float, float, float]
 _MIN_SPECIFIC_THRUST = 1e-6
@@ -86,18 +86,20 @@ def attitude_from_thrust_axis_f(zx: float, zy: float, zz: float, yaw_rad: float)
     return (xx, yx, zx, xy, yy, zy, xz, yz, zz)
 
 
-class _FirstOrder(NamedTuple):
-    """What the first derivative of the map leaves for the second (see `flat_state_f`)."""
-
-    c: float  # specific thrust |f|
-    z_b: Vec3
-    R: Mat33
-    q: Quat
-    c1: float  # z_b . f'
-    z1: Vec3  # z_b'
-    sines: tuple[float, float, float, float]  # sin/cos of roll, then of pitch
-    euler_rates: tuple[float, float]  # phi', theta'
-    omega: Vec3
+_FirstOrder = tuple[
+    float,
+    Vec3,
+    Mat33,
+    Quat,
+    float,
+    Vec3,
+    tuple[float, float, float, float],
+    tuple[float, float],
+    Vec3,
+]
+"""What the first derivative of the map leaves for the second (see `flat_state_f`): specific
+thrust c = |f|, z_b, R, q, c1 = z_b . f', z1 = z_b', the sin/cos of roll then of pitch,
+(phi', theta') and omega. A plain tuple: built every control step."""
 
 
 def _first_order(
@@ -109,15 +111,16 @@ def _first_order(
     q = quat_from_rotmat_f(*R)
     if c <= 0.0:
         zero = (0.0, 0.0, 0.0)
-        return _FirstOrder(
-            0.0, (zx, zy, zz), R, q, 0.0, zero, (0.0, 1.0, 0.0, 1.0), (0.0, 0.0), zero
-        )
+        return (0.0, (zx, zy, zz), R, q, 0.0, zero, (0.0, 1.0, 0.0, 1.0), (0.0, 0.0), zero)
     xbx, ybx, _, xby, yby, _, xbz, ybz, _ = R
     # z_b' = z1 from f' = -jerk (differentiating f/|f|).
     f1x, f1y, f1z = -jerk[0], -jerk[1], -jerk[2]
     c1 = zx * f1x + zy * f1y + zz * f1z
     z1x, z1y, z1z = (f1x - zx * c1) / c, (f1y - zy * c1) / c, (f1z - zz * c1) / c
-    roll, pitch, _ = euler_from_quat(q)
+    # Roll and pitch of q, as euler_from_quat computes them (its yaw is not needed here).
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     sr, cr = math.sin(roll), math.cos(roll)
     sp, cp = math.sin(pitch), math.cos(pitch)
     # omega_x = -y_b . z_b', omega_y = x_b . z_b'.
@@ -127,9 +130,7 @@ def _first_order(
     phi1 = wx + yaw_rate * sp
     th1 = (wy - yaw_rate * cp * sr) / cr
     wz = -th1 * sr + yaw_rate * cp * cr
-    return _FirstOrder(
-        c, (zx, zy, zz), R, q, c1, (z1x, z1y, z1z), (sr, cr, sp, cp), (phi1, th1), (wx, wy, wz)
-    )
+    return (c, (zx, zy, zz), R, q, c1, (z1x, z1y, z1z), (sr, cr, sp, cp), (phi1, th1), (wx, wy, wz))
 
 
 def flat_attitude_f(
@@ -143,7 +144,7 @@ def flat_attitude_f(
     """(thrust, q_ned_frd, omega_frd) of the flatness map: what an attitude setpoint needs
     (the laws' per-step call; no snap, no torque)."""
     fo = _first_order(acc, jerk, yaw_rad, yaw_rate_rad_s, gravity_m_s2)
-    return mass_kg * fo.c, fo.q, fo.omega
+    return mass_kg * fo[0], fo[3], fo[8]
 
 
 def flat_state_f(
@@ -158,13 +159,14 @@ def flat_state_f(
     inertia: Sequence[float],
 ) -> FlatStateF:
     """The exact flatness map on plain floats (3-sequences in, tuples out); see the module."""
-    fo = _first_order(acc, jerk, yaw_rad, yaw_rate_rad_s, gravity_m_s2)
-    if fo.c <= 0.0:
+    c, (zx, zy, zz), R, q, c1, z1, sines, euler_rates, omega = _first_order(
+        acc, jerk, yaw_rad, yaw_rate_rad_s, gravity_m_s2
+    )
+    if c <= 0.0:
         zero = (0.0, 0.0, 0.0)
-        return FlatStateF(0.0, fo.q, fo.R, zero, zero, zero)
-    c, (zx, zy, zz), R, c1 = fo.c, fo.z_b, fo.R, fo.c1
-    (z1x, z1y, z1z), (sr, cr, sp, cp), (phi1, th1) = fo.z1, fo.sines, fo.euler_rates
-    wx, wy, wz = fo.omega
+        return FlatStateF(0.0, q, R, zero, zero, zero)
+    (z1x, z1y, z1z), (sr, cr, sp, cp), (phi1, th1) = z1, sines, euler_rates
+    wx, wy, wz = omega
     xbx, ybx, _, xby, yby, _, xbz, ybz, _ = R
     psi1, psi2 = yaw_rate_rad_s, yaw_acc_rad_s2
     # z_b'' = z2 from f' = -jerk and f'' = -snap.
@@ -189,7 +191,7 @@ def flat_state_f(
         Jy * ay + (wz * hx - wx * hz),
         Jz * az + (wx * hy - wy * hx),
     )
-    return FlatStateF(mass_kg * c, fo.q, R, (wx, wy, wz), (ax, ay, az), torque)
+    return FlatStateF(mass_kg * c, q, R, (wx, wy, wz), (ax, ay, az), torque)
 
 
 # ----------------------------------------------------------------------------- array API

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -21,6 +22,21 @@ from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 from trajectories.rotations import QuatLike
+
+T = TypeVar("T")
+_new = object.__new__
+
+
+def build(cls: type[T], **values: Any) -> T:
+    """`cls(**values)` for a frozen dataclass, without its `__init__`'s one
+    `object.__setattr__` per field (~0.3 us each on a slow core, several per control step).
+
+    Every field must be given (defaults are not applied); nothing is converted or checked, as
+    with the generated `__init__` of these dataclasses.
+    """
+    out = _new(cls)
+    out.__dict__.update(values)
+    return out
 
 
 def limits_from_gains(model: ControllerModel, gains: GainsDoc) -> Limits:
@@ -66,14 +82,22 @@ def diagnostics(
     v: Sequence[float],
     reasons: list[str],
 ) -> LawDiagnostics:
-    """The diagnostics record, with the clamp report from validation."""
-    return LawDiagnostics(
-        np.array(pos_err),
-        np.array(vel_err),
-        np.array(sliding_surface),
-        np.array(v),
-        bool(reasons),
-        "; ".join(reasons),
+    """The diagnostics record, with the clamp report from validation (its four vectors are
+    views of one array: one numpy construction instead of four)."""
+    a = np.array((*pos_err, *vel_err, *sliding_surface, *v))
+    i, j, k = (
+        len(pos_err),
+        len(pos_err) + len(vel_err),
+        len(pos_err) + len(vel_err) + len(sliding_surface),
+    )
+    return build(
+        LawDiagnostics,
+        pos_err_ned_m=a[:i],
+        vel_err_ned_m_s=a[i:j],
+        sliding_surface=a[j:k],
+        v=a[k:],
+        clamped=bool(reasons),
+        clamp_reason="; ".join(reasons),
     )
 
 
@@ -87,13 +111,22 @@ def finish_attitude(
     diag: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
 ) -> LawStep:
     """Validate a raw attitude output, package the step (raw kept as the law produced it)."""
-    raw = AttitudeThrustSetpoint(np.array(q), np.array(omega), thrust_n)
+    qw = np.array((*q, *omega))  # one array, the setpoint's two vectors are views of it
+    raw = build(
+        AttitudeThrustSetpoint, q_ned_frd=qw[:4], omega_ff_frd_rad_s=qw[4:], thrust_n=thrust_n
+    )
     qv, wv, tv, reasons = validate_attitude_f(q, omega, thrust_n, limits, state.q_ned_frd)
     if qv == tuple(q) and wv == tuple(omega) and tv == thrust_n:
         setpoint = raw  # validation changed nothing (not even a rounding bit)
     else:
         setpoint = AttitudeThrustSetpoint(np.array(qv), np.array(wv), tv)
-    return LawStep(setpoint, raw, law_state, diagnostics(*diag, reasons))
+    return build(
+        LawStep,
+        setpoint=setpoint,
+        raw_setpoint=raw,
+        law_state=law_state,
+        diagnostics=diagnostics(*diag, reasons),
+    )
 
 
 def finish_torque(
@@ -105,13 +138,19 @@ def finish_torque(
     diag: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
 ) -> LawStep:
     """Validate a raw torque output, package the step."""
-    raw = TorqueThrustSetpoint(thrust_n, np.array(torque))
+    raw = build(TorqueThrustSetpoint, thrust_n=thrust_n, torque_frd_nm=np.array(torque))
     tv, cv, reasons = validate_torque_f(thrust_n, torque, limits, measured_q)
     if tv == thrust_n and cv == tuple(torque):
         setpoint = raw  # validation changed nothing
     else:
         setpoint = TorqueThrustSetpoint(tv, np.array(cv))
-    return LawStep(setpoint, raw, law_state, diagnostics(*diag, reasons))
+    return build(
+        LawStep,
+        setpoint=setpoint,
+        raw_setpoint=raw,
+        law_state=law_state,
+        diagnostics=diagnostics(*diag, reasons),
+    )
 
 
 def errors_f(state: VehicleState, ref: FlatOutput) -> tuple[list[float], list[float]]:

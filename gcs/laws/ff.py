@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import errors_f, finish_attitude, floats, limits_from_gains
+from gcs.laws.common import build, errors_f, finish_attitude, floats, limits_from_gains
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
 from gcs.types import VehicleState
@@ -59,7 +59,7 @@ class FeedForward:
             thrust,
             self.limits,
             state,
-            FfState(state.t_s),
+            build(FfState, t_s=state.t_s),
             (pos_err, vel_err, nan4, nan4),
         )
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from gcs.flatness import attitude_from_thrust_axis_f
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import finish_attitude, floats, limits_from_gains, time_step
+from gcs.laws.common import build, finish_attitude, floats, limits_from_gains, time_step
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
 from gcs.types import FloatArray, VehicleState
@@ -129,6 +129,11 @@ class Pid:
             thrust,
             self.limits,
             state,
-            PidState(state.t_s, np.array(integral), np.array(floats(state.vel_ned_m_s))),
+            build(
+                PidState,
+                t_s=state.t_s,
+                integral_m_s2=np.array(integral),
+                prev_vel_ned_m_s=np.array(floats(state.vel_ned_m_s)),
+            ),
             (e, ed, (math.nan,) * 4, (*acc, math.nan)),
         )

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import errors_f, finish_attitude, floats, limits_from_gains
+from gcs.laws.common import build, errors_f, finish_attitude, floats, limits_from_gains
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
 from gcs.types import VehicleState
@@ -97,6 +97,6 @@ class Se3:
             thrust,
             self.limits,
             state,
-            Se3State(state.t_s),
+            build(Se3State, t_s=state.t_s),
             (e, ed, nan4, nan4),
         )

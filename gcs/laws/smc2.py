@@ -21,7 +21,7 @@ import numpy as np
 from gcs.errors import UserError
 from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import finish_attitude, floats, limits_from_gains, time_step
+from gcs.laws.common import build, finish_attitude, floats, limits_from_gains, time_step
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
 from gcs.laws.validation import Limits
 from gcs.types import FloatArray, VehicleState
@@ -152,6 +152,6 @@ class Smc2:
             thrust,
             self.limits,
             state,
-            Smc2State(state.t_s, np.array((ix, iy, iz))),
+            build(Smc2State, t_s=state.t_s, integral_ned_m_s=np.array((ix, iy, iz))),
             ((ex, ey, ez), (edx, edy, edz), (sx, sy, sz, nan), (ax, ay, az, nan)),
         )

@@ -22,7 +22,7 @@ import numpy as np
 
 from gcs.frames import paper_euler_f, paper_torque_to_frd_f, reflect_c_f, wrap_angle
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import finish_torque, floats, limits_from_gains, time_step
+from gcs.laws.common import build, finish_torque, floats, limits_from_gains, time_step
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
 from gcs.laws.validation import Limits
 from gcs.types import FloatArray, VehicleState
@@ -142,7 +142,8 @@ class Smc4:
         pn, pe, pd = floats(state.pos_ned_m)
         vn, ve, vd = floats(state.vel_ned_m_s)
         p, v = reflect_c_f(pn, pe, pd), reflect_c_f(vn, ve, vd)
-        rd = [reflect_c_f(*floats(ref.derivative(k))) for k in range(5)]
+        derivs = (ref.pos_ned_m, ref.vel_ned_m_s, ref.acc_ned_m_s2, ref.jerk_ned_m_s3)
+        rd = [reflect_c_f(*floats(d)) for d in (*derivs, ref.snap_ned_m_s4)]
         # Paper Euler angles (phi, theta, psi) = (roll, -pitch, -yaw) and their rates.
         qm = floats(state.q_ned_frd)
         phi, theta, psi, phi1, theta1, psi1 = paper_euler_f(qm, floats(state.omega_frd_rad_s))
@@ -218,7 +219,13 @@ class Smc4:
         # Paper torque (l u3, l u2, l u4) about FLU is (l u3, -l u2, -l u4) about FRD.
         torque = paper_torque_to_frd_f(u2, u3, u4, arm)
         rp, rv = rd[0], rd[1]
-        new_state = Smc4State(state.t_s, np.array(v), np.array([mx, my]), dist)
+        new_state = build(
+            Smc4State,
+            t_s=state.t_s,
+            vel_paper_m_s=np.array(v),
+            model_acc_xy_m_s2=np.array([mx, my]),
+            disturbance_xy_m_s2=dist,
+        )
         return finish_torque(
             float(u1),
             torque,
