@@ -18,6 +18,15 @@ from gcs.flightlog import schemas as sch
 from gcs.flightlog.reader import LogReadResult
 from trajectories.rotations import euler_from_quat
 
+_MARGINS = {
+    "left": 0.07,
+    "right": 0.985,
+    "bottom": 0.055,
+    "top": 0.945,
+    "wspace": 0.2,
+    "hspace": 0.1,
+}
+
 
 def _arr(rows: list[Any]) -> np.ndarray:
     return np.array([[math.nan if x is None else x for x in r] for r in rows], dtype=float)
@@ -76,7 +85,8 @@ def plot_log(log: LogReadResult, out: Path) -> Path:
     ax.grid(alpha=0.3)
     law = steps[0].get("law", "?")
     fig.suptitle(f"{Path(log.source).name}: law {law}, {len(steps)} steps")
-    fig.tight_layout()
+    # A layout fixed once (margins as tight_layout finds them for this grid), not re-flowed.
+    fig.subplots_adjust(**_MARGINS)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
     plt.close(fig)
