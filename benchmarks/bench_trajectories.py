@@ -26,6 +26,8 @@ from benchmarks.harness import (
 )
 
 SAMPLE = "trajectory.bezier_sample"
+SAMPLE_EXACT = "trajectory.bezier_sample_exact"
+SAMPLE_PLACED = "trajectory.placed_sample"
 SAMPLE_MANY = "trajectory.bezier_sample_many_1000"
 SIZES = (10, 100, 1000, 2000)
 GROWTH = "trajectory.minsnap_growth_2000_over_1000"
@@ -52,7 +54,17 @@ def paper_trajectory() -> tuple[Any, str]:
     return bezier.BezierTrajectory(curve), "order-8 Bezier, 10 s (gcs.mission not available)"
 
 
-def bench_sample(ctx: Context) -> Mapping[str, Measurement]:
+def placed_trajectory() -> Any:
+    """The paper mission as flown (`Mission.placed`: translated and re-timed, a `Shifted`), as
+    `gcs paper` and the in-process runs sample it; None without the mission loader."""
+    try:
+        mission = require("gcs.mission", "load_mission", "DEFAULT_MISSION")
+    except Skip:
+        return None
+    return mission.load_mission(mission.DEFAULT_MISSION).placed([0.0, 0.0, 0.0], 0.0)
+
+
+def bench_sample(ctx: Context) -> Mapping[str, Measurement | str]:
     traj, source = paper_trajectory()
     duration = float(traj.duration_s)
     times = np.linspace(traj.t0_s, traj.t0_s + duration, 997)
@@ -65,7 +77,22 @@ def bench_sample(ctx: Context) -> Mapping[str, Measurement]:
 
     batch = np.linspace(traj.t0_s, traj.t0_s + duration, 1000)
     repeats = ctx.pick(30, 5)
+    out: dict[str, Measurement | str] = {}
+    exact = getattr(traj, "sample_exact", None)
+    placed = placed_trajectory()
+    for row, fn in ((SAMPLE_EXACT, exact), (SAMPLE_PLACED, placed.sample if placed else None)):
+        if fn is None:
+            out[row] = "no such single-point path in this build"
+            continue
+
+        def call(fn: Any = fn) -> object:
+            nonlocal i
+            i = (i + 1) % 997
+            return fn(float(times[i]))
+
+        out[row] = Measurement(scale(time_calls(call, repeats=repeats), 1e6), {"source": source})
     return {
+        **out,
         SAMPLE: Measurement(scale(time_calls(one, repeats=repeats), 1e6), {"source": source}),
         SAMPLE_MANY: Measurement(
             scale(time_calls(lambda: traj.sample_many(batch), repeats=repeats), 1e3),
@@ -117,6 +144,16 @@ BENCHES = [
         "trajectory.bezier",
         (
             RowSpec(SAMPLE, "us", description="one flat-output sample (pos..snap, yaw) at time t"),
+            RowSpec(
+                SAMPLE_EXACT,
+                "us",
+                description="the same, bit-identical to sample_many (sample_exact, Horner)",
+            ),
+            RowSpec(
+                SAMPLE_PLACED,
+                "us",
+                description="one sample of the placed mission (Shifted, as gcs paper flies it)",
+            ),
             RowSpec(SAMPLE_MANY, "ms", description="sample_many of 1,000 times"),
         ),
         bench_sample,
