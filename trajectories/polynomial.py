@@ -74,6 +74,7 @@ class PiecewisePolynomial:
         self._sample_coeffs = (stacked * scale[:, None, :, None]).reshape(
             c.shape[0], c.shape[1], -1
         )
+        self._sample_rows = list(self._sample_coeffs)  # per-segment views, indexed once
         self._tau_pow = np.arange(c.shape[1], dtype=float)
         self._knot_list = [float(x) for x in knots]
         self._dur_list = [float(x) for x in self._durations]
@@ -137,7 +138,7 @@ class PiecewisePolynomial:
         knots = self._knot_list
         i = min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
         tau = min(max((t - knots[i]) / self._dur_list[i], 0.0), 1.0)
-        out = tau**self._tau_pow @ self._sample_coeffs[i]  # (5 * 4,): derivative k, axis a
+        out = tau**self._tau_pow @ self._sample_rows[i]  # (5 * 4,): derivative k, axis a
         if t < knots[0] or t > knots[-1]:
             out[4:] = 0.0
         yaw, yaw1, yaw2 = out[3:12:4].tolist()

@@ -18,7 +18,7 @@ from gcs.errors import UserError
 from gcs.laws.base import LawDiagnostics, LawStep
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits, validate_attitude_f, validate_torque_f
-from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
+from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 from trajectories.rotations import QuatLike
@@ -82,23 +82,26 @@ def diagnostics(
     v: Sequence[float],
     reasons: list[str],
 ) -> LawDiagnostics:
-    """The diagnostics record, with the clamp report from validation (its four vectors are
-    views of one array: one numpy construction instead of four)."""
-    a = np.array((*pos_err, *vel_err, *sliding_surface, *v))
-    i, j, k = (
-        len(pos_err),
-        len(pos_err) + len(vel_err),
-        len(pos_err) + len(vel_err) + len(sliding_surface),
-    )
+    """The diagnostics record, with the clamp report from validation."""
+    return _diagnostics(np.array((*pos_err, *vel_err, *sliding_surface, *v)), 0, reasons)
+
+
+def _diagnostics(a: FloatArray, at: int, reasons: list[str]) -> LawDiagnostics:
+    """Diagnostics whose vectors are views of `a[at:]` (3 + 3 + 4 + 4 floats): one numpy
+    construction per step for all of them."""
     return build(
         LawDiagnostics,
-        pos_err_ned_m=a[:i],
-        vel_err_ned_m_s=a[i:j],
-        sliding_surface=a[j:k],
-        v=a[k:],
+        pos_err_ned_m=a[at : at + 3],
+        vel_err_ned_m_s=a[at + 3 : at + 6],
+        sliding_surface=a[at + 6 : at + 10],
+        v=a[at + 10 : at + 14],
         clamped=bool(reasons),
         clamp_reason="; ".join(reasons),
     )
+
+
+Diag = tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]
+"""(position error, velocity error, sliding surface, v): 3, 3, 4 and 4 floats."""
 
 
 def finish_attitude(
@@ -108,12 +111,16 @@ def finish_attitude(
     limits: Limits,
     state: VehicleState,
     law_state: object,
-    diag: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
+    diag: Diag,
 ) -> LawStep:
-    """Validate a raw attitude output, package the step (raw kept as the law produced it)."""
-    qw = np.array((*q, *omega))  # one array, the setpoint's two vectors are views of it
+    """Validate a raw attitude output, package the step (raw kept as the law produced it).
+
+    The raw setpoint's two vectors and the four diagnostics vectors are views of one array.
+    """
+    e, ed, sl, v = diag
+    a = np.array((*q, *omega, *e, *ed, *sl, *v))
     raw = build(
-        AttitudeThrustSetpoint, q_ned_frd=qw[:4], omega_ff_frd_rad_s=qw[4:], thrust_n=thrust_n
+        AttitudeThrustSetpoint, q_ned_frd=a[:4], omega_ff_frd_rad_s=a[4:7], thrust_n=thrust_n
     )
     qv, wv, tv, reasons = validate_attitude_f(q, omega, thrust_n, limits, state.q_ned_frd)
     if qv == tuple(q) and wv == tuple(omega) and tv == thrust_n:
@@ -125,7 +132,7 @@ def finish_attitude(
         setpoint=setpoint,
         raw_setpoint=raw,
         law_state=law_state,
-        diagnostics=diagnostics(*diag, reasons),
+        diagnostics=_diagnostics(a, 7, reasons),
     )
 
 
@@ -135,10 +142,13 @@ def finish_torque(
     limits: Limits,
     measured_q: QuatLike,
     law_state: object,
-    diag: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
+    diag: Diag,
 ) -> LawStep:
-    """Validate a raw torque output, package the step."""
-    raw = build(TorqueThrustSetpoint, thrust_n=thrust_n, torque_frd_nm=np.array(torque))
+    """Validate a raw torque output, package the step (one array for the raw torque and the
+    diagnostics vectors, as in `finish_attitude`)."""
+    e, ed, sl, v = diag
+    a = np.array((*torque, *e, *ed, *sl, *v))
+    raw = build(TorqueThrustSetpoint, thrust_n=thrust_n, torque_frd_nm=a[:3])
     tv, cv, reasons = validate_torque_f(thrust_n, torque, limits, measured_q)
     if tv == thrust_n and cv == tuple(torque):
         setpoint = raw  # validation changed nothing
@@ -149,7 +159,7 @@ def finish_torque(
         setpoint=setpoint,
         raw_setpoint=raw,
         law_state=law_state,
-        diagnostics=diagnostics(*diag, reasons),
+        diagnostics=_diagnostics(a, 3, reasons),
     )
 
 

@@ -113,7 +113,8 @@ def validate_attitude_f(
     if w < 0.0:
         norm = -norm
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
-    tilt = tilt_angle_rad((w, x, y, z))
+    # tilt_angle_rad((w, x, y, z)) written out (this runs every control step)
+    tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
     if tilt > limits.max_tilt_rad + 1e-9:
         reasons.append(
             f"tilt {math.degrees(tilt):.1f} deg > limit {math.degrees(limits.max_tilt_rad):.1f} deg"
@@ -124,7 +125,8 @@ def validate_attitude_f(
         reasons.append(f"rate feed-forward {rate:.3g} rad/s > {limits.max_body_rate_rad_s:.3g}")
         k = limits.max_body_rate_rad_s / rate
         p, r, yr = p * k, r * k, yr * k
-    thrust_n = _clamp_thrust(thrust_n, limits, reasons)
+    if thrust_n > limits.max_thrust_n or thrust_n < limits.min_thrust_n:
+        thrust_n = _clamp_thrust(thrust_n, limits, reasons)
     return (w, x, y, z), (p, r, yr), thrust_n, reasons
 
 
