@@ -214,18 +214,24 @@ def _run_pool(
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     workers = max(1, min(jobs, len(order)))
-    with ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context()) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
+    try:
         pending = {pool.submit(_run_in_worker, c, plant_model, gains) for c in order}
         done_count = 0
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
-                case, result = future.result()
+                case, result = future.result()  # a run's error is raised here, in this process
                 results[case] = result
                 done_count += 1
                 if progress:
                     _announce(done_count, len(order), case)
             on_result()
+    except BaseException:
+        # an error or Ctrl-C: drop the runs not started instead of waiting for all of them
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 def schedule_order(todo: list[Case], plans: list[FigurePlan]) -> list[Case]:

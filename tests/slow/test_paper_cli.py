@@ -126,3 +126,16 @@ def test_full_sweep_writes_figures_3_to_6(
         pixels = matplotlib.image.imread(out_dir / name)  # decodes: not truncated
         assert pixels.shape[:2] == (height, width)
         assert float(pixels[..., :3].std()) > 0.02, name
+
+
+def test_an_error_in_a_worker_is_one_line_and_stops_the_sweep(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    gains = tmp_path / "bad.toml"
+    gains.write_text('[smc2]\nswitching = "nope"\n')  # only smc2's runs fail, in the workers
+    assert main(["paper", "--quick", "--json", "--jobs", "2", "--gains", str(gains)]) == 2
+    out, err = capsys.readouterr()
+    assert out == ""  # no partial table or JSON
+    assert err.strip().splitlines()[-1] == (
+        f"gcs paper: error: {gains}: smc2.switching = 'nope': expected one of sgn, boundary, tanh"
+    )
