@@ -415,18 +415,21 @@ def fig6_inputs_surfaces(results: Mapping[Case, SimResult], out: Path, plant_mod
 
     fig = _figure(11, 9, left=0.09, right=0.985, bottom=0.065, top=0.96, wspace=0.22, hspace=0.11)
     axes = fig.subplots(4, 2, sharex=True)
-    variants = [("sgn", "sgn", "C3"), ("default", "s/(|s|+tau)", "C0")]  # smooth on top
+    # smooth on top; the chattering sgn curves fill a band: drawn without antialiasing, which
+    # looks the same there and costs Agg a fraction of the time
+    variants = [("sgn", "sgn", "C3", False), ("default", "s/(|s|+tau)", "C0", True)]
     names = ("u1 (N)", "l u2 (N m)", "l u3 (N m)", "l u4 (N m)")
     snames = ("sigma_x", "sigma_y", "sigma_z", "sigma_psi")
-    for variant, label, color in variants:
+    for variant, label, color, smooth in variants:
         r = results[Case("smc4", variant, 0.2)]
         torque_flu = r.torque_frd_nm * np.array([1.0, -1.0, -1.0])
         inputs = (r.thrust_n, torque_flu[:, 1], torque_flu[:, 0], torque_flu[:, 2])
         surf = r.sliding_surface * np.array([1.0, -1.0, -1.0, -1.0])  # back to paper signs
         for k in range(4):
-            axes[k, 0].plot(r.t_s, inputs[k], color=color, lw=0.7, label=label)
+            style = {"color": color, "lw": 0.7, "label": label, "antialiased": smooth}
+            axes[k, 0].plot(r.t_s, inputs[k], **style)
             axes[k, 0].set_ylabel(names[k])
-            axes[k, 1].plot(r.t_s, surf[:, k], color=color, lw=0.7, label=label)
+            axes[k, 1].plot(r.t_s, surf[:, k], **style)
             axes[k, 1].set_ylabel(snames[k])
     for a in axes.flat:
         a.grid(True)
@@ -442,6 +445,7 @@ def compare_laws(results: Mapping[Case, SimResult], out: Path, plant_model: str)
     """Position error norm of every law per perturbation: against the estimate (solid) and,
     where it differs, against the truth (dashed)."""
     import numpy as np
+    from matplotlib.ticker import LogLocator
 
     fig = _figure(14, 4.5, left=0.055, right=0.99, bottom=0.13, top=0.92, wspace=0.05)
     axes = fig.subplots(1, 3, sharey=True)
@@ -457,6 +461,8 @@ def compare_laws(results: Mapping[Case, SimResult], out: Path, plant_model: str)
                 ax.semilogy(r.t_s, np.maximum(err_t, 1e-6), "--", color=f"C{k}", lw=0.8)
         ax.set_title(f"position error, {STYLES[p][1]}")
         ax.set_xlabel("t (s)")
+        # minor ticks at 2 and 5 per decade (not 2..9): each tick is a costly artist
+        ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
         ax.grid(True, which="both")
     axes[0].set_ylabel("|p - p_ref| (m); dashed: truth, where it differs")
     axes[0].legend(fontsize=8)
