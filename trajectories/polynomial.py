@@ -78,6 +78,7 @@ class PiecewisePolynomial:
         self._tau_pow = np.arange(c.shape[1], dtype=float)
         self._knot_list = [float(x) for x in knots]
         self._dur_list = [float(x) for x in self._durations]
+        self._one_segment = len(self._dur_list) == 1
         # For `sample_exact`: the divisors T_i^k exactly as `evaluate_all` computes them.
         t_pow = self._durations[:, None] ** self._k_pow[None, :]  # (N, 5)
         self._lanes = [_horner_lanes(stacked[i], t_pow[i]) for i in range(c.shape[0])]
@@ -136,7 +137,12 @@ class PiecewisePolynomial:
         row-times-matrix product: p^(k)(t) = sum_j tau^j (j!/(j-k)!) a_j / T^k)."""
         t = float(t_s)
         knots = self._knot_list
-        i = min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
+        # the segment evaluate_all picks (searchsorted, clipped); always 0 with one segment
+        i = (
+            0
+            if self._one_segment
+            else min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
+        )
         tau = min(max((t - knots[i]) / self._dur_list[i], 0.0), 1.0)
         out = tau**self._tau_pow @ self._sample_rows[i]  # (5 * 4,): derivative k, axis a
         if t < knots[0] or t > knots[-1]:
@@ -159,7 +165,12 @@ class PiecewisePolynomial:
         if not math.isfinite(t):
             return self.sample_many(np.array([t])).at(0)  # NaN/inf: numpy's own rules
         knots = self._knot_list
-        i = min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
+        # the segment evaluate_all picks (searchsorted, clipped); always 0 with one segment
+        i = (
+            0
+            if self._one_segment
+            else min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
+        )
         x = (t - knots[i]) / self._dur_list[i]
         # np.clip(x, 0, 1): min(max(x, 0), 1) with numpy's tie rule (-0.0 becomes 0.0)
         tau = x if x > 0.0 else 0.0
