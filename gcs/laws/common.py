@@ -163,10 +163,49 @@ def finish_torque(
     )
 
 
+LawInputs = tuple[
+    list[float], list[float], list[float], list[float], list[float], list[float], list[float]
+]
+"""(p, v, q, p_ref, v_ref, a_ref, jerk_ref): the state's and the reference's vectors as floats."""
+
+
+def law_inputs(state: VehicleState, ref: FlatOutput) -> LawInputs:
+    """Every vector a law reads, as Python floats, in one call (`floats` on each, without
+    seven calls): the types' numpy vectors go through one `tolist` each, any other sequence
+    through `floats`."""
+    try:
+        return (
+            state.pos_ned_m.tolist(),
+            state.vel_ned_m_s.tolist(),
+            state.q_ned_frd.tolist(),
+            ref.pos_ned_m.tolist(),
+            ref.vel_ned_m_s.tolist(),
+            ref.acc_ned_m_s2.tolist(),
+            ref.jerk_ned_m_s3.tolist(),
+        )
+    except AttributeError:  # not numpy arrays
+        return (
+            floats(state.pos_ned_m),
+            floats(state.vel_ned_m_s),
+            floats(state.q_ned_frd),
+            floats(ref.pos_ned_m),
+            floats(ref.vel_ned_m_s),
+            floats(ref.acc_ned_m_s2),
+            floats(ref.jerk_ned_m_s3),
+        )
+
+
 def errors_f(state: VehicleState, ref: FlatOutput) -> tuple[list[float], list[float]]:
     """Position and velocity tracking errors (measured - reference), NED, as floats."""
     p, v = floats(state.pos_ned_m), floats(state.vel_ned_m_s)
     rp, rv = floats(ref.pos_ned_m), floats(ref.vel_ned_m_s)
+    return errors_of(p, v, rp, rv)
+
+
+def errors_of(
+    p: Sequence[float], v: Sequence[float], rp: Sequence[float], rv: Sequence[float]
+) -> tuple[list[float], list[float]]:
+    """`errors_f` on vectors already converted to floats."""
     return (
         [p[0] - rp[0], p[1] - rp[1], p[2] - rp[2]],
         [v[0] - rv[0], v[1] - rv[1], v[2] - rv[2]],

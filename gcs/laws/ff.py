@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import build, errors_f, finish_attitude, floats, limits_from_gains
+from gcs.laws.common import build, errors_of, finish_attitude, law_inputs, limits_from_gains
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
 from gcs.types import VehicleState
@@ -43,15 +43,16 @@ class FeedForward:
 
     def step(self, law_state: FfState, state: VehicleState, ref: FlatOutput) -> LawStep:
         m = self.model
+        p, v, _, rp, rv, ra, jerk = law_inputs(state, ref)
         thrust, q, omega = flat_attitude_f(
-            floats(ref.acc_ned_m_s2),
-            floats(ref.jerk_ned_m_s3),
+            ra,
+            jerk,
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
             m.mass_kg,
             m.gravity_m_s2,
         )
-        pos_err, vel_err = errors_f(state, ref)
+        pos_err, vel_err = errors_of(p, v, rp, rv)
         nan4 = (math.nan,) * 4
         return finish_attitude(
             q,

@@ -18,7 +18,14 @@ import numpy as np
 
 from gcs.flatness import attitude_from_thrust_axis_f
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import build, finish_attitude, floats, limits_from_gains, time_step
+from gcs.laws.common import (
+    build,
+    finish_attitude,
+    floats,
+    law_inputs,
+    limits_from_gains,
+    time_step,
+)
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
 from gcs.types import FloatArray, VehicleState
@@ -96,13 +103,14 @@ class Pid:
         use_d = dt > 0.0 and prev is not None
         prev_v = floats(prev) if prev is not None else [0.0, 0.0, 0.0]
         e, ed, integral, acc = [], [], [], []
+        pos, vel, _, rpos, rvel, racc, _ = law_inputs(state, ref)
         for (kp, kvp, kvi, kvd), p, v, pr, vr, ar, i0, v0 in zip(
             self._per_axis,
-            floats(state.pos_ned_m),
-            floats(state.vel_ned_m_s),
-            floats(ref.pos_ned_m),
-            floats(ref.vel_ned_m_s),
-            floats(ref.acc_ned_m_s2),
+            pos,
+            vel,
+            rpos,
+            rvel,
+            racc,
             floats(law_state.integral_m_s2),
             prev_v,
             strict=True,
@@ -133,7 +141,7 @@ class Pid:
                 PidState,
                 t_s=state.t_s,
                 integral_m_s2=np.array(integral),
-                prev_vel_ned_m_s=np.array(floats(state.vel_ned_m_s)),
+                prev_vel_ned_m_s=np.array(vel, dtype=float),
             ),
             (e, ed, (math.nan,) * 4, (*acc, math.nan)),
         )

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import build, errors_f, finish_attitude, floats, limits_from_gains
+from gcs.laws.common import build, errors_of, finish_attitude, law_inputs, limits_from_gains
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits
 from gcs.types import VehicleState
@@ -60,8 +60,8 @@ class Se3:
     def step(self, law_state: Se3State, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, g = self.model.mass_kg, self.model.gravity_m_s2
         kx, kv = self.kx, self.kv
-        e, ed = errors_f(state, ref)
-        ra = floats(ref.acc_ned_m_s2)
+        p, v, q_meas, rp, rv, ra, jerk = law_inputs(state, ref)
+        e, ed = errors_of(p, v, rp, rv)
         # A = -kx e_x - kv e_v - m g e3 + m a_d.
         Ax = -kx * e[0] - kv * ed[0] + m * ra[0]
         Ay = -kx * e[1] - kv * ed[1] + m * ra[1]
@@ -76,7 +76,7 @@ class Se3:
         b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
         q = quat_from_rotmat_f(b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
         # f = -A . (R e3): the thrust projected on the current body down axis.
-        w, x, y, z = floats(state.q_ned_frd)
+        w, x, y, z = q_meas
         thrust = -(
             Ax * (2.0 * (x * z + w * y))
             + Ay * (2.0 * (y * z - w * x))
@@ -84,7 +84,7 @@ class Se3:
         )
         _, _, omega_ff = flat_attitude_f(
             ra,
-            floats(ref.jerk_ned_m_s3),
+            jerk,
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
             m,

@@ -21,7 +21,14 @@ import numpy as np
 from gcs.errors import UserError
 from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import build, finish_attitude, floats, limits_from_gains, time_step
+from gcs.laws.common import (
+    build,
+    finish_attitude,
+    floats,
+    law_inputs,
+    limits_from_gains,
+    time_step,
+)
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
 from gcs.laws.validation import Limits
 from gcs.types import FloatArray, VehicleState
@@ -111,16 +118,21 @@ class Smc2:
         """The switching function of each NED axis, built once."""
         return tuple(switching_function(self.gains.switching, t) for t in self.gains.tau.tolist())
 
+    @cached_property
+    def _boundary_tau(self) -> tuple[float, float, float] | None:
+        """tau per axis when the switching is the boundary layer s/(|s| + tau) (the default),
+        which the step then computes in place (the same expression, no call); else None."""
+        if self.gains.switching != "boundary":
+            return None
+        tx, ty, tz = self.gains.tau.tolist()
+        return tx, ty, tz
+
     def step(self, law_state: Smc2State, state: VehicleState, ref: FlatOutput) -> LawStep:
         (c1x, c1y, c1z), (c0x, c0y, c0z), (kx, ky, kz), (alx, aly, alz) = self._gain_floats
-        swx, swy, swz = self._switching
         lim = self.gains.max_integral_m_s
         dt = time_step(law_state.t_s, state.t_s)
-        px, py, pz = floats(state.pos_ned_m)
-        vx, vy, vz = floats(state.vel_ned_m_s)
-        rpx, rpy, rpz = floats(ref.pos_ned_m)
-        rvx, rvy, rvz = floats(ref.vel_ned_m_s)
-        rax, ray, raz = floats(ref.acc_ned_m_s2)
+        (px, py, pz), (vx, vy, vz), _, rp, rv, ra, jerk = law_inputs(state, ref)
+        (rpx, rpy, rpz), (rvx, rvy, rvz), (rax, ray, raz) = rp, rv, ra
         ix, iy, iz = floats(law_state.integral_ned_m_s)
         # Errors e, e' and the (clamped) integral of e, per NED axis.
         ex, ey, ez = px - rpx, py - rpy, pz - rpz
@@ -133,13 +145,20 @@ class Smc2:
         sy = edy + c1y * ey + c0y * iy
         sz = edz + c1z * ez + c0z * iz
         # Corrected acceleration a = a_d - c1 e' - c0 e - k s - alpha sw(s).
-        ax = rax - c1x * edx - c0x * ex - kx * sx - alx * swx(sx)
-        ay = ray - c1y * edy - c0y * ey - ky * sy - aly * swy(sy)
-        az = raz - c1z * edz - c0z * ez - kz * sz - alz * swz(sz)
+        boundary = self._boundary_tau
+        if boundary is not None:
+            tx, ty, tz = boundary
+            wx, wy, wz = sx / (abs(sx) + tx), sy / (abs(sy) + ty), sz / (abs(sz) + tz)
+        else:
+            swx, swy, swz = self._switching
+            wx, wy, wz = swx(sx), swy(sy), swz(sz)
+        ax = rax - c1x * edx - c0x * ex - kx * sx - alx * wx
+        ay = ray - c1y * edy - c0y * ey - ky * sy - aly * wy
+        az = raz - c1z * edz - c0z * ez - kz * sz - alz * wz
         m = self.model
         thrust, q, omega = flat_attitude_f(
             (ax, ay, az),
-            floats(ref.jerk_ned_m_s3),
+            jerk,
             ref.yaw_rad,
             ref.yaw_rate_rad_s,
             m.mass_kg,
