@@ -20,9 +20,16 @@ from functools import cached_property
 
 import numpy as np
 
-from gcs.frames import paper_euler_f, paper_torque_to_frd_f, reflect_c_f, wrap_angle
+from gcs.frames import paper_euler_f, paper_torque_to_frd_f, wrap_angle
 from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import build, finish_torque, floats, limits_from_gains, time_step
+from gcs.laws.common import (
+    build,
+    finish_torque,
+    floats,
+    law_inputs,
+    limits_from_gains,
+    time_step,
+)
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
 from gcs.laws.validation import Limits
 from gcs.types import FloatArray, VehicleState
@@ -139,13 +146,11 @@ class Smc4:
 
         # Everything below is in the paper frame (x north, y west, z up; FLU body):
         # p_paper = (n, -e, -d), and likewise for every reference derivative.
-        pn, pe, pd = floats(state.pos_ned_m)
-        vn, ve, vd = floats(state.vel_ned_m_s)
-        p, v = reflect_c_f(pn, pe, pd), reflect_c_f(vn, ve, vd)
-        derivs = (ref.pos_ned_m, ref.vel_ned_m_s, ref.acc_ned_m_s2, ref.jerk_ned_m_s3)
-        rd = [reflect_c_f(*floats(d)) for d in (*derivs, ref.snap_ned_m_s4)]
+        # (reflect_c_f written out: (x, y, z) -> (x, -y, -z))
+        (pn, pe, pd), (vn, ve, vd), qm, *derivs = law_inputs(state, ref)
+        p, v = (pn, -pe, -pd), (vn, -ve, -vd)
+        rd = [(x, -y, -z) for x, y, z in (*derivs, floats(ref.snap_ned_m_s4))]
         # Paper Euler angles (phi, theta, psi) = (roll, -pitch, -yaw) and their rates.
-        qm = floats(state.q_ned_frd)
         phi, theta, psi, phi1, theta1, psi1 = paper_euler_f(qm, floats(state.omega_frd_rad_s))
         psi_d, psi_d1, psi_d2 = -ref.yaw_rad, -ref.yaw_rate_rad_s, -ref.yaw_acc_rad_s2
 
