@@ -1,6 +1,6 @@
 """Vectorised truth model for N vehicles of one type at once (numpy arrays, leading axis N).
 
-The same maths as `physics.rk4_step_f` (exact rotor lag, RK4 rigid body, ground projection) and
+The same maths as `physics.rk4_step_f` (exact rotor lag, RK4 rigid body, ground contact) and
 `mixer.mix_f` (same saturation priority), written on (N, k) arrays for Monte-Carlo sweeps and
 the benchmark. `BatchSimulator` holds torque-level commands (thrust + body torque per vehicle).
 """
@@ -14,7 +14,15 @@ import numpy as np
 
 from sitl_plant.mixer import mixer_coeffs
 from sitl_plant.params import PlantParams
-from sitl_plant.physics import PhysicsCoeffs, RigidBodyState, motor_lag, physics_coeffs
+from sitl_plant.physics import (
+    ContactCoeffs,
+    PhysicsCoeffs,
+    RigidBodyState,
+    contact_coeffs,
+    ground_contact_f,
+    motor_lag,
+    physics_coeffs,
+)
 from trajectories.rotations import FloatArray
 
 _SZ = np.array([1.0, 1.0, -1.0, -1.0])
@@ -115,31 +123,27 @@ def batch_rk4_step(
     return BatchState(pos, vel, qn, om, f_end)
 
 
-def batch_ground_contact(state: BatchState, prev: BatchState) -> tuple[BatchState, FloatArray]:
-    """Ground projection of `physics.ground_contact_f` for every vehicle; (state, landed (N,))."""
-    pd, vd = state.pos_ned_m[:, 2], state.vel_ned_m_s[:, 2]
-    hit = (pd > 0.0) | ((pd == 0.0) & (vd >= 0.0))
-    if not np.any(hit):
-        return state, hit
+def batch_ground_contact(
+    state: BatchState, prev: BatchState, cc: ContactCoeffs
+) -> tuple[BatchState, FloatArray]:
+    """`physics.ground_contact_f` for every vehicle; (state, landed (N,)).
+
+    Vectorised only for the in-flight test (no contact point can reach the ground); the few
+    vehicles near the ground go through the scalar solver, so the maths is exactly the same.
+    """
+    near = state.pos_ned_m[:, 2] + cc.reach_m >= cc.ground_down_m
+    landed = np.zeros(state.pos_ned_m.shape[0], dtype=bool)
+    if not np.any(near):
+        return state, landed
     pos, vel = state.pos_ned_m.copy(), state.vel_ned_m_s.copy()
     q, om = state.q_ned_frd.copy(), state.omega_frd_rad_s.copy()
-    resting = hit & (prev.pos_ned_m[:, 2] >= 0.0)
-    touch = hit & ~resting
-    pos[resting, :2] = prev.pos_ned_m[resting, :2]
-    q[resting] = prev.q_ned_frd[resting]
-    if np.any(touch):
-        qt = q[touch]
-        yaw = np.arctan2(
-            2.0 * (qt[:, 0] * qt[:, 3] + qt[:, 1] * qt[:, 2]),
-            1.0 - 2.0 * (qt[:, 2] ** 2 + qt[:, 3] ** 2),
-        )
-        q[touch] = np.stack(
-            [np.cos(0.5 * yaw), np.zeros_like(yaw), np.zeros_like(yaw), np.sin(0.5 * yaw)], axis=1
-        )
-    pos[hit, 2] = 0.0
-    vel[hit] = 0.0
-    om[hit] = 0.0
-    return BatchState(pos, vel, q, om, state.motor_thrust_n), hit
+    for i in np.flatnonzero(near):
+        s = [*pos[i].tolist(), *vel[i].tolist(), *q[i].tolist(), *om[i].tolist()]
+        p = [*prev.pos_ned_m[i].tolist(), *prev.vel_ned_m_s[i].tolist(),
+             *prev.q_ned_frd[i].tolist(), *prev.omega_frd_rad_s[i].tolist()]  # fmt: skip
+        landed[i] = ground_contact_f(s, cc, p)
+        pos[i], vel[i], q[i], om[i] = s[0:3], s[3:6], s[6:10], s[10:13]
+    return BatchState(pos, vel, q, om, state.motor_thrust_n), landed
 
 
 def batch_mix(params: PlantParams, thrust_n: FloatArray, torque_frd_nm: FloatArray) -> FloatArray:
@@ -184,6 +188,7 @@ class BatchSimulator:
             raise ValueError(f"physics_rate_hz = {physics_rate_hz!r}: must be > 0")
         self._params = params
         self._c = physics_coeffs(params)
+        self._cc = contact_coeffs(params)
         self._dt_ns = max(1, round(1e9 / physics_rate_hz))
         self._dt_s = self._dt_ns * 1e-9
         self._steps = 0
@@ -194,7 +199,7 @@ class BatchSimulator:
             raise ValueError(f"initial_state: expected {n} vehicles")
         self._state = initial_state
         self._landed = np.zeros(n, dtype=bool)
-        self._state, self._landed = batch_ground_contact(initial_state, initial_state)
+        self._state, self._landed = batch_ground_contact(initial_state, initial_state, self._cc)
         self._cmd = np.zeros((n, 4))
         self._wind = np.zeros((n, 3))
 
@@ -242,5 +247,5 @@ class BatchSimulator:
             nxt = batch_rk4_step(
                 self._state, self._cmd, self._params, self._dt_s, self._wind, self._c
             )
-            self._state, self._landed = batch_ground_contact(nxt, self._state)
+            self._state, self._landed = batch_ground_contact(nxt, self._state, self._cc)
         self._steps += steps

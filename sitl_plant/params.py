@@ -73,6 +73,8 @@ class PlantParams:
     motor_time_constant_s: float  # first-order lag of each rotor's thrust; 0 = instant
     linear_drag_coefficient_n_s_m: float  # F_drag = -c (v - wind), isotropic, NED
     angular_drag_coefficient_nm_s_rad: float  # tau_drag = -c omega
+    contact_height_m: float  # CoG height above the feet (under the rotor hubs) when resting level
+    ground_friction: float  # Coulomb friction coefficient between the feet/arms and the ground
     # [attitude_control], converted with the nominal inertia
     attitude_control: AttitudeControlGains
 
@@ -158,7 +160,10 @@ _PLANT_SCALARS = (
     "motor_time_constant_s",
     "linear_drag_coefficient_n_s_m",
     "angular_drag_coefficient_nm_s_rad",
+    "contact_height_m",
+    "ground_friction",
 )
+_PLANT_STRICT = ("yaw_moment_coefficient_m", "contact_height_m", "ground_friction")
 _PLANT_KEYS = {"frame", *_PLANT_SCALARS}
 _ATT_VECTORS = (
     "attitude_p_1_s",
@@ -280,7 +285,7 @@ def _params_from_tables(veh: _Reader, plant: _Reader, att: _Reader) -> PlantPara
         raise PlantConfigError(f"{plant.where('frame')} = {frame!r}: expected one of {FRAMES}")
     ps: dict[str, Any] = {"frame": frame}
     for key in _PLANT_SCALARS:
-        ps[key] = plant.number(key, strict=key == "yaw_moment_coefficient_m")
+        ps[key] = plant.number(key, strict=key in _PLANT_STRICT)
 
     # The nominal torque authority must match the frame the plant actually has.
     fm = vs["max_collective_thrust_n"] / 4.0

@@ -1,7 +1,8 @@
 """A small mutable wrapper around the pure physics: one emulated vehicle with its inner loops.
 
-The simulator owns its time: `t_ns` is an integer number of nanoseconds since boot, advanced
-only by `advance()` in fixed physics steps (no clock is read). A command is held until the next
+The simulator owns its time: `t_ns` is an integer number of nanoseconds since the vehicle booted
+(`start_ns` when the simulator is created: a vehicle that has been up for a while), advanced only
+by `advance()` in fixed physics steps (no clock is read). A command is held until the next
 one and acts at every physics step:
 - `command_torque`: thrust + body torques straight to the mixer (the paper's u1..u4 level);
 - `command_rates`: body-rate setpoint through the rate PID;
@@ -38,6 +39,7 @@ from sitl_plant.paper_model import (
 from sitl_plant.params import PlantParams
 from sitl_plant.physics import (
     RigidBodyState,
+    contact_coeffs,
     ground_contact_f,
     motor_lag,
     physics_coeffs,
@@ -98,6 +100,7 @@ class Simulator:
         wind: WindConfig | None = None,
         noise: NoiseConfig | None = None,
         seed: int = 0,
+        start_ns: int = 0,
     ) -> None:
         if model not in ("full", "paper"):
             raise ValueError(f"model = {model!r}: expected 'full' or 'paper'")
@@ -106,16 +109,20 @@ class Simulator:
         dt_ns = round(1e9 / physics_rate_hz)
         if dt_ns < 1:
             raise ValueError(f"physics_rate_hz = {physics_rate_hz!r}: too high")
+        if isinstance(start_ns, bool) or not isinstance(start_ns, int | np.integer) or start_ns < 0:
+            raise ValueError(f"start_ns = {start_ns!r}: expected an integer >= 0")
         if model == "paper" and wind is not None:
             raise ValueError("wind has no effect on model='paper' (it has no aerodynamic terms)")
         self._params = params
         self._model: Model = model
         self._dt_ns = dt_ns
         self._dt_s = dt_ns * 1e-9
+        self._start_ns = int(start_ns)
         self._steps = 0
         self._pending_ns = 0
 
         self._c = physics_coeffs(params)
+        self._cc = contact_coeffs(params)
         self._lag = motor_lag(self._c, self._dt_s)
         self._mixc = mixer_coeffs(params)
         self._pc = paper_coeffs(params)
@@ -154,10 +161,9 @@ class Simulator:
         self._pid = [0.0] * 10
         self._motor_cmd = [0.0] * 4
         self._landed = self._initial_contact()
-        # The emulated autopilot's ground-contact state: on the ground, and for
-        # GROUND_CONTACT_HOLD_S after leaving it (a land detector's hysteresis).
-        self._contact_hold_steps = max(1, round(GROUND_CONTACT_HOLD_S * physics_rate_hz))
-        self._contact_left = self._contact_hold_steps if self._landed else 0
+        # Rate-integrator freeze: None = while in ground contact (in-process default); an
+        # emulated autopilot sets it from its own land detector (`freeze_rate_integrators`).
+        self._freeze_i: bool | None = None
 
     # ------------------------------------------------------------------ properties
 
@@ -176,8 +182,13 @@ class Simulator:
 
     @property
     def t_ns(self) -> int:
-        """Vehicle time since boot (ns) of the current truth state: a whole number of steps."""
-        return self._steps * self._dt_ns
+        """Vehicle time since boot (ns) of the current truth state: `start_ns` plus whole steps."""
+        return self._start_ns + self._steps * self._dt_ns
+
+    @property
+    def start_ns(self) -> int:
+        """Vehicle time since boot (ns) at which this simulator was created."""
+        return self._start_ns
 
     @property
     def pending_ns(self) -> int:
@@ -194,7 +205,8 @@ class Simulator:
 
     @property
     def landed(self) -> bool:
-        """On the ground and not climbing."""
+        """The ground carries the vehicle (some contact point touches it and is not lifting off);
+        also true for a vehicle lying on its side."""
         return self._landed
 
     @property
@@ -254,6 +266,12 @@ class Simulator:
         self._thrust = 0.0
         self._reset_pid()
 
+    def freeze_rate_integrators(self, frozen: bool | None) -> None:
+        """Hold the rate-PID integrators (True), let them run (False), or freeze them while the
+        vehicle is in ground contact (None, the default). Autopilots freeze them while their
+        land detector says landed (PX4 mc_rate_control: `_maybe_landed || _landed`)."""
+        self._freeze_i = frozen
+
     # ------------------------------------------------------------------ time
 
     def advance(self, duration_ns: int) -> None:
@@ -308,24 +326,25 @@ class Simulator:
     def _initial_contact(self) -> bool:
         if self._model == "paper":
             return paper_ground_contact_f(self._ps)
-        return ground_contact_f(self._s)
+        return ground_contact_f(self._s, self._cc)
 
     def _reset_pid(self) -> None:
         self._pid = [0.0] * 10
 
     def _loop_torque(self, s: list[float]) -> tuple[float, float, float]:
-        """Torque from the inner loops (attitude -> rates -> rate PID) for rigid-body floats s."""
+        """Torque from the inner loops (attitude -> rates -> rate PID) for rigid-body floats s.
+
+        The attitude setpoint is tracked as given, on the ground too: an autopilot's attitude
+        controller does not level an offboard setpoint in ground contact (PX4 levels only what
+        its own position controller asks for, `MulticopterPositionControl`
+        `limit_thrust_during_landing`; the personalities do that themselves).
+        """
         omega = (s[10], s[11], s[12])
         if self._mode == _ATTITUDE:
-            # In ground contact the autopilot levels the setpoint and keeps only its heading, as
-            # PX4 zeroes horizontal thrust while landed: a tilt the ground will not allow would
-            # otherwise saturate the mixer and starve the collective thrust needed to lift off.
-            landed = self._contact_left > 0
-            q_sp = _heading_only(self._q_sp) if landed else self._q_sp
             roll_p, pitch_p = self._att_p
             rate_sp = attitude_rate_setpoint_f(
                 (s[6], s[7], s[8], s[9]),
-                q_sp,
+                self._q_sp,
                 self._omega_ff,
                 roll_p,
                 pitch_p,
@@ -333,15 +352,15 @@ class Simulator:
                 self._max_rate,
             )
         else:
-            landed = self._contact_left > 0
             rate_sp = self._rate_sp
         pid = self._pid
-        if landed:
-            # As PX4's rate controller: no integration while landed, so the integrators do not
-            # wind up against ground contact before a take-off.
-            frozen = (pid[0], pid[1], pid[2])
+        frozen = self._landed if self._freeze_i is None else self._freeze_i
+        if frozen:
+            # No integration while landed (PX4 RateControl::update(..., landed)), so the
+            # integrators do not wind up against the ground before a take-off.
+            held = (pid[0], pid[1], pid[2])
             torque = rate_pid_f(pid, rate_sp, omega, *self._rate_gains)
-            pid[0], pid[1], pid[2] = frozen
+            pid[0], pid[1], pid[2] = held
             return torque
         return rate_pid_f(pid, rate_sp, omega, *self._rate_gains)
 
@@ -361,9 +380,8 @@ class Simulator:
         else:
             wn = we = wd = 0.0
         new, self._f = rk4_step_f(s, self._f, cmd, self._c, self._lag, self._dt_s, wn, we, wd)
-        self._landed = ground_contact_f(new, s)
+        self._landed = ground_contact_f(new, self._cc, s)
         self._s = new
-        self._update_contact()
 
     def _step_paper(self) -> None:
         mode = self._mode
@@ -379,26 +397,6 @@ class Simulator:
         ps = rk4_step_paper_f(self._ps, u, self._pc, self._dt_s)
         self._landed = paper_ground_contact_f(ps, self._ps)
         self._ps = ps
-        self._update_contact()
-
-    def _update_contact(self) -> None:
-        if self._landed:
-            self._contact_left = self._contact_hold_steps
-        elif self._contact_left:
-            self._contact_left -= 1
-
-
-GROUND_CONTACT_HOLD_S = 0.2
-"""How long after leaving the ground the emulated autopilot still treats the vehicle as in
-ground contact (levelled setpoint, frozen integrators): a land detector's hysteresis, so a
-vehicle that hops off the ground is not handed a tilt it cannot yet fly."""
-
-
-def _heading_only(q: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
-    """The level attitude with the same heading (yaw) as q = (w, x, y, z)."""
-    w, x, y, z = q
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
 
 
 def _tuple3(v: FloatArray) -> tuple[float, float, float]:

@@ -184,23 +184,42 @@ def test_mixer_saturation_priority(ardrone: PlantParams) -> None:
     assert 0.0 < tau[0] < 0.3
 
 
+def _lowest_point_down_m(p: PlantParams, state: RigidBodyState) -> float:
+    """World down coordinate of the lowest contact point (feet under the hubs, motor tops)."""
+    R = rotmat_from_quat(state.q_ned_frd)
+    hubs = p.rotor_positions_frd_m
+    feet = hubs + np.array([0.0, 0.0, p.contact_height_m])
+    tops = hubs - np.array([0.0, 0.0, 0.5 * p.contact_height_m])
+    pts = np.vstack([tops, feet]) @ R.T + state.pos_ned_m
+    return float(pts[:, 2].max())
+
+
+def _tilt_deg(state: RigidBodyState) -> float:
+    return math.degrees(math.acos(min(1.0, rotmat_from_quat(state.q_ned_frd)[2, 2])))
+
+
 def test_ground_contact_no_penetration_and_landed(ardrone: PlantParams) -> None:
     sim = Simulator(ardrone, initial_state=RigidBodyState.at_rest(np.array([0.0, 0.0, -1.0])))
     sim.command_motors_off()
     assert not _landed(sim)
+    ground = ardrone.contact_height_m  # the centre of mass rests at down = 0 on its feet
     deepest = -1.0
     for _ in range(100):
         sim.advance(10 * MS)
-        deepest = max(deepest, float(sim.truth.pos_ned_m[2]))
-    assert deepest <= 0.0
+        deepest = max(deepest, _lowest_point_down_m(ardrone, sim.truth))
+    assert deepest <= ground + 1e-9  # no point ever below the ground
     assert _landed(sim) and sim.measure().landed
-    assert np.allclose(sim.truth.vel_ned_m_s, 0.0)
-    # Sitting on the ground with thrust below weight and a roll torque: stays put and level.
+    assert np.allclose(sim.truth.vel_ned_m_s, 0.0)  # inelastic: no bounce left after 1 s
+    assert sim.truth.pos_ned_m[2] == 0.0
+    parked = sim.truth
+    assert np.allclose(parked.pos_ned_m, 0.0, atol=1e-4)
+    assert np.allclose(parked.q_ned_frd, [1, 0, 0, 0], atol=1e-4)
+    # Parked, with thrust below weight and a torque the feet can take: it keeps its pose exactly.
     sim.command_torque(0.8 * ardrone.hover_thrust_n, np.array([0.05, -0.02, 0.0]))
     sim.advance(1 * S)
     assert _landed(sim)
-    assert np.allclose(sim.truth.pos_ned_m, 0.0)
-    assert np.allclose(sim.truth.q_ned_frd, [1, 0, 0, 0])
+    assert np.array_equal(sim.truth.pos_ned_m, parked.pos_ned_m)
+    assert np.array_equal(sim.truth.q_ned_frd, parked.q_ned_frd)
     assert np.allclose(sim.measure().specific_force_frd_m_s2, [0, 0, -ardrone.gravity_m_s2])
     # More thrust than weight: it lifts off.
     sim.command_torque(1.3 * ardrone.hover_thrust_n, np.zeros(3))
@@ -209,17 +228,40 @@ def test_ground_contact_no_penetration_and_landed(ardrone: PlantParams) -> None:
     assert sim.truth.pos_ned_m[2] < -0.1
 
 
-def test_ground_contact_keeps_heading() -> None:
-    state = replace(
-        RigidBodyState.at_rest(np.array([0.0, 0.0, 0.01])),
-        q_ned_frd=quat_from_euler(0.2, -0.1, 1.0),
-        vel_ned_m_s=np.array([1.0, 0.0, 2.0]),
-    )
-    out, landed = ground_contact(state)
-    assert landed
-    assert out.pos_ned_m[2] == 0.0
-    assert np.allclose(out.q_ned_frd, quat_from_euler(0.0, 0.0, 1.0))
-    assert np.allclose(out.vel_ned_m_s, 0.0)
+def test_a_tilt_commanded_on_the_ground_pivots_on_the_feet(ardrone: PlantParams) -> None:
+    """The ground does not hold the vehicle level: 30 deg of roll asked for at 30 % thrust (too
+    little to fly) pivots it onto its two right feet, which stay on the ground."""
+    sim = Simulator(ardrone)
+    sim.command_attitude(quat_from_euler(math.radians(30.0), 0.0, 0.0), 0.3 * 9.81)
+    sim.advance(1 * S)
+    assert _landed(sim)
+    assert _tilt_deg(sim.truth) == pytest.approx(30.0, abs=3.0)
+    R = rotmat_from_quat(sim.truth.q_ned_frd)
+    right_feet = [0, 3]  # quad-x motors 1 (front right) and 4 (rear right)
+    feet = ardrone.rotor_positions_frd_m + np.array([0.0, 0.0, ardrone.contact_height_m])
+    down = (feet @ R.T + sim.truth.pos_ned_m)[:, 2]
+    assert np.allclose(down[right_feet], ardrone.contact_height_m, atol=1e-6)  # on the ground
+    assert np.all(down[[1, 2]] < ardrone.contact_height_m - 0.05)  # left feet in the air
+
+
+def test_past_its_tipping_angle_it_falls_over_and_stays(ardrone: PlantParams) -> None:
+    """Tipping angle atan(half span / contact height): below it the vehicle falls back on its
+    feet when the motors stop, past it over onto its side or back, where it stays."""
+    d = ardrone.arm_length_m / math.sqrt(2.0)
+    tip = math.atan2(d, ardrone.contact_height_m)
+    for start, side in ((tip - 0.15, False), (tip + 0.15, True)):
+        # Balanced on its two right feet at `start` of roll, still, motors off.
+        q = quat_from_euler(start, 0.0, 0.0)
+        R = rotmat_from_quat(q)
+        foot = np.array([0.0, d, ardrone.contact_height_m])
+        pos = np.array([0.0, 0.0, ardrone.contact_height_m]) - R @ foot
+        sim = Simulator(ardrone, initial_state=replace(RigidBodyState.at_rest(pos), q_ned_frd=q))
+        sim.command_motors_off()
+        sim.advance(3 * S)
+        assert _landed(sim)
+        assert np.allclose(sim.truth.omega_frd_rad_s, 0.0, atol=1e-6)
+        tilt = _tilt_deg(sim.truth)
+        assert tilt > 89.0 if side else tilt < 0.5
 
 
 def test_rk4_is_fourth_order(ardrone: PlantParams) -> None:
@@ -353,7 +395,7 @@ def test_batch_matches_single_vehicle_steps(ardrone: PlantParams) -> None:
         for _ in range(50):
             prev = single
             single = rk4_step(single, cmds[i], ardrone, 1e-3, wind)
-            single, _ = ground_contact(single, prev)
+            single, _ = ground_contact(single, ardrone, prev)
         got = batch.state.vehicle(i)
         for a, b in (
             (got.pos_ned_m, single.pos_ned_m),

@@ -228,22 +228,39 @@ def test_rate_integrators_do_not_wind_up_while_landed() -> None:
     assert abs(sim.truth.pos_ned_m[1]) < 0.05  # and drifts it ~0.3 m sideways
 
 
-def test_a_hop_off_the_ground_is_not_handed_a_tilt_at_once() -> None:
-    """Land-detector hysteresis: for GROUND_CONTACT_HOLD_S after lift-off the emulated
-    autopilot still levels the setpoint, so a vehicle asked for a steep tilt while barely
-    airborne climbs clear of the ground instead of losing collective thrust to the mixer."""
+def test_the_autopilot_decides_when_the_rate_integrators_freeze() -> None:
+    """`freeze_rate_integrators(False)` (an autopilot whose land detector says "flying") lets
+    them wind up against the ground: the same lift-off as above then tips the vehicle."""
     import numpy as np
 
     from sitl_plant.params import load_plant_params
-    from sitl_plant.simulator import GROUND_CONTACT_HOLD_S, Simulator
-    from trajectories.rotations import quat_from_euler
+    from sitl_plant.simulator import Simulator
+    from trajectories.rotations import quat_from_euler, tilt_angle_rad
 
-    params = load_plant_params("ardrone").perturbed(1.2, np.array([1.2, 1.2, 1.0]))
+    params = load_plant_params("ardrone")
     sim = Simulator(params)
-    # A 35 deg roll at full throttle from the ground: feasible in the air (1.2 m g / cos 35 deg
-    # < F_max) but it saturates the mixer if commanded the instant the vehicle leaves the ground.
-    roll_sp = quat_from_euler(np.radians(35.0), 0.0, 0.0)
-    sim.command_attitude(roll_sp, params.max_collective_thrust_n)
-    sim.advance(int(3 * GROUND_CONTACT_HOLD_S * 1e9))
-    assert not sim.landed
-    assert sim.truth.pos_ned_m[2] < -0.1
+    sim.freeze_rate_integrators(False)
+    sim.command_attitude(quat_from_euler(np.radians(10.0), 0.0, 0.0), 0.3 * params.hover_thrust_n)
+    sim.advance(2_000_000_000)
+    assert sim.landed
+    sim.command_attitude(np.array([1.0, 0.0, 0.0, 0.0]), 1.3 * params.hover_thrust_n)
+    max_tilt_deg = 0.0
+    for _ in range(1000):
+        sim.advance(1_000_000)
+        max_tilt_deg = max(max_tilt_deg, float(np.degrees(tilt_angle_rad(sim.truth.q_ned_frd))))
+    assert max_tilt_deg > 2.0
+
+
+def test_a_simulator_can_start_on_a_vehicle_that_has_been_up_for_a_while() -> None:
+    """`start_ns`: the vehicle clock at creation (an autopilot booted minutes ago)."""
+    from sitl_plant.params import load_plant_params
+    from sitl_plant.simulator import Simulator
+
+    params = load_plant_params("ardrone")
+    sim = Simulator(params, start_ns=3_600_123_000_000)
+    assert sim.t_ns == sim.start_ns == 3_600_123_000_000
+    sim.advance(2_500_000)
+    assert sim.t_ns == 3_600_125_000_000 and sim.pending_ns == 500_000
+    assert sim.measure().t_ns == sim.t_ns
+    with pytest.raises(ValueError, match="start_ns"):
+        Simulator(params, start_ns=-1)
