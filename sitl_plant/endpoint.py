@@ -18,23 +18,27 @@ from __future__ import annotations
 import contextlib
 import math
 import multiprocessing
+import random
 import selectors
 import signal
 import socket
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_plant.environment import NoiseConfig, WindConfig
+from sitl_plant.estimator import Estimator, EstimatorConfig
 from sitl_plant.link_impairment import ImpairedLink, ImpairmentConfig
 from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.personality import PERSONALITIES, Personality
 from sitl_plant.personality.base import TICK_MESSAGES, emulator_param_specs
+from sitl_plant.personality.telemetry import GPS_FIELD_LLA
 from sitl_plant.simulator import Simulator
 from sitl_plant.vehicle_clock import RealtimeClock
 
@@ -47,6 +51,20 @@ DEFAULT_NOISE = NoiseConfig(
 )
 LOCKSTEP_TICKS = TICK_MESSAGES | {"SYSTEM_TIME"}
 _STARTUP_PARAMS = ("SIM_MASS_PCT", "SIM_INERTIA_PCT", "SIM_NOISE", "SIM_WIND_N", "SIM_WIND_E")
+UPTIME_RANGE_S = (120.0, 7200.0)
+"""Where `boot_uptime_s=None` draws the vehicle clock at start from (minutes to hours)."""
+EKF_WARMUP_DEFAULT_S = {"ardupilot": 40.0, "px4": 5.0}
+"""`ekf_warmup_s=None`: ArduCopter SITL ~40 s (observed, DESIGN.md §4); PX4 SIH a few seconds
+(SITL's EKF2_REQ_GPS_H = 0.5 s, see sitl_plant/estimator.py)."""
+
+LENIENT_SETTINGS: MappingProxyType[str, Any] = MappingProxyType(
+    {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true"}
+)
+"""The settings that reproduce the emulator before it was made as hard as the autopilots
+(issue 10): vehicle clock at 0, estimator ready at start, hover parameter = the true hover
+thrust. `EmulatorConfig(**LENIENT_SETTINGS, ...)` for clients that cannot cope yet; everything
+else hardened (ground physics, spool-up, land detectors, angle boost) is fidelity, not an
+option, and stays on."""
 
 
 class EmulatorError(ValueError):
@@ -78,6 +96,17 @@ class EmulatorConfig:
     compid: int = 1
     log_path: str | None = None  # MCAP truth + wire log (sitl_plant/truth_log.py)
     log_rate_hz: float = 50.0  # truth samples per vehicle second
+    # Vehicle clock (s since boot) at emulator start; None = drawn from the seed in
+    # UPTIME_RANGE_S (a vehicle that has been up for minutes to hours, never 0).
+    boot_uptime_s: float | None = None
+    # Vehicle s after start before the estimator has a position (and, with GPS, an EKF origin);
+    # None = the personality's default (EKF_WARMUP_DEFAULT_S).
+    ekf_warmup_s: float | None = None
+    gps: bool = True  # False: motion capture, the EKF origin only from SET_GPS_GLOBAL_ORIGIN
+    # MPC_THR_HOVER / MOT_THST_HOVER: "configured" (nominal vehicle) or "true" (the truth's).
+    hover_param: Literal["configured", "true"] = "configured"
+    estimator_error: bool = False  # correlated position/velocity/heading errors (estimator.py)
+    battery_sag_pct_per_min: float = 0.0  # thrust per command lost per armed minute
 
     def __post_init__(self) -> None:
         if self.autopilot not in PERSONALITIES:
@@ -91,11 +120,34 @@ class EmulatorConfig:
                 raise EmulatorError(f"perturb-{name} {pct!r} %: must be > -90")
         if not (math.isfinite(self.log_rate_hz) and 0.0 < self.log_rate_hz <= 10_000):
             raise EmulatorError(f"log rate {self.log_rate_hz!r} Hz: need 0 < rate <= 1e4")
+        up = self.boot_uptime_s
+        if up is not None and not (math.isfinite(up) and 0.0 <= up <= 1e7):
+            raise EmulatorError(f"uptime {up!r} s: need 0 <= s <= 1e7")
+        w = self.ekf_warmup_s
+        if w is not None and not (math.isfinite(w) and 0.0 <= w <= 86_400.0):
+            raise EmulatorError(f"ekf warm-up {w!r} s: need 0 <= s <= 86400")
+        if self.hover_param not in ("configured", "true"):
+            raise EmulatorError(f"hover param {self.hover_param!r}: expected configured or true")
+        sag = self.battery_sag_pct_per_min
+        if not (math.isfinite(sag) and 0.0 <= sag <= 100.0):
+            raise EmulatorError(f"battery sag {sag!r} %/min: need 0 <= pct <= 100")
         parse_url(self.listen)
 
     @property
     def lockstep_period_ns(self) -> int:
         return round(1e9 / self.lockstep_rate_hz)
+
+    def uptime_s(self) -> float:
+        """The vehicle clock at start (s): the configured one, else drawn from the seed."""
+        if self.boot_uptime_s is not None:
+            return self.boot_uptime_s
+        return random.Random(f"uptime:{self.seed}").uniform(*UPTIME_RANGE_S)
+
+    def warmup_s(self) -> float:
+        """Estimator warm-up (s after start): the configured one, else the personality's."""
+        if self.ekf_warmup_s is not None:
+            return self.ekf_warmup_s
+        return EKF_WARMUP_DEFAULT_S[self.autopilot]
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -271,6 +323,8 @@ class Emulator:
                 )
             except ValueError as exc:
                 raise EmulatorError(f"wind: {exc}") from None
+        dt_ns = max(1, round(1e9 / config.physics_rate_hz))
+        start_ns = round(config.uptime_s() * 1e9 / dt_ns) * dt_ns  # on the physics grid
         try:
             self.sim = Simulator(
                 self.truth,
@@ -279,9 +333,20 @@ class Emulator:
                 wind=wind_cfg,
                 noise=DEFAULT_NOISE if noise_on else None,
                 seed=config.seed,
+                start_ns=start_ns,
             )
         except ValueError as exc:
             raise EmulatorError(str(exc)) from None
+        estimator = Estimator(
+            EstimatorConfig(
+                warmup_s=config.warmup_s(),
+                gps=config.gps,
+                error=config.estimator_error,
+                seed=config.seed,
+            ),
+            start_ns,
+            GPS_FIELD_LLA,
+        )
         cls = PERSONALITIES[config.autopilot]
         startup = {
             "SIM_MASS_PCT": mass_pct,
@@ -301,6 +366,12 @@ class Emulator:
             "SIM_JITTER_MS": config.uplink.jitter_ns / 1e6,
             "SIM_DUP": config.uplink.duplicate,
             "SIM_CUT": 1.0 if config.uplink.cut else 0.0,
+            "SIM_HOVER_TRUE": 1.0 if config.hover_param == "true" else 0.0,
+            "SIM_BAT_SAG": config.battery_sag_pct_per_min,
+            "SIM_EKF_WARMUP": config.warmup_s(),
+            "SIM_GPS": 1.0 if config.gps else 0.0,
+            "SIM_EST_ERR": 1.0 if config.estimator_error else 0.0,
+            "SIM_UPTIME": start_ns * 1e-9,
         }
         startup.update(overrides)
         self._startup_params = startup
@@ -312,11 +383,17 @@ class Emulator:
                 compid=config.compid,
                 param_overrides=startup,
                 emulator_params=emulator_param_specs(),
+                estimator=estimator,
             )
         except ValueError as exc:
             raise EmulatorError(str(exc)) from None
-        self.uplink: ImpairedLink[Any] = ImpairedLink(config.uplink, config.seed * 2 + 1)
-        self.downlink: ImpairedLink[bytes] = ImpairedLink(config.downlink, config.seed * 2 + 2)
+        # Cut windows are given in vehicle seconds after the emulator's start.
+        self.uplink: ImpairedLink[Any] = ImpairedLink(
+            _shift_cuts(config.uplink, start_ns), config.seed * 2 + 1
+        )
+        self.downlink: ImpairedLink[bytes] = ImpairedLink(
+            _shift_cuts(config.downlink, start_ns), config.seed * 2 + 2
+        )
         self.personality.param_listeners.append(self._param_changed)
         self.t_ns = self.sim.t_ns
         self.stats = EndpointStats()
@@ -552,7 +629,7 @@ class Emulator:
         if self.config.lockstep and name == "HEARTBEAT":
             # Vehicle time may stand still: answer a GCS heartbeat so clients can connect.
             self.personality.send(self.personality.msg_heartbeat())
-        self.uplink.submit(msg, self.t_ns)
+        self.uplink.submit(msg, self.t_ns, len(msg.get_msgbuf()))
         self._deliver_uplink()
         self._drain_outbox()
         if self.config.lockstep and name in LOCKSTEP_TICKS:
@@ -577,7 +654,7 @@ class Emulator:
             self.outgoing.extend(outbox)
         outbox.clear()
         for packet in self._collector.packets:
-            self.downlink.submit(packet, self.t_ns)
+            self.downlink.submit(packet, self.t_ns, len(packet))
         self._collector.packets.clear()
 
     def _flush(self) -> None:
@@ -616,9 +693,14 @@ class Emulator:
 
 
 def _replace(cfg: ImpairmentConfig, **changes: Any) -> ImpairmentConfig:
-    from dataclasses import replace
-
     return replace(cfg, **changes)
+
+
+def _shift_cuts(cfg: ImpairmentConfig, start_ns: int) -> ImpairmentConfig:
+    """Cut windows relative to the emulator's start, on the vehicle clock."""
+    if not cfg.cuts_ns or start_ns == 0:
+        return cfg
+    return replace(cfg, cuts_ns=tuple((a + start_ns, b + start_ns) for a, b in cfg.cuts_ns))
 
 
 def main_loop(config: EmulatorConfig) -> int:

@@ -1,13 +1,20 @@
-"""Seeded link impairment for one direction: loss, delay, jitter, duplication and cuts.
+"""Seeded link impairment for one direction: loss, delay, jitter, duplication, cuts and a
+serial radio's bandwidth.
 
 Time is whatever clock the caller passes (the emulator passes vehicle nanoseconds in both
 real-time and lockstep mode, so impaired runs stay deterministic). Packets are opaque
-(bytes or decoded messages).
+(bytes or decoded messages); the bandwidth limit needs their size in bytes.
+
+Bandwidth (`bandwidth_bytes_s`, e.g. 5760 for a 57600 baud SiK radio: 10 bits per byte on the
+serial line): packets leave one after another at that rate, each taking size / bandwidth; a
+packet that would have to wait behind more than `queue_bytes` of earlier ones is dropped, like
+a SiK radio's full transmit buffer. Delay and jitter come on top of the serialisation.
 """
 
 from __future__ import annotations
 
 import heapq
+import math
 import random
 from dataclasses import dataclass, field
 from typing import Generic, TypeVar
@@ -29,6 +36,8 @@ class ImpairmentConfig:
     duplicate: float = 0.0
     cut: bool = False
     cuts_ns: tuple[tuple[int, int], ...] = field(default_factory=tuple)
+    bandwidth_bytes_s: float | None = None  # None = unlimited
+    queue_bytes: int = 2048  # transmit buffer in front of the bandwidth limit (ours)
 
     def __post_init__(self) -> None:
         for name in ("loss", "duplicate"):
@@ -40,6 +49,11 @@ class ImpairmentConfig:
         for start, end in self.cuts_ns:
             if end < start:
                 raise ValueError(f"cut window ({start}, {end}) ends before it starts")
+        bw = self.bandwidth_bytes_s
+        if bw is not None and not (math.isfinite(bw) and bw > 0.0):
+            raise ValueError(f"bandwidth {bw!r} bytes/s: must be finite and > 0")
+        if self.queue_bytes < 0:
+            raise ValueError(f"queue {self.queue_bytes!r} bytes: must be >= 0")
 
     @property
     def is_transparent(self) -> bool:
@@ -50,6 +64,7 @@ class ImpairmentConfig:
             and self.duplicate == 0.0
             and not self.cut
             and not self.cuts_ns
+            and self.bandwidth_bytes_s is None
         )
 
 
@@ -59,6 +74,7 @@ class ImpairmentStats:
     lost: int
     duplicated: int
     delivered: int
+    overflowed: int = 0  # dropped at the full transmit queue (bandwidth limit)
 
 
 class ImpairedLink(Generic[T]):
@@ -76,6 +92,8 @@ class ImpairedLink(Generic[T]):
         self._lost = 0
         self._duplicated = 0
         self._delivered = 0
+        self._overflowed = 0
+        self._busy_until_ns = 0  # end of the last serialised transmission
 
     def _is_cut(self, now_ns: int) -> bool:
         if self.config.cut:
@@ -87,8 +105,9 @@ class ImpairedLink(Generic[T]):
         extra = self._rng.randint(0, jitter) if jitter > 0 else 0
         return self.config.delay_ns + extra
 
-    def submit(self, packet: T, now_ns: int) -> None:
-        """Offer a packet sent at `now_ns`; it may be dropped, delayed or doubled."""
+    def submit(self, packet: T, now_ns: int, size_bytes: int = 0) -> None:
+        """Offer a packet of `size_bytes` sent at `now_ns`; it may be dropped (cut, loss, full
+        transmit queue), serialised, delayed or doubled."""
         self._submitted += 1
         cfg = self.config
         if self._is_cut(now_ns) or (cfg.loss > 0.0 and self._rng.random() < cfg.loss):
@@ -99,8 +118,24 @@ class ImpairedLink(Generic[T]):
             copies = 2
             self._duplicated += 1
         for _ in range(copies):
-            heapq.heappush(self._queue, (now_ns + self._delay(), self._seq, packet))
+            sent_ns = self._serialise(now_ns, size_bytes)
+            if sent_ns is None:
+                self._overflowed += 1
+                continue
+            heapq.heappush(self._queue, (sent_ns + self._delay(), self._seq, packet))
             self._seq += 1
+
+    def _serialise(self, now_ns: int, size_bytes: int) -> int | None:
+        """When the packet has left the radio (None: dropped at the full queue)."""
+        bw = self.config.bandwidth_bytes_s
+        if bw is None:
+            return now_ns
+        backlog_bytes = max(0, self._busy_until_ns - now_ns) * bw * 1e-9
+        if backlog_bytes > self.config.queue_bytes:
+            return None
+        start = max(now_ns, self._busy_until_ns)
+        self._busy_until_ns = start + math.ceil(size_bytes * 1e9 / bw)
+        return self._busy_until_ns
 
     def pop_due(self, now_ns: int) -> list[T]:
         """Packets whose delivery time has come, in delivery order."""
@@ -115,4 +150,6 @@ class ImpairedLink(Generic[T]):
 
     @property
     def stats(self) -> ImpairmentStats:
-        return ImpairmentStats(self._submitted, self._lost, self._duplicated, self._delivered)
+        return ImpairmentStats(
+            self._submitted, self._lost, self._duplicated, self._delivered, self._overflowed
+        )

@@ -328,8 +328,9 @@ class ContactCoeffs(NamedTuple):
     The vehicle stands on four feet `contact_height_m` below the centre of mass under the rotor
     hubs; the tops of the four motors, half that height above the centre of mass (our choice),
     are contact points too, so a vehicle on its side rests on a foot and a motor on each of two
-    arms (stable: the centre of mass lies between them) and one on its back rests on its motors. The world frame has its origin where the centre of mass
-    rests when the vehicle stands level, so the ground plane is at down = contact_height_m.
+    arms (stable: the centre of mass lies between them) and one on its back rests on its motors.
+    The world frame has its origin where the centre of mass rests when the vehicle stands
+    level, so the ground plane is at down = contact_height_m.
     """
 
     points: tuple[tuple[float, float, float], ...]  # body FRD contact points (m)

@@ -12,11 +12,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from sitl_plant.estimator import Estimator, EstimatorConfig, EstimatorStatus, yaw_rotated
 from sitl_plant.params import PlantParams
 from sitl_plant.params_store import (
     MAV_PARAM_TYPE_INT32,
@@ -25,22 +26,23 @@ from sitl_plant.params_store import (
     ParamSpec,
     ParamStore,
 )
+from sitl_plant.personality.telemetry import (
+    GPS_FIELD_LLA,
+    HOME_ALT_AMSL_M,
+    MSG_ID_DEBUG_FLOAT_ARRAY,
+    Telemetry,
+    lat_lon_alt,
+)
 from sitl_plant.position_control import (
     PositionControlConfig,
     PositionController,
     PositionTarget,
 )
 from sitl_plant.simulator import Measurement
-from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler, rotmat_from_quat
+from trajectories.rotations import FloatArray, quat_from_euler, rotmat_from_quat
 
-# Home: PX4 SITL's default field near Zurich (Irchel park), also used for ArduPilot.
-HOME_LAT_DEG = 47.397742
-HOME_LON_DEG = 8.545594
-HOME_ALT_AMSL_M = 488.0
-EARTH_RADIUS_M = 6_378_137.0
-UNIX_EPOCH_AT_BOOT_US = 1_704_067_200_000_000  # 2024-01-01T00:00:00Z: deterministic wall time
+__all__ = ["HOME_ALT_AMSL_M", "MSG_ID_DEBUG_FLOAT_ARRAY", "lat_lon_alt"]
 
-EMULATOR_VENDOR_ID = 0xF1A7  # AUTOPILOT_VERSION.vendor_id: the agreed "this is sitl-plant" marker
 CONTROL_PERIOD_NS = 4_000_000  # autopilot navigation/failsafe loop: 250 Hz
 MIN_MESSAGE_INTERVAL_US = 1000  # SET_MESSAGE_INTERVAL honoured up to 1 kHz
 SETPOINT_STREAM_GAP_NS = 500_000_000  # a gap > 0.5 s (below 2 Hz) breaks a setpoint stream
@@ -69,6 +71,14 @@ class SimulatorLike(Protocol):
     def command_rates(self, omega_frd_rad_s: FloatArray, thrust_n: float) -> None: ...
 
     def command_motors_off(self) -> None: ...
+
+    def freeze_rate_integrators(self, frozen: bool | None) -> None: ...
+
+    @property
+    def landed(self) -> bool: ...
+
+    @property
+    def truth(self) -> Any: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,7 +124,7 @@ def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
-class Personality:
+class Personality(Telemetry):
     """Common autopilot behaviour; PX4 and ArduPilot subclasses fill in the differences."""
 
     AUTOPILOT_ID: int = mav.MAV_AUTOPILOT_GENERIC
@@ -133,31 +143,33 @@ class Personality:
         compid: int = 1,
         param_overrides: dict[str, float] | None = None,
         emulator_params: list[ParamSpec] | None = None,
+        estimator: Estimator | None = None,
     ) -> None:
         self.sim = sim
         self.truth = truth
         self.sysid = sysid
         self.compid = compid
         self.outbox: list[Any] = []
+        overrides = dict(param_overrides or {})
+        # The vehicle file's nominal mass: the truth is (1 + SIM_MASS_PCT/100) times it.
+        self._mass_scale = 1.0 + overrides.get("SIM_MASS_PCT", 0.0) / 100.0
         self.params = ParamStore(
             self.param_specs()
             + (emulator_param_specs() if emulator_params is None else list(emulator_params)),
             "px4" if self.PARAM_ENCODING == "px4" else "ardupilot",
         )
-        for name, value in (param_overrides or {}).items():
+        for name, value in overrides.items():
             try:
                 self.params.set(name, value, force=True)
             except ParamError as exc:
                 raise ValueError(f"--param {name}={value:g}: {exc}") from None
         if (
             self.HOVER_PARAM in self.params
-            and "SIM_HOVER_NOM" in self.params
-            and self.params.get_int("SIM_HOVER_NOM") == 1
-            and self.HOVER_PARAM not in (param_overrides or {})
+            and self.params.get_int("SIM_HOVER_TRUE") == 1
+            and self.HOVER_PARAM not in overrides
         ):
-            # Publish the nominal (unperturbed) hover thrust instead of the truth's.
-            nominal = self.truth_hover_norm() / (1.0 + self.params.get("SIM_MASS_PCT") / 100.0)
-            self.params.set(self.HOVER_PARAM, round(nominal, 4), force=True)
+            # Publish the true (perturbed) hover thrust instead of the configured one.
+            self.params.set(self.HOVER_PARAM, round(self.truth_hover_norm(), 4), force=True)
         self.param_listeners: list[Callable[[str, float], None]] = []
         self.params.on_change(self._param_changed)
 
@@ -165,9 +177,19 @@ class Personality:
         self.mode = self.boot_mode()
         self.failsafe = False
         self.t_ns = sim.t_ns
+        self.t_start_ns = sim.t_ns  # vehicle time when the emulator started
+        self.estimator = estimator or Estimator(EstimatorConfig(), sim.t_ns, GPS_FIELD_LLA)
+        self.est: EstimatorStatus = self.estimator.status(self.t_ns)
+        self._texts_done: set[str] = set()
+        self._origin_texts_done = False
+        if self.estimator.config.warmup_s <= 0.0:  # converged before the emulator started
+            self._texts_done = set(self.estimator.milestones_s())
+            self._origin_texts_done = self.estimator.config.gps
         self._meas: Any = sim.measure()
         self.home_ned_m = np.array(self._meas.pos_ned_m, dtype=float)
+        self.home_set = False
         self._armed_at_ns = 0
+        self._armed_time_ns = 0  # total armed time (battery sag)
         self._flew_since_arm = False
         self._landed_since_ns: int | None = None
         self._next_control_ns = self.t_ns
@@ -183,6 +205,7 @@ class Personality:
         self.gcs_sysid = 255
         self.gcs_compid = 190
         self._last_attitude_target: tuple[FloatArray, FloatArray, float] | None = None
+        self._last_thrust_cmd = 0.0  # collective command last handed to the motors (0..1)
         self._climb_int = 0.0
         self._applied: InnerSetpoint | None = None
         self.pos_ctrl = PositionController(
@@ -193,6 +216,7 @@ class Personality:
         self.streams: dict[int, Stream] = {}
         for msg_id, rate_hz in self.default_streams().items():
             self._set_stream(msg_id, rate_hz)
+        self.update_estimator_state()
         self.enter_mode(self.mode, announce=False)
 
     # ------------------------------------------------------------------ subclass hooks
@@ -248,6 +272,11 @@ class Personality:
         """None if arming is allowed, else the STATUSTEXT reason."""
         return None
 
+    def estimator_texts(self) -> dict[str, list[str]]:
+        """STATUSTEXTs the autopilot sends when the estimator reaches a warm-up milestone
+        ("attitude", "gps_detected", "gps_fix", "position", "origin"); none by default."""
+        return {}
+
     def disarm_delay_ns(self) -> int | None:
         """Auto-disarm after this long landed (None = never)."""
         return None
@@ -290,10 +319,23 @@ class Personality:
         """
         return self.truth.hover_thrust_n / self.truth.max_collective_thrust_n
 
+    def configured_hover_norm(self) -> float:
+        """The hover thrust of the vehicle as configured (the vehicle file's nominal mass): what
+        MPC_THR_HOVER / MOT_THST_HOVER say on a freshly set-up vehicle."""
+        return self.truth_hover_norm() / self._mass_scale
+
     def thrust_n(self, thrust_norm: float) -> float:
-        """Collective thrust for a normalised command: F = F_max * t, t clipped to [0, 1]."""
+        """Collective thrust for a normalised command: F = F_max * t * battery, t clipped to
+        [0, 1]. The battery factor (SIM_BAT_SAG) is not compensated: neither autopilot does by
+        default (PX4 MC_BAT_SCALE_EN = 0, ArduPilot MOT_BAT_VOLT_MAX = 0)."""
         t = min(1.0, max(0.0, float(thrust_norm)))
-        return t * self.truth.max_collective_thrust_n
+        return t * self.truth.max_collective_thrust_n * self.battery_fraction()
+
+    def battery_fraction(self) -> float:
+        """Thrust per command left after SIM_BAT_SAG %/min over the total armed time."""
+        sag = self.params.get("SIM_BAT_SAG") if "SIM_BAT_SAG" in self.params else 0.0
+        minutes = self._armed_time_ns / 60e9
+        return max(0.0, 1.0 - sag / 100.0 * minutes)
 
     @property
     def measurement(self) -> Any:
@@ -327,18 +369,82 @@ class Personality:
             self.pos_ctrl.config = self.pos_ctrl.config.with_hover(value)
 
     def estimator_not_ready(self) -> bool:
-        """SIM_EKF_OK = 0, or less than SIM_ARM_DELAY s of vehicle time since boot."""
+        """Legacy arming knobs: SIM_EKF_OK = 0, or less than SIM_ARM_DELAY s of vehicle time
+        since the emulator started (the estimator model proper is `self.est`)."""
         return (
             self.params.get_int("SIM_EKF_OK") == 0
-            or self.t_ns < self.params.get("SIM_ARM_DELAY") * 1e9
+            or self.t_ns - self.t_start_ns < self.params.get("SIM_ARM_DELAY") * 1e9
         )
-
-    def yaw_rad(self) -> float:
-        return euler_from_quat(self._meas.q_ned_frd)[2]
 
     @property
     def landed(self) -> bool:
+        """What the autopilot believes: its land detector (personalities), by default the
+        physical ground contact."""
+        return self.land_detected()
+
+    def land_detected(self) -> bool:
         return bool(self._meas.landed)
+
+    # ------------------------------------------------------------------ estimator
+    def update_estimator_state(self) -> None:
+        """Refresh `est` and react to warm-up milestones: texts, home, origin."""
+        est = self.estimator.status(self.t_ns)
+        self.est = est
+        elapsed = self.estimator.elapsed_s(self.t_ns)
+        due = [
+            key
+            for key, at_s in self.estimator.milestones_s().items()
+            if key not in self._texts_done and elapsed >= at_s
+        ]
+        if est.origin_lla is not None and not self._origin_texts_done:
+            self._origin_texts_done = True
+            due.insert(due.index("position") if "position" in due else len(due), "origin")
+            self.on_origin_set()
+        texts = self.estimator_texts() if due else {}
+        for key in due:
+            self._texts_done.add(key)
+            for text in texts.get(key, []):
+                self.statustext(mav.MAV_SEVERITY_INFO, text)
+        if not self.home_set and not self.armed and self.home_allowed():
+            self.set_home_here()
+
+    def home_allowed(self) -> bool:
+        """Whether the autopilot can set home now (both need a global position)."""
+        return self.est.global_position
+
+    def set_home_here(self) -> None:
+        self.home_ned_m = np.array(self._meas.pos_ned_m, dtype=float)
+        self.home_set = True
+
+    def on_origin_set(self) -> None:
+        """The EKF origin has just been set (GPS fusion started, or SET_GPS_GLOBAL_ORIGIN)."""
+
+    def position_ok(self) -> bool:
+        """Horizontal position usable for position-controlled flight."""
+        return self.est.local_position
+
+    # ------------------------------------------------------------------ output stage
+    def sim_attitude(self, q_est: FloatArray) -> FloatArray:
+        """An attitude setpoint in the autopilot's (estimated) frame as the truth tracks it:
+        turned back by the estimator's heading error."""
+        return yaw_rotated(q_est, -self.estimator.heading_bias_rad)
+
+    def out_attitude(self, q: FloatArray, thrust_norm: float, omega_ff: FloatArray) -> None:
+        """Hand an attitude + thrust command to the motors (personalities shape it)."""
+        self._last_thrust_cmd = min(max(float(thrust_norm), 0.0), 1.0)
+        self.sim.command_attitude(self.sim_attitude(q), self.thrust_n(thrust_norm), omega_ff)
+
+    def out_rates(self, omega: FloatArray, thrust_norm: float) -> None:
+        self._last_thrust_cmd = min(max(float(thrust_norm), 0.0), 1.0)
+        self.sim.command_rates(omega, self.thrust_n(thrust_norm))
+
+    def out_torque(self, thrust_norm: float, torque_frd_nm: FloatArray) -> None:
+        self._last_thrust_cmd = min(max(float(thrust_norm), 0.0), 1.0)
+        self.sim.command_torque(self.thrust_n(thrust_norm), torque_frd_nm)
+
+    def out_motors_off(self) -> None:
+        self._last_thrust_cmd = 0.0
+        self.sim.command_motors_off()
 
     def setpoint_stream_age_ns(self) -> int | None:
         """How long setpoints have been streaming without a gap, None if not streaming."""
@@ -464,31 +570,55 @@ class Personality:
                 "rtl_land", self._land_target(np.array(self.home_ned_m), self.yaw_rad())
             )
 
+    def nav_wants_up(self) -> bool:
+        """The navigator target asks to climb (a take-off, or a target well above)."""
+        nav = self._nav
+        if nav is None:
+            return False
+        target, meas = nav.target, self._meas
+        if nav.kind == "takeoff" and not nav.done:
+            return True
+        if math.isnan(target.pos_ned_m[2]):
+            return bool(target.vel_ff_ned_m_s[2] < -0.05)
+        return bool(target.pos_ned_m[2] < meas.pos_ned_m[2] - 0.3)
+
+    def nav_wants_down(self) -> bool:
+        """The navigator target asks to descend (landing, or a target below)."""
+        nav = self._nav
+        if nav is None:
+            return False
+        target, meas = nav.target, self._meas
+        if math.isnan(target.pos_ned_m[2]):
+            return bool(target.vel_ff_ned_m_s[2] > 0.05)
+        return bool(target.pos_ned_m[2] > meas.pos_ned_m[2] + 0.05)
+
+    def ground_idle(self, wants_up: bool) -> bool:
+        """Position modes: idle on the ground instead of flying (personalities: land detector)."""
+        return bool(self._meas.landed) and not wants_up
+
+    def shape_position_output(self, q: FloatArray, thrust_norm: float) -> tuple[FloatArray, float]:
+        """What the autopilot does to its own position controller's output (on the ground)."""
+        return q, thrust_norm
+
     def _fly_position(self, dt_s: float) -> None:
         """Run the position controller toward the navigator target (or idle on the ground)."""
         nav = self._nav
         if nav is None:
             return
-        target = nav.target
         meas = self._meas
-        wants_up = (
-            not math.isnan(target.pos_ned_m[2]) and target.pos_ned_m[2] < meas.pos_ned_m[2] - 0.3
-        ) or (math.isnan(target.pos_ned_m[2]) and target.vel_ff_ned_m_s[2] < -0.05)
-        if meas.landed and not wants_up:
+        if self.ground_idle(self.nav_wants_up()):
             self._idle_on_ground()
             self.pos_ctrl.reset(self.yaw_rad())
             return
-        cmd = self.pos_ctrl.update(dt_s, meas.pos_ned_m, meas.vel_ned_m_s, target)
-        self.sim.command_attitude(
-            cmd.q_ned_frd,
-            self.thrust_n(cmd.thrust_norm),
-            np.array([0.0, 0.0, cmd.yaw_rate_ff_rad_s]),
-        )
-        self._last_attitude_target = (cmd.q_ned_frd, np.zeros(3), cmd.thrust_norm)
+        cmd = self.pos_ctrl.update(dt_s, meas.pos_ned_m, meas.vel_ned_m_s, nav.target)
+        q, thrust = self.shape_position_output(cmd.q_ned_frd, cmd.thrust_norm)
+        self.out_attitude(q, thrust, np.array([0.0, 0.0, cmd.yaw_rate_ff_rad_s]))
+        self._last_attitude_target = (q, np.zeros(3), thrust)
 
     def _idle_on_ground(self) -> None:
+        """Motors at idle, attitude held level: no thrust (idle is thrust 0 for both)."""
         q = quat_from_euler(0.0, 0.0, self.yaw_rad())
-        self.sim.command_attitude(q, self.thrust_n(0.05), np.zeros(3))
+        self.out_attitude(q, 0.0, np.zeros(3))
 
     def _fly_setpoint(self, sp: InnerSetpoint, dt_s: float) -> None:
         """Apply an offboard/guided setpoint to the simulator."""
@@ -502,20 +632,20 @@ class Personality:
             return
         if sp.kind == "torque" and sp.torque_norm_frd is not None:
             torque = sp.torque_norm_frd * np.asarray(self.truth.max_torque_frd_nm, dtype=float)
-            self.sim.command_torque(self.thrust_n(sp.thrust_norm), torque)
+            self.out_torque(sp.thrust_norm, torque)
             return
         thrust_norm = sp.thrust_norm
         if not math.isfinite(thrust_norm):
             thrust_norm = self._climb_rate_thrust(sp, dt_s)
         if sp.kind == "rates":
-            self.sim.command_rates(sp.omega_frd_rad_s, self.thrust_n(thrust_norm))
+            self.out_rates(sp.omega_frd_rad_s, thrust_norm)
         elif sp.q_ned_frd is not None:
             omega_ff = sp.omega_frd_rad_s
             if sp.yaw_rate_world_rad_s != 0.0:
                 # rate_sp += q.inversed().dcm_z() * yawspeed: world z in body axes, current q.
                 e_z_frd = rotmat_from_quat(self._meas.q_ned_frd)[2, :]
                 omega_ff = omega_ff + e_z_frd * sp.yaw_rate_world_rad_s
-            self.sim.command_attitude(sp.q_ned_frd, self.thrust_n(thrust_norm), omega_ff)
+            self.out_attitude(sp.q_ned_frd, thrust_norm, omega_ff)
             self._last_attitude_target = (sp.q_ned_frd, omega_ff, thrust_norm)
 
     def _climb_rate_thrust(self, sp: InnerSetpoint, dt_s: float) -> float:
@@ -529,7 +659,7 @@ class Personality:
         cos_tilt = max(float(rotmat_from_quat(q)[2, 2]), 0.5)
         g = self.truth.gravity_m_s2
         thrust = self.hover_norm() * (g - acc_z) / (g * cos_tilt)
-        return min(max(thrust, 0.05), 1.0)
+        return min(max(thrust, 0.0), 1.0)
 
     # ------------------------------------------------------------------ time
     def next_event_ns(self) -> int:
@@ -545,6 +675,7 @@ class Personality:
         if t_ns >= self._next_control_ns:
             dt_s = CONTROL_PERIOD_NS * 1e-9
             self._refresh_measurement()
+            self.update_estimator_state()
             self.control_tick(dt_s)
             self._next_control_ns += CONTROL_PERIOD_NS
             if self._next_control_ns <= t_ns:
@@ -552,27 +683,16 @@ class Personality:
         self._emit_due(t_ns)
 
     def _refresh_measurement(self) -> None:
-        """Sense once per simulator time: control and telemetry at one instant agree."""
+        """Sense once per simulator time: control and telemetry at one instant agree. What the
+        autopilot senses is its estimator's output (`Estimator.apply`), never the bare truth."""
         if self._meas.t_ns != self.sim.t_ns:
-            self._meas = self.sim.measure()
+            self._meas = self.estimator.apply(self.sim.measure(), self.sim.t_ns, self.sim.landed)
 
     def control_tick(self, dt_s: float) -> None:
-        """One autopilot loop: landing/disarm logic, failsafes, then actuation."""
-        meas = self._meas
+        """One autopilot loop: landing/disarm logic, failsafes, actuation, detectors."""
         if self.armed:
-            if not meas.landed:
-                self._flew_since_arm = True
-                self._landed_since_ns = None
-            elif self._landed_since_ns is None:
-                self._landed_since_ns = self.t_ns
-            delay = self.disarm_delay_ns()
-            if (
-                delay is not None
-                and self._landed_since_ns is not None
-                and self.t_ns - self._landed_since_ns >= delay
-                and not self._wants_climb()
-            ):
-                self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
+            self._armed_time_ns += CONTROL_PERIOD_NS
+            self.auto_disarm_check()
         self.setpoint_loss_check()
         timeout = self.gcs_loss_timeout_ns()
         if (
@@ -585,6 +705,26 @@ class Personality:
             self._gcs_lost = True
             self.gcs_loss_action()
         self.actuate(dt_s)
+        self.after_actuate(dt_s)
+
+    def after_actuate(self, dt_s: float) -> None:
+        """Per-tick work after the motors got their command (land detectors, failure checks)."""
+
+    def auto_disarm_check(self) -> None:
+        """Disarm after `disarm_delay_ns` landed (the land detector), unless asked to climb."""
+        if not self.landed:
+            self._flew_since_arm = True
+            self._landed_since_ns = None
+            return
+        if self._landed_since_ns is None:
+            self._landed_since_ns = self.t_ns
+        delay = self.disarm_delay_ns()
+        if (
+            delay is not None
+            and self.t_ns - self._landed_since_ns >= delay
+            and not self._wants_climb()
+        ):
+            self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
 
     def _wants_climb(self) -> bool:
         nav = self._nav
@@ -599,18 +739,13 @@ class Personality:
 
     def actuate(self, dt_s: float) -> None:
         if not self.armed:
-            self.sim.command_motors_off()
+            self.out_motors_off()
             self._applied = None
             return
         if self.setpoint_allowed_mode() and self._setpoint is not None and self._nav_is_offboard():
-            sp = self._setpoint
-            fixed = (
-                sp.kind != "position"
-                and math.isfinite(sp.thrust_norm)
-                and sp.yaw_rate_world_rad_s == 0.0
-            )
-            if not (fixed and sp is self._applied):  # a fixed setpoint stays held by the sim
-                self._fly_setpoint(sp, dt_s)
+            # Re-applied every tick: the output stage depends on the current state (lean,
+            # battery, spool, estimator errors), not only on the setpoint.
+            self._fly_setpoint(self._setpoint, dt_s)
             return
         self._applied = None
         self._step_navigator(dt_s)
@@ -639,7 +774,8 @@ class Personality:
         self._armed_at_ns = self.t_ns
         self._flew_since_arm = not self.landed
         self._landed_since_ns = None
-        self.home_ned_m = np.array(self._meas.pos_ned_m, dtype=float)
+        if self.home_allowed():
+            self.set_home_here()  # both autopilots set home where they arm
         self.statustext(mav.MAV_SEVERITY_INFO, "Armed by GCS")
         self.on_armed()
         return int(mav.MAV_RESULT_ACCEPTED)
@@ -652,7 +788,7 @@ class Personality:
             return
         self.armed = False
         self.failsafe = False
-        self.sim.command_motors_off()
+        self.out_motors_off()
         self.statustext(mav.MAV_SEVERITY_INFO, text)
         self.on_disarmed()
 
@@ -758,8 +894,11 @@ class Personality:
             self.send(self.msg_autopilot_version())
             return None
         if cmd == mav.MAV_CMD_GET_HOME_POSITION:
+            home = self.msg_home_position()
+            if home is None:  # no home yet (no global position)
+                return int(mav.MAV_RESULT_FAILED)
             self.ack(cmd, int(mav.MAV_RESULT_ACCEPTED))
-            self.send(self.msg_home_position())
+            self.send(home)
             return None
         return int(mav.MAV_RESULT_UNSUPPORTED)
 
@@ -777,8 +916,8 @@ class Personality:
         if not _finite(msg_id_f, interval_us):
             return int(mav.MAV_RESULT_DENIED)
         msg_id = round(msg_id_f)
-        if msg_id not in self.MESSAGE_BUILDERS:
-            return int(mav.MAV_RESULT_DENIED)
+        if not self.streamable(msg_id):
+            return self.refuse_message_interval(msg_id)
         if interval_us < 0:
             self.streams.pop(msg_id, None)
             return int(mav.MAV_RESULT_ACCEPTED)
@@ -793,6 +932,14 @@ class Personality:
         self._set_stream(msg_id, 1e6 / interval_us)
         return int(mav.MAV_RESULT_ACCEPTED)
 
+    def streamable(self, msg_id: int) -> bool:
+        """Whether SET_MESSAGE_INTERVAL can schedule this message on this autopilot."""
+        return msg_id in self.MESSAGE_BUILDERS
+
+    def refuse_message_interval(self, msg_id: int) -> int:
+        """The answer to SET_MESSAGE_INTERVAL for a message the autopilot cannot stream."""
+        return int(mav.MAV_RESULT_DENIED)
+
     def _cmd_request_message(self, msg_id_f: float, param2: float) -> int | None:
         if not _finite(msg_id_f):
             return int(mav.MAV_RESULT_DENIED)
@@ -800,10 +947,13 @@ class Personality:
         if msg_id == mav.MAVLINK_MSG_ID_PARAM_VALUE:
             return int(mav.MAV_RESULT_UNSUPPORTED)
         builder = self.MESSAGE_BUILDERS.get(msg_id)
-        if builder is None:
+        if builder is None or not self.streamable(msg_id):
             return int(mav.MAV_RESULT_DENIED)
+        msg = getattr(self, builder)()
+        if msg is None:  # not available now (no position, no home, no origin)
+            return int(mav.MAV_RESULT_FAILED)
         self.ack(mav.MAV_CMD_REQUEST_MESSAGE, int(mav.MAV_RESULT_ACCEPTED))
-        self.send(getattr(self, builder)())
+        self.send(msg)
         return None
 
     def _set_stream(self, msg_id: int, rate_hz: float) -> None:
@@ -811,8 +961,10 @@ class Personality:
             self.streams.pop(msg_id, None)
             return
         interval = max(round(1e9 / rate_hz), MIN_MESSAGE_INTERVAL_US * 1000)
-        # Due times on the interval's grid so lockstep steps see exactly one per period.
-        first = (self.t_ns // interval + 1) * interval
+        # Due times on the interval's grid counted from the emulator's start, so lockstep steps
+        # (start + k periods) see exactly one per period whatever the vehicle's uptime.
+        since = self.t_ns - self.t_start_ns
+        first = self.t_start_ns + (since // interval + 1) * interval
         self.streams[msg_id] = Stream(interval, first)
 
     def _on_request_data_stream(self, msg: Any) -> None:
@@ -833,6 +985,28 @@ class Personality:
     def _on_timesync(self, msg: Any) -> None:
         if msg.tc1 == 0:
             self.send(mav.MAVLink_timesync_message(self.t_ns, msg.ts1))
+
+    def _on_set_gps_global_origin(self, msg: Any) -> None:
+        """SET_GPS_GLOBAL_ORIGIN: the EKF origin for a vehicle without GPS (ArduPilot
+        `GCS_Common.cpp` `handle_set_gps_global_origin` / `set_ekf_origin`: ignored once an
+        origin exists; PX4 `mavlink_receiver.cpp` -> ekf2 `setEkfGlobalOrigin`: ignored while GPS
+        is fused). Answered with GPS_GLOBAL_ORIGIN when taken."""
+        if not self.origin_accepts_reset() and self.est.origin_lla is not None:
+            return
+        if not self.est.attitude:
+            return  # the EKF has not started yet
+        lat, lon, alt = msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3
+        if self.estimator.set_origin(lat, lon, alt):
+            self._origin_texts_done = False
+            self._texts_done.discard("origin")
+            self.update_estimator_state()
+            origin = self.msg_gps_global_origin()
+            if origin is not None:
+                self.send(origin)
+
+    def origin_accepts_reset(self) -> bool:
+        """Whether a second SET_GPS_GLOBAL_ORIGIN moves an existing EKF origin."""
+        return False
 
     def _on_param_request_list(self, msg: Any) -> None:
         for name in self.params.names:
@@ -966,23 +1140,6 @@ class Personality:
         return InnerSetpoint("position", position=target)
 
     # ------------------------------------------------------------------ telemetry
-    MESSAGE_BUILDERS: ClassVar[dict[int, str]] = {
-        mav.MAVLINK_MSG_ID_HEARTBEAT: "msg_heartbeat",
-        mav.MAVLINK_MSG_ID_SYS_STATUS: "msg_sys_status",
-        mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: "msg_extended_sys_state",
-        mav.MAVLINK_MSG_ID_HOME_POSITION: "msg_home_position",
-        mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: "msg_autopilot_version",
-        mav.MAVLINK_MSG_ID_SYSTEM_TIME: "msg_system_time",
-        mav.MAVLINK_MSG_ID_ATTITUDE: "msg_attitude",
-        mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: "msg_attitude_quaternion",
-        mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: "msg_local_position_ned",
-        mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: "msg_global_position_int",
-        mav.MAVLINK_MSG_ID_ODOMETRY: "msg_odometry",
-        mav.MAVLINK_MSG_ID_HIGHRES_IMU: "msg_highres_imu",
-        mav.MAVLINK_MSG_ID_ATTITUDE_TARGET: "msg_attitude_target",
-        mav.MAVLINK_MSG_ID_GPS_RAW_INT: "msg_gps_raw_int",
-    }
-
     def _emit_due(self, t_ns: int) -> None:
         fresh = False
         for msg_id, stream in list(self.streams.items()):
@@ -990,179 +1147,12 @@ class Personality:
                 if not fresh:
                     self._refresh_measurement()
                     fresh = True
-                self.send(getattr(self, self.MESSAGE_BUILDERS[msg_id])())
+                msg = getattr(self, self.MESSAGE_BUILDERS[msg_id])()
+                if msg is not None:  # None: the autopilot would not send it now
+                    self.send(msg)
                 stream.next_due_ns += stream.interval_ns
                 if stream.next_due_ns <= t_ns:  # fell behind: skip, never burst
                     stream.next_due_ns = (t_ns // stream.interval_ns + 1) * stream.interval_ns
-
-    def system_status(self) -> int:
-        if self.failsafe:
-            return int(mav.MAV_STATE_CRITICAL)
-        return int(mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY)
-
-    def msg_heartbeat(self) -> Any:
-        base = self.base_mode_flags()
-        if self.armed:
-            base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
-        return mav.MAVLink_heartbeat_message(
-            mav.MAV_TYPE_QUADROTOR, self.AUTOPILOT_ID, base, self.custom_mode(),
-            self.system_status(), 3,
-        )  # fmt: skip
-
-    def _sensor_bits(self) -> int:
-        bits = (
-            mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
-            | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-            | mav.MAV_SYS_STATUS_SENSOR_3D_MAG
-            | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-            | mav.MAV_SYS_STATUS_SENSOR_GPS
-            | mav.MAV_SYS_STATUS_AHRS
-            | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-            | mav.MAV_SYS_STATUS_SENSOR_BATTERY
-        )
-        return int(bits)
-
-    def msg_sys_status(self) -> Any:
-        present = self._sensor_bits() | mav.MAV_SYS_STATUS_PREARM_CHECK
-        health = self._sensor_bits()
-        if self.arming_check() is None:
-            health |= mav.MAV_SYS_STATUS_PREARM_CHECK
-        return mav.MAVLink_sys_status_message(
-            present, present, health, 100, 16200, 500 if self.armed else 50, 100,
-            0, 0, 0, 0, 0, 0,
-        )  # fmt: skip
-
-    def landed_state(self) -> int:
-        if not self.armed or self.landed:
-            return int(mav.MAV_LANDED_STATE_ON_GROUND)
-        nav = self._nav
-        if nav is not None and nav.kind == "takeoff" and not nav.done:
-            return int(mav.MAV_LANDED_STATE_TAKEOFF)
-        if nav is not None and nav.kind in ("land", "rtl_land"):
-            return int(mav.MAV_LANDED_STATE_LANDING)
-        return int(mav.MAV_LANDED_STATE_IN_AIR)
-
-    def msg_extended_sys_state(self) -> Any:
-        return mav.MAVLink_extended_sys_state_message(
-            mav.MAV_VTOL_STATE_UNDEFINED, self.landed_state()
-        )
-
-    def _lat_lon_alt(self, pos_ned: FloatArray) -> tuple[int, int, int]:
-        lat = HOME_LAT_DEG + math.degrees(pos_ned[0] / EARTH_RADIUS_M)
-        lon = HOME_LON_DEG + math.degrees(
-            pos_ned[1] / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG)))
-        )
-        alt = HOME_ALT_AMSL_M - pos_ned[2]
-        return round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0)
-
-    def msg_home_position(self) -> Any:
-        lat, lon, alt = self._lat_lon_alt(self.home_ned_m)
-        h = self.home_ned_m
-        return mav.MAVLink_home_position_message(
-            lat, lon, alt, float(h[0]), float(h[1]), float(h[2]), [1.0, 0.0, 0.0, 0.0],
-            0.0, 0.0, 0.0, self.t_ns // 1000,
-        )  # fmt: skip
-
-    def msg_autopilot_version(self) -> Any:
-        return mav.MAVLink_autopilot_version_message(
-            self.capabilities(), self.flight_sw_version(), 0, 0, 0,
-            [0] * 8, [0] * 8, [0] * 8, EMULATOR_VENDOR_ID, 0x0011, 0x464C41545350_0001,
-        )  # fmt: skip
-
-    def msg_system_time(self) -> Any:
-        return mav.MAVLink_system_time_message(
-            UNIX_EPOCH_AT_BOOT_US + self.t_ns // 1000, (self.t_ns // 1_000_000) & 0xFFFFFFFF
-        )
-
-    def _boot_ms(self) -> int:
-        return (self.t_ns // 1_000_000) & 0xFFFFFFFF
-
-    def msg_attitude(self) -> Any:
-        m = self._meas
-        roll, pitch, yaw = euler_from_quat(m.q_ned_frd)
-        w = m.omega_frd_rad_s
-        return mav.MAVLink_attitude_message(
-            self._boot_ms(), roll, pitch, yaw, float(w[0]), float(w[1]), float(w[2])
-        )
-
-    def msg_attitude_quaternion(self) -> Any:
-        m = self._meas
-        q = m.q_ned_frd
-        w = m.omega_frd_rad_s
-        return mav.MAVLink_attitude_quaternion_message(
-            self._boot_ms(), float(q[0]), float(q[1]), float(q[2]), float(q[3]),
-            float(w[0]), float(w[1]), float(w[2]), [0.0, 0.0, 0.0, 0.0],
-        )  # fmt: skip
-
-    def msg_local_position_ned(self) -> Any:
-        m = self._meas
-        p, v = m.pos_ned_m, m.vel_ned_m_s
-        return mav.MAVLink_local_position_ned_message(
-            self._boot_ms(), float(p[0]), float(p[1]), float(p[2]),
-            float(v[0]), float(v[1]), float(v[2]),
-        )  # fmt: skip
-
-    def msg_global_position_int(self) -> Any:
-        m = self._meas
-        lat, lon, alt = self._lat_lon_alt(m.pos_ned_m)
-        rel = round((self.home_ned_m[2] - m.pos_ned_m[2]) * 1000.0)
-        v = m.vel_ned_m_s
-        hdg = math.degrees(self.yaw_rad()) % 360.0
-        return mav.MAVLink_global_position_int_message(
-            self._boot_ms(), lat, lon, alt, rel,
-            round(v[0] * 100), round(v[1] * 100), round(v[2] * 100), round(hdg * 100) % 36000,
-        )  # fmt: skip
-
-    def msg_gps_raw_int(self) -> Any:
-        m = self._meas
-        lat, lon, alt = self._lat_lon_alt(m.pos_ned_m)
-        v = m.vel_ned_m_s
-        return mav.MAVLink_gps_raw_int_message(
-            self.t_ns // 1000, 3, lat, lon, alt, 80, 120, round(math.hypot(v[0], v[1]) * 100),
-            65535, 14,
-        )  # fmt: skip
-
-    def msg_odometry(self) -> Any:
-        """ODOMETRY: pose in MAV_FRAME_LOCAL_NED, twist in MAV_FRAME_BODY_FRD (as PX4 sends).
-
-        The MAVLink spec puts vx/vy/vz in `child_frame_id`, so the velocity is the NED velocity
-        rotated into body FRD axes; angular rates are body FRD.
-        """
-        m = self._meas
-        p, q, w = m.pos_ned_m, m.q_ned_frd, m.omega_frd_rad_s
-        v_frd = rotmat_from_quat(q).T @ m.vel_ned_m_s
-        nan_cov = [math.nan] + [0.0] * 20
-        return mav.MAVLink_odometry_message(
-            self.t_ns // 1000, mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_FRD,
-            float(p[0]), float(p[1]), float(p[2]), [float(x) for x in q],
-            float(v_frd[0]), float(v_frd[1]), float(v_frd[2]),
-            float(w[0]), float(w[1]), float(w[2]), nan_cov, nan_cov, 0,
-            mav.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100,
-        )  # fmt: skip
-
-    def msg_highres_imu(self) -> Any:
-        m = self._meas
-        a, w = m.specific_force_frd_m_s2, m.omega_frd_rad_s
-        # Earth field near Zurich (~0.21 G north, 0.43 G down), rotated into the body.
-        mag_frd = rotmat_from_quat(m.q_ned_frd).T @ np.array([0.21, 0.01, 0.43])
-        alt = HOME_ALT_AMSL_M - float(m.pos_ned_m[2])
-        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
-        return mav.MAVLink_highres_imu_message(
-            self.t_ns // 1000, float(a[0]), float(a[1]), float(a[2]),
-            float(w[0]), float(w[1]), float(w[2]),
-            float(mag_frd[0]), float(mag_frd[1]), float(mag_frd[2]),
-            pressure_hpa, 0.0, alt, 25.0, 0x1FFF,
-        )  # fmt: skip
-
-    def msg_attitude_target(self) -> Any:
-        if self._last_attitude_target is None:
-            q, w, thrust = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3), 0.0
-        else:
-            q, w, thrust = self._last_attitude_target
-        return mav.MAVLink_attitude_target_message(
-            self._boot_ms(), 0, [float(x) for x in q], float(w[0]), float(w[1]), float(w[2]),
-            float(thrust) if math.isfinite(thrust) else 0.0,
-        )  # fmt: skip
 
 
 def _param_id(raw: Any) -> str:
@@ -1193,7 +1183,12 @@ def emulator_param_specs() -> list[ParamSpec]:
         ParamSpec("SIM_JITTER_MS", 0.0, f32, 0, 10_000, description="extra random delay, ms"),
         ParamSpec("SIM_DUP", 0.0, f32, 0, 1, description="duplication probability"),
         ParamSpec("SIM_CUT", 0, i32, 0, 1, description="1 = link cut (both directions)"),
-        ParamSpec("SIM_ARM_DELAY", 0.0, f32, 0, 3600, description="s before EKF allows arming"),
-        ParamSpec("SIM_EKF_OK", 1, i32, 0, 1, description="0 = estimator not ready"),
-        ParamSpec("SIM_HOVER_NOM", 0, i32, 0, 1, True, "1 = hover param from nominal mass"),
+        ParamSpec("SIM_ARM_DELAY", 0.0, f32, 0, 3600, description="s before arming is allowed"),
+        ParamSpec("SIM_EKF_OK", 1, i32, 0, 1, description="0 = arming refused (not ready)"),
+        ParamSpec("SIM_HOVER_TRUE", 0, i32, 0, 1, True, "1 = hover param = true hover thrust"),
+        ParamSpec("SIM_BAT_SAG", 0.0, f32, 0, 100, description="thrust lost, % per armed minute"),
+        ParamSpec("SIM_EKF_WARMUP", 0.0, f32, 0, 86400, True, "estimator warm-up, s (start-up)"),
+        ParamSpec("SIM_GPS", 1, i32, 0, 1, True, "0 = no GPS (motion capture; start-up)"),
+        ParamSpec("SIM_EST_ERR", 0, i32, 0, 1, True, "1 = estimator errors (start-up)"),
+        ParamSpec("SIM_UPTIME", 0.0, f32, 0, 1e7, True, "vehicle clock at start, s (start-up)"),
     ]

@@ -3,6 +3,13 @@
 Modes (custom_mode = main << 16 | sub << 24): POSCTL 3, OFFBOARD 6, AUTO 4 with sub TAKEOFF 2,
 LOITER (HOLD) 3, RTL 5, LAND 6. Offboard needs setpoints streaming at > 2 Hz for >= 1 s before
 the switch; losing them for COM_OF_LOSS_T switches to the COM_OBL_RC_ACT action.
+
+Ground handling follows PX4: the land detector (`px4_land_detector.py`, from
+MulticopterLandDetector.cpp) decides landed / maybe landed / ground contact; the rate
+integrators are frozen while maybe landed or landed (mc_rate_control); OFFBOARD attitude
+setpoints are flown as sent on the ground (nothing levels them); only PX4's own position
+control idles at maybe landed and levels in ground contact (MulticopterPositionControl
+`limit_thrust_during_landing`) and waits COM_SPOOLUP_TIME after arming before a take-off.
 """
 
 from __future__ import annotations
@@ -18,6 +25,13 @@ from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
 from sitl_plant.params_store import ParamSpec
 from sitl_plant.personality.base import HOME_ALT_AMSL_M, InnerSetpoint, Personality
 from sitl_plant.position_control import PositionTarget
+from sitl_plant.px4_land_detector import (
+    FailureDetector,
+    LandDetector,
+    LandDetectorInput,
+    LandDetectorParams,
+)
+from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler
 
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO = 1, 2, 3, 4
 MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 5, 6, 7
@@ -65,9 +79,24 @@ class Px4Personality(Personality):
     GCS_LOSS_TIMEOUT_PARAM = "COM_DL_LOSS_T"
 
     def param_specs(self) -> list[ParamSpec]:
-        hover = self.truth_hover_norm()
+        # The configured hover thrust: PX4's hover-thrust estimator starts from it and never
+        # writes it back (MulticopterHoverThrustEstimator.cpp), so it is never the truth.
+        hover = self.configured_hover_norm()
         return [
             ParamSpec("MPC_THR_HOVER", round(hover, 4), F32, 0.1, 0.8),
+            ParamSpec("MPC_USE_HTE", 1, I32, 0, 1),
+            ParamSpec("MPC_THR_MIN", 0.12, F32, 0.05, 1.0),
+            ParamSpec("MPC_MANTHR_MIN", 0.08, F32, 0.0, 1.0),
+            ParamSpec("LNDMC_TRIG_TIME", 1.0, F32, 0.1, 10.0),
+            ParamSpec("LNDMC_Z_VEL_MAX", 0.25, F32, 0.0, 10.0),
+            ParamSpec("LNDMC_XY_VEL_MAX", 1.5, F32, 0.0, 10.0),
+            ParamSpec("LNDMC_ROT_MAX", 20.0, F32, 0.1, 180.0),
+            ParamSpec("COM_SPOOLUP_TIME", 1.0, F32, 0.0, 5.0),
+            ParamSpec("COM_LKDOWN_TKO", 3.0, F32, -1.0, 5.0),
+            ParamSpec("FD_FAIL_R", 60, I32, 0, 180),
+            ParamSpec("FD_FAIL_P", 60, I32, 0, 180),
+            ParamSpec("COM_HOME_EN", 1, I32, 0, 1),
+            ParamSpec("MC_BAT_SCALE_EN", 0, I32, 0, 1),
             ParamSpec("THR_MDL_FAC", self.truth.thrust_model_factor, F32, 0.0, 1.0),
             ParamSpec("COM_OF_LOSS_T", 1.0, F32, 0.0, 60.0),
             ParamSpec("COM_OBL_RC_ACT", 0, I32, 0, 7),
@@ -160,6 +189,11 @@ class Px4Personality(Personality):
         return self.params.get("MPC_XY_CRUISE")
 
     # ---------------------------------------------------------------- arming & modes
+    HEALTH_FAILURES_TEXT = "Arming denied: Resolve system health failures first"
+    """Commander's one STATUSTEXT when a health/arming check fails (the details go out as
+    EVENT messages, not modelled): HealthAndArmingChecks, checks/modeCheck.cpp."""
+    GLOBAL_POSITION_MODES = frozenset({"HOLD", "TAKEOFF", "RTL", "LAND"})
+
     def arming_check(self) -> str | None:
         if self.estimator_not_ready():
             return self.EKF_NOT_READY_TEXT
@@ -167,7 +201,22 @@ class Px4Personality(Personality):
             return f"Arming denied: not possible in {self.mode_name()}"
         if self.mode == "OFFBOARD" and not self._offboard_available():
             return "Arming denied: no offboard signal"
+        if not self.mode_requirements_met():
+            return self.HEALTH_FAILURES_TEXT
         return None
+
+    def mode_requirements_met(self) -> bool:
+        """modeCheck.cpp: attitude for every mode, a global position for the AUTO modes
+        (HOLD, TAKEOFF, RTL, LAND), a local position for POSCTL and for OFFBOARD position
+        setpoints (offboardCheck.cpp); OFFBOARD attitude setpoints need the attitude only."""
+        est = self.est
+        if not est.attitude:
+            return False
+        if self.mode in self.GLOBAL_POSITION_MODES:
+            return est.global_position
+        if self.mode == "POSCTL" or (self.mode == "OFFBOARD" and self._setpoint_type == "position"):
+            return est.local_position
+        return True
 
     def disarm_delay_ns(self) -> int | None:
         seconds = self.params.get("COM_DISARM_LAND" if self._flew_since_arm else "COM_DISARM_PRFLT")
@@ -212,6 +261,7 @@ class Px4Personality(Personality):
         return self.request_mode(mode)
 
     def on_armed(self) -> None:
+        self._lockdown = False
         if self.mode == "TAKEOFF":
             self.start_takeoff(self._takeoff_alt_rel_m)
         elif self.mode in ("HOLD", "POSCTL"):
@@ -321,3 +371,146 @@ class Px4Personality(Personality):
             self.disarm("Disarmed by failsafe")
             return
         self.enter_mode(DLL_ACTIONS.get(action, "HOLD"), reason="Failsafe: no datalink")
+
+    # ---------------------------------------------------------------- ground handling
+    _lockdown = False
+    _takeoff_at_ns: int | None = None
+    _ld: LandDetector | None = None
+    _fd: FailureDetector | None = None
+
+    def land_detector(self) -> LandDetector:
+        if self._ld is None:
+            self._ld = LandDetector(self._land_detector_params())
+            self._fd = FailureDetector()
+        return self._ld
+
+    def _land_detector_params(self) -> LandDetectorParams:
+        g = self.params.get
+        return LandDetectorParams(
+            thr_min=g("MPC_THR_MIN"), thr_hover=g("MPC_THR_HOVER"), manthr_min=g("MPC_MANTHR_MIN"),
+            z_vel_max_m_s=g("LNDMC_Z_VEL_MAX"), xy_vel_max_m_s=g("LNDMC_XY_VEL_MAX"),
+            rot_max_rad_s=math.radians(g("LNDMC_ROT_MAX")), trig_time_s=g("LNDMC_TRIG_TIME"),
+        )  # fmt: skip
+
+    def on_param_changed(self, name: str, value: float) -> None:
+        super().on_param_changed(name, value)
+        if self._ld is not None and (name.startswith(("LNDMC_", "MPC_THR", "MPC_MANTHR"))):
+            self._ld.params = self._land_detector_params()
+
+    def land_detected(self) -> bool:
+        return self.land_detector().landed.state
+
+    def maybe_landed(self) -> bool:
+        ld = self.land_detector()
+        return ld.maybe_landed.state or ld.landed.state
+
+    def disarm_request(self, force: bool) -> int:
+        """Commander: disarming needs `landed || maybe_landed` unless forced (21196)."""
+        if self.armed and not force and not self.maybe_landed():
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Disarming denied! Not landed")
+            return int(mav.MAV_RESULT_DENIED)
+        return super().disarm_request(True)
+
+    def landed_state(self) -> int:
+        if not self.armed or self.land_detected():
+            return int(mav.MAV_LANDED_STATE_ON_GROUND)
+        return super().landed_state()
+
+    def climb_rate_control(self) -> bool:
+        """vehicle_control_mode.flag_control_climb_rate_enabled."""
+        if self.mode == "OFFBOARD":
+            return self._setpoint_type == "position"
+        return self._nav is not None
+
+    def ground_idle(self, wants_up: bool) -> bool:
+        """mc_pos_control idles (thrust 0) once maybe landed, and a take-off waits
+        COM_SPOOLUP_TIME after arming (TakeoffHandling)."""
+        spooling = self.t_ns - self._armed_at_ns < self.params.get("COM_SPOOLUP_TIME") * 1e9
+        if wants_up:
+            return spooling and self.land_detected()
+        return self.maybe_landed()
+
+    def shape_position_output(self, q: FloatArray, thrust_norm: float) -> tuple[FloatArray, float]:
+        """Ground contact while not climbing: no horizontal thrust, i.e. a level attitude with
+        the same vertical thrust (limit_thrust_during_landing)."""
+        if self.land_detector().ground_contact.state and not self.nav_wants_up():
+            R22 = 1.0 - 2.0 * (float(q[1]) ** 2 + float(q[2]) ** 2)
+            return quat_from_euler(0.0, 0.0, euler_from_quat(q)[2]), thrust_norm * max(R22, 0.0)
+        return q, thrust_norm
+
+    def actuate(self, dt_s: float) -> None:
+        if self.armed and self._lockdown:
+            self.out_motors_off()  # actuator_armed.lockdown: motors stopped, still armed
+            return
+        super().actuate(dt_s)
+
+    def auto_disarm_check(self) -> None:
+        """Commander auto-disarm: COM_DISARM_PRFLT after arming without a take-off, then
+        COM_DISARM_LAND after landing, both on the land detector's `landed`."""
+        if not self.land_detected():
+            self._flew_since_arm = True
+            self._landed_since_ns = None
+            return
+        if self._landed_since_ns is None:
+            self._landed_since_ns = self.t_ns
+        delay = self.disarm_delay_ns()
+        if delay is not None and self.t_ns - self._landed_since_ns >= delay:
+            self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
+
+    def after_actuate(self, dt_s: float) -> None:
+        ld = self.land_detector()
+        m = self._meas
+        was_landed = ld.landed.state
+        ld.update(
+            LandDetectorInput(
+                armed=self.armed and not self._lockdown,
+                thrust=self._last_thrust_cmd,
+                climb_rate_control=self.climb_rate_control(),
+                in_descend=self.nav_wants_down(),
+                vz_m_s=float(m.vel_ned_m_s[2]),
+                vxy_m_s=math.hypot(float(m.vel_ned_m_s[0]), float(m.vel_ned_m_s[1])),
+                v_z_valid=self.est.attitude,
+                v_xy_valid=self.est.local_position,
+                omega_xy_rad_s=math.hypot(float(m.omega_frd_rad_s[0]), float(m.omega_frd_rad_s[1])),
+                specific_force_m_s2=float(np.linalg.norm(m.specific_force_frd_m_s2)),
+            ),
+            self.t_ns * 1e-9,
+        )  # fmt: skip
+        if self.armed and was_landed and not ld.landed.state:
+            self._takeoff_at_ns = self.t_ns  # commander: takeoff detected
+        self.sim.freeze_rate_integrators(self.maybe_landed())
+        self._failure_check()
+
+    def _failure_check(self) -> None:
+        assert self._fd is not None
+        roll, pitch, _ = euler_from_quat(self._meas.q_ned_frd)
+        if not self._fd.update(self.armed, roll, pitch, self.t_ns * 1e-9) or self._lockdown:
+            return
+        tko = self._takeoff_at_ns
+        if tko is not None and self.t_ns - tko < self.params.get("COM_LKDOWN_TKO") * 1e9:
+            self._lockdown = True
+            self.out_motors_off()
+            self.statustext(mav.MAV_SEVERITY_EMERGENCY, "Critical failure detected: lockdown")
+        # Later than COM_LKDOWN_TKO: flight termination, disabled by CBRK_FLIGHTTERM (default).
+
+    # ---------------------------------------------------------------- estimator
+    def stale_global_position(self, hdg_cdeg: int) -> None:
+        return None  # GLOBAL_POSITION_INT only with a global position (vehicle_global_position)
+
+    def msg_gps_raw_int(self) -> object:
+        return super().msg_gps_raw_int() if self.estimator.config.gps else None
+
+    def origin_accepts_reset(self) -> bool:
+        return True
+
+    _held_xy: FloatArray | None = None
+
+    def odometry_position(self) -> tuple[FloatArray, FloatArray]:
+        """ODOMETRY is sent whatever the validity (streams/ODOMETRY.hpp copies
+        vehicle_odometry): before the horizontal position is valid the EKF holds it (at 0) with
+        zero horizontal velocity; height and vertical speed come from the baro."""
+        m = self._meas
+        if self.est.local_position:
+            return m.pos_ned_m, m.vel_ned_m_s
+        z, vz = float(m.pos_ned_m[2]), float(m.vel_ned_m_s[2])
+        return np.array([0.0, 0.0, z]), np.array([0.0, 0.0, vz])

@@ -8,12 +8,18 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig
 
 
-def make_emulator(autopilot: str, **kw: object) -> Emulator:
-    """A lockstep emulator that records what it sends in `outgoing` instead of a socket."""
-    em = Emulator(EmulatorConfig(autopilot=autopilot, lockstep=True, **kw))  # type: ignore[arg-type]
+def make_emulator(autopilot: str, *, hardened: bool = False, **kw: object) -> Emulator:
+    """A lockstep emulator that records what it sends in `outgoing` instead of a socket.
+
+    `hardened=False` pins LENIENT_SETTINGS (clock at 0, estimator ready, true hover thrust)
+    unless a test gives them itself; `hardened=True` uses the emulator's defaults.
+    """
+    settings = {} if hardened else dict(LENIENT_SETTINGS)
+    settings.update(kw)
+    em = Emulator(EmulatorConfig(autopilot=autopilot, lockstep=True, **settings))
     em.outgoing = []
     return em
 

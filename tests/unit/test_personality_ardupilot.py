@@ -121,5 +121,10 @@ def test_guided_thrust_option_is_linear_in_newtons() -> None:
         real(q, thrust_n, ff)  # type: ignore[arg-type]
 
     em.sim.command_attitude = spy  # type: ignore[method-assign,assignment]
-    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.25))
+    target = mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.25)
+    em.inject(target)
+    assert calls[-1] == 0.0  # landed: no throttle until the motors have spooled up
+    for _ in range(60):  # MOT_SPOOL_TIME 0.5 s
+        em.inject(target)
+    assert not em.personality.landed
     assert calls[-1] == pytest.approx(0.25 * f_max)

@@ -180,8 +180,16 @@ def test_autopilot_version_carries_the_emulator_vendor_id() -> None:
     assert av.uid >> 16 == 0x464C41545350  # type: ignore[attr-defined]  # "FLATSP"
 
 
-def test_sim_hover_nom_publishes_the_nominal_hover_thrust() -> None:
-    nominal = _emulator().personality.params.get("MPC_THR_HOVER")
-    heavy = _emulator(perturb_mass_pct=20.0, params=(("SIM_HOVER_NOM", 1.0),))
-    assert heavy.personality.params.get("MPC_THR_HOVER") == pytest.approx(nominal, abs=1e-4)
-    assert heavy.personality.pos_ctrl.config.hover_thrust_norm == pytest.approx(nominal, abs=1e-4)
+def test_hover_parameter_defaults_to_the_configured_value() -> None:
+    """PX4's hover-thrust estimator starts from MPC_THR_HOVER and never writes it back
+    (src/modules/mc_hover_thrust_estimator/MulticopterHoverThrustEstimator.cpp): the parameter
+    is what the vehicle was configured with, not what the 20 % heavier truth needs. The true
+    value only on request (`hover_param="true"` or SIM_HOVER_TRUE = 1)."""
+    configured = make_emulator("px4", hardened=True).personality.params.get("MPC_THR_HOVER")
+    assert configured == pytest.approx(0.5, abs=1e-4)  # ardrone: 2 m g full thrust
+    heavy = make_emulator("px4", hardened=True, perturb_mass_pct=20.0)
+    assert heavy.personality.params.get("MPC_THR_HOVER") == pytest.approx(configured, abs=1e-4)
+    assert heavy.personality.pos_ctrl.config.hover_thrust_norm == pytest.approx(configured)
+    for kw in ({"hover_param": "true"}, {"params": (("SIM_HOVER_TRUE", 1.0),)}):
+        true = make_emulator("px4", hardened=True, perturb_mass_pct=20.0, **kw)
+        assert true.personality.params.get("MPC_THR_HOVER") == pytest.approx(0.6, abs=1e-4)
