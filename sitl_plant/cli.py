@@ -3,6 +3,7 @@
 Example:
     sitl-plant --listen udpin:127.0.0.1:14550 --autopilot px4 --lockstep --lockstep-rate 250
     sitl-plant --lockstep --log vehicle.mcap   # every frame in/out and the true state
+    sitl-plant --autopilot ardupilot --no-gps --estimator-error --baud 57600
 """
 
 from __future__ import annotations
@@ -49,6 +50,40 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write every MAVLink frame and the true state to an MCAP file")  # fmt: skip
     p.add_argument("--log-rate", type=float, default=50.0, metavar="HZ",
                    help="truth samples per vehicle second in --log (default 50)")  # fmt: skip
+    h = p.add_argument_group("how hard the vehicle is (defaults: as the real autopilots)")
+    h.add_argument("--uptime", type=float, default=None, metavar="S",
+                   help="vehicle clock at start, s since boot (default: from --seed, "
+                   "120..7200 s)")  # fmt: skip
+    h.add_argument("--ekf-warmup", type=float, default=None, metavar="S",
+                   help="s after start before the estimator has a position (default: "
+                   "ArduCopter 40, PX4 5; 0 = ready at once)")  # fmt: skip
+    h.add_argument(
+        "--no-gps",
+        action="store_true",
+        help="motion capture: no GPS, EKF origin only from SET_GPS_GLOBAL_ORIGIN",
+    )
+    h.add_argument("--hover-param", choices=("configured", "true"), default="configured",
+                   help="MPC_THR_HOVER / MOT_THST_HOVER: the configured (nominal vehicle) "
+                   "value (default) or the truth's")  # fmt: skip
+    h.add_argument(
+        "--estimator-error",
+        action="store_true",
+        help="correlated position/velocity errors, landed baro drift, heading bias",
+    )
+    h.add_argument(
+        "--battery-sag",
+        type=float,
+        default=0.0,
+        metavar="PCT",
+        help="thrust per command lost, %% per armed minute (default 0)",
+    )
+    h.add_argument(
+        "--baud",
+        type=float,
+        default=None,
+        metavar="N",
+        help="serial radio: N baud each way (N/10 bytes/s), SiK-like queue",
+    )
     return p
 
 
@@ -80,10 +115,14 @@ def _parse_params(items: Sequence[str]) -> tuple[tuple[str, float], ...]:
 
 def _check_finite(args: argparse.Namespace) -> None:
     """NaN/inf options would otherwise surface as a misleading range error or a traceback."""
-    for name in ("perturb_mass", "perturb_inertia", "delay_ms", "jitter_ms"):
+    names = ("perturb_mass", "perturb_inertia", "delay_ms", "jitter_ms", "battery_sag",
+             "uptime", "ekf_warmup", "baud")  # fmt: skip
+    for name in names:
         value = getattr(args, name)
-        if not math.isfinite(value):
+        if value is not None and not math.isfinite(value):
             raise EmulatorError(f"--{name.replace('_', '-')} {value!r}: not finite")
+    if args.baud is not None and args.baud <= 0:
+        raise EmulatorError(f"--baud {args.baud!r}: must be > 0")
 
 
 def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
@@ -105,6 +144,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
             jitter_ns=int(args.jitter_ms * 1e6),
             duplicate=args.duplicate,
             cuts_ns=tuple(cuts),
+            bandwidth_bytes_s=None if args.baud is None else args.baud / 10.0,
         )
     except ValueError as exc:
         raise EmulatorError(f"link impairment: {exc}") from None
@@ -127,6 +167,12 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         model=args.model,
         log_path=args.log,
         log_rate_hz=args.log_rate,
+        boot_uptime_s=args.uptime,
+        ekf_warmup_s=args.ekf_warmup,
+        gps=not args.no_gps,
+        hover_param=args.hover_param,
+        estimator_error=args.estimator_error,
+        battery_sag_pct_per_min=args.battery_sag,
     )
 
 

@@ -40,6 +40,7 @@ class PositionControlConfig:
     thrust_min_norm: float = 0.12
     thrust_max_norm: float = 1.0
     integrator_limit_m_s2: float = 5.0
+    vel_d_cutoff_hz: float = 5.0  # low-pass on the velocity derivative (PX4 MPC_VELD_LP)
 
     def with_hover(self, hover_thrust_norm: float) -> PositionControlConfig:
         return replace(self, hover_thrust_norm=hover_thrust_norm)
@@ -102,12 +103,14 @@ class PositionController:
         self.config = config
         self._vel_int = np.zeros(3)
         self._prev_vel: FloatArray | None = None
+        self._acc_d = np.zeros(3)
         self._yaw_rad = 0.0
 
     def reset(self, yaw_rad: float) -> None:
         """Forget the integrator and derivative history (on mode entry)."""
         self._vel_int = np.zeros(3)
         self._prev_vel = None
+        self._acc_d = np.zeros(3)
         self._yaw_rad = yaw_rad
 
     def velocity_setpoint(self, pos_ned_m: FloatArray, target: PositionTarget) -> FloatArray:
@@ -136,11 +139,11 @@ class PositionController:
         g = cfg.gravity_m_s2
         vel_sp = self.velocity_setpoint(pos_ned_m, target)
         vel_err = vel_sp - vel_ned_m_s
-        acc_d = (
-            np.zeros(3)
-            if self._prev_vel is None or dt_s <= 0.0
-            else (vel_ned_m_s - self._prev_vel) / dt_s
-        )
+        if self._prev_vel is not None and dt_s > 0.0:
+            raw = (vel_ned_m_s - self._prev_vel) / dt_s
+            tc = 1.0 / (2.0 * math.pi * cfg.vel_d_cutoff_hz) if cfg.vel_d_cutoff_hz > 0 else 0.0
+            self._acc_d = self._acc_d + dt_s / (dt_s + tc) * (raw - self._acc_d)
+        acc_d = self._acc_d
         self._prev_vel = np.array(vel_ned_m_s, dtype=float)
         kp = np.array([cfg.vel_p_xy, cfg.vel_p_xy, cfg.vel_p_z])
         ki = np.array([cfg.vel_i_xy, cfg.vel_i_xy, cfg.vel_i_z])

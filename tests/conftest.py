@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 
 from gcs.cli import main
-from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig
 
 
 @pytest.fixture
@@ -27,17 +27,27 @@ def free_udp_port() -> int:
 
 
 class Flight:
-    """A lockstep emulator on a free port and a `gcs fly` run against it."""
+    """A lockstep emulator on a free port and a `gcs fly` run against it.
 
-    def __init__(self, autopilot: str = "px4", rate: float = 100.0, **config: Any) -> None:
+    `hardened=False` (today's gcs) pins `sitl_plant.endpoint.LENIENT_SETTINGS` (vehicle clock at
+    0, estimator ready at start, hover parameter = the truth's) unless the test sets them;
+    `hardened=True` flies the emulator's defaults, as hard as the real autopilots (issue 10).
+    """
+
+    def __init__(
+        self, autopilot: str = "px4", rate: float = 100.0, *, hardened: bool = False,
+        **config: Any,
+    ) -> None:  # fmt: skip
         self.rate = rate
+        settings: dict[str, Any] = {} if hardened else dict(LENIENT_SETTINGS)
+        settings.update(config)
         self.emulator = Emulator(
             EmulatorConfig(
                 listen="udpin:127.0.0.1:0",
                 autopilot=autopilot,
                 lockstep=True,
                 lockstep_rate_hz=rate,
-                **config,
+                **settings,
             )
         )
         url = self.emulator.start()

@@ -324,7 +324,7 @@ def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str
     from gcs.errors import UserError
 
     try:
-        from sitl_plant.endpoint import Emulator, EmulatorConfig, EmulatorError
+        from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig, EmulatorError
         from sitl_plant.link_impairment import ImpairmentConfig
     except ImportError as exc:  # pragma: no cover - emulator not installed
         raise UserError(f"the built-in emulator is not available: {exc}") from None
@@ -341,6 +341,7 @@ def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str
             noise=args.noise,
             uplink=link,
             downlink=link,
+            **LENIENT_SETTINGS,  # what today's flight core copes with (issue 12 lifts this)
         )
         emulator = Emulator(cfg)
     except (EmulatorError, ValueError) as exc:

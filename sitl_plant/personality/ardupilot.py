@@ -428,7 +428,11 @@ class ArduPilotPersonality(Personality):
 
     def shape_position_output(self, q: FloatArray, thrust_norm: float) -> tuple[FloatArray, float]:
         """Descending onto the ground, the z controller winds the throttle down to zero (the
-        lower limit the land detector waits for); the emulator's cascade stops at 12 %."""
+        lower limit the land detector waits for; the emulator's cascade stops at 12 %), and once
+        `land_complete_maybe` the horizontal controller is relaxed "to prevent tipping over"
+        (config.h LAND_DETECTOR_MAYBE_TRIGGER_SEC): a level attitude."""
+        if self.motors()[1].land_complete_maybe and self.nav_wants_down():
+            q = quat_from_euler(0.0, 0.0, euler_from_quat(q)[2])
         if self._meas.landed and self.nav_wants_down():
             return q, 0.0
         return q, thrust_norm
