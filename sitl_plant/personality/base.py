@@ -116,10 +116,6 @@ class Stream:
     next_due_ns: int
 
 
-def _text(s: str) -> bytes:
-    return s.encode("ascii", "replace")[:50]
-
-
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -351,7 +347,20 @@ class Personality(Telemetry):
             if last is not None and self.t_ns - last < STATUSTEXT_REPEAT_NS:
                 return
             self._text_last[key] = self.t_ns
-        self.send(mav.MAVLink_statustext_message(severity, _text(text)))
+        raw = text.encode("ascii", "replace")
+        if len(raw) <= 50:
+            self.send(mav.MAVLink_statustext_message(severity, raw))
+            return
+        # Longer texts go out in 50-byte chunks sharing a non-zero id (MAVLink STATUSTEXT
+        # id / chunk_seq, as PX4 and ArduPilot send them); a final shorter chunk ends it.
+        self._text_id = self._text_id % 65535 + 1
+        chunks = [raw[i : i + 50] for i in range(0, len(raw), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        for seq, chunk in enumerate(chunks):
+            self.send(mav.MAVLink_statustext_message(severity, chunk, self._text_id, seq))
+
+    _text_id = 0
 
     def ack(self, command: int, result: int) -> None:
         self.send(

@@ -36,3 +36,36 @@ def command_result(em: Emulator, command: int, *p: float) -> int:
     em.inject(mav.MAVLink_command_long_message(1, 1, command, 0, *params))
     acks = [a for a in sent(em, "COMMAND_ACK") if a.command == command]  # type: ignore[attr-defined]
     return int(acks[-1].result)  # type: ignore[attr-defined]
+
+
+def run_for(em: Emulator, seconds: float) -> None:
+    """Advance the emulator by `seconds` of vehicle time in lockstep periods."""
+    for _ in range(round(seconds * 1e9 / em.config.lockstep_period_ns)):
+        em.step()
+
+
+def elapsed_s(em: Emulator) -> float:
+    """Vehicle seconds since the emulator started."""
+    return (em.personality.t_ns - em.personality.t_start_ns) * 1e-9
+
+
+def texts(em: Emulator) -> list[str]:
+    """Every STATUSTEXT sent so far, oldest first, chunked ones (id != 0) joined."""
+    out: list[str] = []
+    open_ids: dict[int, int] = {}  # id -> index in out
+    for m in sent(em, "STATUSTEXT"):
+        text, text_id = str(m.text), int(m.id)  # type: ignore[attr-defined]
+        if text_id and text_id in open_ids:
+            out[open_ids[text_id]] += text
+        else:
+            out.append(text)
+            if text_id:
+                open_ids[text_id] = len(out) - 1
+        if text_id and len(text) < 50:
+            open_ids.pop(text_id, None)
+    return out
+
+
+def attitude_target(em: Emulator, q: tuple[float, ...], thrust: float, mask: int = 7) -> None:
+    """One SET_ATTITUDE_TARGET (a lockstep tick)."""
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), 0, 0, 0, thrust))
