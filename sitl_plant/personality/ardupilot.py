@@ -607,7 +607,10 @@ class ArduPilotPersonality(Personality):
         if self._in_guided_thrust() and sp is not None:
             return not math.isfinite(sp.thrust_norm) and sp.climb_rate_up_m_s == 0.0
         nav = self._nav
-        if nav is None or nav.kind not in ("hold", "offboard"):
+        holding = nav is not None and (
+            nav.kind in ("hold", "offboard") or (nav.kind == "takeoff" and nav.done)
+        )
+        if nav is None or not holding:
             return False
         return bool(nav.target.vel_ff_ned_m_s[2] == 0.0 and not math.isnan(nav.target.pos_ned_m[2]))
 

@@ -201,7 +201,8 @@ def _errors(seed: int, seconds: float) -> tuple[Emulator, np.ndarray]:
     for _ in range(round(seconds)):
         run_for(em, 1.0)
         m = em.personality.measurement
-        out.append(np.concatenate([m.pos_ned_m - em.sim.truth.pos_ned_m, [em.personality.yaw_rad()]]))
+        err = m.pos_ned_m - em.sim.truth.pos_ned_m
+        out.append(np.concatenate([err, [em.personality.yaw_rad()]]))
     return em, np.array(out)
 
 
