@@ -75,6 +75,7 @@ class ImpairmentStats:
     duplicated: int
     delivered: int
     overflowed: int = 0  # dropped at the full transmit queue (bandwidth limit)
+    delivered_bytes: int = 0  # sizes as given to `submit`
 
 
 class ImpairedLink(Generic[T]):
@@ -86,13 +87,14 @@ class ImpairedLink(Generic[T]):
     def __init__(self, config: ImpairmentConfig, seed: int) -> None:
         self.config = config
         self._rng = random.Random(seed)
-        self._queue: list[tuple[int, int, T]] = []
+        self._queue: list[tuple[int, int, T, int]] = []
         self._seq = 0
         self._submitted = 0
         self._lost = 0
         self._duplicated = 0
         self._delivered = 0
         self._overflowed = 0
+        self._delivered_bytes = 0
         self._busy_until_ns = 0  # end of the last serialised transmission
 
     def _is_cut(self, now_ns: int) -> bool:
@@ -122,7 +124,7 @@ class ImpairedLink(Generic[T]):
             if sent_ns is None:
                 self._overflowed += 1
                 continue
-            heapq.heappush(self._queue, (sent_ns + self._delay(), self._seq, packet))
+            heapq.heappush(self._queue, (sent_ns + self._delay(), self._seq, packet, size_bytes))
             self._seq += 1
 
     def _serialise(self, now_ns: int, size_bytes: int) -> int | None:
@@ -131,7 +133,7 @@ class ImpairedLink(Generic[T]):
         if bw is None:
             return now_ns
         backlog_bytes = max(0, self._busy_until_ns - now_ns) * bw * 1e-9
-        if backlog_bytes > self.config.queue_bytes:
+        if backlog_bytes > self.config.queue_bytes + 1e-3:  # (whole-ns rounding of the ends)
             return None
         start = max(now_ns, self._busy_until_ns)
         self._busy_until_ns = start + math.ceil(size_bytes * 1e9 / bw)
@@ -141,7 +143,9 @@ class ImpairedLink(Generic[T]):
         """Packets whose delivery time has come, in delivery order."""
         out: list[T] = []
         while self._queue and self._queue[0][0] <= now_ns:
-            out.append(heapq.heappop(self._queue)[2])
+            _, _, packet, size = heapq.heappop(self._queue)
+            out.append(packet)
+            self._delivered_bytes += size
         self._delivered += len(out)
         return out
 
@@ -151,5 +155,6 @@ class ImpairedLink(Generic[T]):
     @property
     def stats(self) -> ImpairmentStats:
         return ImpairmentStats(
-            self._submitted, self._lost, self._duplicated, self._delivered, self._overflowed
-        )
+            self._submitted, self._lost, self._duplicated, self._delivered, self._overflowed,
+            self._delivered_bytes,
+        )  # fmt: skip
