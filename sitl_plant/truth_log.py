@@ -184,6 +184,7 @@ class TruthLog:
         self._mcap.start(profile="", library="flatsmc sitl-plant")
         self.truth_period_ns = max(1, round(1e9 / truth_rate_hz))
         self.next_truth_ns = 0
+        self._grid0_ns: int | None = None  # the first sample: the grid counts from there
         self._flush_interval_s = flush_interval_s
         self._flush_every_steps = max(1, flush_every_steps)
         self._last_flush_wall = time.monotonic()
@@ -253,7 +254,12 @@ class TruthLog:
         """One truth sample at `t_ns` (then the next is due one period later on the grid)."""
         if self._closed:
             return
-        self.next_truth_ns = (t_ns // self.truth_period_ns + 1) * self.truth_period_ns
+        if self._grid0_ns is None:
+            self._grid0_ns = t_ns
+        since = t_ns - self._grid0_ns
+        self.next_truth_ns = (
+            self._grid0_ns + (since // self.truth_period_ns + 1) * self.truth_period_ns
+        )
         pos, q = _floats(state.pos_ned_m), _floats(state.q_ned_frd)
         self._emit(
             self._channel(TOPIC_TRUTH, TRUTH_STATE_SCHEMA),

@@ -13,7 +13,7 @@ import pytest
 
 from gcs.cli import main
 from gcs.flightlog import read_log
-from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -47,7 +47,7 @@ acc_ned_m_s2 = [0.0, 0.0, 0.0]
 @pytest.fixture
 def emulator() -> Iterator[Emulator]:
     """The emulator's PX4 personality on a free loopback port (its URL in `URLS`)."""
-    em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4"))
+    em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4", **LENIENT_SETTINGS))
     URLS[id(em)] = em.start()
     yield em
     em.stop()

@@ -30,7 +30,7 @@ from gcs.cli import main as gcs_main
 from gcs.flightlog import read_log
 from gcs.flightlog import schemas as gcs_schemas
 from sitl_plant import truth_log
-from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig
 from sitl_plant.testing import PlantClient, px4_mode
 
 pytestmark = pytest.mark.integration
@@ -92,6 +92,7 @@ def test_lockstep_log_has_every_frame_and_the_truth(tmp_path: Path, serve: str) 
             perturb_mass_pct=10.0,
             log_path=str(path),
             log_rate_hz=truth_hz,
+            **LENIENT_SETTINGS,
         )
     )
     url = em.start() if serve == "thread" else em.start_process()
@@ -222,7 +223,9 @@ def test_sigkill_of_a_realtime_plant_loses_at_most_the_last_second(tmp_path: Pat
     truth = [m for m in log.messages if m.topic == "/truth/state"]
     assert truth and [m.sequence for m in truth] == list(range(len(truth)))  # no gaps
     t_truth = [json.loads(m.data)["t_ns"] for m in truth]
-    assert t_truth == list(range(0, t_truth[-1] + 1, 20_000_000))  # the 50 Hz grid
+    # The 50 Hz grid from the start: the vehicle clock, up for minutes (--uptime from the seed).
+    assert t_truth[0] > 60e9
+    assert t_truth == list(range(t_truth[0], t_truth[-1] + 1, 20_000_000))
     # Vehicle time runs at most at wall speed, so one wall second covers <= 1 s of it.
     assert last_seen_us * 1000 - t_truth[-1] <= 1_000_000_000
     odometry_out = [

@@ -19,7 +19,7 @@ from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.offboard import Attitude, Offboard  # noqa: E402
 from mavsdk.plugins.telemetry import FlightMode, Telemetry  # noqa: E402
 
-from sitl_plant.endpoint import Emulator, EmulatorConfig  # noqa: E402
+from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -36,7 +36,9 @@ def _until(predicate: Callable[[], bool], timeout_s: float) -> bool:
 @pytest.fixture
 def session(request: pytest.FixtureRequest) -> Iterator[tuple[Emulator, Any, Any, Any, Any]]:
     autopilot = request.param
-    em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot=autopilot))
+    em = Emulator(
+        EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot=autopilot, **LENIENT_SETTINGS)
+    )
     url = em.start()
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     sdk.add_any_connection(f"udpout://127.0.0.1:{url.rsplit(':', 1)[1]}")

@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig
 from sitl_plant.testing import PlantClient
 
 pytestmark = pytest.mark.integration
@@ -26,7 +26,7 @@ def _start(autopilot: str, **kw: object) -> tuple[Emulator, PlantClient]:
         autopilot=autopilot,
         lockstep=True,
         lockstep_rate_hz=RATE_HZ,
-        **kw,  # type: ignore[arg-type]
+        **{**LENIENT_SETTINGS, **kw},  # type: ignore[arg-type]
     )
     em = Emulator(cfg)
     client = PlantClient(em.start())
@@ -52,8 +52,10 @@ def ardupilot() -> Iterator[tuple[Emulator, PlantClient]]:
 
 
 def _steps(client: PlantClient, n: int, *, thrust: float | None = 0.5,
-           q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)) -> Any:  # fmt: skip
-    """Send n setpoints (or SYSTEM_TIME ticks when thrust is None), waiting for each step."""
+           q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0),
+           stamp: str = "ODOMETRY") -> Any:  # fmt: skip
+    """Send n setpoints (or SYSTEM_TIME ticks when thrust is None), waiting for each step's
+    `stamp` message (ODOMETRY; ArduPilot has none: HIGHRES_IMU)."""
     last = None
     for _ in range(n):
         before = client.last_time_usec
@@ -61,7 +63,7 @@ def _steps(client: PlantClient, n: int, *, thrust: float | None = 0.5,
             client.tick()
         else:
             client.attitude_target(q=q, thrust=thrust)
-        last = client.wait_time(before + PERIOD_US)
+        last = client.wait_time(before + PERIOD_US, stamp)
         assert last is not None, "no telemetry for the new step"
         client.last_time_usec = last.time_usec
     return last
@@ -69,6 +71,13 @@ def _steps(client: PlantClient, n: int, *, thrust: float | None = 0.5,
 
 def _odometry_at_lockstep_rate(client: PlantClient) -> None:
     ack = client.set_interval(mav.MAVLINK_MSG_ID_ODOMETRY, RATE_HZ)
+    assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
+    client.last_time_usec = 0
+
+
+def _imu_at_lockstep_rate(client: PlantClient) -> None:
+    """ArduPilot has no ODOMETRY ("No ap_message for mavlink id (331)"): step on HIGHRES_IMU."""
+    ack = client.set_interval(mav.MAVLINK_MSG_ID_HIGHRES_IMU, RATE_HZ)
     assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
     client.last_time_usec = 0
 
@@ -186,26 +195,26 @@ def test_ardupilot_ignores_attitude_targets_outside_guided(
     em, client = ardupilot
     hb = client.recv("HEARTBEAT", 5.0)
     assert hb.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA and hb.custom_mode == 0
-    _odometry_at_lockstep_rate(client)
+    _imu_at_lockstep_rate(client)
     assert client.command(400, 1).result == mav.MAV_RESULT_ACCEPTED  # armed in STABILIZE
     client.drain()
-    _steps(client, 200, thrust=1.0)  # full "climb" outside GUIDED: dropped silently
+    _steps(client, 200, thrust=1.0, stamp="HIGHRES_IMU")  # outside GUIDED: dropped silently
     assert em.sim.truth.pos_ned_m[2] == pytest.approx(0.0, abs=0.01)
     assert em.personality.setpoint_silence_ns() is None
     assert not [m for m in client.drain() if m.get_type() in ("COMMAND_ACK", "STATUSTEXT")]
     assert client.command(176, 1, 4).result == mav.MAV_RESULT_ACCEPTED
-    odo = _steps(client, 250, thrust=0.7)  # climb-rate semantics: 0.7 -> +1 m/s
-    assert odo.z < -0.5
+    _steps(client, 250, thrust=0.7, stamp="HIGHRES_IMU")  # climb rate: 0.7 -> +1 m/s
+    assert em.sim.truth.pos_ned_m[2] < -0.5
 
 
 @pytest.mark.parametrize("options", [0, 8])
 def test_ardupilot_guid_options_thrust_semantics(options: int) -> None:
     em, client = _start("ardupilot", params=(("GUID_OPTIONS", float(options)),))
     try:
-        _odometry_at_lockstep_rate(client)
+        _imu_at_lockstep_rate(client)
         client.command(176, 1, 20)  # GUIDED_NOGPS
         assert client.command(400, 1).result == mav.MAV_RESULT_ACCEPTED
-        _steps(client, 2 * RATE_HZ, thrust=0.7)
+        _steps(client, 2 * RATE_HZ, thrust=0.7, stamp="HIGHRES_IMU")
         vz_up = -float(em.sim.truth.vel_ned_m_s[2])
         if options == 0:  # climb rate (0.7 - 0.5) * 2 * WPNAV_SPEED_UP 2.5 m/s = 1 m/s
             assert vz_up == pytest.approx(1.0, abs=0.15)

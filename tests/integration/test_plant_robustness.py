@@ -9,7 +9,7 @@ import sys
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.endpoint import Emulator, EmulatorConfig
+from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig
 from sitl_plant.testing import PlantClient
 
 pytestmark = pytest.mark.integration
@@ -37,7 +37,11 @@ def _garbage(rng: random.Random, good: bytes) -> list[bytes]:
 
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_fuzzed_input_then_a_normal_session(autopilot: str) -> None:
-    em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot=autopilot, lockstep=True))
+    em = Emulator(
+        EmulatorConfig(
+            listen="udpin:127.0.0.1:0", autopilot=autopilot, lockstep=True, **LENIENT_SETTINGS
+        )
+    )
     em.start()
     client = PlantClient(em.listen_url)
     try:
@@ -50,10 +54,11 @@ def test_fuzzed_input_then_a_normal_session(autopilot: str) -> None:
         client.conn.write(bytes([0xFD, 1, 0, 0, 0, 255, 190, 0x12, 0x34, 0x56, 7, 0, 0]))
         client.heartbeat()
         assert client.recv("HEARTBEAT", 5.0) is not None
-        ack = client.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 331, 10_000)
+        # HIGHRES_IMU: both autopilots stream it (ArduPilot has no ODOMETRY).
+        ack = client.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 105, 10_000)
         assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
         client.attitude_target(thrust=0.2)
-        assert client.wait_time(10_000) is not None
+        assert client.wait_time(10_000, "HIGHRES_IMU") is not None
         assert em.stats.bad_packets > 0
         assert em.stats.handler_errors == 0
     finally:
@@ -62,7 +67,7 @@ def test_fuzzed_input_then_a_normal_session(autopilot: str) -> None:
 
 
 def test_tcpin_transport_serves_a_client() -> None:
-    em = Emulator(EmulatorConfig(listen="tcpin:127.0.0.1:0", lockstep=True))
+    em = Emulator(EmulatorConfig(listen="tcpin:127.0.0.1:0", lockstep=True, **LENIENT_SETTINGS))
     em.start()
     client = PlantClient(em.listen_url)
     try:
