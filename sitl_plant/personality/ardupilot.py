@@ -217,6 +217,14 @@ class ArduPilotPersonality(Personality):
         self.statustext(mav.MAV_SEVERITY_INFO, f"No ap_message for mavlink id ({msg_id})")
         return int(mav.MAV_RESULT_DENIED)
 
+    def msg_home_position(self) -> object:
+        """GCS_Common.cpp send_home_position: the home Location only; the local x, y, z (and
+        the approach vector) are sent as zeros, wherever home is in the EKF's frame."""
+        msg = super().msg_home_position()
+        if msg is not None:
+            msg.x = msg.y = msg.z = 0.0
+        return msg
+
     def stale_global_position(self, hdg_cdeg: int) -> object:
         """send_global_position_int ignores get_location's result ("we send stale data"):
         without a position the message still goes out, with a zero location."""

@@ -197,10 +197,12 @@ class Px4Personality(Personality):
     def arming_check(self) -> str | None:
         if self.estimator_not_ready():
             return self.EKF_NOT_READY_TEXT
+        # RTL/LAND prevent arming ("Mode not suitable for arming"), OFFBOARD needs its signal
+        # ("No offboard signal"): events in PX4, the same one STATUSTEXT over MAVLink.
         if self.mode in ("RTL", "LAND"):
-            return f"Arming denied: not possible in {self.mode_name()}"
+            return self.HEALTH_FAILURES_TEXT
         if self.mode == "OFFBOARD" and not self._offboard_available():
-            return "Arming denied: no offboard signal"
+            return self.HEALTH_FAILURES_TEXT
         if not self.mode_requirements_met():
             return self.HEALTH_FAILURES_TEXT
         return None

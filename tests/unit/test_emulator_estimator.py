@@ -227,3 +227,20 @@ def test_estimator_errors_are_correlated_seeded_and_leave_the_truth_alone() -> N
     again = _errors(3, 5.0)[1]
     assert np.array_equal(again, err[:5])  # seeded: the same run again
     assert not np.allclose(_errors(4, 5.0)[1], err[:5])
+
+
+def test_ardupilot_home_position_carries_no_local_offset() -> None:
+    """GCS_Common.cpp send_home_position: x = y = z = 0 whatever home is; lat/lon move."""
+    em = make_emulator("ardupilot", hardened=True, ekf_warmup_s=0.0)
+    em.personality.home_ned_m[:] = (3.0, -4.0, 0.0)  # as if it had armed there
+    em.personality.home_set = True
+    assert command_result(em, mav.MAV_CMD_GET_HOME_POSITION) == mav.MAV_RESULT_ACCEPTED
+    home = sent(em, "HOME_POSITION")[-1]
+    assert (home.x, home.y, home.z) == (0.0, 0.0, 0.0)  # type: ignore[attr-defined]
+    assert home.latitude > round(47.397742e7)  # type: ignore[attr-defined]  # 3 m north
+    px4 = make_emulator("px4", hardened=True, ekf_warmup_s=0.0)
+    px4.personality.home_ned_m[:] = (3.0, -4.0, 0.0)
+    run_for(px4, 0.05)
+    assert command_result(px4, mav.MAV_CMD_GET_HOME_POSITION) == mav.MAV_RESULT_ACCEPTED
+    home = sent(px4, "HOME_POSITION")[-1]
+    assert (home.x, home.y) == (3.0, -4.0)  # type: ignore[attr-defined]
