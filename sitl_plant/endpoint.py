@@ -338,41 +338,13 @@ class Emulator:
         except ValueError as exc:
             raise EmulatorError(str(exc)) from None
         estimator = Estimator(
-            EstimatorConfig(
-                warmup_s=config.warmup_s(),
-                gps=config.gps,
-                error=config.estimator_error,
-                seed=config.seed,
-            ),
+            EstimatorConfig(config.warmup_s(), config.gps, config.estimator_error, config.seed),
             start_ns,
             GPS_FIELD_LLA,
         )
         cls = PERSONALITIES[config.autopilot]
-        startup = {
-            "SIM_MASS_PCT": mass_pct,
-            "SIM_INERTIA_PCT": inertia_pct,
-            "SIM_WIND_N": float(wind[0]),
-            "SIM_WIND_E": float(wind[1]),
-            "SIM_WIND_D": float(wind[2]),
-            "SIM_NOISE": 1.0 if noise_on else 0.0,
-            "SIM_SEED": float(config.seed),
-            "SIM_MAX_THRUST": self.truth.max_collective_thrust_n,
-            "SIM_MAX_TRQ_X": float(self.truth.max_torque_frd_nm[0]),
-            "SIM_MAX_TRQ_Y": float(self.truth.max_torque_frd_nm[1]),
-            "SIM_MAX_TRQ_Z": float(self.truth.max_torque_frd_nm[2]),
-            "SIM_LOSS_UP": config.uplink.loss,
-            "SIM_LOSS_DN": config.downlink.loss,
-            "SIM_DELAY_MS": config.uplink.delay_ns / 1e6,
-            "SIM_JITTER_MS": config.uplink.jitter_ns / 1e6,
-            "SIM_DUP": config.uplink.duplicate,
-            "SIM_CUT": 1.0 if config.uplink.cut else 0.0,
-            "SIM_HOVER_TRUE": 1.0 if config.hover_param == "true" else 0.0,
-            "SIM_BAT_SAG": config.battery_sag_pct_per_min,
-            "SIM_EKF_WARMUP": config.warmup_s(),
-            "SIM_GPS": 1.0 if config.gps else 0.0,
-            "SIM_EST_ERR": 1.0 if config.estimator_error else 0.0,
-            "SIM_UPTIME": start_ns * 1e-9,
-        }
+        startup = _startup_params(config, self.truth, (mass_pct, inertia_pct), wind, noise_on)
+        startup["SIM_UPTIME"] = start_ns * 1e-9
         startup.update(overrides)
         self._startup_params = startup
         try:
@@ -690,6 +662,40 @@ class Emulator:
             )
             self.uplink.config = _replace(up, **{key: conv})
             self.downlink.config = _replace(dn, **{key: conv})
+
+
+def _startup_params(
+    config: EmulatorConfig,
+    truth: PlantParams,
+    perturbation_pct: tuple[float, float],
+    wind: Any,
+    noise_on: bool,
+) -> dict[str, float]:
+    """The SIM_ parameters' start-up values from the configuration (read back by clients)."""
+    return {
+        "SIM_MASS_PCT": perturbation_pct[0],
+        "SIM_INERTIA_PCT": perturbation_pct[1],
+        "SIM_WIND_N": float(wind[0]),
+        "SIM_WIND_E": float(wind[1]),
+        "SIM_WIND_D": float(wind[2]),
+        "SIM_NOISE": 1.0 if noise_on else 0.0,
+        "SIM_SEED": float(config.seed),
+        "SIM_MAX_THRUST": truth.max_collective_thrust_n,
+        "SIM_MAX_TRQ_X": float(truth.max_torque_frd_nm[0]),
+        "SIM_MAX_TRQ_Y": float(truth.max_torque_frd_nm[1]),
+        "SIM_MAX_TRQ_Z": float(truth.max_torque_frd_nm[2]),
+        "SIM_LOSS_UP": config.uplink.loss,
+        "SIM_LOSS_DN": config.downlink.loss,
+        "SIM_DELAY_MS": config.uplink.delay_ns / 1e6,
+        "SIM_JITTER_MS": config.uplink.jitter_ns / 1e6,
+        "SIM_DUP": config.uplink.duplicate,
+        "SIM_CUT": 1.0 if config.uplink.cut else 0.0,
+        "SIM_HOVER_TRUE": 1.0 if config.hover_param == "true" else 0.0,
+        "SIM_BAT_SAG": config.battery_sag_pct_per_min,
+        "SIM_EKF_WARMUP": config.warmup_s(),
+        "SIM_GPS": 1.0 if config.gps else 0.0,
+        "SIM_EST_ERR": 1.0 if config.estimator_error else 0.0,
+    }
 
 
 def _replace(cfg: ImpairmentConfig, **changes: Any) -> ImpairmentConfig:

@@ -169,6 +169,21 @@ class Personality(Telemetry):
         self.param_listeners: list[Callable[[str, float], None]] = []
         self.params.on_change(self._param_changed)
 
+        self._init_state(estimator)
+        self.pos_ctrl = PositionController(
+            PositionControlConfig(
+                hover_thrust_norm=self.hover_norm(), gravity_m_s2=truth.gravity_m_s2
+            )
+        )
+        self.streams: dict[int, Stream] = {}
+        for msg_id, rate_hz in self.default_streams().items():
+            self._set_stream(msg_id, rate_hz)
+        self.update_estimator_state()
+        self.enter_mode(self.mode, announce=False)
+
+    def _init_state(self, estimator: Estimator | None) -> None:
+        """Mode, arming, clock, estimator, home and setpoint bookkeeping at start-up."""
+        sim = self.sim
         self.armed = False
         self.mode = self.boot_mode()
         self.failsafe = False
@@ -204,16 +219,6 @@ class Personality(Telemetry):
         self._last_thrust_cmd = 0.0  # collective command last handed to the motors (0..1)
         self._climb_int = 0.0
         self._applied: InnerSetpoint | None = None
-        self.pos_ctrl = PositionController(
-            PositionControlConfig(
-                hover_thrust_norm=self.hover_norm(), gravity_m_s2=truth.gravity_m_s2
-            )
-        )
-        self.streams: dict[int, Stream] = {}
-        for msg_id, rate_hz in self.default_streams().items():
-            self._set_stream(msg_id, rate_hz)
-        self.update_estimator_state()
-        self.enter_mode(self.mode, announce=False)
 
     # ------------------------------------------------------------------ subclass hooks
     def param_specs(self) -> list[ParamSpec]:
