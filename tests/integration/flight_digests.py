@@ -66,7 +66,12 @@ STEP_WALL_FIELDS = frozenset({"compute_time_s"})
 MAVLINK_OUT_WALL_FIELDS = {"SYSTEM_TIME": frozenset({"time_unix_usec"})}
 
 _DELAY_10MS = {"delay_ns": 10_000_000}
+# The old flight core cannot cope with the hardened emulator's clock at a random uptime nor with
+# its estimator warm-up (issue 12 items 1-2): the recorded flights pin the lenient settings
+# (sitl_plant.endpoint.LENIENT_SETTINGS); everything else of the hardened emulator is on.
+_LENIENT = {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true"}
 _ROUGH = {
+    **_LENIENT,
     "perturb_mass_pct": 20.0,
     "perturb_inertia_pct": 20.0,
     "noise": True,
@@ -285,7 +290,9 @@ def _commit() -> dict[str, Any]:
     return {
         "commit": git("rev-parse", "HEAD"),
         "subject": git("log", "-1", "--format=%s"),
-        "dirty_files": [line[3:] for line in git("status", "--porcelain").splitlines()],
+        "dirty_files": [
+            line.split(maxsplit=1)[1] for line in git("status", "--porcelain").splitlines()
+        ],
     }
 
 
