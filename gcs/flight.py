@@ -76,6 +76,7 @@ MSG_EXTENDED_SYS_STATE = 245
 MSG_HEARTBEAT = 0
 MSG_AUTOPILOT_VERSION = 148
 MSG_GLOBAL_POSITION_INT = 33
+MSG_SYSTEM_TIME = 2  # lockstep: the vehicle's end-of-period marker (gcs.link.connection)
 # Lockstep: default streams the flight never reads (PX4 sends them unasked). Each costs a
 # pack on the vehicle and a parse, a dispatch and two log records here per message, for
 # nothing, so a lockstep flight switches them off (interval -1). Real time keeps the defaults;
@@ -86,7 +87,6 @@ UNUSED_STREAMS = {
     83: "ATTITUDE_TARGET",
     1: "SYS_STATUS",
     24: "GPS_RAW_INT",
-    2: "SYSTEM_TIME",
     242: "HOME_POSITION",
 }
 MAV_LANDED_STATE_ON_GROUND = 1
@@ -584,6 +584,10 @@ class FlightRunner:
         """Parameters, identity, streams, clock. Returns what the log's autopilot records say."""
         assert self.facts is not None and self.kind is not None
         link = self.link
+        if self.cfg.lockstep:
+            # one SYSTEM_TIME per vehicle period: the end-of-burst marker every lockstep wait
+            # reads up to (gcs.link.connection), which makes a lockstep flight deterministic
+            link.set_message_interval(MSG_SYSTEM_TIME, self.cfg.rate_hz)
         version = link.request_message(MSG_AUTOPILOT_VERSION, timeout_s=0.3, retries=1)
         vendor = int(version.vendor_id) if version is not None else -1
         if vendor == EMULATOR_VENDOR_ID:
@@ -710,20 +714,15 @@ class FlightRunner:
         Lockstep: read until the state of the new vehicle period arrives."""
         msgs: list[Any] = []
         if self.cfg.lockstep:
-            if self.ticks == 0:
-                return 0.0, self.link.poll(0.0)
-            before = self.tel.updates
-            wall_deadline = time.monotonic() + 0.3
-            while self.tel.updates == before:
-                remaining = wall_deadline - time.monotonic()
-                if remaining <= 0:
-                    self.lockstep_waits_missed += 1
-                    self._lockstep_misses_in_row += 1
-                    break
-                msgs.extend(self.link.poll(min(remaining, 0.05)))
-            else:
+            # read the tick's burst up to its end marker, and the state of that period (the
+            # newest state stamped no earlier than the marker), whatever their order
+            until = self._state_caught_up if self.ticks > 0 else None
+            msgs, answered = self.link.settle(until)
+            if answered:
                 self._lockstep_misses_in_row = 0
-            msgs.extend(self._drain())
+            else:
+                self.lockstep_waits_missed += 1
+                self._lockstep_misses_in_row += 1
             return 0.0, msgs
         self.tick_deadline_ns += self.period_ns
         while True:
@@ -738,6 +737,10 @@ class FlightRunner:
             self.tick_deadline_ns += missed * self.period_ns  # skip, do not burst
         msgs.extend(self._drain())
         return lateness_ns / 1e9, msgs
+
+    def _state_caught_up(self) -> bool:
+        st = self.tel.state  # (its stamp back in integer us: float seconds would round)
+        return st is not None and round(st.t_s * 1e6) >= self.link.marker_vehicle_us
 
     def _drain(self) -> list[Any]:
         out: list[Any] = []
@@ -1006,7 +1009,7 @@ class FlightRunner:
                 return
             if self.cfg.lockstep:
                 self._send_tick()
-                msgs = self.link.poll(0.002) + self._drain()
+                msgs, _ = self.link.settle()
             else:
                 msgs = self.link.poll(self.period_s)
             self._service_command(msgs)

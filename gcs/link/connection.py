@@ -2,12 +2,23 @@
 TIMESYNC, commands with ACK/retry, parameter reads — over any `Transport`.
 
 Single-threaded by design: the flight loop calls `poll`; nothing re-sends in the background.
+
+Lockstep pacing (when `tick` is set): the vehicle's clock moves one period per tick we send
+(a setpoint or SYSTEM_TIME), and its answer to a tick is a burst of datagrams. A blocking wait
+must not tick again before the burst is in, or the number of ticks (hence the vehicle's clock
+and everything after) would depend on how fast the vehicle process happened to run. The end of
+a burst is marked by the vehicle's SYSTEM_TIME, which the flight streams at the tick rate in
+lockstep: one per period. So every lockstep wait reads until the outstanding tick's marker,
+then ticks; only before the first marker ever arrives (the stream is being set up) does a tick
+count as answered after LOCKSTEP_BOOT_SILENCE_S of wall-clock silence. The message sequence is
+then a function of the messages alone, and a lockstep flight is deterministic.
 """
 
 from __future__ import annotations
 
 import math
 import struct
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
@@ -35,6 +46,17 @@ MAV_RESULT_NAMES = {
 }
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
+
+# Lockstep: the messages that advance the vehicle one period, and the vehicle's end-of-period
+# marker. Silence windows are on the wall clock (time.monotonic): they bound how long we wait
+# for a vehicle that does not answer, they never decide the tick count of a healthy run.
+LOCKSTEP_TICK_TYPES = frozenset(
+    {"SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET", "SET_POSITION_TARGET_LOCAL_NED",
+     "SYSTEM_TIME"}
+)  # fmt: skip
+LOCKSTEP_MARKER = "SYSTEM_TIME"
+LOCKSTEP_SILENCE_S = 0.3  # wall: a tick unanswered this long is a miss
+LOCKSTEP_BOOT_SILENCE_S = 0.15  # wall: before any marker, a silent tick counts as answered
 
 # PARAM_VALUE param_type for integers (MAV_PARAM_TYPE_*) -> struct code of the same width
 _INT_PARAM_STRUCT = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
@@ -107,6 +129,11 @@ class MavlinkLink:
         self.idle_hooks: list[Callable[[], None]] = []
         # lockstep: called while a blocking wait sees nothing, to advance the vehicle clock
         self.tick: Callable[[], None] | None = None
+        self._ticks_sent = 0
+        self._ticks_answered = 0
+        self.markers_seen = 0
+        self.marker_vehicle_us = -1  # vehicle time of the newest marker (SYSTEM_TIME), integer us
+        self._quiet_since_wall_s = 0.0
         self.timesync = TimesyncEstimator()
         self._pending_timesync: set[int] = set()
         self.last_heartbeat: Any = None
@@ -128,6 +155,9 @@ class MavlinkLink:
         t_ns = self.now_ns()
         self.transport.write(raw)
         self.sent += 1
+        if self.tick is not None and msg.get_type() in LOCKSTEP_TICK_TYPES:
+            self._ticks_sent += 1
+            self._quiet_since_wall_s = time.monotonic()
         for obs in self.observers:
             obs("out", t_ns, raw, msg)
 
@@ -173,6 +203,11 @@ class MavlinkLink:
         if mtype == "HEARTBEAT" and msg.get_srcComponent() == (self.target_component or 1):
             self.last_heartbeat = msg
             self.last_heartbeat_ns = t_ns
+        elif mtype == LOCKSTEP_MARKER:
+            self.markers_seen += 1
+            if self._ticks_answered < self._ticks_sent:
+                self._ticks_answered += 1
+            self.marker_vehicle_us = int(msg.time_boot_ms) * 1000
         elif mtype == "TIMESYNC":
             if msg.tc1 == 0:
                 # the vehicle asks: answer with our clock (PX4 uses this to estimate the link)
@@ -186,20 +221,60 @@ class MavlinkLink:
     def wait_for(
         self, predicate: Callable[[Any], bool], timeout_s: float, slice_s: float = 0.02
     ) -> Any:
-        """First received message satisfying `predicate` within `timeout_s`, else None."""
+        """First received message satisfying `predicate` within `timeout_s`, else None.
+
+        Lockstep (`tick` set): ticks the vehicle one period at a time, each once the previous
+        tick's burst is in (see the module docstring); `timeout_s` is then vehicle time."""
         deadline = self.now_ns() + int(timeout_s * 1e9)
-        if self.tick is not None:
-            slice_s = 0.002
+        lockstep = self.tick is not None
+        if lockstep:
+            self._quiet_since_wall_s = time.monotonic()
         while True:
             remaining = (deadline - self.now_ns()) / 1e9
             if remaining <= 0:
                 return None
-            got = self.poll(min(slice_s, remaining))
+            if not lockstep:
+                got = self.poll(min(slice_s, remaining))
+            elif self.awaiting_tick:
+                got, _ = self._lockstep_read()
+            else:
+                assert self.tick is not None
+                self.tick()
+                continue
             for msg in got:
                 if predicate(msg):
                     return msg
-            if not got and self.tick is not None:
-                self.tick()
+
+    @property
+    def awaiting_tick(self) -> bool:
+        """Lockstep: a tick was sent whose burst (up to its marker) is not all read yet."""
+        return self._ticks_answered < self._ticks_sent
+
+    def _lockstep_read(self) -> tuple[list[Any], bool]:
+        """One read of the outstanding tick's burst. (messages, False) when the vehicle has
+        been silent too long (wall clock): the tick is then given up as answered."""
+        window = LOCKSTEP_SILENCE_S if self.markers_seen else LOCKSTEP_BOOT_SILENCE_S
+        left = window - (time.monotonic() - self._quiet_since_wall_s)
+        if left <= 0:
+            self._ticks_answered = self._ticks_sent
+            return [], False
+        got = self.poll(min(left, 0.05))
+        if got:
+            self._quiet_since_wall_s = time.monotonic()
+        return got, True
+
+    def settle(self, until: Callable[[], bool] | None = None) -> tuple[list[Any], bool]:
+        """Lockstep: read until every tick sent is answered (its marker read) and `until()`
+        holds. Returns the messages read and whether the vehicle answered (False: it was
+        silent for LOCKSTEP_SILENCE_S once markers flow — a missed period)."""
+        msgs: list[Any] = []
+        self._quiet_since_wall_s = time.monotonic()
+        while self.awaiting_tick or (until is not None and not until()):
+            got, answered = self._lockstep_read()
+            msgs.extend(got)
+            if not answered:
+                return msgs, self.markers_seen == 0
+        return msgs, True
 
     # ---------------------------------------------------------------- connect
     def send_heartbeat(self) -> None:
@@ -213,15 +288,21 @@ class MavlinkLink:
         tick = self.tick
         deadline = self.now_ns() + int(timeout_s * 1e9)
         next_hb = 0
+        if tick is not None:
+            self._quiet_since_wall_s = time.monotonic()
         while self.now_ns() < deadline:
             if self.now_ns() >= next_hb:
                 self.send_heartbeat()  # udpout peers learn our address from this
                 next_hb = self.now_ns() + 1_000_000_000
-            if tick is not None:
-                tick()
             remaining = (deadline - self.now_ns()) / 1e9
-            slice_s = 0.002 if tick is not None else 0.05
-            for msg in self.poll(min(slice_s, max(remaining, 0.0))):
+            if tick is None:
+                got = self.poll(min(0.05, max(remaining, 0.0)))
+            elif self.awaiting_tick:
+                got, _ = self._lockstep_read()
+            else:
+                tick()
+                continue
+            for msg in got:
                 if (
                     msg.get_type() == "HEARTBEAT"
                     and msg.type != MAV_TYPE_GCS
