@@ -48,7 +48,10 @@ DIGESTS_FILE = REPO / "tests" / "data" / "flight_digests.json"
 STEP_BLOCK = 200
 FORMAT = 1
 
-# summary fields measured on the wall clock (or naming a file): not part of the behaviour
+# summary fields measured on the wall clock (or naming a file): not part of the behaviour.
+# `messages_in` too: a lockstep emulator sends a keep-alive HEARTBEAT after 1 s of wall-clock
+# silence (sitl_plant.endpoint), so a ground station stalled by the machine's load receives
+# one more message without flying any differently (the sent messages are all digested).
 WALL_FIELDS = frozenset(
     {
         "wall_setpoint_rate_hz",
@@ -56,6 +59,7 @@ WALL_FIELDS = frozenset(
         "wall_time_s",
         "wall_send_jitter_p99_ms",
         "log",
+        "messages_in",
     }
 )
 STEP_WALL_FIELDS = frozenset({"compute_time_s"})
@@ -255,6 +259,7 @@ def compare(expected: dict[str, Any], got: dict[str, Any]) -> list[str]:
             problems.append(f"steps first differ in records {i * STEP_BLOCK}..")
             break
     if problems and expected.get("readable") != got.get("readable"):
+        # (messages_in is only readable: it may differ by a keep-alive, see WALL_FIELDS)
         problems.append(f"recorded {expected.get('readable')}, now {got.get('readable')}")
     return problems
 
