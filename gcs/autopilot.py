@@ -11,17 +11,14 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from gcs.errors import UserError
-
-MAV_CMD_DO_SET_MODE = 176
-MAV_CMD_COMPONENT_ARM_DISARM = 400
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_CMD_NAV_LAND = 21
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-FORCE_DISARM_MAGIC = 21196.0
+from gcs.link.mavlink_ids import (
+    MAV_AUTOPILOT_ARDUPILOTMEGA,
+    MAV_AUTOPILOT_PX4,
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    MAV_MODE_FLAG_SAFETY_ARMED,
+)
 
 GUID_OPTIONS_THRUST_BIT = 8  # ArduPilot: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
-MAV_PARAM_TYPE_INT32 = 6
 
 
 class AutopilotKind(StrEnum):
@@ -277,7 +274,8 @@ def facts_for(kind: AutopilotKind | str, **options: bool) -> AutopilotFacts:
 
 def kind_from_heartbeat_autopilot(autopilot: int) -> AutopilotKind | None:
     """MAV_AUTOPILOT_PX4 (12) / MAV_AUTOPILOT_ARDUPILOTMEGA (3); None for anything else."""
-    return {12: AutopilotKind.PX4, 3: AutopilotKind.ARDUPILOT}.get(autopilot)
+    return {MAV_AUTOPILOT_PX4: AutopilotKind.PX4,
+            MAV_AUTOPILOT_ARDUPILOTMEGA: AutopilotKind.ARDUPILOT}.get(autopilot)  # fmt: skip
 
 
 def is_armed(base_mode: int) -> bool:

@@ -141,12 +141,25 @@ class Mission:
         origin = "absolute": positions are already in the autopilot's local NED frame;
         `start_pos_ned_m` is ignored (the flight code must bring the vehicle to the start).
         """
+        return Shifted(self.trajectory, self.origin_offset_ned_m(start_pos_ned_m), t0_s)
+
+    def origin_offset_ned_m(
+        self, start_pos_ned_m: ArrayLike, trajectory_start_ned_m: ArrayLike | None = None
+    ) -> np.ndarray[Any, np.dtype[np.float64]]:
+        """The origin rule: what to add to the trajectory's positions to fly it from
+        `start_pos_ned_m` ("takeoff": the first point moved there; "absolute": nothing).
+        `trajectory_start_ned_m`: the trajectory's first point when the caller has it."""
         if self.origin == "absolute":
-            offset = np.zeros(3)
-        else:
-            start = self.trajectory.sample(self.trajectory.t0_s).pos_ned_m
-            offset = np.asarray(start_pos_ned_m, dtype=float) - start
-        return Shifted(self.trajectory, offset, t0_s)
+            return np.zeros(3)
+        start = (
+            self.trajectory.sample(self.trajectory.t0_s).pos_ned_m
+            if trajectory_start_ned_m is None
+            else trajectory_start_ned_m
+        )
+        offset: np.ndarray[Any, np.dtype[np.float64]] = np.subtract(
+            np.asarray(start_pos_ned_m, dtype=float), start
+        )
+        return offset
 
     def feasibility(self) -> FeasibilityReport:
         """Check the trajectory against the vehicle and mission limits."""

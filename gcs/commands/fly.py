@@ -19,11 +19,16 @@ import argparse
 import json
 import shlex
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from gcs.flight import FlightConfig, FlightResult
+    from gcs.flightlog import FlightLogWriter
+    from gcs.laws.base import ControlLaw
     from gcs.link.transport import Clock
+    from gcs.mission import Mission
 
 DEFAULT_RUNS_DIR = Path("runs")
 
@@ -71,6 +76,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="give up (exit 3) when no vehicle answers within S seconds (default 10; > 0)",
     )
+    _add_limits(p)
+    _add_emulator(p)
+
+
+def _add_limits(p: argparse.ArgumentParser) -> None:
+    """Abort bounds, the geofence and the autopilot-specific overrides."""
     p.add_argument(
         "--max-error",
         type=float,
@@ -116,6 +127,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "MOT_THST_HOVER cannot be read (otherwise the preflight refuses to fly)",
     )
     p.add_argument("--no-status", action="store_true", help="no live status line")
+
+
+def _add_emulator(p: argparse.ArgumentParser) -> None:
+    """Options of the built-in emulator (without --connect)."""
     emu = p.add_argument_group("built-in emulator (without --connect)")
     emu.add_argument(
         "--perturb",
@@ -179,7 +194,7 @@ def validate_options(args: argparse.Namespace) -> None:
 
 def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
     from gcs.errors import UserError
-    from gcs.flight import EXIT_REFUSED, default_log_path
+    from gcs.flight import EXIT_REFUSED
     from gcs.flightlog import FlightLogWriter, toml_metadata
     from gcs.link.transport import LockstepClock, SystemClock
     from gcs.mission import DEFAULT_MISSION, load_mission
@@ -196,7 +211,7 @@ def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
     # One clock stamps the whole log: the link's (vehicle ticks in lockstep, else monotonic).
     clock: Clock = LockstepClock() if args.lockstep else SystemClock()
     emulator: Any = None
-    result: Any = None
+    result: FlightResult | None = None
     try:
         log.metadata("command_line", {"argv": shlex.join(sys.argv)})
         log.metadata("mission", toml_metadata(mission.path))
@@ -214,14 +229,11 @@ def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
             autopilot = "px4" if autopilot == "auto" else autopilot
             emulator, url = _start_embedded(args, vehicle_path, autopilot)
             log.event(clock.monotonic_ns(), "info", f"built-in emulator ({autopilot}) on {url}")
+        config = _flight_config(args, mission, autopilot, embedded=emulator is not None)
         if args.backend == "mavsdk":
-            from gcs.backends.mavsdk_backend import fly_mavsdk
-
-            result = fly_mavsdk(url, law, mission, args, log)
+            result = _fly_mavsdk(url, law, config, args, log)
         else:
-            result = _fly_pymavlink(
-                url, autopilot, law, mission, args, log, emulator is not None, clock
-            )
+            result = _fly_pymavlink(url, law, config, args, log, emulator is not None, clock)
     except UserError as exc:  # LinkError (exit 3) is one too
         log.event(clock.monotonic_ns(), "error", str(exc))
         raise
@@ -229,6 +241,7 @@ def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
         if emulator is not None:
             emulator.stop()
         log.close()
+    assert result is not None
     result.log = str(log_path)
     _print_result(result, args.json)
     if not result.completed:
@@ -238,13 +251,19 @@ def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
     return int(result.exit_code)
 
 
-def _vehicle_path(mission: Any) -> Path:
+def default_log_path(runs_dir: Path) -> Path:
+    """runs/YYYYmmdd-HHMMSS.mcap (local time)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return runs_dir / f"{stamp}.mcap"
+
+
+def _vehicle_path(mission: Mission) -> Path:
     from gcs.vehicle_model import resolve_vehicle_path
 
     return resolve_vehicle_path(mission.vehicle, Path(mission.path).parent)
 
 
-def _make_law(args: argparse.Namespace, mission: Any) -> tuple[Any, dict[str, str]]:
+def _make_law(args: argparse.Namespace, mission: Mission) -> tuple[ControlLaw, dict[str, str]]:
     from gcs.flightlog import toml_metadata
     from gcs.laws import make_law
     from gcs.laws.gains import DEFAULT_GAINS_FILE
@@ -270,38 +289,16 @@ def _software() -> dict[str, str]:
     return out
 
 
-def geofence_for(mission: Any, radius: float | None, height: float | None) -> Any:
-    """A cylinder around home covering the mission's extent plus a 3 m margin."""
-    import numpy as np
+def _flight_config(
+    args: argparse.Namespace, mission: Mission, autopilot: str, embedded: bool
+) -> FlightConfig:
+    from gcs.flight import FlightConfig, geofence_for
 
-    from gcs.flight import Geofence
-
-    traj = mission.trajectory
-    pts = traj.sample_many(np.linspace(traj.t0_s, traj.t0_s + traj.duration_s, 400)).pos_ned_m
-    rel = pts - pts[0]
-    extent = float(np.max(np.hypot(rel[:, 0], rel[:, 1])))
-    top = float(np.max(-rel[:, 2])) + mission.takeoff_altitude_m
-    return Geofence(
-        radius_m=radius if radius is not None else extent + 3.0,
-        max_height_m=height if height is not None else top + 3.0,
-    )
-
-
-def _fly_pymavlink(
-    url: str, autopilot: str, law: Any, mission: Any, args: argparse.Namespace, log: Any,
-    embedded: bool, clock: Clock,
-) -> Any:  # fmt: skip
-    from gcs.flight import FlightConfig, FlightRunner
-    from gcs.link import MavlinkLink, open_transport
-
-    config = FlightConfig(
+    return FlightConfig(
+        mission=mission,
         rate_hz=args.rate,
         lockstep=args.lockstep,
-        trajectory=mission.trajectory,
-        origin=mission.origin,
-        takeoff_altitude_m=mission.takeoff_altitude_m,
-        autopilot=autopilot,
-        feasibility=mission.feasibility,
+        autopilot=autopilot,  # type: ignore[arg-type]  # argparse choices
         allow_set_guid_options=args.yes,
         allow_torque_control=args.allow_torque_control or embedded,
         max_pos_err_m=args.max_error,
@@ -311,12 +308,41 @@ def _fly_pymavlink(
         hover_thrust_norm=args.hover_thrust,
         status=not args.no_status and not args.json and sys.stderr.isatty(),
     )
+
+
+def _fly_pymavlink(
+    url: str, law: ControlLaw, config: FlightConfig, args: argparse.Namespace,
+    log: FlightLogWriter, embedded: bool, clock: Clock,
+) -> FlightResult:  # fmt: skip
+    from gcs.flight.core import FlightCore
+    from gcs.flight.pymavlink_port import PymavlinkPort
+    from gcs.link import MavlinkLink, open_transport
+
     link = MavlinkLink(open_transport(url, args.connect_timeout), clock=clock)
     try:
-        runner = FlightRunner(link, law, mission.vehicle_model, config, log, is_emulator=embedded)
-        return runner.run(args.connect_timeout)
+        port = PymavlinkPort(link, config, log, is_emulator=embedded)
+        core = FlightCore(port, law, config.mission.vehicle_model, config, log)
+        return core.run(args.connect_timeout)
     finally:
         link.close()
+
+
+def _fly_mavsdk(
+    url: str, law: ControlLaw, config: FlightConfig, args: argparse.Namespace,
+    log: FlightLogWriter,
+) -> FlightResult:  # fmt: skip
+    from gcs.errors import UserError
+    from gcs.flight.core import FlightCore
+    from gcs.flight.mavsdk_port import MavsdkPort
+
+    if law.output_kind != "attitude":
+        raise UserError(f"--backend mavsdk flies attitude laws only; {law.name} sends torques")
+    port = MavsdkPort(url, config, log)
+    try:
+        core = FlightCore(port, law, config.mission.vehicle_model, config, log)
+        return core.run(args.connect_timeout)
+    finally:
+        port.close()
 
 
 def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str) -> Any:
@@ -351,7 +377,7 @@ def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str
     return emulator, f"udpout:127.0.0.1:{port}"
 
 
-def _print_result(result: Any, as_json: bool) -> None:
+def _print_result(result: FlightResult, as_json: bool) -> None:
     if as_json:
         print(json.dumps(result.to_json()))
         return

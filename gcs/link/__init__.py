@@ -1,5 +1,7 @@
-"""MAVLink link adapter: transports (real and mock), validated setpoint encoding, TIMESYNC
-clock mapping, commands with ACK/retry and parameter reads."""
+"""MAVLink link adapter: transports (real and mock), the connection (framing, lockstep pacing,
+parameters), the codec both ways (validated setpoint encoding in codec, telemetry decoding in
+telemetry), TIMESYNC clock mapping, one command-with-retry (commands) and the MAVLink numbers
+in one module (mavlink_ids)."""
 
 from gcs.link.codec import (
     SetpointError,
@@ -8,7 +10,8 @@ from gcs.link.codec import (
     validate_actuator_controls,
     validate_attitude_target,
 )
-from gcs.link.connection import CommandResult, MavlinkLink, decode_param_value
+from gcs.link.commands import CommandResult, CommandRetry
+from gcs.link.connection import MavlinkLink, decode_param_value
 from gcs.link.timesync import TimesyncEstimator
 from gcs.link.transport import (
     Clock,
@@ -28,6 +31,7 @@ from gcs.link.url import ConnectUrl, parse_connect_url
 __all__ = [
     "Clock",
     "CommandResult",
+    "CommandRetry",
     "ConnectUrl",
     "FakeClock",
     "LinkError",

@@ -1,4 +1,5 @@
-"""Setpoint encoding with validation. pymavlink packs NaN, zero quaternions and thrust 7.0
+"""The sending half of the codec: setpoint encoding with validation (the receiving half,
+telemetry decoding, is gcs/link/telemetry.py). pymavlink packs NaN, zero quaternions and thrust 7.0
 without complaint, so every setpoint is checked here before it can reach the wire.
 """
 
@@ -10,16 +11,11 @@ from typing import Any
 
 import numpy as np
 
+from gcs.link.mavlink_ids import IGNORE_PITCH_RATE, IGNORE_ROLL_RATE, IGNORE_YAW_RATE
+
 QUAT_UNIT_TOLERANCE = 1e-3  # ArduPilot's acceptance bound on |q| - 1
 MAX_BODY_RATE_RAD_S = 35.0  # well above any quadrotor rate limit; rejects garbage
 UINT32_MAX = 2**32 - 1
-
-# SET_ATTITUDE_TARGET type_mask bits (MAVLink ATTITUDE_TARGET_TYPEMASK)
-IGNORE_ROLL_RATE = 1
-IGNORE_PITCH_RATE = 2
-IGNORE_YAW_RATE = 4
-IGNORE_THRUST = 64
-IGNORE_ATTITUDE = 128
 
 
 class SetpointError(ValueError):

@@ -20,32 +20,26 @@ import math
 import struct
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from typing import Any
 
+from gcs.link.commands import (
+    COMMAND_RETRIES,
+    COMMAND_TIMEOUT_S,
+    IN_PROGRESS_TIMEOUT_S,
+    CommandResult,
+    CommandRetry,
+)
+from gcs.link.mavlink_ids import (
+    GCS_COMPONENT_ID,
+    GCS_SYSTEM_ID,
+    MAV_AUTOPILOT_INVALID,
+    MAV_AUTOPILOT_PX4,
+    MAV_CMD_REQUEST_MESSAGE,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_TYPE_GCS,
+)
 from gcs.link.timesync import TimesyncEstimator
 from gcs.link.transport import Clock, LinkError, SystemClock, Transport
-
-GCS_SYSTEM_ID = 255  # SYSID_MYGCS default on ArduPilot
-GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER
-
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_IN_PROGRESS = 5
-MAV_RESULT_NAMES = {
-    0: "ACCEPTED",
-    1: "TEMPORARILY_REJECTED",
-    2: "DENIED",
-    3: "UNSUPPORTED",
-    4: "FAILED",
-    5: "IN_PROGRESS",
-    6: "CANCELLED",
-}
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
 
 # Lockstep: the messages that advance the vehicle one period, and the vehicle's end-of-period
 # marker. Silence windows are on the wall clock (time.monotonic): they bound how long we wait
@@ -63,22 +57,6 @@ _INT_PARAM_STRUCT = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
 
 MessageObserver = Callable[[str, int, bytes, Any], None]
 """(direction "in"|"out", local monotonic ns, raw frame bytes, decoded message)."""
-
-
-@dataclass(frozen=True)
-class CommandResult:
-    """The autopilot's answer to a COMMAND_LONG."""
-
-    command: int
-    result: int
-
-    @property
-    def accepted(self) -> bool:
-        return self.result == MAV_RESULT_ACCEPTED
-
-    @property
-    def name(self) -> str:
-        return MAV_RESULT_NAMES.get(self.result, str(self.result))
 
 
 def decode_param_value(value: float, param_type: int, bytewise_ints: bool) -> float:
@@ -339,39 +317,30 @@ class MavlinkLink:
         self,
         command: int,
         params: Iterable[float] = (),
-        timeout_s: float = 0.5,
-        retries: int = 3,
-        in_progress_timeout_s: float = 5.0,
+        timeout_s: float = COMMAND_TIMEOUT_S,
+        retries: int = COMMAND_RETRIES,
+        in_progress_timeout_s: float = IN_PROGRESS_TIMEOUT_S,
     ) -> CommandResult:
-        """Send COMMAND_LONG until a COMMAND_ACK for it arrives (MAVLink's retry with an
-        incrementing confirmation field). Raises LinkError when nothing answers."""
-        p = [float(v) for v in params] + [0.0] * 7
-        p = p[:7]
-        for confirmation in range(retries + 1):
-            self.send(
-                self.mav.command_long_encode(
-                    self.target_system, self.target_component, command, confirmation, *p
-                )
-            )
-            ack = self.wait_for(
-                lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, timeout_s
-            )
-            if ack is None:
-                continue
-            if ack.result == MAV_RESULT_IN_PROGRESS:
-                final = self.wait_for(
-                    lambda m: (
-                        m.get_type() == "COMMAND_ACK"
-                        and m.command == command
-                        and m.result != MAV_RESULT_IN_PROGRESS
-                    ),
-                    in_progress_timeout_s,
-                )
-                if final is None:
-                    raise LinkError(f"command {command}: no final answer after IN_PROGRESS")
-                ack = final
-            return CommandResult(command, int(ack.result))
-        raise LinkError(f"command {command}: no COMMAND_ACK after {retries + 1} tries")
+        """Send COMMAND_LONG until its final COMMAND_ACK arrives (MAVLink's retry with an
+        incrementing confirmation field, `CommandRetry`). Raises LinkError when nothing
+        answers."""
+        retry = CommandRetry(command, list(params), timeout_s, retries, in_progress_timeout_s)
+        retry.send(self)
+        while retry.result is None:
+            remaining_s = (retry.deadline_ns() - self.now_ns()) / 1e9
+            was_in_progress = retry.in_progress
+
+            def answered(m: Any, was: bool = was_in_progress) -> bool:
+                # the final ACK, or an IN_PROGRESS one (then: a new deadline, no more tries)
+                return retry.take(m, self.now_ns()) or retry.in_progress != was
+
+            if self.wait_for(answered, remaining_s) is None:
+                retry.overdue(self)
+        if not retry.result.answered:
+            if retry.in_progress:
+                raise LinkError(f"command {command}: no final answer after IN_PROGRESS")
+            raise LinkError(f"command {command}: no COMMAND_ACK after {retries + 1} tries")
+        return retry.result
 
     def set_message_interval(self, msg_id: int, rate_hz: float) -> CommandResult:
         interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz

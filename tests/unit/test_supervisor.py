@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from gcs.supervisor import (
+from gcs.flight.supervisor import (
     Abort,
     AbortReason,
     Action,
@@ -136,10 +136,10 @@ def test_auto_disarm_after_touchdown_completes_the_flight(phase: Phase) -> None:
     assert state.completed and actions == ()
 
 
-# ------------------------------------------------- the checks both backends feed it with
+# ------------------------------------------------- the checks the flight core feeds it with
 def test_pilot_mode_change_is_detected_where_we_are_in_charge() -> None:
     from gcs.autopilot import Mode
-    from gcs.flight_checks import pilot_took_over
+    from gcs.flight.checks import pilot_took_over
 
     assert pilot_took_over(Phase.TRACK, Mode.MANUAL, 5.0)
     assert not pilot_took_over(Phase.TRACK, Mode.OFFBOARD, 5.0)
@@ -154,18 +154,18 @@ def test_pilot_mode_change_is_detected_where_we_are_in_charge() -> None:
 
 
 def test_state_abort_stale_before_geofence_only_while_watched() -> None:
-    from gcs.flight_checks import state_abort
+    from gcs.flight.checks import state_abort
 
     def breached() -> str:
         return "3.0 m from the mission origin"
 
-    stale = state_abort(Phase.TRACK, 0.8, 0.5, breached)
-    assert stale is not None and stale.reason is AbortReason.STALE_TELEMETRY
-    fence = state_abort(Phase.HOLD, 0.1, 0.5, breached)
+    stale = state_abort(Phase.TRACK, 0.8, True, breached)
+    assert stale == Abort(AbortReason.STALE_TELEMETRY, "last state 0.80 s old")
+    fence = state_abort(Phase.HOLD, 0.1, False, breached)
     assert fence == Abort(AbortReason.GEOFENCE, "3.0 m from the mission origin")
-    assert state_abort(Phase.TRACK, 0.1, 0.5, lambda: "") is None
-    assert state_abort(Phase.TRACK, 0.1, 0.5, None) is None
-    assert state_abort(Phase.LAND, 9.0, 0.5, breached) is None  # the autopilot is landing it
+    assert state_abort(Phase.TRACK, 0.1, False, lambda: "") is None
+    assert state_abort(Phase.TRACK, 0.1, False, None) is None
+    assert state_abort(Phase.LAND, 9.0, True, breached) is None  # the autopilot is landing it
     # and the supervisor turns a geofence abort in TRACK into: stop streaming, then HOLD
     s = SupervisorState(phase=Phase.TRACK, armed=True, streaming=True, tracking=True)
     s, actions = transition(s, fence)
@@ -175,7 +175,7 @@ def test_state_abort_stale_before_geofence_only_while_watched() -> None:
 
 def test_mavsdk_flight_modes_map_to_the_supervisors() -> None:
     from gcs.autopilot import Mode
-    from gcs.backends.mavsdk_backend import mode_from_mavsdk
+    from gcs.flight.mavsdk_port import mode_from_mavsdk
 
     assert mode_from_mavsdk("OFFBOARD") is Mode.OFFBOARD
     assert mode_from_mavsdk("HOLD") is Mode.HOLD

@@ -1,1 +1,0 @@
-"""Alternative flight backends (the default pymavlink path lives in gcs.flight)."""

@@ -1,0 +1,112 @@
+"""What one flight is told: the frozen, typed configuration of the flight core, the geofence,
+the phase timers and the exit codes.
+
+Clocks: every timer below says which clock it runs on. "vehicle" = the vehicle's clock (its
+telemetry stamps, TIMESYNC-mapped; in lockstep the tick counter, so a slow host changes nothing);
+"wall" = the host's monotonic clock (bounds on how long a human waits).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from gcs.mission import Mission
+    from trajectories import FeasibilityReport
+
+EXIT_OK = 0
+EXIT_ABORTED = 1  # the flight started and was aborted (vehicle handed to HOLD/LAND or pilot)
+EXIT_BAD_INPUT = 2  # bad input or refused by our preflight (UserError)
+EXIT_LINK = 3  # link failure: unreachable endpoint, no heartbeat, no answers
+EXIT_REFUSED = 4  # the vehicle refused: arming, takeoff or the offboard mode
+
+# phase timers (vehicle clock unless the name says wall)
+PRESTREAM_S = 1.2  # PX4 wants > 2 Hz for > 1 s before OFFBOARD
+HOLD_SETTLE_S = 1.0
+TRACK_SETTLE_S = 0.5  # hover at the end point before handing over
+TAKEOFF_TIMEOUT_S = 30.0
+LAND_TIMEOUT_S = 60.0
+MODE_TIMEOUT_S = 3.0
+HANDOVER_TIMEOUT_S = 3.0  # vehicle; the handover wait is also bounded on the wall clock
+PREFLIGHT_TIMEOUT_S = 10.0  # vehicle, and the same on the wall clock (issue 12 item 1)
+ARM_TIMEOUT_WALL_S = 5.0
+DISARM_HEARTBEAT_LAG_S = 0.5  # vehicle: a disarmed heartbeat this early in TAKEOFF may lag
+MAX_EXTRAPOLATION_S = 0.2
+STATUS_PERIOD_WALL_S = 0.2
+
+TAKEOFF_MIN_TOLERANCE_M = 0.2  # a real vehicle's altitude hold wanders by about 0.1 m
+TAKEOFF_REL_TOLERANCE = 0.1
+TAKEOFF_STILL_M_S = 0.2  # nearly still: a real estimator hovering shows ~0.1 m/s of noise
+GEOFENCE_MARGIN_M = 3.0
+
+AutopilotChoice = Literal["auto", "px4", "ardupilot"]
+
+
+@dataclass(frozen=True)
+class Geofence:
+    """A cylinder around the mission origin: horizontal radius and height above home (m)."""
+
+    radius_m: float
+    max_height_m: float
+
+    def breached(self, pos_ned_m: np.ndarray[Any, Any], origin_ned_m: np.ndarray[Any, Any],
+                 home_ned_m: np.ndarray[Any, Any]) -> str:  # fmt: skip
+        """Why the fence is breached ("" when inside)."""
+        p, o = pos_ned_m.tolist(), origin_ned_m.tolist()  # plain floats: called every step
+        d = math.hypot(p[0] - o[0], p[1] - o[1])
+        h = float(home_ned_m[2]) - p[2]
+        if d > self.radius_m:
+            return f"{d:.1f} m from the mission origin (fence {self.radius_m:.1f} m)"
+        if h > self.max_height_m:
+            return f"{h:.1f} m above home (fence {self.max_height_m:.1f} m)"
+        return ""
+
+
+def geofence_for(mission: Mission, radius_m: float | None, height_m: float | None) -> Geofence:
+    """A cylinder around the mission origin covering the mission's extent plus 3 m (either
+    dimension overridden by `--fence-radius` / `--fence-height`)."""
+    traj = mission.trajectory
+    pts = traj.sample_many(np.linspace(traj.t0_s, traj.t0_s + traj.duration_s, 400)).pos_ned_m
+    rel = pts - pts[0]
+    extent = float(np.max(np.hypot(rel[:, 0], rel[:, 1])))
+    top = float(np.max(-rel[:, 2])) + mission.takeoff_altitude_m
+    return Geofence(
+        radius_m=radius_m if radius_m is not None else extent + GEOFENCE_MARGIN_M,
+        max_height_m=height_m if height_m is not None else top + GEOFENCE_MARGIN_M,
+    )
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """Everything the flight core needs besides the vehicle port, the law and the log."""
+
+    mission: Mission
+    rate_hz: float
+    lockstep: bool = False
+    autopilot: AutopilotChoice = "auto"
+    allow_set_guid_options: bool = False
+    allow_torque_control: bool = False
+    max_pos_err_m: float = 1.0
+    stale_after_s: float = 0.5  # vehicle (link clock in lockstep): age of the newest state
+    geofence: Geofence | None = None
+    heartbeat_timeout_s: float = 3.0  # link clock: age of the newest vehicle heartbeat
+    invert_thr_mdl_fac: bool = False
+    hover_thrust_norm: float | None = None  # --hover-thrust: only if the parameter is unreadable
+    status: bool = True
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    @property
+    def takeoff_altitude_m(self) -> float:
+        return float(self.mission.takeoff_altitude_m)
+
+    @property
+    def feasibility(self) -> Callable[[], FeasibilityReport]:
+        return self.mission.feasibility

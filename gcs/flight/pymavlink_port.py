@@ -1,0 +1,358 @@
+"""The vehicle port over our own MAVLink link (`gcs fly`'s default backend, lockstep capable).
+
+It owns the link: the telemetry tracker, the one command in flight (re-sent from the loop,
+never blocking it), the setpoint encoding per autopilot, and the loop's pacing — an absolute
+deadline at the loop rate in real time; in lockstep, the vehicle's answer to the previous tick
+(its burst up to the end-of-period marker, and the state of that period: see
+gcs/link/connection.py), so a lockstep flight is deterministic.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from gcs.autopilot import (
+    AutopilotFacts,
+    AutopilotKind,
+    Mode,
+    facts_for,
+    kind_from_heartbeat_autopilot,
+)
+from gcs.flight import checks
+from gcs.flight.config import FlightConfig
+from gcs.flight.ports import CommandStatus, Identity, SetpointCommand
+from gcs.flight.result import LinkCounts
+from gcs.flightlog import FlightLogWriter
+from gcs.link import mavlink_ids as ids
+from gcs.link.codec import encode_actuator_control_target, encode_attitude_target
+from gcs.link.commands import CommandRetry
+from gcs.link.connection import MavlinkLink
+from gcs.link.mavlink_ids import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_NAV_TAKEOFF,
+)
+from gcs.link.telemetry import TelemetryTracker
+from gcs.link.transport import LockstepClock
+from gcs.types import AttitudeThrustSetpoint
+
+# Lockstep: default streams the flight never reads (PX4 sends them unasked). Each costs a
+# pack on the vehicle and a parse, a dispatch and two log records here per message, for
+# nothing, so a lockstep flight switches them off (interval -1). Real time keeps the defaults;
+# the fallback state pair (LOCAL_POSITION_NED + ATTITUDE_QUATERNION) keeps its default rates.
+UNUSED_STREAMS = {
+    ids.MSG_ATTITUDE: "ATTITUDE",
+    ids.MSG_HIGHRES_IMU: "HIGHRES_IMU",
+    ids.MSG_ATTITUDE_TARGET: "ATTITUDE_TARGET",
+    ids.MSG_SYS_STATUS: "SYS_STATUS",
+    ids.MSG_GPS_RAW_INT: "GPS_RAW_INT",
+    ids.MSG_HOME_POSITION: "HOME_POSITION",
+}
+STATUS_STREAMS = ((ids.MSG_EXTENDED_SYS_STATE, 5.0), (ids.MSG_HEARTBEAT, 1.0),
+                  (ids.MSG_GLOBAL_POSITION_INT, 2.0))  # fmt: skip
+LOCKSTEP_STALL_MISSES = 3  # lockstep: unanswered periods in a row that make the state stale
+
+
+class PymavlinkPort:
+    """A `VehiclePort` (gcs/flight/ports.py) over a `MavlinkLink`."""
+
+    backend = "pymavlink"
+
+    def __init__(self, link: MavlinkLink, config: FlightConfig, log: FlightLogWriter,
+                 is_emulator: bool = False) -> None:  # fmt: skip
+        self.link = link
+        self.cfg = config
+        self.log = log
+        self.is_emulator = is_emulator
+        self.period_ns = round(1e9 / config.rate_hz)
+        self.facts: AutopilotFacts | None = None
+        self.kind: AutopilotKind | None = None
+        self.tel = TelemetryTracker(link, None)
+        self.tel.on_text = self._on_statustext
+        self.failsafes: list[str] = []
+        self._pending: CommandRetry | None = None
+        self._pending_label = ""
+        self._heartbeat: Any = None
+        self._hb_every = max(1, round(config.rate_hz))  # ticks between GCS heartbeats
+        self._last_timesync_tick = 0
+        self._waits = 0
+        self._tick_deadline_ns = 0  # link clock
+        self.deadline_misses = 0
+        self.lockstep_waits_missed = 0
+        self._misses_in_row = 0
+        link.observers.append(self._log_mavlink)
+        self.lockstep_clock: LockstepClock | None = None
+        if config.lockstep:
+            # keep a lockstep clock the caller already gave the link (its log stamps then agree)
+            clock = link.clock if isinstance(link.clock, LockstepClock) else LockstepClock()
+            self.lockstep_clock = clock
+            link.clock = clock
+            link.tick = self._send_tick
+
+    # ------------------------------------------------------------------ plumbing
+    def _log_mavlink(self, direction: str, t_ns: int, raw: bytes, msg: Any) -> None:
+        self.log.mavlink("in" if direction == "in" else "out", t_ns, raw, msg)
+
+    def _on_statustext(self, text: str, severity: int) -> None:
+        if checks.is_failsafe_text(text):
+            self.failsafes.append(text)
+        self.log.event(self.link.now_ns(), checks.statustext_level(severity), f"vehicle: {text}")
+
+    def _event(self, level: checks.EventLevel, text: str) -> None:
+        self.log.event(self.link.now_ns(), level, text)
+
+    def vehicle_now_s(self) -> float:
+        """Best estimate of the vehicle clock now (TIMESYNC-mapped; in lockstep our clock is
+        the tick counter, so the mapping is exact up to the link's asymmetry)."""
+        link = self.link
+        if link.timesync.valid:
+            return link.timesync.to_vehicle_ns(link.now_ns()) / 1e9
+        st = self.tel.state
+        if st is None:
+            return 0.0
+        return st.t_s + (link.now_ns() - self.tel.state_local_ns) / 1e9
+
+    def link_now_ns(self) -> int:
+        return self.link.now_ns()
+
+    def state_age_s(self) -> float:
+        return (self.link.now_ns() - self.tel.state_local_ns) / 1e9
+
+    def heartbeat_age_s(self) -> float | None:
+        if self.cfg.lockstep:
+            return None  # the vehicle's clock (and heartbeat) only moves when we tick it
+        return (self.link.now_ns() - self.link.last_heartbeat_ns) / 1e9
+
+    @property
+    def link_stalled(self) -> bool:
+        return self._misses_in_row >= LOCKSTEP_STALL_MISSES
+
+    # ------------------------------------------------------------------ connect, preflight
+    def connect(self, timeout_s: float) -> tuple[AutopilotKind | None, int]:
+        hb = self.link.wait_heartbeat(timeout_s)
+        self._heartbeat = hb
+        return kind_from_heartbeat_autopilot(int(hb.autopilot)), int(hb.autopilot)
+
+    def bind(self, kind: AutopilotKind) -> AutopilotFacts:
+        self.kind = kind
+        self.facts = facts_for(kind, invert_thr_mdl_fac=self.cfg.invert_thr_mdl_fac)
+        self.link.bytewise_param_ints = kind is AutopilotKind.PX4
+        self.tel.facts = self.facts
+        self.tel.handle(self._heartbeat)
+        return self.facts
+
+    def identify(self) -> Identity:
+        assert self.kind is not None
+        link = self.link
+        if self.cfg.lockstep:
+            # one SYSTEM_TIME per vehicle period: the end-of-burst marker every lockstep wait
+            # reads up to (gcs.link.connection), which makes a lockstep flight deterministic
+            link.set_message_interval(ids.MSG_SYSTEM_TIME, self.cfg.rate_hz)
+        version = link.request_message(ids.MSG_AUTOPILOT_VERSION, timeout_s=0.3, retries=1)
+        vendor = int(version.vendor_id) if version is not None else -1
+        if vendor == ids.EMULATOR_VENDOR_ID:
+            self.is_emulator = True  # (it only unlocks smc4's torque commands)
+        meta = {
+            "kind": self.kind.value,
+            "autopilot_id": str(link.autopilot_id),
+            "vendor_id": str(vendor),
+            "emulator": str(self.is_emulator),
+            "system_id": str(link.target_system),
+            "flight_sw_version": str(version.flight_sw_version) if version is not None else "",
+        }
+        return Identity(self.is_emulator, meta)
+
+    def read_params(self, names: tuple[str, ...]) -> dict[str, float]:
+        return self.link.read_params(names)
+
+    def set_param(self, name: str, value: float, param_type: int) -> float:
+        return self.link.set_param(name, value, param_type)
+
+    def start_streams(self) -> None:
+        """The state at the loop rate (ODOMETRY, else LOCAL_POSITION_NED + ATTITUDE_QUATERNION),
+        status streams, and the TIMESYNC clock mapping."""
+        link, rate = self.link, self.cfg.rate_hz
+        odo = link.set_message_interval(ids.MSG_ODOMETRY, rate)
+        if not odo.accepted:
+            link.set_message_interval(ids.MSG_LOCAL_POSITION_NED, rate)
+            link.set_message_interval(ids.MSG_ATTITUDE_QUATERNION, rate)
+        if self.cfg.lockstep:
+            for msg_id in UNUSED_STREAMS:
+                link.set_message_interval(msg_id, 0.0)  # interval -1: off
+        for msg_id, hz in STATUS_STREAMS:
+            link.set_message_interval(msg_id, hz)
+        if not link.sync_clock(exchanges=3 if self.cfg.lockstep else 5, timeout_s=0.3):
+            self._event("warning", "no TIMESYNC answer: latency taken from telemetry stamps")
+
+    # ------------------------------------------------------------------ the loop
+    def wait_tick(self) -> float:
+        """Real time: sleep to the next absolute deadline, reading the link meanwhile.
+        Lockstep: read the vehicle's answer to the previous tick. Then service the command."""
+        first = self._waits == 0
+        self._waits += 1
+        if self.cfg.lockstep:
+            # the tick's burst up to its end marker, and the state of that period (the newest
+            # state stamped no earlier than the marker), whatever their order
+            msgs, answered = self.link.settle(None if first else self._state_caught_up)
+            if answered:
+                self._misses_in_row = 0
+            else:
+                self.lockstep_waits_missed += 1
+                self._misses_in_row += 1
+            self._service(msgs)
+            return 0.0
+        lateness_s, msgs = self._wait_deadline(first)
+        self._service(msgs)
+        return lateness_s
+
+    def _wait_deadline(self, first: bool) -> tuple[float, list[Any]]:
+        link = self.link
+        if first:
+            self._tick_deadline_ns = link.now_ns()
+        self._tick_deadline_ns += self.period_ns
+        msgs: list[Any] = []
+        while True:
+            remaining_ns = self._tick_deadline_ns - link.now_ns()
+            if remaining_ns <= 0:
+                break
+            msgs.extend(link.poll(remaining_ns / 1e9))
+        lateness_ns = link.now_ns() - self._tick_deadline_ns
+        if lateness_ns > self.period_ns:
+            self.deadline_misses += 1
+            missed = lateness_ns // self.period_ns
+            self._tick_deadline_ns += missed * self.period_ns  # skip, do not burst
+        msgs.extend(self._drain())
+        return lateness_ns / 1e9, msgs
+
+    def _drain(self) -> list[Any]:
+        out: list[Any] = []
+        while True:
+            got = self.link.poll(0.0)
+            if not got:
+                return out
+            out.extend(got)
+
+    def _state_caught_up(self) -> bool:
+        st = self.tel.state  # (its stamp back in integer us: float seconds would round)
+        return st is not None and round(st.t_s * 1e6) >= self.link.marker_vehicle_us
+
+    def before_setpoint(self, tick: int) -> None:
+        if tick % self._hb_every == 0:
+            self.link.send_heartbeat()
+
+    def encode_setpoint(self, cmd: SetpointCommand) -> Any:
+        link = self.link
+        sp = cmd.setpoint
+        t_ms = int(self.vehicle_now_s() * 1000)
+        if isinstance(sp, AttitudeThrustSetpoint):
+            if self.kind is AutopilotKind.PX4:
+                # PX4 takes body_yaw_rate (with an attitude) as a WORLD-z yaw rate
+                # (rate_sp += q^-1 * e_z * yawspeed) and ignores roll/pitch rates: send the
+                # reference's psi', not the body omega_z
+                rates = [0.0, 0.0, cmd.ref_yaw_rate_rad_s]
+                return encode_attitude_target(
+                    link.mav, link.target_system, link.target_component, t_ms,
+                    sp.q_ned_frd, rates, cmd.thrust_norm, yaw_rate_only=True,
+                )  # fmt: skip
+            # ArduPilot: attitude + all three body rates as feed-forward
+            return encode_attitude_target(
+                link.mav, link.target_system, link.target_component, t_ms,
+                sp.q_ned_frd, sp.omega_ff_frd_rad_s, cmd.thrust_norm,
+            )  # fmt: skip
+        assert cmd.torque_norm is not None
+        return encode_actuator_control_target(
+            link.mav,
+            link.target_system,
+            link.target_component,
+            int(self.vehicle_now_s() * 1e6),
+            [*cmd.torque_norm, cmd.thrust_norm],
+        )
+
+    def send_setpoint(self, encoded: Any) -> None:
+        self.link.send(encoded)
+        self._advanced()
+
+    def idle_tick(self) -> None:
+        if self.cfg.lockstep:
+            self._send_tick()
+
+    def after_setpoint(self, tick: int) -> None:
+        if tick - self._last_timesync_tick >= self._hb_every:
+            self._last_timesync_tick = tick
+            self.link.request_timesync()
+
+    def _send_tick(self) -> None:
+        """Lockstep: advance the vehicle one period without a setpoint (SYSTEM_TIME)."""
+        self.link.send(self.link.mav.system_time_encode(int(time.time() * 1e6), 0))
+        self._advanced()
+
+    def _advanced(self) -> None:
+        if self.lockstep_clock is not None:
+            self.lockstep_clock.advance(self.period_ns)
+
+    # ------------------------------------------------------------------ commands
+    def _start(self, label: str, command: int, params: list[float]) -> None:
+        self._pending = CommandRetry(command, params)
+        self._pending_label = label
+        self._pending.send(self.link)
+
+    def _service(self, msgs: list[Any]) -> None:
+        if self._pending is not None:
+            self._pending.service(self.link, msgs)
+
+    @property
+    def command(self) -> CommandStatus | None:
+        cmd = self._pending
+        if cmd is None:
+            return None
+        res = cmd.result
+        if res is None:
+            return CommandStatus(self._pending_label)
+        return CommandStatus(self._pending_label, res.name, res.accepted, not res.answered)
+
+    def arm(self) -> None:
+        assert self.facts is not None
+        if self.kind is AutopilotKind.ARDUPILOT:
+            # GUIDED before arming (blocking: nothing else is going on yet)
+            result = self.link.command_long(
+                MAV_CMD_DO_SET_MODE, self.facts.mode_request(Mode.OFFBOARD).params()
+            )
+            if not result.accepted:
+                self._event("warning", f"mode {Mode.OFFBOARD.value} refused: {result.name}")
+        self._start("arm", MAV_CMD_COMPONENT_ARM_DISARM, [1.0])
+
+    def takeoff(self, altitude_m: float) -> None:
+        assert self.facts is not None
+        params = self.facts.takeoff_params(altitude_m, self.tel.amsl_m)
+        self._start("takeoff", MAV_CMD_NAV_TAKEOFF, params)
+
+    def request_mode(self, mode: Mode) -> None:
+        assert self.facts is not None
+        self._start(f"mode {mode.value}", MAV_CMD_DO_SET_MODE,
+                    self.facts.mode_request(mode).params())  # fmt: skip
+
+    def disarm(self) -> None:
+        self._start("disarm", MAV_CMD_COMPONENT_ARM_DISARM, [0.0, 0.0])
+
+    # ------------------------------------------------------------------ the end
+    def handover_read(self) -> None:
+        if self.cfg.lockstep:
+            self._send_tick()
+            msgs, _ = self.link.settle()
+        else:
+            msgs = self.link.poll(self.cfg.period_s)
+        self._service(msgs)
+
+    def handover_keepalive(self, n: int) -> None:
+        if n % self._hb_every == 0:
+            self.link.send_heartbeat()
+
+    def counts(self) -> LinkCounts:
+        link = self.link
+        return LinkCounts(link.received, link.sent, link.lost, self.failsafes,
+                          self.tel.statustexts, self.deadline_misses,
+                          self.lockstep_waits_missed)  # fmt: skip
+
+    def result_extra(self) -> dict[str, Any]:
+        return {"state_source": self.tel.source}
