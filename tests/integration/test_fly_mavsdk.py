@@ -142,3 +142,30 @@ def test_mavsdk_pilot_mode_change_is_not_fought(
     code, s, err = fly(emulator, tmp_path, capsys)
     # we stopped streaming and commanded nothing: the vehicle stays in the pilot's mode
     assert_aborted(emulator, tmp_path, code, s, err, "mode changed by pilot", "POSCTL")
+
+
+def test_mavsdk_tracking_error_holds(
+    emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the flight core's tracking bound, now on this path too: 1 mm is crossed at once
+    code, s, err = fly(emulator, tmp_path, capsys, "--max-error", "0.001")
+    assert_aborted(emulator, tmp_path, code, s, err, "tracking error above bound", "HOLD")
+    assert s["track_steps"] >= 1
+
+
+def test_mavsdk_stale_telemetry_lands(
+    emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import dataclasses
+
+    def cut_downlink() -> None:  # everything the vehicle sends is lost from now on
+        emulator.downlink.config = dataclasses.replace(emulator.downlink.config, cut=True)
+
+    after_offboard(emulator, cut_downlink)
+    code, s, err = fly(emulator, tmp_path, capsys)
+    # we command LAND (MAVSDK still reaches the vehicle); PX4's own offboard-loss failsafe
+    # (MAVSDK keeps re-sending the last setpoint, so it should not trigger) would be HOLD
+    assert code == 1 and s["abort_reason"] == "telemetry stale", s
+    assert "last state" in s["abort_detail"]
+    assert emulator.personality.mode in ("LAND", "HOLD")
+    assert "flight aborted: telemetry stale" in err
