@@ -21,7 +21,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 if TYPE_CHECKING:
     from gcs.flight import FlightConfig, FlightResult
@@ -293,12 +293,13 @@ def _flight_config(
     args: argparse.Namespace, mission: Mission, autopilot: str, embedded: bool
 ) -> FlightConfig:
     from gcs.flight import FlightConfig, geofence_for
+    from gcs.flight.config import AutopilotChoice
 
     return FlightConfig(
         mission=mission,
         rate_hz=args.rate,
         lockstep=args.lockstep,
-        autopilot=autopilot,  # type: ignore[arg-type]  # argparse choices
+        autopilot=cast(AutopilotChoice, autopilot),  # argparse choices
         allow_set_guid_options=args.yes,
         allow_torque_control=args.allow_torque_control or embedded,
         max_pos_err_m=args.max_error,

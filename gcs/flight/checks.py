@@ -4,7 +4,6 @@ summary numbers, with no I/O and no clock, so every vehicle port aborts for the 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -137,7 +136,3 @@ def send_rate_hz(times_ns: list[int]) -> float:
     if len(times_ns) < 2 or times_ns[-1] <= times_ns[0]:
         return float("nan")
     return (len(times_ns) - 1) / ((times_ns[-1] - times_ns[0]) / 1e9)
-
-
-def finite(values: list[float]) -> bool:
-    return all(map(math.isfinite, values))

@@ -334,12 +334,16 @@ class FlightCore:
         """The event that moves the current phase on, if its condition holds."""
         tel, cmd = self.port.tel, self.port.command
         if phase is Phase.PREFLIGHT:
-            if st is not None:
+            alt = self.cfg.takeoff_altitude_m
+            missing = "no local position from vehicle" if st is None else (
+                self.port.missing_for_takeoff(alt) if alt > 0.0 else ""
+            )  # fmt: skip
+            if not missing:
                 checks.require_feasible(self.cfg.feasibility, self.model.name)
                 if not self.sup.terminal:
                     self.feed(PreflightPassed())
             elif in_phase_s > PREFLIGHT_TIMEOUT_S or self._wall_in_phase_s() > PREFLIGHT_TIMEOUT_S:
-                self.feed(Abort(AbortReason.PREFLIGHT_FAILED, "no local position from vehicle"))
+                self.feed(Abort(AbortReason.PREFLIGHT_FAILED, missing))
         elif phase is Phase.ARM:
             if cmd is not None and cmd.failed:
                 why = tel.statustexts[-1] if tel.statustexts else (cmd.outcome or "")

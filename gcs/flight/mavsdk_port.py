@@ -324,6 +324,9 @@ class MavsdkPort:
     def set_param(self, name: str, value: float, param_type: int) -> float:
         raise UserError(f"--backend mavsdk does not set parameters ({name})")
 
+    def missing_for_takeoff(self, altitude_m: float) -> str:
+        return ""  # MAVSDK's set_takeoff_altitude is relative to home
+
     def start_streams(self) -> None:
         self.tel.subscribe(self.telemetry, float(self.cfg.rate_hz))
 

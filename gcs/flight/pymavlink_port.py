@@ -89,6 +89,7 @@ class PymavlinkPort:
             self.lockstep_clock = clock
             link.clock = clock
             link.tick = self._send_tick
+            link.lockstep_period_ns = self.period_ns
 
     # ------------------------------------------------------------------ plumbing
     def _log_mavlink(self, direction: str, t_ns: int, raw: bytes, msg: Any) -> None:
@@ -168,6 +169,13 @@ class PymavlinkPort:
 
     def set_param(self, name: str, value: float, param_type: int) -> float:
         return self.link.set_param(name, value, param_type)
+
+    def missing_for_takeoff(self, altitude_m: float) -> str:
+        """PX4's NAV_TAKEOFF takes an AMSL altitude (NaN would mean MIS_TAKEOFF_ALT, not
+        ours): it waits for the first GLOBAL_POSITION_INT."""
+        if self.kind is AutopilotKind.PX4 and self.tel.amsl_m is None:
+            return "no global position from vehicle (the AMSL altitude of the takeoff)"
+        return ""
 
     def start_streams(self) -> None:
         """The state at the loop rate (ODOMETRY, else LOCAL_POSITION_NED + ATTITUDE_QUATERNION),

@@ -49,8 +49,8 @@ LOCKSTEP_TICK_TYPES = frozenset(
      "SYSTEM_TIME"}
 )  # fmt: skip
 LOCKSTEP_MARKER = "SYSTEM_TIME"
-LOCKSTEP_SILENCE_S = 0.3  # wall: a tick unanswered this long is a miss
-LOCKSTEP_BOOT_SILENCE_S = 0.15  # wall: before any marker, a silent tick counts as answered
+LOCKSTEP_SILENCE_S = 2.0  # wall: a tick unanswered this long is a miss (a vehicle gone)
+LOCKSTEP_BOOT_SILENCE_S = 0.3  # wall: before any marker, a silent tick counts as answered
 
 # PARAM_VALUE param_type for integers (MAV_PARAM_TYPE_*) -> struct code of the same width
 _INT_PARAM_STRUCT = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
@@ -110,6 +110,8 @@ class MavlinkLink:
         self._ticks_sent = 0
         self._ticks_answered = 0
         self.markers_seen = 0
+        self._marker_tick: int | None = None  # the tick the newest marker answered
+        self.lockstep_period_ns = 0  # set with `tick`: the vehicle period one tick advances
         self.marker_vehicle_us = -1  # vehicle time of the newest marker (SYSTEM_TIME), integer us
         self._quiet_since_wall_s = 0.0
         self.timesync = TimesyncEstimator()
@@ -182,10 +184,7 @@ class MavlinkLink:
             self.last_heartbeat = msg
             self.last_heartbeat_ns = t_ns
         elif mtype == LOCKSTEP_MARKER:
-            self.markers_seen += 1
-            if self._ticks_answered < self._ticks_sent:
-                self._ticks_answered += 1
-            self.marker_vehicle_us = int(msg.time_boot_ms) * 1000
+            self._take_marker(int(msg.time_boot_ms) * 1000)
         elif mtype == "TIMESYNC":
             if msg.tc1 == 0:
                 # the vehicle asks: answer with our clock (PX4 uses this to estimate the link)
@@ -222,6 +221,20 @@ class MavlinkLink:
             for msg in got:
                 if predicate(msg):
                     return msg
+
+    def _take_marker(self, vehicle_us: int) -> None:
+        """A SYSTEM_TIME: which tick it ends is told by its stamp (one period per tick after
+        the previous marker's), so a burst that came late — after its tick was given up as
+        missed — is not taken for the answer to a later tick: the pacing re-synchronises."""
+        self.markers_seen += 1
+        if self._marker_tick is None or self.lockstep_period_ns <= 0:
+            tick = self._ticks_answered + 1
+        else:
+            periods = (vehicle_us - self.marker_vehicle_us) * 1000 / self.lockstep_period_ns
+            tick = self._marker_tick + round(periods)
+        self._marker_tick = tick
+        self.marker_vehicle_us = vehicle_us
+        self._ticks_answered = max(self._ticks_answered, min(tick, self._ticks_sent))
 
     @property
     def awaiting_tick(self) -> bool:
@@ -266,17 +279,19 @@ class MavlinkLink:
         tick = self.tick
         deadline = self.now_ns() + int(timeout_s * 1e9)
         next_hb = 0
-        if tick is not None:
-            self._quiet_since_wall_s = time.monotonic()
+        answer_first = tick is not None  # lockstep: a vehicle without link delay answers a
+        # heartbeat at once, and then no tick (no vehicle time) is spent on connecting
         while self.now_ns() < deadline:
             if self.now_ns() >= next_hb:
                 self.send_heartbeat()  # udpout peers learn our address from this
                 next_hb = self.now_ns() + 1_000_000_000
+                self._quiet_since_wall_s = time.monotonic()
             remaining = (deadline - self.now_ns()) / 1e9
             if tick is None:
                 got = self.poll(min(0.05, max(remaining, 0.0)))
-            elif self.awaiting_tick:
-                got, _ = self._lockstep_read()
+            elif self.awaiting_tick or answer_first:
+                got, answered = self._lockstep_read()
+                answer_first = answer_first and answered
             else:
                 tick()
                 continue

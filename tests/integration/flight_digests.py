@@ -258,6 +258,12 @@ def compare(expected: dict[str, Any], got: dict[str, Any]) -> list[str]:
         if a != b:
             problems.append(f"steps first differ in records {i * STEP_BLOCK}..")
             break
+    missed = (got.get("readable") or {}).get("lockstep_waits_missed") or 0
+    if problems and missed:
+        problems.append(
+            f"the host stalled this flight ({missed} lockstep periods unanswered for seconds):"
+            " it flew differently for that reason; re-run it on a less loaded machine"
+        )
     if problems and expected.get("readable") != got.get("readable"):
         # (messages_in is only readable: it may differ by a keep-alive, see WALL_FIELDS)
         problems.append(f"recorded {expected.get('readable')}, now {got.get('readable')}")

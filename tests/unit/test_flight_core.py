@@ -87,6 +87,9 @@ class ScriptedPort:
     def set_param(self, name: str, value: float, param_type: int) -> float:
         raise AssertionError("not for PX4")
 
+    def missing_for_takeoff(self, altitude_m: float) -> str:
+        return ""
+
     def start_streams(self) -> None:
         self._publish()
 

@@ -154,3 +154,54 @@ def test_sequence_gaps_count_as_lost() -> None:
     for _ in range(5):
         link.poll(0)
     assert link.lost == 1 and link.received == 4
+
+
+# ------------------------------------------------------------------ lockstep pacing
+def lockstep_link(bursts: dict[int, list[int]]) -> MavlinkLink:
+    """A link in lockstep against a vehicle that answers tick n (1, 2, ...) with SYSTEM_TIME
+    markers stamped at the given vehicle milliseconds (10 ms periods)."""
+    ticks = [0]
+
+    def handler(msg: Any) -> list[Any]:
+        if msg.get_type() != "SYSTEM_TIME":
+            return []
+        ticks[0] += 1
+        return [V.system_time_encode(0, ms) for ms in bursts.get(ticks[0], [])]
+
+    link, _, _ = make(handler)
+    link.tick = lambda: link.send(link.mav.system_time_encode(0, 0))
+    link.lockstep_period_ns = 10_000_000
+    return link
+
+
+def test_lockstep_wait_reads_a_tick_up_to_its_marker() -> None:
+    link = lockstep_link({1: [10], 2: [20]})
+    assert link.tick is not None
+    link.tick()
+    msgs, answered = link.settle()
+    assert answered and [m.time_boot_ms for m in msgs] == [10]
+    assert not link.awaiting_tick
+    link.tick()
+    assert link.awaiting_tick
+    msgs, answered = link.settle()
+    assert answered and [m.time_boot_ms for m in msgs] == [20]
+
+
+def test_lockstep_pacing_resynchronises_after_a_late_burst(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Tick 2's burst comes only after tick 3 was sent (a vehicle stalled past the silence
+    bound): its marker, stamped one period after tick 1's, must not be taken for tick 3's."""
+    import gcs.link.connection as connection
+
+    monkeypatch.setattr(connection, "LOCKSTEP_SILENCE_S", 0.01)
+    link = lockstep_link({1: [10], 3: [20, 30]})
+    assert link.tick is not None
+    link.tick()
+    assert link.settle()[1]
+    link.tick()
+    msgs, answered = link.settle()
+    assert not answered and msgs == []  # a missed period, given up
+    link.tick()
+    msgs, answered = link.settle()
+    assert answered and [m.time_boot_ms for m in msgs] == [20, 30]  # read on to tick 3's
