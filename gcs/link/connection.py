@@ -2,61 +2,61 @@
 TIMESYNC, commands with ACK/retry, parameter reads — over any `Transport`.
 
 Single-threaded by design: the flight loop calls `poll`; nothing re-sends in the background.
+
+Lockstep pacing (when `tick` is set): the vehicle's clock moves one period per tick we send
+(a setpoint or SYSTEM_TIME), and its answer to a tick is a burst of datagrams. A blocking wait
+must not tick again before the burst is in, or the number of ticks (hence the vehicle's clock
+and everything after) would depend on how fast the vehicle process happened to run. The end of
+a burst is marked by the vehicle's SYSTEM_TIME, which the flight streams at the tick rate in
+lockstep: one per period. So every lockstep wait reads until the outstanding tick's marker,
+then ticks; only before the first marker ever arrives (the stream is being set up) does a tick
+count as answered after LOCKSTEP_BOOT_SILENCE_S of wall-clock silence. The message sequence is
+then a function of the messages alone, and a lockstep flight is deterministic.
 """
 
 from __future__ import annotations
 
 import math
 import struct
+import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from typing import Any
 
+from gcs.link.commands import (
+    COMMAND_RETRIES,
+    COMMAND_TIMEOUT_S,
+    IN_PROGRESS_TIMEOUT_S,
+    CommandResult,
+    CommandRetry,
+)
+from gcs.link.mavlink_ids import (
+    GCS_COMPONENT_ID,
+    GCS_SYSTEM_ID,
+    MAV_AUTOPILOT_INVALID,
+    MAV_AUTOPILOT_PX4,
+    MAV_CMD_REQUEST_MESSAGE,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_TYPE_GCS,
+)
 from gcs.link.timesync import TimesyncEstimator
 from gcs.link.transport import Clock, LinkError, SystemClock, Transport
 
-GCS_SYSTEM_ID = 255  # SYSID_MYGCS default on ArduPilot
-GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER
-
-MAV_AUTOPILOT_ARDUPILOTMEGA = 3
-MAV_AUTOPILOT_PX4 = 12
-MAV_TYPE_GCS = 6
-MAV_AUTOPILOT_INVALID = 8
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_IN_PROGRESS = 5
-MAV_RESULT_NAMES = {
-    0: "ACCEPTED",
-    1: "TEMPORARILY_REJECTED",
-    2: "DENIED",
-    3: "UNSUPPORTED",
-    4: "FAILED",
-    5: "IN_PROGRESS",
-    6: "CANCELLED",
-}
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
-MAV_CMD_REQUEST_MESSAGE = 512
+# Lockstep: the messages that advance the vehicle one period, and the vehicle's end-of-period
+# marker. Silence windows are on the wall clock (time.monotonic): they bound how long we wait
+# for a vehicle that does not answer, they never decide the tick count of a healthy run.
+LOCKSTEP_TICK_TYPES = frozenset(
+    {"SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET", "SET_POSITION_TARGET_LOCAL_NED",
+     "SYSTEM_TIME"}
+)  # fmt: skip
+LOCKSTEP_MARKER = "SYSTEM_TIME"
+LOCKSTEP_SILENCE_S = 2.0  # wall: a tick unanswered this long is a miss (a vehicle gone)
+LOCKSTEP_BOOT_SILENCE_S = 0.3  # wall: before any marker, a silent tick counts as answered
 
 # PARAM_VALUE param_type for integers (MAV_PARAM_TYPE_*) -> struct code of the same width
 _INT_PARAM_STRUCT = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
 
 MessageObserver = Callable[[str, int, bytes, Any], None]
 """(direction "in"|"out", local monotonic ns, raw frame bytes, decoded message)."""
-
-
-@dataclass(frozen=True)
-class CommandResult:
-    """The autopilot's answer to a COMMAND_LONG."""
-
-    command: int
-    result: int
-
-    @property
-    def accepted(self) -> bool:
-        return self.result == MAV_RESULT_ACCEPTED
-
-    @property
-    def name(self) -> str:
-        return MAV_RESULT_NAMES.get(self.result, str(self.result))
 
 
 def decode_param_value(value: float, param_type: int, bytewise_ints: bool) -> float:
@@ -107,6 +107,13 @@ class MavlinkLink:
         self.idle_hooks: list[Callable[[], None]] = []
         # lockstep: called while a blocking wait sees nothing, to advance the vehicle clock
         self.tick: Callable[[], None] | None = None
+        self._ticks_sent = 0
+        self._ticks_answered = 0
+        self.markers_seen = 0
+        self._marker_tick: int | None = None  # the tick the newest marker answered
+        self.lockstep_period_ns = 0  # set with `tick`: the vehicle period one tick advances
+        self.marker_vehicle_us = -1  # vehicle time of the newest marker (SYSTEM_TIME), integer us
+        self._quiet_since_wall_s = 0.0
         self.timesync = TimesyncEstimator()
         self._pending_timesync: set[int] = set()
         self.last_heartbeat: Any = None
@@ -128,6 +135,9 @@ class MavlinkLink:
         t_ns = self.now_ns()
         self.transport.write(raw)
         self.sent += 1
+        if self.tick is not None and msg.get_type() in LOCKSTEP_TICK_TYPES:
+            self._ticks_sent += 1
+            self._quiet_since_wall_s = time.monotonic()
         for obs in self.observers:
             obs("out", t_ns, raw, msg)
 
@@ -173,6 +183,8 @@ class MavlinkLink:
         if mtype == "HEARTBEAT" and msg.get_srcComponent() == (self.target_component or 1):
             self.last_heartbeat = msg
             self.last_heartbeat_ns = t_ns
+        elif mtype == LOCKSTEP_MARKER:
+            self._take_marker(int(msg.time_boot_ms) * 1000)
         elif mtype == "TIMESYNC":
             if msg.tc1 == 0:
                 # the vehicle asks: answer with our clock (PX4 uses this to estimate the link)
@@ -186,20 +198,74 @@ class MavlinkLink:
     def wait_for(
         self, predicate: Callable[[Any], bool], timeout_s: float, slice_s: float = 0.02
     ) -> Any:
-        """First received message satisfying `predicate` within `timeout_s`, else None."""
+        """First received message satisfying `predicate` within `timeout_s`, else None.
+
+        Lockstep (`tick` set): ticks the vehicle one period at a time, each once the previous
+        tick's burst is in (see the module docstring); `timeout_s` is then vehicle time."""
         deadline = self.now_ns() + int(timeout_s * 1e9)
-        if self.tick is not None:
-            slice_s = 0.002
+        lockstep = self.tick is not None
+        if lockstep:
+            self._quiet_since_wall_s = time.monotonic()
         while True:
             remaining = (deadline - self.now_ns()) / 1e9
             if remaining <= 0:
                 return None
-            got = self.poll(min(slice_s, remaining))
+            if not lockstep:
+                got = self.poll(min(slice_s, remaining))
+            elif self.awaiting_tick:
+                got, _ = self._lockstep_read()
+            else:
+                assert self.tick is not None
+                self.tick()
+                continue
             for msg in got:
                 if predicate(msg):
                     return msg
-            if not got and self.tick is not None:
-                self.tick()
+
+    def _take_marker(self, vehicle_us: int) -> None:
+        """A SYSTEM_TIME: which tick it ends is told by its stamp (one period per tick after
+        the previous marker's), so a burst that came late — after its tick was given up as
+        missed — is not taken for the answer to a later tick: the pacing re-synchronises."""
+        self.markers_seen += 1
+        if self._marker_tick is None or self.lockstep_period_ns <= 0:
+            tick = self._ticks_answered + 1
+        else:
+            periods = (vehicle_us - self.marker_vehicle_us) * 1000 / self.lockstep_period_ns
+            tick = self._marker_tick + round(periods)
+        self._marker_tick = tick
+        self.marker_vehicle_us = vehicle_us
+        self._ticks_answered = max(self._ticks_answered, min(tick, self._ticks_sent))
+
+    @property
+    def awaiting_tick(self) -> bool:
+        """Lockstep: a tick was sent whose burst (up to its marker) is not all read yet."""
+        return self._ticks_answered < self._ticks_sent
+
+    def _lockstep_read(self) -> tuple[list[Any], bool]:
+        """One read of the outstanding tick's burst. (messages, False) when the vehicle has
+        been silent too long (wall clock): the tick is then given up as answered."""
+        window = LOCKSTEP_SILENCE_S if self.markers_seen else LOCKSTEP_BOOT_SILENCE_S
+        left = window - (time.monotonic() - self._quiet_since_wall_s)
+        if left <= 0:
+            self._ticks_answered = self._ticks_sent
+            return [], False
+        got = self.poll(min(left, 0.05))
+        if got:
+            self._quiet_since_wall_s = time.monotonic()
+        return got, True
+
+    def settle(self, until: Callable[[], bool] | None = None) -> tuple[list[Any], bool]:
+        """Lockstep: read until every tick sent is answered (its marker read) and `until()`
+        holds. Returns the messages read and whether the vehicle answered (False: it was
+        silent for LOCKSTEP_SILENCE_S once markers flow — a missed period)."""
+        msgs: list[Any] = []
+        self._quiet_since_wall_s = time.monotonic()
+        while self.awaiting_tick or (until is not None and not until()):
+            got, answered = self._lockstep_read()
+            msgs.extend(got)
+            if not answered:
+                return msgs, self.markers_seen == 0
+        return msgs, True
 
     # ---------------------------------------------------------------- connect
     def send_heartbeat(self) -> None:
@@ -213,15 +279,23 @@ class MavlinkLink:
         tick = self.tick
         deadline = self.now_ns() + int(timeout_s * 1e9)
         next_hb = 0
+        answer_first = tick is not None  # lockstep: a vehicle without link delay answers a
+        # heartbeat at once, and then no tick (no vehicle time) is spent on connecting
         while self.now_ns() < deadline:
             if self.now_ns() >= next_hb:
                 self.send_heartbeat()  # udpout peers learn our address from this
                 next_hb = self.now_ns() + 1_000_000_000
-            if tick is not None:
-                tick()
+                self._quiet_since_wall_s = time.monotonic()
             remaining = (deadline - self.now_ns()) / 1e9
-            slice_s = 0.002 if tick is not None else 0.05
-            for msg in self.poll(min(slice_s, max(remaining, 0.0))):
+            if tick is None:
+                got = self.poll(min(0.05, max(remaining, 0.0)))
+            elif self.awaiting_tick or answer_first:
+                got, answered = self._lockstep_read()
+                answer_first = answer_first and answered
+            else:
+                tick()
+                continue
+            for msg in got:
                 if (
                     msg.get_type() == "HEARTBEAT"
                     and msg.type != MAV_TYPE_GCS
@@ -258,39 +332,30 @@ class MavlinkLink:
         self,
         command: int,
         params: Iterable[float] = (),
-        timeout_s: float = 0.5,
-        retries: int = 3,
-        in_progress_timeout_s: float = 5.0,
+        timeout_s: float = COMMAND_TIMEOUT_S,
+        retries: int = COMMAND_RETRIES,
+        in_progress_timeout_s: float = IN_PROGRESS_TIMEOUT_S,
     ) -> CommandResult:
-        """Send COMMAND_LONG until a COMMAND_ACK for it arrives (MAVLink's retry with an
-        incrementing confirmation field). Raises LinkError when nothing answers."""
-        p = [float(v) for v in params] + [0.0] * 7
-        p = p[:7]
-        for confirmation in range(retries + 1):
-            self.send(
-                self.mav.command_long_encode(
-                    self.target_system, self.target_component, command, confirmation, *p
-                )
-            )
-            ack = self.wait_for(
-                lambda m: m.get_type() == "COMMAND_ACK" and m.command == command, timeout_s
-            )
-            if ack is None:
-                continue
-            if ack.result == MAV_RESULT_IN_PROGRESS:
-                final = self.wait_for(
-                    lambda m: (
-                        m.get_type() == "COMMAND_ACK"
-                        and m.command == command
-                        and m.result != MAV_RESULT_IN_PROGRESS
-                    ),
-                    in_progress_timeout_s,
-                )
-                if final is None:
-                    raise LinkError(f"command {command}: no final answer after IN_PROGRESS")
-                ack = final
-            return CommandResult(command, int(ack.result))
-        raise LinkError(f"command {command}: no COMMAND_ACK after {retries + 1} tries")
+        """Send COMMAND_LONG until its final COMMAND_ACK arrives (MAVLink's retry with an
+        incrementing confirmation field, `CommandRetry`). Raises LinkError when nothing
+        answers."""
+        retry = CommandRetry(command, list(params), timeout_s, retries, in_progress_timeout_s)
+        retry.send(self)
+        while retry.result is None:
+            remaining_s = (retry.deadline_ns() - self.now_ns()) / 1e9
+            was_in_progress = retry.in_progress
+
+            def answered(m: Any, was: bool = was_in_progress) -> bool:
+                # the final ACK, or an IN_PROGRESS one (then: a new deadline, no more tries)
+                return retry.take(m, self.now_ns()) or retry.in_progress != was
+
+            if self.wait_for(answered, remaining_s) is None:
+                retry.overdue(self)
+        if not retry.result.answered:
+            if retry.in_progress:
+                raise LinkError(f"command {command}: no final answer after IN_PROGRESS")
+            raise LinkError(f"command {command}: no COMMAND_ACK after {retries + 1} tries")
+        return retry.result
 
     def set_message_interval(self, msg_id: int, rate_hz: float) -> CommandResult:
         interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
