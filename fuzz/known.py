@@ -22,7 +22,7 @@ class KnownFinding:
 KNOWN_FINDINGS: tuple[KnownFinding, ...] = (
     KnownFinding(
         id="odometry-future-timestamp-latch",
-        where="gcs/flight.py TelemetryTracker._odometry/_set",
+        where="gcs/link/telemetry.py TelemetryTracker._odometry/_set",
         what="one ODOMETRY from the vehicle's ids with a far-future time_usec makes the tracker "
         "drop every later genuine ODOMETRY (it keeps the newest by the message's own stamp)",
         markers=("odometry-future-timestamp-latch",),

@@ -85,12 +85,12 @@ def gcs_link_adapter(autopilot: str, hello: bytes) -> GcsSide:
 
     `MavlinkLink` (gcs/link/connection.py) over `MockTransport` with a fake clock, bound to the
     vehicle by `wait_heartbeat` on the genuine HEARTBEAT `hello`, with a `TelemetryTracker`
-    (gcs/flight.py) for `autopilot` fed every message the link dispatches. Re-point this
+    (gcs/link/telemetry.py) for `autopilot` fed every message the link dispatches. Re-point this
     function when those modules change; nothing else in the harness touches them.
     """
     from gcs.autopilot import facts_for
-    from gcs.flight import TelemetryTracker
     from gcs.link import FakeClock, MavlinkLink, MockTransport
+    from gcs.link.telemetry import TelemetryTracker
 
     clock = FakeClock()
     transport = MockTransport(clock=clock)

@@ -83,7 +83,7 @@ TARGETS: dict[str, TargetSpec] = {
                 ("gcs.link.connection", "MavlinkLink.poll"),
                 ("gcs.link.connection", "MavlinkLink._account"),
                 ("gcs.link.connection", "MavlinkLink._dispatch"),
-                ("gcs.flight", "TelemetryTracker"),
+                ("gcs.link.telemetry", "TelemetryTracker"),
             ),
             "vehicle -> ground station: MavlinkLink.poll + TelemetryTracker (PX4 facts)",
         ),

@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, cast
 
@@ -372,6 +372,73 @@ def _bezier(ctx: _Ctx, tr: dict[str, Any], yaw_rad: float) -> BezierTrajectory:
     return BezierTrajectory(pos, yaw_rad)
 
 
+@dataclass
+class _WaypointRows:
+    """What the waypoint tables give, row by row, before the trajectory is solved."""
+
+    pos: list[tuple[float, float, float]] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+    yaws: list[float] = field(default_factory=list)
+    constraints: list[DerivativeConstraint] = field(default_factory=list)
+
+
+def _waypoint_row(
+    ctx: _Ctx, rows: _WaypointRows, w: dict[str, Any], i: int, timed: bool,
+    yaw_policy: YawPolicy, cost: str,
+) -> None:  # fmt: skip
+    """Parse waypoint `i` into `rows` (position, time, yaw, derivative constraints)."""
+    wn = f"[trajectory.waypoints][{i}]"
+    ctx.keys(w, _WAYPOINT_KEYS, wn)
+    if "pos_ned_m" not in w:
+        raise UserError(f"{ctx.path}: {wn}.pos_ned_m is missing")
+    rows.pos.append(ctx.vec3(w["pos_ned_m"], f"{wn}.pos_ned_m"))
+    if timed and "t_s" not in w:
+        raise UserError(f"{ctx.path}: {wn}.t_s is missing (give t_s for all waypoints or none)")
+    if timed:
+        t = ctx.req_number(w, "t_s", wn)
+        times = rows.times
+        if times and t < times[-1] + MIN_DURATION_S:
+            raise ctx.err(
+                f"{wn}.t_s",
+                w["t_s"],
+                f"times must increase by >= {MIN_DURATION_S:g} s (previous {times[-1]})",
+            )
+        times.append(t)
+    if yaw_policy == "trajectory":
+        rows.yaws.append(math.radians(ctx.req_number(w, "yaw_deg", wn)))
+    elif "yaw_deg" in w:
+        raise ctx.err(f"{wn}.yaw_deg", w["yaw_deg"], "inconsistent: yaw_policy is 'fixed'")
+    r = COST_ORDERS[cost]
+    for order, key in enumerate(DERIVATIVE_KEYS[1:], start=1):
+        if key not in w:
+            continue
+        if order >= r:
+            raise ctx.err(
+                f"{wn}.{key}",
+                w[key],
+                f"order too low: cost = {cost!r} can constrain derivatives up to order {r - 1}",
+            )
+        value = None if w[key] == "free" else ctx.vec3(w[key], f"{wn}.{key}")
+        rows.constraints.append(DerivativeConstraint(i, order, value))
+
+
+def _segment_durations(
+    ctx: _Ctx, rows: _WaypointRows, wp: np.ndarray[Any, np.dtype[np.float64]],
+    limits: FeasibilityLimits,
+) -> np.ndarray[Any, np.dtype[np.float64]]:  # fmt: skip
+    """The given times' differences, else durations allocated from the speed/acc limits."""
+    if rows.times:
+        out: np.ndarray[Any, np.dtype[np.float64]] = np.diff(np.array(rows.times))
+        return out
+    if limits.max_speed_m_s is None or limits.max_acc_m_s2 is None:
+        missing = "max_speed_m_s" if limits.max_speed_m_s is None else "max_acc_m_s2"
+        raise UserError(
+            f"{ctx.path}: [limits].{missing} is missing (needed to allocate time: "
+            "the waypoints have no t_s)"
+        )
+    return allocate_durations(wp, limits.max_speed_m_s, limits.max_acc_m_s2)
+
+
 def _waypoints(
     ctx: _Ctx,
     tr: dict[str, Any],
@@ -391,67 +458,23 @@ def _waypoints(
         raise ctx.err("[[trajectory.waypoints]]", raw, "expected an array of tables")
     if not 2 <= len(raw) <= MAX_WAYPOINTS:
         raise ctx.err("[[trajectory.waypoints]]", len(raw), f"need 2..{MAX_WAYPOINTS} waypoints")
-    pos: list[tuple[float, float, float]] = []
-    times: list[float] = []
-    yaws: list[float] = []
-    constraints: list[DerivativeConstraint] = []
-    has_t = ["t_s" in w for w in raw]
+    rows = _WaypointRows()
+    timed = any("t_s" in w for w in raw)
     for i, w in enumerate(raw):
-        wn = f"[trajectory.waypoints][{i}]"
-        ctx.keys(w, _WAYPOINT_KEYS, wn)
-        if "pos_ned_m" not in w:
-            raise UserError(f"{ctx.path}: {wn}.pos_ned_m is missing")
-        pos.append(ctx.vec3(w["pos_ned_m"], f"{wn}.pos_ned_m"))
-        if any(has_t) and not has_t[i]:
-            raise UserError(f"{ctx.path}: {wn}.t_s is missing (give t_s for all waypoints or none)")
-        if has_t[i]:
-            t = ctx.req_number(w, "t_s", wn)
-            if times and t < times[-1] + MIN_DURATION_S:
-                raise ctx.err(
-                    f"{wn}.t_s",
-                    w["t_s"],
-                    f"times must increase by >= {MIN_DURATION_S:g} s (previous {times[-1]})",
-                )
-            times.append(t)
-        if yaw_policy == "trajectory":
-            yaws.append(math.radians(ctx.req_number(w, "yaw_deg", wn)))
-        elif "yaw_deg" in w:
-            raise ctx.err(f"{wn}.yaw_deg", w["yaw_deg"], "inconsistent: yaw_policy is 'fixed'")
-        for order, key in enumerate(DERIVATIVE_KEYS[1:], start=1):
-            if key not in w:
-                continue
-            if order >= r:
-                raise ctx.err(
-                    f"{wn}.{key}",
-                    w[key],
-                    f"order too low: cost = {cost!r} can constrain derivatives up to order {r - 1}",
-                )
-            if w[key] == "free":
-                constraints.append(DerivativeConstraint(i, order, None))
-            else:
-                constraints.append(DerivativeConstraint(i, order, ctx.vec3(w[key], f"{wn}.{key}")))
-    wp = np.array(pos)
-    if yaws:
-        yaw_arr: np.ndarray[Any, np.dtype[np.float64]] | None = np.unwrap(np.array(yaws))
-    else:
-        yaw_arr = None
-    t0 = times[0] if times else 0.0
-    if times:
-        durations = np.diff(np.array(times))
-    else:
-        if limits.max_speed_m_s is None or limits.max_acc_m_s2 is None:
-            missing = "max_speed_m_s" if limits.max_speed_m_s is None else "max_acc_m_s2"
-            raise UserError(
-                f"{ctx.path}: [limits].{missing} is missing (needed to allocate time: "
-                "the waypoints have no t_s)"
-            )
-        durations = allocate_durations(wp, limits.max_speed_m_s, limits.max_acc_m_s2)
+        _waypoint_row(ctx, rows, w, i, timed, yaw_policy, cost)
+    wp = np.array(rows.pos)
+    yaw_arr: np.ndarray[Any, np.dtype[np.float64]] | None = (
+        np.unwrap(np.array(rows.yaws)) if rows.yaws else None
+    )
+    t0 = rows.times[0] if rows.times else 0.0
+    durations = _segment_durations(ctx, rows, wp, limits)
+    constraints = rows.constraints
 
     def build(T: np.ndarray[Any, np.dtype[np.float64]]) -> PiecewisePolynomial:
         try:
             return min_snap(wp, T, yaw_rad=yaw_arr, cost_order=r, constraints=constraints, t0_s=t0)
         except ValueError as exc:
-            raise ctx.err(f"{name}.waypoints", f"{len(pos)} waypoints", str(exc)) from None
+            raise ctx.err(f"{name}.waypoints", f"{len(wp)} waypoints", str(exc)) from None
 
     iterations = 0
     traj: PiecewisePolynomial

@@ -22,7 +22,6 @@ LONG_FUNCTIONS = {
     ("gcs/flightlog/summary.py", "summarize"): 146,
     ("gcs/flightlog/synthetic.py", "synthetic_steps"): 93,
     ("gcs/laws/smc4.py", "step"): 101,
-    ("gcs/mission.py", "_waypoints"): 86,
 }
 # gcs may import sitl_plant only lazily (inside a function), for the embedded emulator and the
 # in-process simulation; and benchmarks only lazily, from `gcs bench`

@@ -78,7 +78,7 @@ def test_hostile_frames_from_other_systems_are_ignored() -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="gcs/flight.py TelemetryTracker keeps the newest state by the message's own "
+    reason="gcs/link/telemetry.py TelemetryTracker keeps the newest state by the message's own "
     "time_usec: one ODOMETRY from the vehicle's ids with a far-future stamp makes it drop every "
     "genuine one after it (a vehicle reboot, whose clock restarts near 0, does the same)",
 )
@@ -92,7 +92,7 @@ def test_far_future_odometry_does_not_latch_the_tracker() -> None:
 
 @pytest.mark.xfail(
     strict=True,
-    reason="gcs/flight.py TelemetryTracker.statustexts is a list that grows with every "
+    reason="gcs/link/telemetry.py TelemetryTracker.statustexts is a list that grows with every "
     "STATUSTEXT for the whole flight: a vehicle (or anyone on the link) sending them fast grows "
     "the ground station's memory without bound",
 )
