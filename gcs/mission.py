@@ -43,7 +43,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, cast
 
@@ -52,7 +52,13 @@ from numpy.typing import ArrayLike
 
 from gcs.errors import UserError
 from gcs.paths import bundled_data_dir
-from gcs.toml_files import load_toml_text
+from gcs.toml_files import (
+    as_float,
+    has_control_chars,
+    key_text,
+    load_toml_text,
+    short_repr,
+)
 from gcs.vehicle_model import (
     BUNDLED_VEHICLES_DIR,
     ControllerModel,
@@ -77,6 +83,16 @@ from trajectories import (
 )
 
 BUNDLED_MISSIONS_DIR = bundled_data_dir("missions")
+
+# Bounds for files from anyone (docs/reliability.md, "Untrusted files"): every number is at most
+# 1e6 in magnitude (1000 km, 11 days, 1e6 m/s), durations, time steps and limits at least 1e-3,
+# so the polynomial maths stays finite (snap <= 1e6 m / (1e-3 s)^4); a Bezier of order > 30 has
+# no meaningful shape in double precision, and 10,000 waypoints solve in about 0.7 s.
+MAX_MISSION_NUMBER = 1e6
+MIN_DURATION_S = 1e-3
+MIN_LIMIT = 1e-3
+MAX_BEZIER_ORDER = 30
+MAX_WAYPOINTS = 10_000
 DEFAULT_MISSION = BUNDLED_MISSIONS_DIR / "paper.toml"
 
 Origin = Literal["takeoff", "absolute"]
@@ -173,7 +189,7 @@ class _Ctx:
         self.path = path
 
     def err(self, key: str, value: object, why: str) -> UserError:
-        return UserError(f"{self.path}: {key} = {value!r}: {why}")
+        return UserError(f"{self.path}: {key} = {short_repr(value)}: {why}")
 
     def table(self, parent: dict[str, Any], key: str, name: str, required: bool) -> dict[str, Any]:
         if key not in parent:
@@ -189,7 +205,7 @@ class _Ctx:
         for key in table:
             if key not in allowed:
                 raise self.err(
-                    f"{name}.{key}",
+                    f"{name}.{key_text(key)}",
                     table[key],
                     f"unknown key (allowed: {', '.join(sorted(allowed))})",
                 )
@@ -204,7 +220,10 @@ class _Ctx:
         v = table[key]
         if isinstance(v, bool) or not isinstance(v, int | float):
             raise self.err(f"{name}.{key}", v, "expected a number")
-        return float(v)
+        f = as_float(v)
+        if not abs(f) <= MAX_MISSION_NUMBER:
+            raise self.err(f"{name}.{key}", v, f"must be finite, at most {MAX_MISSION_NUMBER:g}")
+        return f
 
     def req_number(self, table: dict[str, Any], key: str, name: str) -> float:
         v = self.number(table, key, name)
@@ -219,6 +238,8 @@ class _Ctx:
         v = table[key]
         if not isinstance(v, str):
             raise self.err(f"{name}.{key}", v, "expected a string")
+        if has_control_chars(v):
+            raise self.err(f"{name}.{key}", v, "control characters are not allowed")
         return v
 
     def choice(self, table: dict[str, Any], key: str, name: str, options: tuple[str, ...]) -> str:
@@ -234,7 +255,10 @@ class _Ctx:
             or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
         ):
             raise self.err(name, value, "expected 3 numbers [north, east, down]")
-        return (float(value[0]), float(value[1]), float(value[2]))
+        x, y, z = (as_float(v) for v in value)
+        if not max(abs(x), abs(y), abs(z)) <= MAX_MISSION_NUMBER:
+            raise self.err(name, value, f"must be finite, at most {MAX_MISSION_NUMBER:g}")
+        return (x, y, z)
 
     def points(self, value: object, name: str) -> list[tuple[float, float, float]]:
         if not isinstance(value, list):
@@ -248,14 +272,14 @@ def _check_finite(ctx: _Ctx, node: object, table: str = "", label: str = "", key
         raise ctx.err(f"{label}.{key}" if label else key, node, "must be finite")
     if isinstance(node, dict):
         for k, v in node.items():
-            sub = f"{table}.{k}" if table else str(k)
+            sub = f"{table}.{key_text(k)}" if table else key_text(k)
             if isinstance(v, dict):
                 _check_finite(ctx, v, sub, f"[{sub}]")
             elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
                 for i, item in enumerate(v):
                     _check_finite(ctx, item, sub, f"[{sub}][{i}]")
             else:
-                _check_finite(ctx, v, table, label, str(k))
+                _check_finite(ctx, v, table, label, key_text(k))
     elif isinstance(node, list):
         for i, v in enumerate(node):
             _check_finite(ctx, v, table, label, f"{key}[{i}]")
@@ -294,19 +318,23 @@ def _conditions(ctx: _Ctx, table: dict[str, Any], name: str) -> list[tuple[float
 def _bezier(ctx: _Ctx, tr: dict[str, Any], yaw_rad: float) -> BezierTrajectory:
     name = "[trajectory]"
     duration = ctx.req_number(tr, "duration_s", name)
-    if duration <= 0.0:
-        raise ctx.err(f"{name}.duration_s", tr["duration_s"], "must be positive")
+    if duration < MIN_DURATION_S:
+        raise ctx.err(f"{name}.duration_s", tr["duration_s"], f"must be >= {MIN_DURATION_S:g} s")
     order: int | None = None
     if "order" in tr:
         o = tr["order"]
-        if isinstance(o, bool) or not isinstance(o, int) or o < 1:
-            raise ctx.err(f"{name}.order", o, "expected an integer >= 1")
+        if isinstance(o, bool) or not isinstance(o, int) or not 1 <= o <= MAX_BEZIER_ORDER:
+            raise ctx.err(f"{name}.order", o, f"expected an integer in 1..{MAX_BEZIER_ORDER}")
         order = o
     if "control_points_ned_m" in tr:
         ctx.keys(tr, _BEZIER_CP_KEYS, name)
         pts = ctx.points(tr["control_points_ned_m"], f"{name}.control_points_ned_m")
-        if len(pts) < 2:
-            raise ctx.err(f"{name}.control_points_ned_m", tr["control_points_ned_m"], "need >= 2")
+        if not 2 <= len(pts) <= MAX_BEZIER_ORDER + 1:
+            raise ctx.err(
+                f"{name}.control_points_ned_m",
+                tr["control_points_ned_m"],
+                f"need 2..{MAX_BEZIER_ORDER + 1} points",
+            )
         if order is not None and order != len(pts) - 1:
             raise ctx.err(
                 f"{name}.order", order, f"{len(pts)} control points make order {len(pts) - 1}"
@@ -319,6 +347,13 @@ def _bezier(ctx: _Ctx, tr: dict[str, Any], yaw_rad: float) -> BezierTrajectory:
         raise UserError(f"{ctx.path}: {name}.free_points_ned_m is missing (may be [])")
     free = ctx.points(tr["free_points_ned_m"], f"{name}.free_points_ned_m")
     a, b = len(start), len(end)
+    if a + b + len(free) - 1 > MAX_BEZIER_ORDER:
+        raise ctx.err(
+            f"{name}.free_points_ned_m",
+            f"{len(free)} points",
+            f"with the start/end conditions that is order {a + b + len(free) - 1}, "
+            f"above {MAX_BEZIER_ORDER}",
+        )
     if order is not None:
         if order < a + b - 1:
             raise ctx.err(
@@ -335,6 +370,73 @@ def _bezier(ctx: _Ctx, tr: dict[str, Any], yaw_rad: float) -> BezierTrajectory:
             )
     pos = Bezier.from_boundary_conditions(start, end, np.array(free).reshape(-1, 3), duration)
     return BezierTrajectory(pos, yaw_rad)
+
+
+@dataclass
+class _WaypointRows:
+    """What the waypoint tables give, row by row, before the trajectory is solved."""
+
+    pos: list[tuple[float, float, float]] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+    yaws: list[float] = field(default_factory=list)
+    constraints: list[DerivativeConstraint] = field(default_factory=list)
+
+
+def _waypoint_row(
+    ctx: _Ctx, rows: _WaypointRows, w: dict[str, Any], i: int, timed: bool,
+    yaw_policy: YawPolicy, cost: str,
+) -> None:  # fmt: skip
+    """Parse waypoint `i` into `rows` (position, time, yaw, derivative constraints)."""
+    wn = f"[trajectory.waypoints][{i}]"
+    ctx.keys(w, _WAYPOINT_KEYS, wn)
+    if "pos_ned_m" not in w:
+        raise UserError(f"{ctx.path}: {wn}.pos_ned_m is missing")
+    rows.pos.append(ctx.vec3(w["pos_ned_m"], f"{wn}.pos_ned_m"))
+    if timed and "t_s" not in w:
+        raise UserError(f"{ctx.path}: {wn}.t_s is missing (give t_s for all waypoints or none)")
+    if timed:
+        t = ctx.req_number(w, "t_s", wn)
+        times = rows.times
+        if times and t < times[-1] + MIN_DURATION_S:
+            raise ctx.err(
+                f"{wn}.t_s",
+                w["t_s"],
+                f"times must increase by >= {MIN_DURATION_S:g} s (previous {times[-1]})",
+            )
+        times.append(t)
+    if yaw_policy == "trajectory":
+        rows.yaws.append(math.radians(ctx.req_number(w, "yaw_deg", wn)))
+    elif "yaw_deg" in w:
+        raise ctx.err(f"{wn}.yaw_deg", w["yaw_deg"], "inconsistent: yaw_policy is 'fixed'")
+    r = COST_ORDERS[cost]
+    for order, key in enumerate(DERIVATIVE_KEYS[1:], start=1):
+        if key not in w:
+            continue
+        if order >= r:
+            raise ctx.err(
+                f"{wn}.{key}",
+                w[key],
+                f"order too low: cost = {cost!r} can constrain derivatives up to order {r - 1}",
+            )
+        value = None if w[key] == "free" else ctx.vec3(w[key], f"{wn}.{key}")
+        rows.constraints.append(DerivativeConstraint(i, order, value))
+
+
+def _segment_durations(
+    ctx: _Ctx, rows: _WaypointRows, wp: np.ndarray[Any, np.dtype[np.float64]],
+    limits: FeasibilityLimits,
+) -> np.ndarray[Any, np.dtype[np.float64]]:  # fmt: skip
+    """The given times' differences, else durations allocated from the speed/acc limits."""
+    if rows.times:
+        out: np.ndarray[Any, np.dtype[np.float64]] = np.diff(np.array(rows.times))
+        return out
+    if limits.max_speed_m_s is None or limits.max_acc_m_s2 is None:
+        missing = "max_speed_m_s" if limits.max_speed_m_s is None else "max_acc_m_s2"
+        raise UserError(
+            f"{ctx.path}: [limits].{missing} is missing (needed to allocate time: "
+            "the waypoints have no t_s)"
+        )
+    return allocate_durations(wp, limits.max_speed_m_s, limits.max_acc_m_s2)
 
 
 def _waypoints(
@@ -354,65 +456,25 @@ def _waypoints(
     raw = tr.get("waypoints")
     if not isinstance(raw, list) or not all(isinstance(w, dict) for w in raw):
         raise ctx.err("[[trajectory.waypoints]]", raw, "expected an array of tables")
-    if len(raw) < 2:
-        raise ctx.err("[[trajectory.waypoints]]", len(raw), "need at least 2 waypoints")
-    pos: list[tuple[float, float, float]] = []
-    times: list[float] = []
-    yaws: list[float] = []
-    constraints: list[DerivativeConstraint] = []
-    has_t = ["t_s" in w for w in raw]
+    if not 2 <= len(raw) <= MAX_WAYPOINTS:
+        raise ctx.err("[[trajectory.waypoints]]", len(raw), f"need 2..{MAX_WAYPOINTS} waypoints")
+    rows = _WaypointRows()
+    timed = any("t_s" in w for w in raw)
     for i, w in enumerate(raw):
-        wn = f"[trajectory.waypoints][{i}]"
-        ctx.keys(w, _WAYPOINT_KEYS, wn)
-        if "pos_ned_m" not in w:
-            raise UserError(f"{ctx.path}: {wn}.pos_ned_m is missing")
-        pos.append(ctx.vec3(w["pos_ned_m"], f"{wn}.pos_ned_m"))
-        if any(has_t) and not has_t[i]:
-            raise UserError(f"{ctx.path}: {wn}.t_s is missing (give t_s for all waypoints or none)")
-        if has_t[i]:
-            t = ctx.req_number(w, "t_s", wn)
-            if times and t <= times[-1]:
-                raise ctx.err(f"{wn}.t_s", w["t_s"], f"times must increase (previous {times[-1]})")
-            times.append(t)
-        if yaw_policy == "trajectory":
-            yaws.append(math.radians(ctx.req_number(w, "yaw_deg", wn)))
-        elif "yaw_deg" in w:
-            raise ctx.err(f"{wn}.yaw_deg", w["yaw_deg"], "inconsistent: yaw_policy is 'fixed'")
-        for order, key in enumerate(DERIVATIVE_KEYS[1:], start=1):
-            if key not in w:
-                continue
-            if order >= r:
-                raise ctx.err(
-                    f"{wn}.{key}",
-                    w[key],
-                    f"order too low: cost = {cost!r} can constrain derivatives up to order {r - 1}",
-                )
-            if w[key] == "free":
-                constraints.append(DerivativeConstraint(i, order, None))
-            else:
-                constraints.append(DerivativeConstraint(i, order, ctx.vec3(w[key], f"{wn}.{key}")))
-    wp = np.array(pos)
-    if yaws:
-        yaw_arr: np.ndarray[Any, np.dtype[np.float64]] | None = np.unwrap(np.array(yaws))
-    else:
-        yaw_arr = None
-    t0 = times[0] if times else 0.0
-    if times:
-        durations = np.diff(np.array(times))
-    else:
-        if limits.max_speed_m_s is None or limits.max_acc_m_s2 is None:
-            missing = "max_speed_m_s" if limits.max_speed_m_s is None else "max_acc_m_s2"
-            raise UserError(
-                f"{ctx.path}: [limits].{missing} is missing (needed to allocate time: "
-                "the waypoints have no t_s)"
-            )
-        durations = allocate_durations(wp, limits.max_speed_m_s, limits.max_acc_m_s2)
+        _waypoint_row(ctx, rows, w, i, timed, yaw_policy, cost)
+    wp = np.array(rows.pos)
+    yaw_arr: np.ndarray[Any, np.dtype[np.float64]] | None = (
+        np.unwrap(np.array(rows.yaws)) if rows.yaws else None
+    )
+    t0 = rows.times[0] if rows.times else 0.0
+    durations = _segment_durations(ctx, rows, wp, limits)
+    constraints = rows.constraints
 
     def build(T: np.ndarray[Any, np.dtype[np.float64]]) -> PiecewisePolynomial:
         try:
             return min_snap(wp, T, yaw_rad=yaw_arr, cost_order=r, constraints=constraints, t0_s=t0)
         except ValueError as exc:
-            raise ctx.err(f"{name}.waypoints", f"{len(pos)} waypoints", str(exc)) from None
+            raise ctx.err(f"{name}.waypoints", f"{len(wp)} waypoints", str(exc)) from None
 
     iterations = 0
     traj: PiecewisePolynomial
@@ -431,8 +493,8 @@ def _limits(ctx: _Ctx, doc: dict[str, Any], model: ControllerModel) -> Feasibili
     vals: dict[str, float | None] = {}
     for key in sorted(_LIMIT_KEYS):
         v = ctx.number(table, key, "[limits]", required=False)
-        if v is not None and (v < 0.0 or (v == 0.0 and key != "min_thrust_n")):
-            raise ctx.err(f"[limits].{key}", table[key], "must be positive")
+        if v is not None and (v < 0.0 or (v < MIN_LIMIT and key != "min_thrust_n")):
+            raise ctx.err(f"[limits].{key}", table[key], f"must be >= {MIN_LIMIT:g}")
         vals[key] = v
 
     def tighter(v: float | None, vehicle: float) -> float:
