@@ -3,7 +3,10 @@
 Each class follows one ArduPilot source, rule for rule where it matters to a ground station:
 
 - `Spool`: `libraries/AP_Motors/AP_MotorsMulticopter.cpp` `output_logic` (SHUT_DOWN ->
-  GROUND_IDLE -> SPOOLING_UP -> THROTTLE_UNLIMITED -> SPOOLING_DOWN): in GROUND_IDLE the spin
+  GROUND_IDLE -> SPOOLING_UP -> THROTTLE_UNLIMITED -> SPOOLING_DOWN; disarmed or without the
+  motor interlock both the desired and the current state are forced to SHUT_DOWN, which is
+  where ArduCopter holds the motors for ARMING_DELAY_SEC after arming, see `arming_delay_over`):
+  in GROUND_IDLE the spin
   ratio ramps by dt / MOT_SPOOL_TIME toward MOT_SPIN_ARM / MOT_SPIN_MIN (or to 1 when full
   throttle is wanted, then SPOOLING_UP); in SPOOLING_UP the throttle ceiling rises by
   dt / MOT_SPOOL_TIME until it passes the demanded throttle; the output is the throttle clipped
@@ -51,9 +54,21 @@ class Spool:
     spin_up_ratio: float = 0.0
     throttle_max: float = 0.0
 
-    def update(self, dt_s: float, armed: bool, desired: DesiredSpool, throttle: float) -> None:
-        """One `output_logic` step of `dt_s` toward `desired` with the demanded `throttle`."""
-        if not armed:
+    def update(
+        self,
+        dt_s: float,
+        armed: bool,
+        desired: DesiredSpool,
+        throttle: float,
+        interlock: bool = True,
+    ) -> None:
+        """One `output_logic` step of `dt_s` toward `desired` with the demanded `throttle`.
+
+        `interlock` is `motors->get_interlock()`: without it (ArduCopter's arming delay) the
+        motors are forced to SHUT_DOWN like disarmed ones. Leaving SHUT_DOWN also needs
+        `_disarm_safe_timer >= MOT_SAFE_TIME`, which is always true with MOT_SAFE_DISARM = 0
+        (default: the timer is set to the safe time at once while armed)."""
+        if not armed or not interlock:
             self.state, self.spin_up_ratio, self.throttle_max = SHUT_DOWN, 0.0, 0.0
             return
         step = dt_s / max(self.spool_time_s, 0.05)
@@ -110,6 +125,18 @@ class Spool:
             return 0.0, True
         t = min(max(throttle, 0.0), self.throttle_max, 1.0)
         return t, t <= 0.0
+
+
+ARMING_DELAY_S = 2.0
+"""ArduCopter `config.h` ARMING_DELAY_SEC (a build constant, not a parameter)."""
+
+
+def arming_delay_over(since_arming_ns: int, delay_s: float) -> bool:
+    """`Copter::motors_output` (ArduCopter/motors.cpp): `ap.in_arming_delay` is set at arming
+    and cleared once `millis() - arm_time_ms > ARMING_DELAY_SEC * 1000`; until then the motor
+    interlock is off (`interlock = armed && !ap.in_arming_delay && ...`), so `output_logic`
+    keeps the motors in SHUT_DOWN whatever the flight mode asks for."""
+    return delay_s <= 0.0 or since_arming_ns > round(delay_s * 1e9)
 
 
 def angle_boost(throttle: float, cos_tilt: float, enabled: bool) -> float:

@@ -57,6 +57,9 @@ def build_parser() -> argparse.ArgumentParser:
     h.add_argument("--ekf-warmup", type=float, default=None, metavar="S",
                    help="s after start before the estimator has a position (default: "
                    "ArduCopter 40, PX4 5; 0 = ready at once)")  # fmt: skip
+    h.add_argument("--arming-delay", type=float, default=None, metavar="S",
+                   help="ArduCopter: s after arming with the motors held off "
+                   "(ARMING_DELAY_SEC, default 2; PX4: none)")  # fmt: skip
     h.add_argument(
         "--no-gps",
         action="store_true",
@@ -68,7 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     h.add_argument(
         "--estimator-error",
         action="store_true",
-        help="correlated position/velocity errors, landed baro drift, heading bias",
+        help="correlated position/velocity errors, baro ground-effect drift, heading bias",
     )
     h.add_argument(
         "--battery-sag",
@@ -116,7 +119,7 @@ def _parse_params(items: Sequence[str]) -> tuple[tuple[str, float], ...]:
 def _check_finite(args: argparse.Namespace) -> None:
     """NaN/inf options would otherwise surface as a misleading range error or a traceback."""
     names = ("perturb_mass", "perturb_inertia", "delay_ms", "jitter_ms", "battery_sag",
-             "uptime", "ekf_warmup", "baud")  # fmt: skip
+             "uptime", "ekf_warmup", "arming_delay", "baud")  # fmt: skip
     for name in names:
         value = getattr(args, name)
         if value is not None and not math.isfinite(value):
@@ -169,6 +172,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         log_rate_hz=args.log_rate,
         boot_uptime_s=args.uptime,
         ekf_warmup_s=args.ekf_warmup,
+        arming_delay_s=args.arming_delay,
         gps=not args.no_gps,
         hover_param=args.hover_param,
         estimator_error=args.estimator_error,

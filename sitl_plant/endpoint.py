@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_plant.ardupilot_motors import ARMING_DELAY_S
 from sitl_plant.environment import NoiseConfig, WindConfig
 from sitl_plant.estimator import Estimator, EstimatorConfig
 from sitl_plant.link_impairment import ImpairedLink, ImpairmentConfig
@@ -57,14 +58,18 @@ EKF_WARMUP_DEFAULT_S = {"ardupilot": 40.0, "px4": 5.0}
 """`ekf_warmup_s=None`: ArduCopter SITL ~40 s (observed, DESIGN.md §4); PX4 SIH a few seconds
 (SITL's EKF2_REQ_GPS_H = 0.5 s, see sitl_plant/estimator.py)."""
 
+ARMING_DELAY_DEFAULT_S = {"ardupilot": ARMING_DELAY_S, "px4": 0.0}
+"""`arming_delay_s=None`: ArduCopter's ARMING_DELAY_SEC (config.h, 2 s); PX4 has none."""
+
 LENIENT_SETTINGS: MappingProxyType[str, Any] = MappingProxyType(
-    {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true"}
+    {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true", "arming_delay_s": 0.0}
 )
 """The settings that reproduce the emulator before it was made as hard as the autopilots
 (issue 10): vehicle clock at 0, estimator ready at start, hover parameter = the true hover
-thrust. `EmulatorConfig(**LENIENT_SETTINGS, ...)` for clients that cannot cope yet; everything
-else hardened (ground physics, spool-up, land detectors, angle boost) is fidelity, not an
-option, and stays on."""
+thrust, ArduCopter's motors live at arming (no ARMING_DELAY_SEC).
+`EmulatorConfig(**LENIENT_SETTINGS, ...)` for clients that cannot cope yet; everything else
+hardened (ground physics, spool-up, land detectors, angle boost) is fidelity, not an option,
+and stays on."""
 
 
 class EmulatorError(ValueError):
@@ -106,6 +111,9 @@ class EmulatorConfig:
     # MPC_THR_HOVER / MOT_THST_HOVER: "configured" (nominal vehicle) or "true" (the truth's).
     hover_param: Literal["configured", "true"] = "configured"
     estimator_error: bool = False  # correlated position/velocity/heading errors (estimator.py)
+    # ArduCopter ARMING_DELAY_SEC: vehicle s after arming with the motors held off (interlock
+    # off, ArduCopter/motors.cpp); None = ARMING_DELAY_DEFAULT_S (2 s; PX4 has none: 0 only).
+    arming_delay_s: float | None = None
     battery_sag_pct_per_min: float = 0.0  # thrust per command lost per armed minute
 
     def __post_init__(self) -> None:
@@ -128,6 +136,11 @@ class EmulatorConfig:
             raise EmulatorError(f"ekf warm-up {w!r} s: need 0 <= s <= 86400")
         if self.hover_param not in ("configured", "true"):
             raise EmulatorError(f"hover param {self.hover_param!r}: expected configured or true")
+        d = self.arming_delay_s
+        if d is not None and not (math.isfinite(d) and 0.0 <= d <= 60.0):
+            raise EmulatorError(f"arming delay {d!r} s: need 0 <= s <= 60")
+        if d and self.autopilot != "ardupilot":
+            raise EmulatorError(f"arming delay {d!r} s: ArduCopter only (PX4 has none)")
         sag = self.battery_sag_pct_per_min
         if not (math.isfinite(sag) and 0.0 <= sag <= 100.0):
             raise EmulatorError(f"battery sag {sag!r} %/min: need 0 <= pct <= 100")
@@ -148,6 +161,12 @@ class EmulatorConfig:
         if self.ekf_warmup_s is not None:
             return self.ekf_warmup_s
         return EKF_WARMUP_DEFAULT_S[self.autopilot]
+
+    def motor_arming_delay_s(self) -> float:
+        """ArduCopter's arming delay (s): the configured one, else the personality's."""
+        if self.arming_delay_s is not None:
+            return self.arming_delay_s
+        return ARMING_DELAY_DEFAULT_S[self.autopilot]
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -693,6 +712,7 @@ def _startup_params(
         "SIM_HOVER_TRUE": 1.0 if config.hover_param == "true" else 0.0,
         "SIM_BAT_SAG": config.battery_sag_pct_per_min,
         "SIM_EKF_WARMUP": config.warmup_s(),
+        "SIM_MOT_ARM_DLY": config.motor_arming_delay_s(),
         "SIM_GPS": 1.0 if config.gps else 0.0,
         "SIM_EST_ERR": 1.0 if config.estimator_error else 0.0,
     }

@@ -6,7 +6,9 @@ SET_ATTITUDE_TARGET is used only in GUIDED / GUIDED_NOGPS (silently dropped othe
 thrust is a climb rate (0.5 = hold) unless GUID_OPTIONS bit 3 (8) makes it a thrust.
 
 Every motor output goes through ArduCopter's spool logic, land detector and crash check
-(`sitl_plant/ardupilot_motors.py`) as `ModeGuided::angle_control_run` uses them: while
+(`sitl_plant/ardupilot_motors.py`) as `ModeGuided::angle_control_run` uses them: for
+ARMING_DELAY_SEC (2 s) after arming the motor interlock is off and the motors stay shut down
+(`Copter::motors_output`); while
 `land_complete` is set the attitude controller is relaxed and the throttle is zero; a positive
 thrust (or climb rate) then asks for THROTTLE_UNLIMITED and clears `land_complete` only once
 the motors are there (MOT_SPOOL_TIME); GUIDED thrust goes through
@@ -29,6 +31,7 @@ from sitl_plant.ardupilot_motors import (
     LandDetector,
     Spool,
     angle_boost,
+    arming_delay_over,
 )
 from sitl_plant.params_store import MAV_PARAM_TYPE_INT8 as I8
 from sitl_plant.params_store import MAV_PARAM_TYPE_INT16 as I16
@@ -537,7 +540,7 @@ class ArduPilotPersonality(Personality):
             a_ef if self._accel_f is None else self._accel_f + alpha * (a_ef - self._accel_f)
         )
         accel = float(np.linalg.norm(self._accel_f))
-        spool.update(dt_s, self.armed, self._desired, self._throttle)
+        spool.update(dt_s, self.armed, self._desired, self._throttle, self.motor_interlock())
         if (
             self.armed
             and land.land_complete
@@ -641,6 +644,14 @@ class ArduPilotPersonality(Personality):
         delay = self.disarm_delay_ns()
         if delay is not None and self.t_ns - self._landed_since_ns >= delay:
             self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
+
+    def motor_interlock(self) -> bool:
+        """`Copter::motors_output`: the interlock is off while `ap.in_arming_delay`, i.e. for
+        ARMING_DELAY_SEC (SIM_MOT_ARM_DLY, 2 s by default) after arming (ArduCopter/motors.cpp,
+        config.h); the motors stay in SHUT_DOWN meanwhile, silently."""
+        return self.armed and arming_delay_over(
+            self.t_ns - self._armed_at_ns, self.params.get("SIM_MOT_ARM_DLY")
+        )
 
     def on_armed(self) -> None:
         self.motors()[1].set_land_complete(True)

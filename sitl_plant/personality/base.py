@@ -1205,4 +1205,5 @@ def emulator_param_specs() -> list[ParamSpec]:
         ParamSpec("SIM_GPS", 1, i32, 0, 1, True, "0 = no GPS (motion capture; start-up)"),
         ParamSpec("SIM_EST_ERR", 0, i32, 0, 1, True, "1 = estimator errors (start-up)"),
         ParamSpec("SIM_UPTIME", 0.0, f32, 0, 1e7, True, "vehicle clock at start, s (start-up)"),
+        ParamSpec("SIM_MOT_ARM_DLY", 0.0, f32, 0, 60, True, "ArduCopter ARMING_DELAY_SEC, s"),
     ]

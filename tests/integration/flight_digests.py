@@ -68,8 +68,10 @@ MAVLINK_OUT_WALL_FIELDS = {"SYSTEM_TIME": frozenset({"time_unix_usec"})}
 _DELAY_10MS = {"delay_ns": 10_000_000}
 # The old flight core cannot cope with the hardened emulator's clock at a random uptime nor with
 # its estimator warm-up (issue 12 items 1-2): the recorded flights pin the lenient settings
-# (sitl_plant.endpoint.LENIENT_SETTINGS); everything else of the hardened emulator is on.
-_LENIENT = {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true"}
+# (sitl_plant.endpoint.LENIENT_SETTINGS; ArduCopter's 2 s arming delay, added to them later, is
+# pinned off too, so the recorded digests stay valid); everything else of the hardened emulator
+# is on.
+_LENIENT = {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true", "arming_delay_s": 0.0}
 _ROUGH = {
     **_LENIENT,
     "perturb_mass_pct": 20.0,

@@ -3,7 +3,9 @@ streams it does not have.
 
 Sources: `ArduCopter/mode_guided.cpp` `ModeGuided::angle_control_run` (land_complete + positive
 thrust -> zero throttle, relaxed attitude, THROTTLE_UNLIMITED wanted, land_complete cleared once
-there), `libraries/AP_Motors/AP_MotorsMulticopter.cpp` `output_logic` (MOT_SPOOL_TIME ramps),
+there), `ArduCopter/motors.cpp` `Copter::motors_output` + `config.h` (ARMING_DELAY_SEC = 2 s
+after arming with the motor interlock off), `libraries/AP_Motors/AP_MotorsMulticopter.cpp`
+`output_logic` (no interlock: forced SHUT_DOWN; MOT_SPOOL_TIME ramps),
 `ArduCopter/land_detector.cpp` + `config.h` (throttle at its lower limit, accel < 1 m/s^2,
 |vz| < 1 m/s for LAND_DETECTOR_TRIGGER_SEC = 1 s), `ArduCopter/motors.cpp` auto_disarm_check
 (DISARM_DELAY), `libraries/AC_AttitudeControl/AC_AttitudeControl_Multi.cpp`
@@ -27,7 +29,7 @@ from personality_helpers import (
 )
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.ardupilot_motors import THROTTLE_UNLIMITED, angle_boost
+from sitl_plant.ardupilot_motors import SHUT_DOWN, THROTTLE_UNLIMITED, angle_boost
 from sitl_plant.endpoint import Emulator
 from trajectories.rotations import quat_from_euler, rotmat_from_quat
 
@@ -46,7 +48,7 @@ def _armed_guided(**kw: object) -> Emulator:
 def _spool_up_s(em: Emulator, thrust: float, q: tuple[float, ...] = LEVEL) -> float:
     """Stream `thrust` until land_complete clears; seconds it took (motors at 0 meanwhile)."""
     p = em.personality
-    for k in range(1, 200):
+    for k in range(1, 400):
         attitude_target(em, q, thrust)
         if not p.landed:
             return k * em.config.lockstep_period_ns * 1e-9
@@ -57,15 +59,19 @@ def _spool_up_s(em: Emulator, thrust: float, q: tuple[float, ...] = LEVEL) -> fl
 
 def test_guided_thrust_from_the_ground_waits_for_the_motors_then_clears_land_complete() -> None:
     em = _armed_guided()
-    # Straight after arming the motors come from SHUT_DOWN: a full MOT_SPOOL_TIME (0.5 s).
-    assert _spool_up_s(em, 0.7) == pytest.approx(0.5, abs=0.02)
+    # Straight after arming the interlock is off for ARMING_DELAY_SEC (2 s): the motors stay
+    # in SHUT_DOWN whatever is asked, then come from there: a full MOT_SPOOL_TIME (0.5 s).
+    for _ in range(199):
+        attitude_target(em, LEVEL, 0.7)
+        assert em.personality.motors()[0].state == SHUT_DOWN and em.personality.landed
+    assert _spool_up_s(em, 0.7) + 1.99 == pytest.approx(2.5, abs=0.02)
     assert em.personality.motors()[0].state == THROTTLE_UNLIMITED
     assert em.personality._last_thrust_cmd == pytest.approx(0.7)
     run_for(em, 0.01)
     # Parked at ground idle (spin_arm / spin_min = 2/3 of the way), only the rest: 1/6 s.
     em2 = _armed_guided()
-    for _ in range(200):
-        attitude_target(em2, LEVEL, 0.0)  # zero thrust: stays landed, ground idle
+    for _ in range(300):  # past the arming delay, then zero thrust: landed, ground idle
+        attitude_target(em2, LEVEL, 0.0)
     assert em2.personality.landed
     # During the spool-up the attitude controller is relaxed: a 20 deg roll is not flown.
     roll = tuple(quat_from_euler(math.radians(20.0), 0.0, 0.0))
@@ -101,10 +107,15 @@ def test_touchdown_needs_the_throttle_at_its_lower_limit_then_disarm_after_disar
     assert not p.armed and "Disarmed: landed" in texts(em)
 
 
-def test_takeoff_command_waits_for_the_spool_up_too() -> None:
+def test_without_the_arming_delay_the_spool_up_starts_at_arming() -> None:
+    em = _armed_guided(arming_delay_s=0.0)  # LENIENT_SETTINGS: motors live at arming
+    assert _spool_up_s(em, 0.7) == pytest.approx(0.5, abs=0.02)
+
+
+def test_takeoff_command_waits_for_the_arming_delay_and_the_spool_up_too() -> None:
     em = _armed_guided(params=())
     assert command_result(em, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0) == 0
-    run_for(em, 0.45)
+    run_for(em, 2.45)  # 2 s arming delay + 0.5 s spool-up
     assert em.sim.truth.pos_ned_m[2] == 0.0
     run_for(em, 3.0)
     assert em.sim.truth.pos_ned_m[2] < -1.5

@@ -19,11 +19,16 @@ def test_defaults_are_as_hard_as_the_autopilots() -> None:
     assert not cfg.estimator_error and cfg.battery_sag_pct_per_min == 0.0
     assert cfg.uplink.bandwidth_bytes_s is None
     assert cfg.warmup_s() == 5.0 and _config("--autopilot", "ardupilot").warmup_s() == 40.0
+    # ArduCopter config.h ARMING_DELAY_SEC: motors held off 2 s after arming; PX4 has none.
+    assert _config("--autopilot", "ardupilot").motor_arming_delay_s() == 2.0
+    assert cfg.arming_delay_s is None and cfg.motor_arming_delay_s() == 0.0
 
 
 def test_every_hardening_option_reaches_the_config() -> None:
     cfg = _config("--uptime", "600", "--ekf-warmup", "12.5", "--no-gps", "--hover-param", "true",
-                  "--estimator-error", "--battery-sag", "3", "--baud", "57600")  # fmt: skip
+                  "--estimator-error", "--battery-sag", "3", "--baud", "57600",
+                  "--autopilot", "ardupilot", "--arming-delay", "0.5")  # fmt: skip
+    assert cfg.motor_arming_delay_s() == 0.5
     assert cfg.boot_uptime_s == 600.0 and cfg.ekf_warmup_s == 12.5 and not cfg.gps
     assert cfg.hover_param == "true" and cfg.estimator_error
     assert cfg.battery_sag_pct_per_min == 3.0
@@ -33,6 +38,7 @@ def test_every_hardening_option_reaches_the_config() -> None:
 def test_lenient_settings_are_valid_config_fields() -> None:
     cfg = EmulatorConfig(**LENIENT_SETTINGS)
     assert cfg.uptime_s() == 0.0 and cfg.warmup_s() == 0.0 and cfg.hover_param == "true"
+    assert cfg.motor_arming_delay_s() == 0.0
 
 
 @pytest.mark.parametrize(
@@ -43,6 +49,12 @@ def test_lenient_settings_are_valid_config_fields() -> None:
         (["--ekf-warmup", "-3"], "ekf warm-up -3.0 s: need 0 <= s <= 86400"),
         (["--battery-sag", "150"], "battery sag 150.0 %/min: need 0 <= pct <= 100"),
         (["--baud", "0"], "--baud 0.0: must be > 0"),
+        (["--arming-delay", "inf"], "--arming-delay inf: not finite"),
+        (["--arming-delay", "1"], "arming delay 1.0 s: ArduCopter only (PX4 has none)"),
+        (
+            ["--autopilot", "ardupilot", "--arming-delay", "-1"],
+            "arming delay -1.0 s: need 0 <= s <= 60",
+        ),
     ],
 )
 def test_bad_values_get_one_line_and_exit_2(

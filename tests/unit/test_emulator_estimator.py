@@ -141,7 +141,7 @@ def test_guided_nogps_flies_attitude_targets_without_any_position() -> None:
     # Armed without a position, GUIDED is refused as a mode (Copter::set_mode).
     assert command_result(em, MODE, 1, 4) == mav.MAV_RESULT_FAILED
     assert texts(em)[-1] == "Mode change to GUIDED failed: requires position"
-    for _ in range(150):  # 1.5 s of 0.7 thrust, level
+    for _ in range(350):  # the 2 s arming delay, then 1.5 s of 0.7 thrust, level
         attitude_target(em, (1.0, 0.0, 0.0, 0.0), 0.7)
     assert em.sim.truth.pos_ned_m[2] < -0.5
     assert not sent(em, "LOCAL_POSITION_NED")
