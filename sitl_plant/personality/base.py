@@ -17,7 +17,13 @@ from typing import Any, Protocol
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.estimator import Estimator, EstimatorConfig, EstimatorStatus, yaw_rotated
+from sitl_plant.estimator import (
+    Estimator,
+    EstimatorConfig,
+    EstimatorFlags,
+    EstimatorStatus,
+    yaw_rotated,
+)
 from sitl_plant.params import PlantParams
 from sitl_plant.params_store import (
     MAV_PARAM_TYPE_INT32,
@@ -700,7 +706,26 @@ class Personality(Telemetry):
         """Sense once per simulator time: control and telemetry at one instant agree. What the
         autopilot senses is its estimator's output (`Estimator.apply`), never the bare truth."""
         if self._meas.t_ns != self.sim.t_ns:
-            self._meas = self.estimator.apply(self.sim.measure(), self.sim.t_ns, self.sim.landed)
+            flags = self.estimator_flags()
+            self._meas = self.estimator.apply(self.sim.measure(), self.sim.t_ns, flags)
+
+    AT_REST_THRUST = 0.02
+    """At rest (no vibration) = landed with the collective command at most this (idle)."""
+
+    def estimator_flags(self) -> EstimatorFlags:
+        """What the land detector hands the EKF this loop (as PX4's `vehicle_land_detected`
+        -> `Ekf::controlFusionModes`): at rest = disarmed, or landed with the motors idle (our
+        reading of "no vibration"); in air = not landed; ground effect per personality."""
+        landed = self.land_detected()
+        return EstimatorFlags(
+            at_rest=not self.armed or (landed and self._last_thrust_cmd <= self.AT_REST_THRUST),
+            in_air=self.armed and not landed,
+            ground_effect=self.armed and self.in_ground_effect(),
+        )
+
+    def in_ground_effect(self) -> bool:
+        """The land detector expects baro ground effect (PX4 `in_ground_effect`); none here."""
+        return False
 
     def control_tick(self, dt_s: float) -> None:
         """One autopilot loop: landing/disarm logic, failsafes, actuation, detectors."""

@@ -91,6 +91,7 @@ class Px4Personality(Personality):
             ParamSpec("LNDMC_Z_VEL_MAX", 0.25, F32, 0.0, 10.0),
             ParamSpec("LNDMC_XY_VEL_MAX", 1.5, F32, 0.0, 10.0),
             ParamSpec("LNDMC_ROT_MAX", 20.0, F32, 0.1, 180.0),
+            ParamSpec("LNDMC_ALT_GND", 2.0, F32, -1.0, 10000.0),
             ParamSpec("COM_SPOOLUP_TIME", 1.0, F32, 0.0, 5.0),
             ParamSpec("COM_LKDOWN_TKO", 3.0, F32, -1.0, 5.0),
             ParamSpec("FD_FAIL_R", 60, I32, 0, 180),
@@ -401,6 +402,26 @@ class Px4Personality(Personality):
 
     def land_detected(self) -> bool:
         return self.land_detector().landed.state
+
+    def in_ground_effect(self) -> bool:
+        """MulticopterLandDetector::_get_ground_effect_state: (in descend and no horizontal
+        movement) or (below LNDMC_ALT_GND and takeoff state FLIGHT) or takeoff state RAMPUP.
+        TakeoffHandling::updateTakeoffState: without position control (OFFBOARD attitude, rate
+        or torque setpoints) `skip_takeoff` puts an armed vehicle in FLIGHT at once; with it,
+        FLIGHT once not landed and RAMPUP while a take-off leaves the ground. The height above
+        ground is the estimate's (dist_bottom from the EKF's terrain, the ground at down 0)."""
+        m = self._meas
+        vxy = math.hypot(float(m.vel_ned_m_s[0]), float(m.vel_ned_m_s[1]))
+        moving = vxy > self.params.get("LNDMC_XY_VEL_MAX")
+        position_control = self.climb_rate_control()
+        if position_control and self.nav_wants_down() and not moving:
+            return True
+        landed = self.land_detected()
+        flight = not position_control or not landed
+        rampup = position_control and landed and self.nav_wants_up()
+        alt_gnd = self.params.get("LNDMC_ALT_GND")
+        below = alt_gnd > 0.0 and -float(m.pos_ned_m[2]) < alt_gnd
+        return (below and flight) or rampup
 
     def maybe_landed(self) -> bool:
         ld = self.land_detector()

@@ -28,6 +28,8 @@ from personality_helpers import (
 from pymavlink.dialects.v20 import common as mav
 
 from sitl_plant.endpoint import Emulator
+from sitl_plant.estimator import GND_EFFECT_TIMEOUT_NS, Estimator, EstimatorConfig, EstimatorFlags
+from sitl_plant.simulator import Measurement
 from trajectories.rotations import euler_from_quat
 
 ARM = mav.MAV_CMD_COMPONENT_ARM_DISARM
@@ -213,10 +215,11 @@ def test_estimator_errors_are_correlated_seeded_and_leave_the_truth_alone() -> N
     assert 0.02 < horizontal.mean() < 1.0  # tens of cm
     assert np.all(np.abs(np.diff(err[:, 0])) < 0.1)  # correlated: smooth from second to second
     est = em.personality.estimator
-    # While landed the estimate drifts up towards 0.25-0.35 m (time constant 10 s), on top of a
-    # 10 cm Gauss-Markov error: after 40 s it is there.
-    assert -0.35 <= est._drift <= -0.25 and est._drift == pytest.approx(est._drift_target, abs=0.01)
-    assert err[-1, 2] == pytest.approx(est._drift + est._z_err, abs=1e-9)
+    # Parked disarmed (at rest, no ground effect): the baro-fused height channel stays within a
+    # few cm, the 10 cm Gauss-Markov error is the rest of the vertical error.
+    assert abs(est.height_err_up_m) < 0.05 and not est.gnd_effect_active
+    assert err[-1, 2] == pytest.approx(est._z_err - est.height_err_up_m, abs=1e-9)
+    assert np.ptp(err[-20:, 0]) < 1e-3  # at rest (zero-velocity fusion): it sits still
     heading_bias = math.degrees(err[-1, 3])  # the true yaw is 0
     assert 2.0 < abs(heading_bias) < 8.0
     local = sent(em, "LOCAL_POSITION_NED")[-1]
@@ -227,6 +230,79 @@ def test_estimator_errors_are_correlated_seeded_and_leave_the_truth_alone() -> N
     again = _errors(3, 5.0)[1]
     assert np.array_equal(again, err[:5])  # seeded: the same run again
     assert not np.allclose(_errors(4, 5.0)[1], err[:5])
+
+
+AT_REST = EstimatorFlags(at_rest=True, in_air=False, ground_effect=False)
+SPINNING_IN_GROUND_EFFECT = EstimatorFlags(at_rest=False, in_air=True, ground_effect=True)
+FLYING = EstimatorFlags(at_rest=False, in_air=True, ground_effect=False)
+
+
+def _height_errors(seed: int, phases: list[tuple[EstimatorFlags, float]]) -> list[float]:
+    """The height channel's error (m, up) at the end of each (flags, seconds) phase, 250 Hz."""
+    est = Estimator(EstimatorConfig(error=True, seed=seed), 0, (47.0, 8.0, 488.0))
+    m = Measurement(t_ns=0, pos_ned_m=np.zeros(3), vel_ned_m_s=np.zeros(3),
+                    q_ned_frd=np.array([1.0, 0.0, 0.0, 0.0]), omega_frd_rad_s=np.zeros(3),
+                    specific_force_frd_m_s2=np.zeros(3), landed=True)  # fmt: skip
+    t_ns, out = 0, []
+    for flags, seconds in phases:
+        for _ in range(round(seconds * 250)):
+            t_ns += 4_000_000
+            est.apply(m, t_ns, flags)
+        out.append(est.height_err_up_m)
+    return out
+
+
+def test_height_estimate_climbs_only_with_the_motors_spinning_in_ground_effect() -> None:
+    """PX4 EKF2 (`height_fusion` / `baro_height_control.cpp`): in ground effect negative baro
+    innovations within EKF2_GND_EFF_DZ are dropped, for GNDEFFECT_TIMEOUT (10 s) after the land
+    detector last reported it and only in air (`Ekf::updateGroundEffect`). With the motors
+    spinning on the ground an upward drift of the height prediction is then not corrected:
+    ~0.3 m in 2-3 s, as PX4 SIH showed (issue 12); outside ground effect it stays centimetres."""
+    assert GND_EFFECT_TIMEOUT_NS == 10_000_000_000
+    ups = 0
+    for seed in range(10):
+        drift = Estimator(EstimatorConfig(error=True, seed=seed), 0, (0.0, 0.0, 0.0))
+        rest, ground, flown, later = _height_errors(seed, [
+            (AT_REST, 5.0), (SPINNING_IN_GROUND_EFFECT, 2.5), (FLYING, 5.0), (FLYING, 6.0)
+        ])  # fmt: skip
+        assert abs(rest) < 0.03  # parked: the baro holds it
+        if drift.spin_drift_up_m_s > 0.0:
+            ups += 1
+            assert 0.18 < ground < 0.4  # climbed, uncorrected
+            assert ground - 0.05 < flown  # the EKF's flag lasts 10 s: still up after 5 s
+        else:
+            assert -0.1 < ground < 0.05  # drifting down: the baro corrects it
+        assert abs(later) < 0.1  # 11 s out of ground effect: corrected again
+        (flying,) = _height_errors(seed, [(FLYING, 8.0)])
+        assert abs(flying) < 0.1  # the same drift with the deadzone off: centimetres
+    assert 3 <= ups <= 7  # the drift's direction is seeded
+
+
+def test_px4_estimate_climbs_while_the_motors_spin_on_the_ground_in_offboard() -> None:
+    """The whole chain on the PX4 personality: OFFBOARD thrust 0.3 (hover 0.5) keeps the
+    vehicle on its feet but above the land detector's thresholds (MulticopterLandDetector: not
+    landed -> EKF in air; takeoff state FLIGHT below LNDMC_ALT_GND -> ground effect), so the
+    reported height climbs while the truth stays on the ground; disarmed it does not move."""
+    em = make_emulator("px4", hardened=True, ekf_warmup_s=0.0, estimator_error=True, seed=1)
+    est = em.personality.estimator
+    assert est.spin_drift_up_m_s > 0.0  # seed 1 drifts up
+    run_for(em, 2.5)
+    parked = [m.z for m in sent(em, "LOCAL_POSITION_NED")]  # type: ignore[attr-defined]
+    assert max(parked[-60:]) - min(parked[-60:]) < 0.05
+    xy_parked = em.personality.measurement.pos_ned_m[:2].copy()
+    for _ in range(120):
+        attitude_target(em, (1.0, 0.0, 0.0, 0.0), 0.3)
+    assert command_result(em, MODE, 1, 6) == mav.MAV_RESULT_ACCEPTED
+    assert command_result(em, ARM, 1) == mav.MAV_RESULT_ACCEPTED
+    z0 = sent(em, "LOCAL_POSITION_NED")[-1].z  # type: ignore[attr-defined]
+    for _ in range(250):  # 2.5 s spinning on the ground
+        attitude_target(em, (1.0, 0.0, 0.0, 0.0), 0.3)
+    assert em.sim.truth.pos_ned_m[2] == pytest.approx(0.0, abs=0.01)  # still on its feet
+    assert not em.personality.land_detected() and est.gnd_effect_active
+    z1 = sent(em, "LOCAL_POSITION_NED")[-1].z  # type: ignore[attr-defined]
+    assert 0.15 < z0 - z1 < 0.45  # the estimate says ~0.3 m up
+    moved = np.linalg.norm(em.personality.measurement.pos_ned_m[:2] - xy_parked)
+    assert moved > 0.02  # the horizontal estimate wanders again once the motors spin
 
 
 def test_ardupilot_home_position_carries_no_local_offset() -> None:
