@@ -1,8 +1,11 @@
 """PX4 personality: commander-style modes, offboard entry/loss rules, PX4 parameter encoding.
 
 Modes (custom_mode = main << 16 | sub << 24): POSCTL 3, OFFBOARD 6, AUTO 4 with sub TAKEOFF 2,
-LOITER (HOLD) 3, RTL 5, LAND 6. Offboard needs setpoints streaming at > 2 Hz for >= 1 s before
-the switch; losing them for COM_OF_LOSS_T switches to the COM_OBL_RC_ACT action.
+LOITER (HOLD) 3, RTL 5, LAND 6. Offboard is available as soon as an offboard setpoint newer
+than COM_OF_LOSS_T has arrived (HealthAndArmingChecks/checks/offboardCheck.cpp); DO_SET_MODE is
+ACKed ACCEPTED whatever (as observed on PX4 main SIH), disarmed the mode changes anyway, armed
+without an available offboard it does not; losing the setpoints for COM_OF_LOSS_T while armed
+in OFFBOARD switches to the COM_OBL_RC_ACT action.
 
 Ground handling follows PX4: the land detector (`px4_land_detector.py`, from
 MulticopterLandDetector.cpp) decides landed / maybe landed / ground contact; the rate
@@ -226,17 +229,23 @@ class Px4Personality(Personality):
         return None if seconds <= 0 else int(seconds * 1e9)
 
     def _offboard_available(self) -> bool:
-        age = self.setpoint_stream_age_ns()
-        return age is not None and age >= 1_000_000_000
+        """offboardCheck.cpp: an offboard setpoint newer than COM_OF_LOSS_T (`hrt_absolute_time()
+        < timestamp + COM_OF_LOSS_T`), and for position (velocity) setpoints a valid local
+        position (velocity): else `offboard_control_signal_lost`."""
+        silence = self.setpoint_silence_ns()
+        if silence is None or silence >= self.params.get("COM_OF_LOSS_T") * 1e9:
+            return False
+        return self._setpoint_type != "position" or self.est.local_position
 
     def request_mode(self, mode: str) -> int:
         if mode == self.mode:
             return int(mav.MAV_RESULT_ACCEPTED)
-        if mode == "OFFBOARD" and not self._offboard_available():
-            self.statustext(
-                mav.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available"
-            )
-            return int(mav.MAV_RESULT_TEMPORARILY_REJECTED)
+        if mode == "OFFBOARD" and self.armed and not self._offboard_available():
+            # Commander (UserModeIntention::change): while disarmed any mode may be selected;
+            # armed, a mode that cannot run is not entered. Observed on PX4 main SIH (DESIGN.md
+            # section 4): ACKed ACCEPTED all the same, no STATUSTEXT, the vehicle stays in its
+            # mode; only the HEARTBEAT tells.
+            return int(mav.MAV_RESULT_ACCEPTED)
         if mode == "TAKEOFF":
             self._takeoff_alt_rel_m = self.params.get("MIS_TAKEOFF_ALT")
         self.failsafe = False
@@ -351,7 +360,9 @@ class Px4Personality(Personality):
         )  # fmt: skip
 
     def setpoint_loss_check(self) -> None:
-        if self.mode != "OFFBOARD":
+        """Offboard loss failsafe: armed only (PX4's failsafe framework takes no action while
+        disarmed, so a disarmed vehicle may sit in OFFBOARD without any setpoint)."""
+        if self.mode != "OFFBOARD" or not self.armed:
             return
         silence = self.setpoint_silence_ns()
         limit = self.params.get("COM_OF_LOSS_T") * 1e9

@@ -111,3 +111,22 @@ def test_mavsdk_ardupilot_connect_arm_takeoff_offboard(
     # altitude; ArduPilot's GUIDED keeps holding after the climb.
     _fly(em, telemetry, action, offboard, FlightMode.OFFBOARD, min_stream_ns=0)
     assert em.personality.mode == "GUIDED"
+
+
+@pytest.mark.parametrize("session", ["px4"], indirect=True)
+def test_mavsdk_example_one_set_attitude_then_offboard_start_on_px4(
+    session: tuple[Emulator, Any, Any, Any, Any],
+) -> None:
+    """MAVSDK's own offboard examples send one setpoint and start Offboard at once. PX4's
+    commander allows it (`HealthAndArmingChecks/checks/offboardCheck.cpp`: offboard is available
+    as soon as a setpoint newer than COM_OF_LOSS_T has arrived), so the emulator must too: no
+    COMMAND_DENIED (OffboardError) from start(), OFFBOARD in the heartbeat."""
+    em, _system, telemetry, action, offboard = session
+    assert _until(lambda: telemetry.flight_mode() == FlightMode.HOLD, 3.0)
+    action.arm()
+    assert _until(telemetry.armed, 3.0)
+    offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.05))
+    offboard.start()  # raises OffboardError on a COMMAND_DENIED / TEMPORARILY_REJECTED
+    assert _until(lambda: telemetry.flight_mode() == FlightMode.OFFBOARD, 3.0)
+    assert em.personality.mode == "OFFBOARD" and em.personality.armed
+    offboard.stop()

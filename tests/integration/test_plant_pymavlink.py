@@ -93,17 +93,18 @@ def test_px4_heartbeat_mode_encoding_and_offboard_entry_rules(
     _odometry_at_lockstep_rate(client)
     assert client.command(400, 1).result == mav.MAV_RESULT_ACCEPTED
 
-    # Offboard before any setpoint stream: rejected, with a reason.
-    ack = client.command(176, 1, 6)
-    assert ack.result == mav.MAV_RESULT_TEMPORARILY_REJECTED
-    assert client.seen("STATUSTEXT", lambda m: "Offboard" in m.text) is not None
-    # Half a second of streaming is not enough either.
-    _steps(client, RATE_HZ // 2, thrust=0.45)
-    assert client.command(176, 1, 6).result == mav.MAV_RESULT_TEMPORARILY_REJECTED
-    _steps(client, RATE_HZ // 2 + 5, thrust=0.45)
+    # Offboard before any setpoint, armed: ACKed ACCEPTED (as PX4 main SIH does), but the
+    # vehicle stays in HOLD (offboardCheck.cpp: no setpoint newer than COM_OF_LOSS_T): only
+    # the HEARTBEAT tells.
     assert client.command(176, 1 | 128, 6).result == mav.MAV_RESULT_ACCEPTED
     client.heartbeat()
-    hb = client.recv("HEARTBEAT", 2.0, condition=lambda m: m.custom_mode == 6 << 16)
+    hb = client.recv("HEARTBEAT", 2.0)
+    assert hb is not None and hb.custom_mode == (4 << 16) | (3 << 24)
+    # After 0.2 s of setpoints the same request switches (heartbeat within 1 s).
+    _steps(client, RATE_HZ // 5, thrust=0.45)
+    assert client.command(176, 1 | 128, 6).result == mav.MAV_RESULT_ACCEPTED
+    client.heartbeat()
+    hb = client.recv("HEARTBEAT", 1.0, condition=lambda m: m.custom_mode == 6 << 16)
     assert hb is not None and hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
 
     # Climb with thrust above hover: the vehicle leaves the ground (truth and telemetry agree).

@@ -125,6 +125,77 @@ def test_takeoff_ends_in_hold_at_the_takeoff_altitude() -> None:
     assert math.hypot(pos[0] - start[0], pos[1] - start[1]) < 0.05
 
 
+OFFBOARD_MODE = 6 << 16
+HOLD_MODE = (4 << 16) | (3 << 24)
+
+
+def _texts(em: Emulator) -> list[str]:
+    return [str(m.text) for m in _sent(em, "STATUSTEXT")]  # type: ignore[attr-defined]
+
+
+def test_offboard_entry_follows_offboard_check_and_the_observed_acks() -> None:
+    """PX4 `src/modules/commander/HealthAndArmingChecks/checks/offboardCheck.cpp`: offboard is
+    available as soon as an offboard setpoint newer than COM_OF_LOSS_T has arrived (position /
+    velocity setpoints also need a valid local position / velocity). Commander
+    (`UserModeIntention::change`) lets any mode be selected while disarmed; armed, a mode that
+    cannot run is not entered. Observed on PX4 main SIH (DESIGN.md section 4): DO_SET_MODE
+    (OFFBOARD) is ACKed ACCEPTED in every case, with no STATUSTEXT; only the HEARTBEAT says."""
+    em = _emulator()
+    p = em.personality
+    # Disarmed, no setpoint ever: accepted, and the heartbeat shows OFFBOARD.
+    assert _cmd(em, mav.MAV_CMD_DO_SET_MODE, 1, 6) == mav.MAV_RESULT_ACCEPTED
+    assert p.msg_heartbeat().custom_mode == OFFBOARD_MODE
+    assert not any("not available" in t for t in _texts(em))
+    for _ in range(200):  # 2 s disarmed in OFFBOARD without setpoints: no failsafe either
+        em.step()
+    assert p.mode == "OFFBOARD"
+    # ... but it cannot arm there without its signal (the same offboard check).
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    # Armed in HOLD with no fresh setpoint: ACCEPTED, silently stays in HOLD.
+    assert _cmd(em, mav.MAV_CMD_DO_SET_MODE, 1, 4, 3) == mav.MAV_RESULT_ACCEPTED
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_ACCEPTED
+    n_texts = len(_texts(em))
+    assert _cmd(em, mav.MAV_CMD_DO_SET_MODE, 1 | 128, 6) == mav.MAV_RESULT_ACCEPTED
+    assert p.msg_heartbeat().custom_mode == HOLD_MODE and len(_texts(em)) == n_texts
+    # A refused request is not remembered: setpoints arriving later do not switch by themselves.
+    for _ in range(20):
+        _att(em, thrust=0.05)
+    assert p.mode == "HOLD"
+    # MAVSDK's example: one set_attitude, then offboard.start(): OFFBOARD at once.
+    em2 = _emulator()
+    assert _cmd(em2, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_ACCEPTED
+    _att(em2, thrust=0.05)
+    assert _cmd(em2, mav.MAV_CMD_DO_SET_MODE, 1 | 128, 6) == mav.MAV_RESULT_ACCEPTED
+    assert em2.personality.msg_heartbeat().custom_mode == OFFBOARD_MODE
+    # A setpoint older than COM_OF_LOSS_T (1 s) no longer makes it available.
+    em3 = _emulator()
+    assert _cmd(em3, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_ACCEPTED
+    _att(em3, thrust=0.05)
+    for _ in range(101):  # SYSTEM_TIME-free lockstep steps: 1.01 s of silence
+        em3.step()
+    assert _cmd(em3, mav.MAV_CMD_DO_SET_MODE, 1 | 128, 6) == mav.MAV_RESULT_ACCEPTED
+    assert em3.personality.mode == "HOLD"
+
+
+def test_offboard_position_setpoints_need_a_local_position() -> None:
+    """offboardCheck.cpp: `offboard_control_mode.position && local_position_invalid` -> not
+    available. Before the estimator has a position, position setpoints do not make OFFBOARD
+    armable, attitude setpoints do (they need the attitude only)."""
+    em = _emulator(ekf_warmup_s=30.0)
+    for _ in range(150):
+        em.step()  # attitude aligned, no position yet
+    assert not em.personality.est.local_position
+    assert _cmd(em, mav.MAV_CMD_DO_SET_MODE, 1, 6) == mav.MAV_RESULT_ACCEPTED  # disarmed
+    em.inject(mav.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, mav.MAV_FRAME_LOCAL_NED, 0b110111111000, 0.0, 0.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0
+    ))  # fmt: skip
+    assert not em.personality._offboard_available()
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_TEMPORARILY_REJECTED
+    _att(em, thrust=0.05)
+    assert em.personality._offboard_available()
+    assert _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_ACCEPTED
+
+
 def _offboard_armed(em: Emulator, thrust: float = 0.05) -> None:
     for _ in range(120):  # > 1 s of setpoints before the switch
         _att(em, thrust=thrust)
