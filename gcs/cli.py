@@ -9,6 +9,7 @@ from collections.abc import Sequence
 
 from gcs import __version__
 from gcs.errors import UserError
+from gcs.interrupts import Terminated, terminations_raise
 
 # (subcommand, module in gcs.commands, one-line help). Order is the order shown in --help.
 SUBCOMMANDS: tuple[tuple[str, str, str], ...] = (
@@ -46,9 +47,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        code: int = args._run(args)
+        # SIGTERM / SIGHUP end a command like Ctrl-C: cleanups run, logs are finished
+        with terminations_raise():
+            code: int = args._run(args)
     except UserError as exc:
         print(f"gcs {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except Terminated as exc:
+        print(f"gcs {args.command}: terminated by {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print(f"gcs {args.command}: interrupted", file=sys.stderr)

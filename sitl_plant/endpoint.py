@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import multiprocessing
+import os
 import random
 import selectors
 import signal
@@ -34,6 +35,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_plant.environment import NoiseConfig, WindConfig
 from sitl_plant.estimator import Estimator, EstimatorConfig
+from sitl_plant.lifecycle import StopSignals, die_with_parent
 from sitl_plant.link_impairment import ImpairedLink, ImpairmentConfig
 from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.personality import PERSONALITIES, Personality
@@ -381,6 +383,8 @@ class Emulator:
         self._thread: threading.Thread | None = None
         self._process: Any = None  # multiprocessing.Process when serving in a child
         self._stop: Any = threading.Event()  # a multiprocessing.Event in a child process
+        self._stop_reason: str | None = None  # set by request_stop (signal handlers)
+        self._watch_fd: int | None = None  # write end of the child's watch pipe
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._log: TruthLog | None = None  # opened by run(), in the serving process
@@ -411,10 +415,16 @@ class Emulator:
     def start_process(self) -> str:
         """Bind, then serve in a forked child process; returns the bound URL.
 
-        The child has its own interpreter lock, so a lockstep GCS in this process does not
-        contend with the physics for it (`gcs fly --lockstep` with the embedded emulator). The
-        parent's `sim`, `personality` and `stats` stay frozen at the fork: use `start()` when
-        the caller needs the truth state. Linux/macOS only (fork); falls back to `start()`.
+        The child has its own interpreter lock, so a GCS in this process does not contend
+        with the physics for it (`gcs fly` with the embedded emulator). The parent's `sim`,
+        `personality` and `stats` stay frozen at the fork: use `start()` when the caller needs
+        the truth state. Linux/macOS only (fork); falls back to `start()`.
+
+        The child dies with this process (sitl_plant/lifecycle.py: the kernel's parent-death
+        signal where there is one, and a watch pipe), however this process ends: SIGKILL,
+        SIGTERM, SIGHUP or Ctrl-C. It ignores SIGINT and SIGHUP itself (a terminal sends them to
+        the whole process group; the GCS decides how a flight ends and its vehicle keeps
+        flying meanwhile) and treats SIGTERM as `stop()`: its log is finished either way.
         """
         url = self.bind()
         try:
@@ -422,14 +432,38 @@ class Emulator:
         except ValueError:  # pragma: no cover - no fork on this platform
             return self.start()
         self._stop = ctx.Event()
-        self._process = ctx.Process(target=self._serve_child, name="sitl-plant", daemon=True)
-        self._process.start()
+        watch_r, watch_w = os.pipe()
+        parent_pid = os.getpid()
+        self._process = ctx.Process(
+            target=self._serve_child, args=(parent_pid, watch_r, watch_w), name="sitl-plant",
+            daemon=True,
+        )  # fmt: skip
+        try:
+            self._process.start()
+        finally:
+            os.close(watch_r)
+        self._watch_fd = watch_w
         return url
 
-    def _serve_child(self) -> None:
-        # Ctrl-C goes to the whole process group: the GCS decides how a flight ends, and its
-        # vehicle must keep flying meanwhile, so the child ignores SIGINT (stop() ends it).
+    @property
+    def pid(self) -> int | None:
+        """The serving child's process id (None unless started with `start_process`)."""
+        return None if self._process is None else int(self._process.pid)
+
+    def request_stop(self, reason: str = "") -> None:
+        """Ask the serving loop to end at its next poll (at most 50 ms wall), which finishes
+        the log. Safe from a signal handler or any thread (it only sets an attribute)."""
+        self._stop_reason = reason or "stop requested"
+
+    def _stopping(self) -> bool:
+        return self._stop_reason is not None or self._stop.is_set()
+
+    def _serve_child(self, parent_pid: int, watch_r: int, watch_w: int) -> None:
+        os.close(watch_w)  # only the parent may hold the write end (its exit closes it)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, lambda signum, frame: self.request_stop("SIGTERM"))
+        die_with_parent(parent_pid, watch_r, self.request_stop)
         self._serve()
         if self._error is not None:  # pragma: no cover - reported by the exit code
             raise SystemExit(1)
@@ -488,6 +522,9 @@ class Emulator:
                 proc.join(timeout_s)
             if proc.exitcode not in (0, None):
                 self._error = RuntimeError(f"emulator process exited with {proc.exitcode}")
+        if self._watch_fd is not None:
+            fd, self._watch_fd = self._watch_fd, None
+            os.close(fd)
         if self._transport is not None:
             self._transport.close()
             self._transport = None
@@ -506,7 +543,7 @@ class Emulator:
     def _run_lockstep(self) -> None:
         assert self._transport is not None
         last_activity = time.monotonic()
-        while not self._stop.is_set():
+        while not self._stopping():
             chunks = self._transport.poll(0.05)
             for chunk in chunks:
                 self._receive_chunk(chunk)
@@ -524,7 +561,7 @@ class Emulator:
     def _run_realtime(self) -> None:
         assert self._transport is not None
         clock = RealtimeClock(self.config.speed, self.t_ns)
-        while not self._stop.is_set():
+        while not self._stopping():
             target = clock.target_ns()
             if target - self.t_ns > 500_000_000:  # fell far behind (debugger, overload)
                 clock.rebase(self.t_ns)
@@ -710,15 +747,23 @@ def _shift_cuts(cfg: ImpairmentConfig, start_ns: int) -> ImpairmentConfig:
 
 
 def main_loop(config: EmulatorConfig) -> int:
-    """Run an emulator in the foreground, print the ready line, serve until interrupted."""
+    """Run an emulator in the foreground, print the ready line, serve until stopped.
+
+    SIGTERM, SIGINT (even when a shell started us with it ignored, as in `sitl-plant &`) and
+    SIGHUP (unless ignored: nohup) stop it cleanly: the loop ends and `--log` is finished with
+    its MCAP summary and index. Exit status 0."""
     emulator = Emulator(config)
     emulator.bind()
     print(emulator.ready_line(), flush=True)
-    try:
-        emulator.run()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        emulator.stop()
+    with StopSignals(emulator.request_stop) as signals:
+        try:
+            emulator.run()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            emulator.stop()
+    if signals.received is not None:
+        log = f"; log {config.log_path} closed" if config.log_path is not None else ""
+        print(f"sitl-plant: stopped by {signals.received}{log}", file=sys.stderr)
     sys.stdout.flush()
     return 0

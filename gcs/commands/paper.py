@@ -214,7 +214,15 @@ def _run_pool(
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     workers = max(1, min(jobs, len(order)))
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
+    from sitl_plant.lifecycle import pool_worker_dies_with
+
+    # the workers die with this process, however it ends (SIGKILL included): issue 14
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=_pool_context(),
+        initializer=pool_worker_dies_with,
+        initargs=(os.getpid(),),
+    )
     try:
         pending = {pool.submit(_run_in_worker, c, plant_model, gains) for c in order}
         done_count = 0

@@ -267,7 +267,7 @@ class FlightCore:
         port = self.port
         while not self._finished():
             if self._interrupts.count and self.sup.abort_reason is None:
-                self.feed(Abort(AbortReason.USER_INTERRUPT, "Ctrl-C"))
+                self.feed(Abort(AbortReason.USER_INTERRUPT, self._interrupts.what))
                 if self._finished():
                     break
             lateness_s = port.wait_tick()
