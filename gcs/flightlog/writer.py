@@ -6,6 +6,13 @@ thread closes the current chunk and flushes the stream every `flush_interval_s` 
 (default 0.5 s), so a process killed with SIGKILL leaves a file whose every closed chunk is in
 the page cache: `gcs.flightlog.read_log` recovers all of it. A clean `close()` writes the MCAP
 summary (chunk/message indexes, statistics) and the closing magic, so any MCAP tool opens it.
+
+A write that fails (disk full, file-size limit, I/O error) stops the logging, never the flight:
+the file is cut back to the end of the last complete flush (a record boundary, so everything
+before it reads back undamaged), a last small chunk with one `/events` warning naming the error
+is appended when it fits, and the operator is warned once (`on_error`, by default one line on
+stderr). There is no room for the MCAP summary then: indexed readers need it, `gcs replay`
+(the tolerant reader) does not.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import base64
 import contextlib
 import json
 import math
+import sys
 import threading
 import time
 from collections import deque
@@ -28,6 +36,7 @@ from mcap.writer import CompressionType, Writer
 from gcs import __version__
 from gcs.flightlog import schemas as sch
 from gcs.flightlog.records import ControllerStepRecord, step_to_json
+from gcs.flightlog.sink import FileSink, cut_to, warning_chunk
 
 Compression = Literal["zstd", "lz4", "none"]
 _COMPRESSION = {
@@ -119,13 +128,18 @@ def frame_header(raw: bytes) -> tuple[int, int, int, int]:
     return -1, -1, -1, -1
 
 
+def _default_on_error(text: str) -> None:
+    print(f"gcs: warning: {text}", file=sys.stderr, flush=True)
+
+
 class FlightLogWriter:
     """Writes one flight to an MCAP file (see docs/logging.md for channels and frames).
 
     All public methods are cheap and thread-safe to call from the control loop; they never block
-    and never raise because of I/O. If the writer thread fails (disk full, ...), `error` says why
-    and later calls are discarded; if the loop outruns it by `max_queue` items, calls are dropped
-    and counted in `dropped`.
+    and never raise because of I/O. If the writer thread fails (disk full, ...), `error` says why,
+    `on_error` is called once with a one-line warning (default: stderr) and later calls are
+    discarded; if the loop outruns it by `max_queue` items, calls are dropped and counted in
+    `dropped`.
     """
 
     def __init__(
@@ -136,6 +150,7 @@ class FlightLogWriter:
         compression: Compression = "zstd",
         max_queue: int = DEFAULT_MAX_QUEUE,
         display_rate_hz: float = 50.0,
+        on_error: Callable[[str], None] | None = None,
     ) -> None:
         if compression not in _COMPRESSION:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}: {compression!r}")
@@ -143,12 +158,13 @@ class FlightLogWriter:
             raise ValueError(f"flush_interval_s must be positive: {flush_interval_s!r}")
         if isinstance(path, str | Path):
             self.path: Path | None = Path(path)
-            self._stream: IO[bytes] = self.path.open("wb")
+            self._stream: Any = FileSink(self.path)
             self._owns_stream = True
         else:
             self.path = None
             self._stream = path
             self._owns_stream = False
+        self._on_error = on_error if on_error is not None else _default_on_error
         self._flush_interval_s = float(flush_interval_s)
         self._mcap = Writer(
             self._stream,
@@ -156,6 +172,7 @@ class FlightLogWriter:
             compression=_COMPRESSION[compression],
         )
         self._mcap.start(profile="", library=f"flatsmc {__version__}")
+        self._good_offset = self._tell()  # end of the last complete flush (a record boundary)
         self._max_queue = max_queue
         # The 3D-panel channels (pose, tf, reference point) are decimated on the loop thread:
         # a display does not need the control rate, and they are a fifth of the file otherwise.
@@ -290,8 +307,7 @@ class FlightLogWriter:
                 self._drain()
                 now = time.monotonic()
                 if now - last_flush >= self._flush_interval_s:
-                    self._mcap.flush()  # type: ignore[no-untyped-call]
-                    self.chunks_flushed += 1
+                    self._do_flush()
                     last_flush = now
                 if stopping:
                     break
@@ -308,12 +324,40 @@ class FlightLogWriter:
         except Exception as exc:  # never propagate into the flight; report via .error
             self.error = f"{type(exc).__name__}: {exc}"
             self._queue.clear()
-            with contextlib.suppress(Exception):
-                self._stream.flush()
+            self._write_failed()
         finally:
             if self._owns_stream:
                 with contextlib.suppress(Exception):
                     self._stream.close()
+
+    def _tell(self) -> int:
+        try:
+            return int(self._stream.tell())
+        except (OSError, AttributeError, ValueError):
+            return -1  # not seekable: nothing to cut back to
+
+    def _write_failed(self) -> None:
+        """Cut the file back to the last complete flush, append the warning when it fits, and
+        warn the operator once."""
+        good = self._good_offset
+        where = self.path if self.path is not None else "stream"
+        text = (f"flight log {where}: write failed ({self.error}); logging stopped, the "
+                "flight goes on")  # fmt: skip
+        if good >= 0 and cut_to(self._stream, good):
+            text += f"; the log is readable up to byte {good} (gcs replay)"
+            sid = self._schemas.get("foxglove.Log", max(self._schemas.values(), default=0) + 1)
+            cid = self._channels.get(sch.TOPIC_EVENTS, max(self._channels.values(), default=-1) + 1)
+            event = {"timestamp": _stamp(self._last_t_ns), "level": sch.LOG_LEVELS["warning"],
+                     "message": text, "name": "flatsmc", "file": "", "line": 0}  # fmt: skip
+            chunk = warning_chunk(sid, cid, self._channel_seq.get(cid, 0), self._last_t_ns,
+                                  _dumps(event).encode())  # fmt: skip
+            try:
+                self._stream.write(chunk)
+                self._stream.flush()
+            except Exception:
+                cut_to(self._stream, good)
+        with contextlib.suppress(Exception):
+            self._on_error(text)
 
     def _drain(self) -> None:
         q = self._queue
@@ -513,10 +557,12 @@ class FlightLogWriter:
 
     def _do_metadata(self, name: str, data: dict[str, str]) -> None:
         self._mcap.add_metadata(name, data)
+        self._good_offset = self._tell()
 
     def _do_flush(self) -> None:
         self._mcap.flush()  # type: ignore[no-untyped-call]
         self.chunks_flushed += 1
+        self._good_offset = self._tell()
 
 
 def toml_metadata(path: Path | str) -> dict[str, str]:
