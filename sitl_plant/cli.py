@@ -12,9 +12,10 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 
 from sitl_plant.endpoint import DEFAULT_LISTEN, EmulatorConfig, EmulatorError, main_loop
-from sitl_plant.link_impairment import ImpairmentConfig
+from sitl_plant.link_impairment import BurstLoss, ImpairmentConfig
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,7 +37,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", action="store_true", help="add seeded sensor noise")
     p.add_argument("--wind", default=None, metavar="N,E[,D[,TURB]]",
                    help="mean wind NED in m/s, optional turbulence std m/s")  # fmt: skip
-    p.add_argument("--loss", type=float, default=0.0, metavar="P", help="loss probability")
+    p.add_argument("--loss", type=float, default=0.0, metavar="P",
+                   help="independent loss probability per packet, both directions")  # fmt: skip
+    p.add_argument("--loss-up", type=float, default=None, metavar="P",
+                   help="the same, uplink only (GCS -> vehicle; overrides --loss)")  # fmt: skip
+    p.add_argument("--loss-down", type=float, default=None, metavar="P",
+                   help="the same, downlink only (vehicle -> GCS; overrides --loss)")  # fmt: skip
+    p.add_argument("--burst-loss", default=None, metavar="LOSS,LEN",
+                   help="Gilbert-Elliott bursty loss, both directions: LOSS of all packets lost "
+                   "in runs of LEN packets on average (e.g. 0.05,10)")  # fmt: skip
+    p.add_argument("--burst-loss-up", default=None, metavar="LOSS,LEN",
+                   help="the same, uplink only (overrides --burst-loss)")  # fmt: skip
+    p.add_argument("--burst-loss-down", default=None, metavar="LOSS,LEN",
+                   help="the same, downlink only (overrides --burst-loss)")  # fmt: skip
     p.add_argument("--delay-ms", type=float, default=0.0, metavar="D")
     p.add_argument("--jitter-ms", type=float, default=0.0, metavar="J")
     p.add_argument("--duplicate", type=float, default=0.0, metavar="P")
@@ -113,10 +126,51 @@ def _parse_params(items: Sequence[str]) -> tuple[tuple[str, float], ...]:
     return tuple(out)
 
 
+def parse_burst_loss(option: str, text: str | None) -> BurstLoss | None:
+    """`LOSS,LEN` (mean loss fraction, mean burst length in packets) as a Gilbert-Elliott
+    chain (lost in every Bad packet, never in Good)."""
+    if text is None:
+        return None
+    try:
+        loss, length = (float(x) for x in text.split(","))
+    except ValueError:
+        raise EmulatorError(f"{option} {text!r}: expected LOSS,LEN (e.g. 0.05,10)") from None
+    try:
+        return BurstLoss.from_mean(loss, length)
+    except ValueError as exc:
+        raise EmulatorError(f"{option} {text!r}: {exc}") from None
+
+
+Links = tuple[ImpairmentConfig, ImpairmentConfig]
+
+
+def _links(args: argparse.Namespace, cuts: list[tuple[int, int]]) -> Links:
+    """(uplink, downlink): the shared options, with the per-direction losses."""
+    both = parse_burst_loss("--burst-loss", args.burst_loss)
+    up_burst = parse_burst_loss("--burst-loss-up", args.burst_loss_up) or both
+    down_burst = parse_burst_loss("--burst-loss-down", args.burst_loss_down) or both
+    up_loss = args.loss if args.loss_up is None else args.loss_up
+    down_loss = args.loss if args.loss_down is None else args.loss_down
+    try:
+        shared = ImpairmentConfig(
+            delay_ns=int(args.delay_ms * 1e6),
+            jitter_ns=int(args.jitter_ms * 1e6),
+            duplicate=args.duplicate,
+            cuts_ns=tuple(cuts),
+            bandwidth_bytes_s=None if args.baud is None else args.baud / 10.0,
+        )
+        return (
+            replace(shared, loss=up_loss, burst=up_burst),
+            replace(shared, loss=down_loss, burst=down_burst),
+        )
+    except ValueError as exc:
+        raise EmulatorError(f"link impairment: {exc}") from None
+
+
 def _check_finite(args: argparse.Namespace) -> None:
     """NaN/inf options would otherwise surface as a misleading range error or a traceback."""
     names = ("perturb_mass", "perturb_inertia", "delay_ms", "jitter_ms", "battery_sag",
-             "uptime", "ekf_warmup", "baud")  # fmt: skip
+             "uptime", "ekf_warmup", "baud", "loss", "loss_up", "loss_down")  # fmt: skip
     for name in names:
         value = getattr(args, name)
         if value is not None and not math.isfinite(value):
@@ -137,17 +191,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         if not (math.isfinite(start_s) and math.isfinite(dur_s)):
             raise EmulatorError(f"--cut {item!r}: not finite")
         cuts.append((int(start_s * 1e9), int((start_s + dur_s) * 1e9)))
-    try:
-        link = ImpairmentConfig(
-            loss=args.loss,
-            delay_ns=int(args.delay_ms * 1e6),
-            jitter_ns=int(args.jitter_ms * 1e6),
-            duplicate=args.duplicate,
-            cuts_ns=tuple(cuts),
-            bandwidth_bytes_s=None if args.baud is None else args.baud / 10.0,
-        )
-    except ValueError as exc:
-        raise EmulatorError(f"link impairment: {exc}") from None
+    uplink, downlink = _links(args, cuts)
     return EmulatorConfig(
         listen=args.listen,
         autopilot=args.autopilot,
@@ -160,8 +204,8 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         noise=args.noise,
         wind_ned_m_s=wind,
         wind_turbulence_m_s=turbulence,
-        uplink=link,
-        downlink=link,
+        uplink=uplink,
+        downlink=downlink,
         params=_parse_params(args.param),
         seed=args.seed,
         model=args.model,

@@ -6,6 +6,7 @@ import pytest
 
 from sitl_plant.cli import build_parser, config_from_args, main
 from sitl_plant.endpoint import LENIENT_SETTINGS, EmulatorConfig, EmulatorError
+from sitl_plant.link_impairment import BurstLoss
 
 
 def _config(*argv: str) -> EmulatorConfig:
@@ -30,6 +31,17 @@ def test_every_hardening_option_reaches_the_config() -> None:
     assert cfg.uplink.bandwidth_bytes_s == cfg.downlink.bandwidth_bytes_s == 5760.0
 
 
+def test_loss_options_per_direction() -> None:
+    """--loss and --burst-loss set both directions; the -up/-down forms override one."""
+    cfg = _config("--loss", "0.05", "--loss-down", "0.2", "--burst-loss", "0.1,8",
+                  "--burst-loss-up", "0.02,3", "--delay-ms", "20")  # fmt: skip
+    assert (cfg.uplink.loss, cfg.downlink.loss) == (0.05, 0.2)
+    assert cfg.uplink.burst == BurstLoss.from_mean(0.02, 3)
+    assert cfg.downlink.burst == BurstLoss.from_mean(0.1, 8)
+    assert cfg.uplink.delay_ns == cfg.downlink.delay_ns == 20_000_000
+    assert _config().uplink.burst is None
+
+
 def test_lenient_settings_are_valid_config_fields() -> None:
     cfg = EmulatorConfig(**LENIENT_SETTINGS)
     assert cfg.uptime_s() == 0.0 and cfg.warmup_s() == 0.0 and cfg.hover_param == "true"
@@ -43,6 +55,12 @@ def test_lenient_settings_are_valid_config_fields() -> None:
         (["--ekf-warmup", "-3"], "ekf warm-up -3.0 s: need 0 <= s <= 86400"),
         (["--battery-sag", "150"], "battery sag 150.0 %/min: need 0 <= pct <= 100"),
         (["--baud", "0"], "--baud 0.0: must be > 0"),
+        (["--burst-loss", "0.1"], "--burst-loss '0.1': expected LOSS,LEN (e.g. 0.05,10)"),
+        (
+            ["--burst-loss-up", "0.1,0.5"],
+            "--burst-loss-up '0.1,0.5': burst length 0.5 packets: need >= 1",
+        ),
+        (["--loss-down", "1.5"], "link impairment: loss probability 1.5 outside [0, 1]"),
     ],
 )
 def test_bad_values_get_one_line_and_exit_2(
