@@ -52,6 +52,8 @@ DEFAULT_NOISE = NoiseConfig(
     pos_std_m=0.01, vel_std_m_s=0.02, att_std_rad=0.002, gyro_std_rad_s=0.005, accel_std_m_s2=0.05
 )
 LOCKSTEP_TICKS = TICK_MESSAGES | {"SYSTEM_TIME"}
+CATCH_UP_SLICE_NS = 4_000_000  # real time: backlog caught up per slice (one control period)
+REALTIME_REBASE_S = 5.0  # wall: a longer stall holds the vehicle clock instead of catching up
 _STARTUP_PARAMS = ("SIM_MASS_PCT", "SIM_INERTIA_PCT", "SIM_NOISE", "SIM_WIND_N", "SIM_WIND_E")
 UPTIME_RANGE_S = (120.0, 7200.0)
 """Where `boot_uptime_s=None` draws the vehicle clock at start from (minutes to hours)."""
@@ -290,6 +292,8 @@ class EndpointStats:
     handler_errors: int = 0
     sent_packets: int = 0
     lockstep_steps: int = 0
+    realtime_rebases: int = 0  # real time: stalls longer than REALTIME_REBASE_S (clock held)
+    realtime_max_behind_ns: int = 0  # real time: the largest backlog seen (vehicle ns)
 
 
 def build_truth(config: EmulatorConfig) -> tuple[PlantParams, float, float]:
@@ -559,14 +563,30 @@ class Emulator:
                 self._flush()
 
     def _run_realtime(self) -> None:
+        """Free running: the vehicle clock follows the wall clock (times `speed`).
+
+        After a stall (the host starved this process) the backlog is caught up one control
+        period at a time, reading the link in between, so a setpoint that arrived during the
+        stall acts at the next period instead of after the whole backlog; the vehicle clock
+        keeps to the wall clock, as a real vehicle's does (a client's TIMESYNC mapping stays
+        right). Only a stall longer than REALTIME_REBASE_S (a debugger, a suspended laptop)
+        moves the clock: it resumes from where it stopped, says so in a STATUSTEXT and on
+        stderr, and `stats.realtime_rebases` counts it."""
         assert self._transport is not None
         clock = RealtimeClock(self.config.speed, self.t_ns)
         while not self._stopping():
             target = clock.target_ns()
-            if target - self.t_ns > 500_000_000:  # fell far behind (debugger, overload)
-                clock.rebase(self.t_ns)
+            behind_ns = target - self.t_ns
+            self.stats.realtime_max_behind_ns = max(self.stats.realtime_max_behind_ns, behind_ns)
+            if behind_ns > REALTIME_REBASE_S * 1e9:
+                self._rebase(clock, behind_ns)
                 target = self.t_ns
-            self._advance_to(target)
+            while self.t_ns < target and not self._stopping():
+                self._advance_to(min(target, self.t_ns + CATCH_UP_SLICE_NS))
+                self._flush()
+                if self.t_ns < target:
+                    for chunk in self._transport.poll(0.0):
+                        self._receive_chunk(chunk)
             self._flush()
             nxt = self._next_event_ns()
             wait_s = (clock.wall_ns_for(nxt) - time.monotonic_ns()) * 1e-9
@@ -574,6 +594,13 @@ class Emulator:
                 self._receive_chunk(chunk)
             if self._log is not None:
                 self._log.maybe_flush()
+
+    def _rebase(self, clock: RealtimeClock, behind_ns: int) -> None:
+        self.stats.realtime_rebases += 1
+        clock.rebase(self.t_ns)
+        text = f"emulator {behind_ns / 1e9:.1f} s behind real time: clock held"
+        self.personality.statustext(mavlink.MAV_SEVERITY_WARNING, text)
+        print(text, file=sys.stderr, flush=True)
 
     def _next_event_ns(self) -> int:
         nxt = self.personality.next_event_ns()
