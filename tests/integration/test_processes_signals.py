@@ -124,14 +124,22 @@ def indexed_read(path: Path) -> tuple[Any, dict[str, int]]:
     return summary, counts
 
 
+BACKGROUND: list[int] = []  # pids of background jobs a shell started for a test
+
+
 @pytest.fixture
 def procs() -> Iterator[list[subprocess.Popen[str]]]:
+    """Processes a test starts; whatever is left (and its background jobs) is killed after."""
     started: list[subprocess.Popen[str]] = []
     yield started
     for p in started:
         if p.poll() is None:
             p.kill()
             p.wait()
+    while BACKGROUND:
+        pid = BACKGROUND.pop()
+        if alive(pid):
+            os.kill(pid, signal.SIGKILL)
 
 
 def send(p: subprocess.Popen[str], signum: int) -> None:
@@ -228,6 +236,7 @@ def start_background_plant(log: Path, procs: list[subprocess.Popen[str]],
     procs.append(sh)
     assert sh.stdout is not None
     pid = int(sh.stdout.readline())
+    BACKGROUND.append(pid)
     assert "listening on" in sh.stdout.readline()
     return sh, pid
 
