@@ -16,6 +16,7 @@ SUBCOMMANDS: tuple[tuple[str, str, str], ...] = (
     ("plan", "plan", "plan a mission's trajectory and check it is feasible"),
     ("replay", "replay", "summarise, plot, re-emit or re-run a flight log"),
     ("paper", "paper", "reproduce the paper's section V in-process, every law"),
+    ("sweep", "sweep", "robustness campaigns: thousands of in-process flights as distributions"),
     ("bench", "bench", "run the performance suite (same as python -m benchmarks)"),
 )
 

@@ -1,0 +1,203 @@
+"""Robustness campaigns: the same mission flown thousands of times, as distributions.
+
+Every law flies the SAME samples of the truth model, environment and link (a paired
+comparison), in-process: the laws and the emulator's truth model at the mission's control rate
+and 1 kHz physics, batched over vehicles (numpy) and over cores (a process pool), or on a Dask
+cluster. Output in --out: results.csv (one row per flight), summary.json, PNG figures and
+MCAP logs of each law's worst flights (open them with `gcs replay` or Foxglove).
+See docs/robustness.md for every parameter, the models and the figures.
+
+examples:
+  gcs sweep --laws smc2,se3 --n 200 --vary mass=-30%..+30%,inertia=-30%..+30%,noise=on
+  gcs sweep --laws smc2,smc4,se3,pid --grid mass=-40%..+40%:17,inertia=-40%..+40%:17
+  gcs sweep --n 2000 --vary mass=-30%..+30%,wind=0..6,gust=0..1.5,delay_ms=0..40 \\
+      --executor dask://10.0.0.5:8786 --out campaign
+
+exit status: 0 campaign done, 2 bad input (one line naming the bad term).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+DEFAULT_VARY = "mass=-30%..+30%,inertia=-30%..+30%,hover=nominal,noise=on"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("mission", nargs="?", type=Path, help="mission TOML (default: paper)")
+    p.add_argument("--laws", default="smc2,smc4,se3,pid,ff", help="comma-separated laws")
+    p.add_argument("--n", type=int, default=200, help="samples (default 200; --grid sets its own)")
+    p.add_argument(
+        "--vary",
+        default=None,
+        metavar="TERMS",
+        help=f"parameters to draw, NAME=LO..HI or NAME=VALUE (default {DEFAULT_VARY})",
+    )
+    p.add_argument(
+        "--grid",
+        default=None,
+        metavar="AXES",
+        help="two axes NAME=LO..HI:COUNT: a robustness map instead of samples",
+    )
+    p.add_argument("--seed", type=int, default=7, help="campaign seed (default 7)")
+    p.add_argument("--sampler", default="lhs", help="lhs (Latin hypercube, default) or uniform")
+    p.add_argument("--plant", default="full", help="truth model: full (default) or paper")
+    p.add_argument("--gains", type=Path, default=None, metavar="FILE", help="gains TOML overlay")
+    p.add_argument("--executor", default="local", help="local (default), dask or dask://HOST:PORT")
+    p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    p.add_argument("--engine", default="batched", help="batched (default) or single (one by one)")
+    p.add_argument("--chunk", type=int, default=None, help="samples per chunk (default: auto)")
+    p.add_argument("--rate", type=float, default=250.0, help="control rate, Hz (default 250)")
+    p.add_argument(
+        "--fail-error",
+        type=float,
+        default=1.0,
+        metavar="M",
+        help="a flight fails when its true error exceeds M metres (default 1)",
+    )
+    p.add_argument(
+        "--worst",
+        type=int,
+        default=3,
+        metavar="K",
+        help="re-fly each law's K worst flights with full MCAP logs (default 3)",
+    )
+    p.add_argument("--out", type=Path, default=Path("sweep-out"), help="output directory")
+    p.add_argument("--no-figures", action="store_true", help="no PNG figures")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")  # fmt: skip
+
+
+def _check(args: argparse.Namespace) -> None:
+    import math
+
+    from gcs.errors import UserError
+
+    if not (math.isfinite(args.rate) and 0.0 < args.rate <= 1000.0):
+        raise UserError(f"--rate {args.rate:g}: must be in (0, 1000] Hz")
+    if not (math.isfinite(args.fail_error) and args.fail_error > 0.0):
+        raise UserError(f"--fail-error {args.fail_error:g}: must be a positive number of metres")
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers {args.workers}: must be >= 1")
+    if args.worst < 0:
+        raise UserError(f"--worst {args.worst}: must be >= 0")
+    if args.gains is not None and not args.gains.is_file():
+        raise UserError(f"{args.gains}: gains file not found")
+    if args.mission is not None and not args.mission.is_file():
+        raise UserError(f"{args.mission}: mission file not found")
+    if (args.out / "results.csv").exists():
+        raise UserError(f"{args.out}/results.csv exists: choose another --out (nothing written)")
+
+
+def _validate_flights(cfg: Any, samples: list[Any]) -> None:
+    """Build every law on the extreme samples (a bad gains value fails here, before flying)."""
+    from gcs.sweep.scenario import build_setup
+
+    for law in cfg.laws:
+        for s in (samples[0], samples[-1]):
+            build_setup(cfg, law, s)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs.mission import DEFAULT_MISSION
+    from gcs.sweep import executors as ex
+    from gcs.sweep.results import ProgressBar, format_table, summarize, write_csv
+    from gcs.sweep.scenario import CampaignConfig
+    from gcs.sweep.space import parse_space, sample_space
+
+    _check(args)
+    laws = tuple(x.strip() for x in args.laws.split(",") if x.strip())
+    vary = args.vary if args.vary is not None else (None if args.grid else DEFAULT_VARY)
+    space = parse_space(vary, args.grid)
+    kind, address = ex.parse_executor(args.executor)
+    cfg = CampaignConfig(
+        mission_path=args.mission if args.mission is not None else DEFAULT_MISSION,
+        laws=laws,
+        plant=args.plant,
+        gains_file=args.gains,
+        control_rate_hz=args.rate,
+        fail_error_m=args.fail_error,
+    )
+    samples = sample_space(space, args.n, args.seed, args.sampler)
+    _validate_flights(cfg, samples)
+    workers = args.workers or ex.default_workers()
+    chunk = args.chunk or _auto_chunk(len(samples), workers, args.engine)
+    chunks = ex.make_chunks(cfg, samples, args.engine, chunk)
+    total = len(samples) * len(laws)
+    progress = None if args.no_progress else ProgressBar(total, laws)
+    t0 = time.monotonic()
+    if kind == "dask":
+        rows = ex.run_dask(chunks, address, workers, progress)
+    else:
+        rows = ex.run_local(chunks, workers, progress)
+    wall = time.monotonic() - t0
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_csv(rows, space.names, args.out / "results.csv")
+    summary = summarize(rows, laws)
+    doc = {
+        "campaign": _meta(args, cfg, space, samples, kind, workers, chunk, wall, total),
+        "laws": summary,
+        "files": {"results": str(args.out / "results.csv")},
+    }
+    doc["files"].update(_outputs(args, cfg, space, samples, rows))
+    (args.out / "summary.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    if args.json:
+        print(json.dumps(doc, allow_nan=False))
+    else:
+        print(format_table(summary))
+        print(f"{total} flights in {wall:.1f} s ({60.0 * total / max(wall, 1e-9):.0f}/min); "
+              f"wrote {args.out}/results.csv, summary.json")  # fmt: skip
+    return 0
+
+
+def _auto_chunk(n: int, workers: int, engine: str) -> int:
+    """Batched chunks large enough to amortise numpy's per-call cost, small enough to spread
+    over the workers (and to lose little when a cluster worker dies)."""
+    if engine == "single":
+        return max(1, min(8, n // (4 * workers) or 1))
+    return max(1, min(256, -(-n // workers)))
+
+
+def _meta(args: argparse.Namespace, cfg: Any, space: Any, samples: list[Any], kind: str,
+          workers: int, chunk: int, wall: float, total: int) -> dict[str, Any]:  # fmt: skip
+    return {
+        "mission": str(cfg.mission_path),
+        "laws": list(cfg.laws),
+        "plant": cfg.plant,
+        "gains": None if cfg.gains_file is None else str(cfg.gains_file),
+        "vary": [f"{t.name}={t.lo}..{t.hi}" for t in space.terms],
+        "grid": [f"{t.name}={t.lo}..{t.hi}:{t.count}" for t in space.grid],
+        "samples": len(samples),
+        "seed": args.seed,
+        "sampler": args.sampler,
+        "engine": args.engine,
+        "executor": args.executor,
+        "workers": workers,
+        "chunk": chunk,
+        "control_rate_hz": cfg.control_rate_hz,
+        "physics_rate_hz": cfg.physics_rate_hz,
+        "fail_error_m": cfg.fail_error_m,
+        "flights": total,
+        "wall_s": round(wall, 3),
+        "flights_per_min": round(60.0 * total / max(wall, 1e-9), 1),
+        "argv": sys.argv[1:],
+    }
+
+
+def _outputs(args: argparse.Namespace, cfg: Any, space: Any, samples: list[Any],
+             rows: list[dict[str, Any]]) -> dict[str, Any]:  # fmt: skip
+    files: dict[str, Any] = {}
+    if not args.no_figures:
+        from gcs.sweep.figures import write_figures
+
+        files["figures"] = [str(p) for p in write_figures(rows, cfg, space, args.out)]
+    if args.worst > 0:
+        from gcs.sweep.worst import write_worst
+
+        files["worst"] = [str(p) for p in write_worst(rows, cfg, samples, args.worst, args.out)]
+    return files

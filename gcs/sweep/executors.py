@@ -1,0 +1,199 @@
+"""Where the flights run: in this process, over a local process pool, or on `dask.distributed`.
+
+The campaign is cut into chunks, each one law on a run of consecutive samples. A chunk is a pure
+function of its description (configuration, law, samples with their seeds, engine): whoever
+runs it, whenever, the rows are the same, so
+- the results of a campaign do not depend on the executor or the number of workers (rows are
+  put back in (law, sample) order);
+- on Dask a worker lost mid-campaign only costs its chunks, which the scheduler runs again
+  elsewhere: each chunk is one task whose key is derived from the chunk itself, its result is
+  kept once per key, so nothing is lost and nothing duplicated.
+
+`dask` and `distributed` are an extra (`pip install flatsmc[cluster]`); without them
+`--executor dask` is a one-line error saying so.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from multiprocessing import get_context
+from typing import Any, Literal
+
+from gcs.errors import UserError
+from gcs.sweep.scenario import CampaignConfig
+from gcs.sweep.space import Sample
+
+Engine = Literal["batched", "single"]
+ENGINES: tuple[str, ...] = ("batched", "single")
+Row = dict[str, Any]
+Progress = Callable[["Chunk", list[Row]], None]
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One law on consecutive samples: the unit of work (and of loss on a cluster)."""
+
+    cfg: CampaignConfig
+    law: str
+    samples: tuple[Sample, ...]
+    engine: Engine
+
+    @property
+    def key(self) -> str:
+        """A name unique to the chunk's content (the Dask task key)."""
+        text = repr((self.cfg, self.law, [(s.index, s.seed, sorted(s.values.items()))
+                                          for s in self.samples], self.engine))  # fmt: skip
+        digest = hashlib.sha1(text.encode()).hexdigest()[:16]
+        return f"flatsmc-sweep-{self.law}-{self.samples[0].index}-{digest}"
+
+
+def run_chunk(chunk: Chunk) -> list[Row]:
+    """Fly every sample of the chunk; one row per flight, in sample order."""
+    if chunk.engine == "single":
+        from gcs.sweep.scenario import build_setup
+        from gcs.sweep.single import fly_single, single_metrics
+
+        rows: list[Row] = []
+        for s in chunk.samples:
+            flight = fly_single(chunk.cfg, build_setup(chunk.cfg, chunk.law, s))
+            rows.append(_row(chunk.law, s, single_metrics(chunk.cfg, flight), flight.wall_s))
+        return rows
+    from gcs.sweep.engine import fly_batch
+
+    t0 = time.perf_counter()
+    metrics = fly_batch(chunk.cfg, chunk.law, list(chunk.samples))
+    wall = (time.perf_counter() - t0) / len(chunk.samples)
+    return [_row(chunk.law, s, m, wall) for s, m in zip(chunk.samples, metrics, strict=True)]
+
+
+def _row(law: str, s: Sample, metrics: dict[str, float], wall_s: float) -> Row:
+    return {"law": law, "sample": s.index, "seed": s.seed, **s.values, **metrics,
+            "wall_s": wall_s}  # fmt: skip
+
+
+def make_chunks(cfg: CampaignConfig, samples: Sequence[Sample], engine: Engine,
+                chunk_size: int) -> list[Chunk]:  # fmt: skip
+    """Every (law, run of samples) chunk, laws in the configured order."""
+    if engine not in ENGINES:
+        raise UserError(f"--engine {engine!r}: expected one of {', '.join(ENGINES)}")
+    if chunk_size < 1:
+        raise UserError(f"--chunk {chunk_size}: must be >= 1")
+    out: list[Chunk] = []
+    for law in cfg.laws:
+        for i in range(0, len(samples), chunk_size):
+            out.append(Chunk(cfg, law, tuple(samples[i : i + chunk_size]), engine))
+    return out
+
+
+def _ordered(chunks: Sequence[Chunk], done: dict[str, list[Row]]) -> list[Row]:
+    return [row for c in chunks for row in done[c.key]]
+
+
+def run_inline(chunks: Sequence[Chunk], progress: Progress | None = None) -> list[Row]:
+    """Every chunk in this process, in order."""
+    done: dict[str, list[Row]] = {}
+    for c in chunks:
+        done[c.key] = run_chunk(c)
+        if progress is not None:
+            progress(c, done[c.key])
+    return _ordered(chunks, done)
+
+
+def run_local(chunks: Sequence[Chunk], workers: int, progress: Progress | None = None) -> list[Row]:
+    """Chunks over a pool of `workers` processes (spawned: no fork of a threaded parent)."""
+    if workers <= 1 or len(chunks) == 1:
+        return run_inline(chunks, progress)
+    done: dict[str, list[Row]] = {}
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        pending = {pool.submit(run_chunk, c): c for c in chunks}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                c = pending.pop(fut)
+                done[c.key] = fut.result()
+                if progress is not None:
+                    progress(c, done[c.key])
+    return _ordered(chunks, done)
+
+
+def default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)))
+
+
+def _import_distributed() -> Any:
+    try:
+        import distributed
+    except ImportError:
+        raise UserError(
+            "--executor dask needs dask and distributed: pip install 'flatsmc[cluster]'"
+        ) from None
+    return distributed
+
+
+def parse_executor(text: str) -> tuple[str, str | None]:
+    """('local'|'dask', scheduler address or None) from `local`, `dask` or `dask://HOST:PORT`."""
+    if text in ("local", "dask"):
+        return text, None
+    if text.startswith("dask://"):
+        addr = text[len("dask://") :]
+        host, colon, port = addr.rpartition(":")
+        if not colon or not host or not port.isdigit():
+            raise UserError(f"--executor {text!r}: expected dask://HOST:PORT")
+        return "dask", f"tcp://{addr}"
+    raise UserError(f"--executor {text!r}: expected local, dask or dask://HOST:PORT")
+
+
+def run_dask(
+    chunks: Sequence[Chunk],
+    address: str | None,
+    workers: int,
+    progress: Progress | None = None,
+    client: Any = None,
+) -> list[Row]:
+    """Chunks as Dask tasks: on `client` if given, else on the scheduler at `address`, else on
+    a `LocalCluster` of `workers` processes on 127.0.0.1 started (and stopped) here."""
+    distributed = _import_distributed()
+    if client is not None:
+        return _gather(client, chunks, progress, distributed)
+    if address is not None:
+        try:
+            with distributed.Client(address, timeout="10s") as c:
+                return _gather(c, chunks, progress, distributed)
+        except OSError as exc:
+            raise UserError(f"dask scheduler {address}: cannot connect ({exc})") from None
+    with (
+        distributed.LocalCluster(
+            n_workers=max(1, workers),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,  # fmt: skip
+        distributed.Client(cluster) as c,
+    ):
+        return _gather(c, chunks, progress, distributed)
+
+
+def _gather(client: Any, chunks: Sequence[Chunk], progress: Progress | None,
+            distributed: Any) -> list[Row]:  # fmt: skip
+    by_key = {c.key: c for c in chunks}
+    futures = [client.submit(run_chunk, c, key=c.key, pure=False, retries=2) for c in chunks]
+    done: dict[str, list[Row]] = {}
+    for fut, rows in _as_completed(distributed, futures):
+        c = by_key[fut.key]
+        if c.key in done:  # pragma: no cover - a key's result arrives once
+            continue
+        done[c.key] = rows
+        if progress is not None:
+            progress(c, rows)
+    return _ordered(chunks, done)
+
+
+def _as_completed(distributed: Any, futures: list[Any]) -> Iterator[tuple[Any, Any]]:
+    for fut, result in distributed.as_completed(futures, with_results=True):
+        yield fut, result
