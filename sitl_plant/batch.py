@@ -3,18 +3,34 @@
 The same maths as `physics.rk4_step_f` (exact rotor lag, RK4 rigid body, ground projection) and
 `mixer.mix_f` (same saturation priority), written on (N, k) arrays for Monte-Carlo sweeps and
 the benchmark. `BatchSimulator` holds torque-level commands (thrust + body torque per vehicle).
+
+`BatchVehicles` is the whole `Simulator` for N vehicles at once (inner loops, ground-contact
+hold, per-vehicle truth parameters, wind and sensor noise with each vehicle's own seeded
+streams, or the paper's model): the batched truth model of `gcs sweep`, written operation for
+operation like the scalar float cores so that each vehicle flies the same numbers.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from sitl_plant.attitude_control import d_filter_alpha
+from sitl_plant.environment import NoiseConfig, WindConfig
 from sitl_plant.mixer import mixer_coeffs
+from sitl_plant.paper_model import paper_coeffs, paper_from_ned_f
 from sitl_plant.params import PlantParams
-from sitl_plant.physics import PhysicsCoeffs, RigidBodyState, motor_lag, physics_coeffs
+from sitl_plant.physics import (
+    PhysicsCoeffs,
+    RigidBodyState,
+    motor_lag,
+    physics_coeffs,
+    state_to_floats,
+)
+from sitl_plant.simulator import GROUND_CONTACT_HOLD_S
 from trajectories.rotations import FloatArray
 
 _SZ = np.array([1.0, 1.0, -1.0, -1.0])
@@ -244,3 +260,627 @@ class BatchSimulator:
             )
             self._state, self._landed = batch_ground_contact(nxt, self._state)
         self._steps += steps
+
+
+# ----------------------------------------------------------------------------- full emulation
+
+Arr = np.ndarray[Any, np.dtype[np.float64]]
+_TORQUE, _ATTITUDE = 1, 3
+
+
+def _coeff_arrays(params: list[PlantParams], dt_s: float) -> dict[str, Any]:
+    """Per-vehicle (N,) arrays of everything the float cores read from their coefficients."""
+    cs = [physics_coeffs(p) for p in params]
+    lags = [motor_lag(c, dt_s) for c in cs]
+    mixs = [mixer_coeffs(p) for p in params]
+
+    def col(vals: list[float]) -> Arr:
+        return np.array(vals, dtype=float)
+
+    out: dict[str, Any] = {
+        name: col([getattr(c, name) for c in cs])
+        for name in ("inv_mass", "ix", "iy", "iz", "drag_per_mass", "ang_drag", "max_motor_n")
+    }
+    out["gravity"] = cs[0].gravity
+    for name in ("tqx", "tqy", "tqz"):
+        out[name] = tuple(col([getattr(c, name)[i] for c in cs]) for i in range(4))
+    out["ef"] = col([lag.decay_full for lag in lags])
+    out["eh"] = col([lag.decay_half for lag in lags])
+    out["inv_4d"] = col([m.inv_4d for m in mixs])
+    out["inv_4km"] = col([m.inv_4km for m in mixs])
+    out["mix_fm"] = col([m.max_motor_n for m in mixs])
+    out["arm"] = col([p.arm_length_m for p in params])
+    pcs = [paper_coeffs(p) for p in params]
+    for name in ("mass", "ix", "iy", "iz"):
+        out[f"paper_{name}"] = col([getattr(c, name) for c in pcs])
+    return out
+
+
+class BatchVehicles:
+    """N emulated vehicles stepped together, each with its own truth parameters, wind, noise and
+    seed, with the `Simulator`'s inner loops: the same maths as `sitl_plant.simulator.Simulator`
+    (attitude P + rate PID at physics rate, ground-contact hold, mixer, exact motor lag, RK4,
+    ground projection; or the paper's eqs. 1-6), the same seeded wind and noise streams, written
+    on (N,) arrays in the same operation order (see `batch_rk4_f` and friends).
+
+    One command kind for all vehicles (torque or attitude, the first command decides). Commands
+    are not checked for finiteness (the campaign's laws validate their outputs).
+    """
+
+    def __init__(
+        self,
+        params: list[PlantParams],
+        initial_states: list[RigidBodyState],
+        *,
+        model: str = "full",
+        physics_rate_hz: float = 1000.0,
+        winds: list[WindConfig | None] | None = None,
+        noises: list[NoiseConfig | None] | None = None,
+        seeds: list[int] | None = None,
+    ) -> None:
+        n = len(params)
+        if n < 1 or len(initial_states) != n:
+            raise ValueError("BatchVehicles: one initial state per vehicle, at least one")
+        self.n = n
+        self.model = model
+        self.dt_ns = round(1e9 / physics_rate_hz)
+        self.dt_s = self.dt_ns * 1e-9
+        self.steps = 0
+        self._pending_ns = 0
+        self.c = _coeff_arrays(params, self.dt_s)
+        g = [p.attitude_control for p in params]
+        self.att_p = (np.array([x.attitude_p_1_s[0] for x in g]),
+                      np.array([x.attitude_p_1_s[1] for x in g]))  # fmt: skip
+        self.yaw_w = np.array([x.yaw_weight for x in g])
+        self.max_rate = np.array([x.max_body_rate_rad_s for x in g])
+        self.kp = tuple(np.array([x.rate_p_nm_s_rad[i] for x in g]) for i in range(3))
+        self.ki = tuple(np.array([x.rate_i_nm_rad[i] for x in g]) for i in range(3))
+        self.kd = tuple(np.array([x.rate_d_nm_s2_rad[i] for x in g]) for i in range(3))
+        self.ilim = tuple(np.array([x.rate_integrator_limit_nm[i] for x in g]) for i in range(3))
+        self.d_alpha = np.array([d_filter_alpha(x.rate_d_cutoff_hz, self.dt_s) for x in g])
+        st = [state_to_floats(s) for s in initial_states]
+        self.s = [np.array([x[0][i] for x in st]) for i in range(13)]
+        self.f = [np.array([x[1][i] for x in st]) for i in range(4)]
+        if model == "paper":
+            pss = [paper_from_ned_f(x[0]) for x in st]
+            self.ps = [np.array([x[i] for x in pss]) for i in range(12)]
+        self.mode = 0
+        z = np.zeros(n)
+        self.thrust = z.copy()
+        self.torque = (z.copy(), z.copy(), z.copy())
+        self.q_sp = (z + 1.0, z.copy(), z.copy(), z.copy())
+        self.omega_ff = (z.copy(), z.copy(), z.copy())
+        self.pid = [z.copy() for _ in range(10)]
+        hold = max(1, round(GROUND_CONTACT_HOLD_S * physics_rate_hz))
+        self._hold = hold
+        self.landed = self._contact_now()
+        self.contact_left = np.where(self.landed, hold, 0)
+        self._env = BatchEnvironment(winds or [None] * n, noises or [None] * n,
+                                     seeds or [0] * n, self.dt_s)  # fmt: skip
+
+    # -------------------------------------------------------------- state access
+    @property
+    def t_ns(self) -> int:
+        return self.steps * self.dt_ns
+
+    def rigid_body(self) -> list[Arr]:
+        """The 13 truth floats per vehicle (NED/FRD), as 13 (N,) arrays."""
+        return batch_ned_from_paper(self.ps) if self.model == "paper" else self.s
+
+    def truth(self) -> tuple[Arr, Arr]:
+        """True position (N, 3) and attitude q_ned_frd (N, 4)."""
+        s = self.rigid_body()
+        return np.stack(s[0:3], axis=1), np.stack(s[6:10], axis=1)
+
+    def measure(self) -> list[Arr]:
+        """pos, vel (3 each), q (4), omega (3) as measured: 13 (N,) arrays (`Simulator.measure`)."""
+        return self._env.measure(self.rigid_body())
+
+    def _contact_now(self) -> Any:
+        if self.model == "paper":
+            z, zd = self.ps[2], self.ps[5]
+            return ~((z > 0.0) | ((z == 0.0) & (zd > 0.0)))
+        pd, vd = self.s[2], self.s[5]
+        return ~((pd < 0.0) | ((pd == 0.0) & (vd < 0.0)))
+
+    # -------------------------------------------------------------- commands
+    def command_torque(self, thrust_n: Arr, torque: tuple[Arr, Arr, Arr]) -> None:
+        self.thrust = thrust_n
+        self.torque = torque
+        self.mode = _TORQUE
+
+    def command_attitude(self, q: tuple[Arr, Arr, Arr, Arr], thrust_n: Arr,
+                         omega_ff: tuple[Arr, Arr, Arr]) -> None:  # fmt: skip
+        w, x, y, z = q
+        nq = np.sqrt(w * w + x * x + y * y + z * z)
+        self.thrust = thrust_n
+        self.q_sp = (w / nq, x / nq, y / nq, z / nq)
+        self.omega_ff = omega_ff
+        self.mode = _ATTITUDE
+
+    # -------------------------------------------------------------- time
+    def advance(self, duration_ns: int) -> None:
+        total = self._pending_ns + int(duration_ns)
+        steps, self._pending_ns = divmod(total, self.dt_ns)
+        for _ in range(steps):
+            if self.model == "paper":
+                self._step_paper()
+            else:
+                self._step_full()
+        self.steps += steps
+
+    def _loop_torque(self, s: list[Arr]) -> tuple[Arr, Arr, Arr]:
+        landed = self.contact_left > 0
+        if self.mode == _ATTITUDE:
+            q_sp = self.q_sp
+            if np.any(landed):
+                hw, hx, hy, hz = batch_heading_only(q_sp)
+                q_sp = tuple(np.where(landed, a, b) for a, b in zip((hw, hx, hy, hz), q_sp,
+                                                                    strict=True))  # type: ignore[assignment]  # fmt: skip
+            rate_sp = batch_attitude_rate_setpoint(
+                (s[6], s[7], s[8], s[9]), q_sp, self.omega_ff, self.att_p[0], self.att_p[1],
+                self.yaw_w, self.max_rate,
+            )  # fmt: skip
+        else:  # pragma: no cover - rates mode is not used by the campaign
+            raise RuntimeError("BatchVehicles: only torque and attitude commands")
+        pid = self.pid
+        frozen = (pid[0], pid[1], pid[2])
+        torque = batch_rate_pid(pid, rate_sp, (s[10], s[11], s[12]), self.kp, self.ki, self.kd,
+                                self.ilim, self.d_alpha, self.dt_s)  # fmt: skip
+        if np.any(landed):
+            for i in range(3):
+                pid[i] = np.where(landed, frozen[i], pid[i])
+        return torque
+
+    def _command_torque_now(self, s: list[Arr]) -> tuple[Arr, Arr, Arr]:
+        if self.mode == _TORQUE:
+            return self.torque
+        return self._loop_torque(s)
+
+    def _step_full(self) -> None:
+        s = self.s
+        c = self.c
+        if self.mode == 0:
+            z = np.zeros(self.n)
+            cmd = [z, z, z, z]
+        else:
+            tx, ty, tz = self._command_torque_now(s)
+            cmd = batch_mix_f(self.thrust, tx, ty, tz, c["inv_4d"], c["inv_4km"], c["mix_fm"])
+        wn, we, wd = self._env.wind_step()
+        new, self.f = batch_rk4_f(s, self.f, cmd, c, self.dt_s, wn, we, wd)
+        self.landed = batch_ground_contact_f(new, s)
+        self.s = new
+        self._update_contact()
+
+    def _step_paper(self) -> None:
+        c = self.c
+        if self.mode == 0:
+            z = np.zeros(self.n)
+            u = (z, z, z, z)
+        else:
+            if self.mode == _TORQUE:
+                tx, ty, tz = self.torque
+            else:
+                tx, ty, tz = self._loop_torque(batch_ned_from_paper(self.ps))
+            arm = c["arm"]
+            u = (self.thrust, -ty / arm, tx / arm, -tz / arm)
+        ps = batch_rk4_paper(self.ps, u, c, self.dt_s)
+        self.landed = batch_paper_ground_contact(ps, self.ps)
+        self.ps = ps
+        self._update_contact()
+
+    def _update_contact(self) -> None:
+        left = self.contact_left
+        self.contact_left = np.where(self.landed, self._hold, np.where(left > 0, left - 1, 0))
+
+
+def batch_heading_only(q: tuple[Arr, Arr, Arr, Arr]) -> tuple[Arr, Arr, Arr, Arr]:
+    """`simulator._heading_only` on arrays."""
+    w, x, y, z = q
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    zero = np.zeros_like(yaw)
+    return (np.cos(0.5 * yaw), zero, zero, np.sin(0.5 * yaw))
+
+
+def batch_attitude_rate_setpoint(
+    q: tuple[Arr, Arr, Arr, Arr], qd: tuple[Arr, Arr, Arr, Arr], omega_ff: tuple[Arr, Arr, Arr],
+    roll_p: Arr, pitch_p: Arr, yaw_weight: Arr, max_rate: Arr,
+) -> tuple[Arr, Arr, Arr]:  # fmt: skip
+    """`attitude_control.attitude_rate_setpoint_f` on arrays (same operations, same order)."""
+    w, x, y, z = q
+    dw, dx, dy, dz = qd
+    ezx = 2.0 * (x * z + w * y)
+    ezy = 2.0 * (y * z - w * x)
+    ezz = 1.0 - 2.0 * (x * x + y * y)
+    edx = 2.0 * (dx * dz + dw * dy)
+    edy = 2.0 * (dy * dz - dw * dx)
+    edz = 1.0 - 2.0 * (dx * dx + dy * dy)
+    cw = 1.0 + ezx * edx + ezy * edy + ezz * edz
+    cx = ezy * edz - ezz * edy
+    cy = ezz * edx - ezx * edz
+    cz = ezx * edy - ezy * edx
+    n2 = cw * cw + cx * cx + cy * cy + cz * cz
+    flip = (cw < 1e-6) | (n2 < 1e-12)
+    if np.any(flip):
+        fx = 1.0 - 2.0 * (y * y + z * z)
+        fy = 2.0 * (x * y + w * z)
+        fz = 2.0 * (x * z - w * y)
+        cw = np.where(flip, 0.0, cw)
+        cx, cy, cz = np.where(flip, fx, cx), np.where(flip, fy, cy), np.where(flip, fz, cz)
+        n2 = np.where(flip, cx * cx + cy * cy + cz * cz, n2)
+    inv = 1.0 / np.sqrt(n2)
+    cw = cw * inv
+    cx = cx * inv
+    cy = cy * inv
+    cz = cz * inv
+    rw = cw * w - cx * x - cy * y - cz * z
+    rx = cw * x + cx * w + cy * z - cz * y
+    ry = cw * y - cx * z + cy * w + cz * x
+    rz = cw * z + cx * y - cy * x + cz * w
+    mw = rw * dw + rx * dx + ry * dy + rz * dz
+    mz = rw * dz - rx * dy + ry * dx - rz * dw
+    neg = mw < 0.0
+    mw, mz = np.where(neg, -mw, mw), np.where(neg, -mz, mz)
+    mw = np.minimum(1.0, np.maximum(-1.0, mw))
+    mz = np.minimum(1.0, np.maximum(-1.0, mz))
+    half_w = yaw_weight * np.arccos(mw)
+    half_z = yaw_weight * np.arcsin(mz)
+    yw, yz = np.cos(half_w), np.sin(half_z)
+    tw = rw * yw - rz * yz
+    tx = rx * yw + ry * yz
+    ty = ry * yw - rx * yz
+    tz = rz * yw + rw * yz
+    ew = w * tw + x * tx + y * ty + z * tz
+    ex = w * tx - x * tw - y * tz + z * ty
+    ey = w * ty + x * tz - y * tw - z * tx
+    ez = w * tz - x * ty + y * tx - z * tw
+    sgn = np.where(ew >= 0.0, 2.0, -2.0)
+    p = sgn * ex * roll_p + omega_ff[0]
+    qr = sgn * ey * pitch_p + omega_ff[1]
+    r = sgn * ez * roll_p + omega_ff[2]
+    lo = -max_rate
+    return (np.minimum(max_rate, np.maximum(lo, p)), np.minimum(max_rate, np.maximum(lo, qr)),
+            np.minimum(max_rate, np.maximum(lo, r)))  # fmt: skip
+
+
+def batch_rate_pid(
+    mem: list[Arr], sp: tuple[Arr, Arr, Arr], omega: tuple[Arr, Arr, Arr],
+    kp: tuple[Arr, ...], ki: tuple[Arr, ...], kd: tuple[Arr, ...], ilim: tuple[Arr, ...],
+    d_alpha: Arr, dt_s: float,
+) -> tuple[Arr, Arr, Arr]:  # fmt: skip
+    """`attitude_control.rate_pid_f` on arrays; `mem` (10 arrays) is updated in place."""
+    first = mem[9] == 0.0
+    if np.any(first):
+        for i in range(3):
+            mem[3 + i] = np.where(first, omega[i], mem[3 + i])
+        mem[9] = np.where(first, 1.0, mem[9])
+    inv_dt = 1.0 / dt_s
+    out = []
+    for i in range(3):
+        e = sp[i] - omega[i]
+        f = mem[6 + i] + d_alpha * ((omega[i] - mem[3 + i]) * inv_dt - mem[6 + i])
+        out.append(kp[i] * e + mem[i] - kd[i] * f)
+        ii = mem[i] + ki[i] * e * dt_s
+        lim = ilim[i]
+        mem[i] = np.where(ii > lim, lim, np.where(ii < -lim, -lim, ii))
+        mem[3 + i] = omega[i]
+        mem[6 + i] = f
+    return out[0], out[1], out[2]
+
+
+def batch_mix_f(T: Arr, tx: Arr, ty: Arr, tz: Arr, inv_4d: Arr, inv_4km: Arr,
+                fm: Arr) -> list[Arr]:  # fmt: skip
+    """`mixer.mix_f` on arrays (same saturation priority, same operations)."""
+    base = np.minimum(np.maximum(0.25 * T, 0.0), fm)
+    ax = tx * inv_4d
+    ay = ty * inv_4d
+    d0 = ay - ax
+    d1 = ax - ay
+    d2 = ax + ay
+    half = np.maximum(np.abs(d0), np.abs(d2))
+    big = 2.0 * half > fm
+    if np.any(big):
+        k = np.where(big, fm / (2.0 * half), 1.0)
+        d0, d1, d2 = np.where(big, d0 * k, d0), np.where(big, d1 * k, d1), np.where(big, d2 * k, d2)
+        half = np.where(big, half * k, half)
+    d3 = -d2
+    base = np.where(base + half > fm, fm - half, base)
+    low = base < half
+    if np.any(low):
+        k = np.where(low, base / half, 1.0)
+        d0, d1 = np.where(low, d0 * k, d0), np.where(low, d1 * k, d1)
+        d2, d3 = np.where(low, d2 * k, d2), np.where(low, d3 * k, d3)
+    u0, u1, u2, u3 = base + d0, base + d1, base + d2, base + d3
+    az = tz * inv_4km
+    pos = az > 0.0
+    up = np.minimum(np.minimum(fm - u0, fm - u1), np.minimum(u2, u3))
+    down = np.minimum(np.minimum(u0, u1), np.minimum(fm - u2, fm - u3))
+    room = np.where(pos, up / az, down / -az)
+    k = np.where(room > 1.0, 1.0, np.where(room > 0.0, room, 0.0))
+    y = np.where(az == 0.0, 0.0, k * az)
+    nz = az != 0.0
+    return [np.where(nz, u0 + y, u0), np.where(nz, u1 + y, u1), np.where(nz, u2 - y, u2),
+            np.where(nz, u3 - y, u3)]  # fmt: skip
+
+
+def _stage(q4: tuple[Arr, Arr, Arr, Arr], w3: tuple[Arr, Arr, Arr], v3: tuple[Arr, Arr, Arr],
+           T: Arr, tq: tuple[Arr, Arr, Arr], c: dict[str, Any],
+           wind: tuple[Any, Any, Any]) -> tuple[Arr, ...]:  # fmt: skip
+    """One RK4 stage of `physics.rk4_step_f`: (an, ae, ad, dw, dx, dy, dz, dp, dq, dr)."""
+    qw, qx, qy, qz = q4
+    p, q, r = w3
+    vn, ve, vd = v3
+    k, cw = c["drag_per_mass"], c["ang_drag"]
+    ix, iy, iz = c["ix"], c["iy"], c["iz"]
+    tt = -T * 2.0
+    an = tt * (qx * qz + qw * qy) - k * (vn - wind[0])
+    ae = tt * (qy * qz - qw * qx) - k * (ve - wind[1])
+    ad = c["gravity"] - T * (1.0 - 2.0 * (qx * qx + qy * qy)) - k * (vd - wind[2])
+    dw = -qx * p - qy * q - qz * r
+    dx = qw * p + qy * r - qz * q
+    dy = qw * q + qz * p - qx * r
+    dz = qw * r + qx * q - qy * p
+    dp = (tq[0] - (iz - iy) * q * r - cw * p) / ix
+    dq = (tq[1] - (ix - iz) * r * p - cw * q) / iy
+    dr = (tq[2] - (iy - ix) * p * q - cw * r) / iz
+    return an, ae, ad, dw, dx, dy, dz, dp, dq, dr
+
+
+def _wrench(f: list[Arr], c: dict[str, Any]) -> tuple[Arr, tuple[Arr, Arr, Arr]]:
+    f0, f1, f2, f3 = f
+    ax, ay, az = c["tqx"], c["tqy"], c["tqz"]
+    return (f0 + f1 + f2 + f3) * c["inv_mass"], (
+        ax[0] * f0 + ax[1] * f1 + ax[2] * f2 + ax[3] * f3,
+        ay[0] * f0 + ay[1] * f1 + ay[2] * f2 + ay[3] * f3,
+        az[0] * f0 + az[1] * f1 + az[2] * f2 + az[3] * f3,
+    )
+
+
+def batch_rk4_f(s: list[Arr], motors: list[Arr], cmd: list[Arr], c: dict[str, Any], dt_s: float,
+                wn: Any, we: Any, wd: Any) -> tuple[list[Arr], list[Arr]]:  # fmt: skip
+    """`physics.rk4_step_f` for N vehicles: exact rotor lag, RK4 rigid body, same operations."""
+    fm = c["max_motor_n"]
+    cm = [np.minimum(np.maximum(x, 0.0), fm) for x in cmd]
+    ef, eh = c["ef"], c["eh"]
+    hm = [cm[i] + (motors[i] - cm[i]) * eh for i in range(4)]
+    em = [cm[i] + (motors[i] - cm[i]) * ef for i in range(4)]
+    Ta, tqa = _wrench(motors, c)
+    Tb, tqb = _wrench(hm, c)
+    Tc, tqc = _wrench(em, c)
+    pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, p, q, r = s
+    wind = (wn, we, wd)
+    h = dt_s
+    hh = 0.5 * h
+    hq = 0.5 * hh
+    k1 = _stage((qw, qx, qy, qz), (p, q, r), (vn, ve, vd), Ta, tqa, c, wind)
+    v2 = (vn + hh * k1[0], ve + hh * k1[1], vd + hh * k1[2])
+    q2 = (qw + hq * k1[3], qx + hq * k1[4], qy + hq * k1[5], qz + hq * k1[6])
+    w2 = (p + hh * k1[7], q + hh * k1[8], r + hh * k1[9])
+    k2 = _stage(q2, w2, v2, Tb, tqb, c, wind)
+    v3 = (vn + hh * k2[0], ve + hh * k2[1], vd + hh * k2[2])
+    q3 = (qw + hq * k2[3], qx + hq * k2[4], qy + hq * k2[5], qz + hq * k2[6])
+    w3 = (p + hh * k2[7], q + hh * k2[8], r + hh * k2[9])
+    k3 = _stage(q3, w3, v3, Tb, tqb, c, wind)
+    v4 = (vn + h * k3[0], ve + h * k3[1], vd + h * k3[2])
+    q4 = (qw + hh * k3[3], qx + hh * k3[4], qy + hh * k3[5], qz + hh * k3[6])
+    w4 = (p + h * k3[7], q + h * k3[8], r + h * k3[9])
+    k4 = _stage(q4, w4, v4, Tc, tqc, c, wind)
+    h6 = h / 6.0
+    h12 = 0.5 * h6
+
+    def comb(y: Arr, i: int, hk: float) -> Arr:
+        return y + hk * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+
+    nqw, nqx, nqy, nqz = comb(qw, 3, h12), comb(qx, 4, h12), comb(qy, 5, h12), comb(qz, 6, h12)
+    inv = 1.0 / np.sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
+    inv = np.where(nqw < 0.0, -inv, inv)
+    out = [
+        pn + h6 * (vn + 2.0 * (v2[0] + v3[0]) + v4[0]),
+        pe + h6 * (ve + 2.0 * (v2[1] + v3[1]) + v4[1]),
+        pd + h6 * (vd + 2.0 * (v2[2] + v3[2]) + v4[2]),
+        comb(vn, 0, h6), comb(ve, 1, h6), comb(vd, 2, h6),
+        nqw * inv, nqx * inv, nqy * inv, nqz * inv,
+        comb(p, 7, h6), comb(q, 8, h6), comb(r, 9, h6),
+    ]  # fmt: skip
+    return out, em
+
+
+def batch_ground_contact_f(s: list[Arr], prev: list[Arr]) -> Any:
+    """`physics.ground_contact_f(s, prev)` for N vehicles, `s` changed in place; landed (N,)."""
+    pd, vd = s[2], s[5]
+    hit = ~((pd < 0.0) | ((pd == 0.0) & (vd < 0.0)))
+    if not np.any(hit):
+        return hit
+    resting = hit & (prev[2] >= 0.0)
+    touch = hit & ~resting
+    s[0] = np.where(resting, prev[0], s[0])
+    s[1] = np.where(resting, prev[1], s[1])
+    if np.any(touch):
+        qw, qx, qy, qz = s[6], s[7], s[8], s[9]
+        yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        lw, lz = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
+    else:
+        lw = lz = s[6]
+    for i, lev in ((6, lw), (7, 0.0), (8, 0.0), (9, lz)):
+        s[i] = np.where(resting, prev[i], np.where(touch, lev, s[i]))
+    for i in (2, 3, 4, 5, 10, 11, 12):
+        s[i] = np.where(hit, 0.0, s[i])
+    return hit
+
+
+def _paper_deriv(s: list[Arr], u: tuple[Arr, Arr, Arr, Arr], c: dict[str, Any]) -> list[Arr]:
+    """`paper_model._deriv` on arrays."""
+    _, _, _, xd, yd, zd, phi, th, psi, phid, thd, psid = s
+    u1, u2, u3, u4 = u
+    sph, cph = np.sin(phi), np.cos(phi)
+    sth, cth = np.sin(th), np.cos(th)
+    sps, cps = np.sin(psi), np.cos(psi)
+    a = u1 / c["paper_mass"]
+    ix, iy, iz, arm = c["paper_ix"], c["paper_iy"], c["paper_iz"], c["arm"]
+    return [
+        xd, yd, zd,
+        a * (cps * sth * cph + sps * sph),
+        a * (sps * sth * cph - cps * sph),
+        a * cth * cph - c["gravity"],
+        phid, thd, psid,
+        thd * psid * (iz - iy) / ix + arm / ix * u3,
+        phid * psid * (iz - ix) / iy + arm / iy * u2,
+        phid * thd * (iy - ix) / iz + arm / iz * u4,
+    ]  # fmt: skip
+
+
+def batch_rk4_paper(s: list[Arr], u: tuple[Arr, Arr, Arr, Arr], c: dict[str, Any],
+                    dt_s: float) -> list[Arr]:  # fmt: skip
+    """`paper_model.rk4_step_paper_f` on arrays."""
+    h, h2 = dt_s, 0.5 * dt_s
+    k1 = _paper_deriv(s, u, c)
+    k2 = _paper_deriv([s[i] + h2 * k1[i] for i in range(12)], u, c)
+    k3 = _paper_deriv([s[i] + h2 * k2[i] for i in range(12)], u, c)
+    k4 = _paper_deriv([s[i] + h * k3[i] for i in range(12)], u, c)
+    h6 = h / 6.0
+    return [s[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(12)]
+
+
+def batch_paper_ground_contact(s: list[Arr], prev: list[Arr]) -> Any:
+    """`paper_model.paper_ground_contact_f(s, prev)` on arrays, in place; landed (N,)."""
+    z, zd = s[2], s[5]
+    hit = ~((z > 0.0) | ((z == 0.0) & (zd > 0.0)))
+    if not np.any(hit):
+        return hit
+    resting = hit & (prev[2] <= 0.0)
+    for i in (0, 1, 8):
+        s[i] = np.where(resting, prev[i], s[i])
+    for i in (2, 3, 4, 5, 6, 7, 9, 10, 11):
+        s[i] = np.where(hit, 0.0, s[i])
+    return hit
+
+
+def batch_ned_from_paper(s: list[Arr]) -> list[Arr]:
+    """`paper_model.ned_from_paper_f` on arrays: the 13 NED/FRD floats of the paper state."""
+    x, y, z, xd, yd, zd, phi, th, psi, phid, thd, psid = s
+    roll, pitch, yaw = phi, -th, -psi
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    w = cr * cp * cy + sr * sp * sy
+    qx = sr * cp * cy - cr * sp * sy
+    qy = cr * sp * cy + sr * cp * sy
+    qz = cr * cp * sy - sr * sp * cy
+    neg = w < 0.0
+    w, qx, qy, qz = (np.where(neg, -w, w), np.where(neg, -qx, qx), np.where(neg, -qy, qy),
+                     np.where(neg, -qz, qz))  # fmt: skip
+    droll, dpitch, dyaw = phid, -thd, -psid
+    s_r, c_r = np.sin(roll), np.cos(roll)
+    s_p, c_p = np.sin(pitch), np.cos(pitch)
+    p = droll - dyaw * s_p
+    q = dpitch * c_r + dyaw * s_r * c_p
+    r = -dpitch * s_r + dyaw * c_r * c_p
+    return [x, -y, -z, xd, -yd, -zd, w, qx, qy, qz, p, q, r]
+
+
+class BatchEnvironment:
+    """Wind and sensor noise of N vehicles: each vehicle's own seeded streams, drawn in the
+    same order as `environment.WindField` and `Simulator.measure` draw them (numpy's generators
+    produce the same numbers whether drawn one by one or in blocks)."""
+
+    BLOCK = 1024
+
+    def __init__(self, winds: list[WindConfig | None], noises: list[NoiseConfig | None],
+                 seeds: list[int], dt_s: float) -> None:  # fmt: skip
+        n = len(winds)
+        self.n = n
+        seqs = [np.random.SeedSequence(s).spawn(2) for s in seeds]
+        self.wind_on = np.array([w is not None for w in winds])
+        self.mean = np.zeros((n, 3))
+        self.std = np.zeros((n, 3))
+        self.a = np.zeros(n)
+        self.b = np.zeros(n)
+        self.gust = np.zeros((n, 3))
+        self.wind_rng: dict[int, np.random.Generator] = {}
+        for i, w in enumerate(winds):
+            if w is None:
+                continue
+            rng = np.random.default_rng(seqs[i][0])
+            self.mean[i] = w.mean_ned_m_s
+            self.std[i] = w.turbulence_std_m_s
+            self.a[i] = math.exp(-dt_s / w.correlation_time_s)
+            self.b[i] = math.sqrt(1.0 - self.a[i] * self.a[i])
+            self.gust[i] = [float(s) * float(rng.standard_normal()) for s in self.std[i]]
+            if np.any(self.std[i] > 0.0):
+                self.wind_rng[i] = rng
+        self.turb = np.array(sorted(self.wind_rng), dtype=int)
+        self._wblock = np.zeros((self.BLOCK, len(self.turb), 3))
+        self._wi = self.BLOCK
+        self.noise_on = np.array([z is not None for z in noises])
+        self.noise_idx = np.nonzero(self.noise_on)[0]
+        self.noise_rng = [np.random.default_rng(seqs[i][1]) for i in self.noise_idx]
+        cols = ("pos_std_m", "vel_std_m_s", "gyro_std_rad_s", "att_std_rad")
+        self.nstd = {c: np.array([getattr(noises[i], c) for i in self.noise_idx]) for c in cols}
+        self.att_draws = np.array([noises[i].att_std_rad > 0.0 for i in self.noise_idx])  # type: ignore[union-attr]
+        self._nblock: list[Arr] = []
+        self._ni = self.BLOCK
+
+    def wind_step(self) -> tuple[Any, Any, Any]:
+        """The wind of every vehicle for this step (N,) x 3, then the turbulence advanced."""
+        if not np.any(self.wind_on):
+            return 0.0, 0.0, 0.0
+        m, g = self.mean, self.gust
+        cur = (m[:, 0] + g[:, 0], m[:, 1] + g[:, 1], m[:, 2] + g[:, 2])
+        if self.turb.size:
+            if self._wi >= self.BLOCK:
+                blk = [self.wind_rng[int(i)].standard_normal((self.BLOCK, 3)) for i in self.turb]
+                self._wblock = np.stack(blk, axis=1)
+                self._wi = 0
+            nz = self._wblock[self._wi]
+            self._wi += 1
+            t = self.turb
+            a, b, s = self.a[t, None], self.b[t, None], self.std[t]
+            g[t] = a * g[t] + b * s * nz
+        return cur
+
+    def _noise_draws(self) -> Arr:
+        if self._ni >= self.BLOCK:
+            self._nblock = [
+                rng.standard_normal((self.BLOCK, 15 if att else 12))
+                for rng, att in zip(self.noise_rng, self.att_draws, strict=True)
+            ]
+            self._ni = 0
+        rows = [blk[self._ni] for blk in self._nblock]
+        self._ni += 1
+        out = np.zeros((len(rows), 15))
+        for j, r in enumerate(rows):
+            out[j, : r.size] = r
+        return out
+
+    def measure(self, s: list[Arr]) -> list[Arr]:
+        """pos, vel, q, omega (13 arrays) with each vehicle's noise (`Simulator.measure`)."""
+        if self.noise_idx.size == 0:
+            return [x.copy() for x in s]
+        out = [x.copy() for x in s]
+        idx = self.noise_idx
+        d = self._noise_draws()
+        st = self.nstd
+        for k in range(3):
+            out[k][idx] = s[k][idx] + st["pos_std_m"] * d[:, k]
+            out[3 + k][idx] = s[3 + k][idx] + st["vel_std_m_s"] * d[:, 3 + k]
+            out[10 + k][idx] = s[10 + k][idx] + st["gyro_std_rad_s"] * d[:, 6 + k]
+        att = idx[self.att_draws]
+        if att.size:
+            j = np.nonzero(self.att_draws)[0]
+            rot = st["att_std_rad"][j, None] * d[j, 12:15]
+            nrm = np.sqrt(rot[:, 0] * rot[:, 0] + rot[:, 1] * rot[:, 1] + rot[:, 2] * rot[:, 2])
+            half = 0.5 * nrm
+            small = nrm < 1e-12
+            bw = np.where(small, 1.0, np.cos(half))
+            sv = np.sin(half)[:, None] * rot / np.where(small, 1.0, nrm)[:, None]
+            bx, by, bz = (np.where(small, 0.0, sv[:, i]) for i in range(3))
+            aw, ax, ay, az = (s[6 + i][att] for i in range(4))
+            qw = aw * bw - ax * bx - ay * by - az * bz
+            qx = aw * bx + ax * bw + ay * bz - az * by
+            qy = aw * by - ax * bz + ay * bw + az * bx
+            qz = aw * bz + ax * by - ay * bx + az * bw
+            nq = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            sgn = np.where(qw / nq < 0.0, -1.0, 1.0)
+            for i, comp in enumerate((qw, qx, qy, qz)):
+                out[6 + i][att] = comp / nq * sgn
+        return out
