@@ -284,6 +284,9 @@ def _coeff_arrays(params: list[PlantParams], dt_s: float) -> dict[str, Any]:
     out["gravity"] = cs[0].gravity
     for name in ("tqx", "tqy", "tqz"):
         out[name] = tuple(col([getattr(c, name)[i] for c in cs]) for i in range(4))
+    out["tq"] = np.array([out["tqx"], out["tqy"], out["tqz"]])  # (axis, motor, N)
+    out["inertia"] = np.array([out["ix"], out["iy"], out["iz"]])
+    out["gyro"] = np.array([out["iz"] - out["iy"], out["ix"] - out["iz"], out["iy"] - out["ix"]])
     out["ef"] = col([lag.decay_full for lag in lags])
     out["eh"] = col([lag.decay_half for lag in lags])
     out["inv_4d"] = col([m.inv_4d for m in mixs])
@@ -339,8 +342,8 @@ class BatchVehicles:
         self.ilim = tuple(np.array([x.rate_integrator_limit_nm[i] for x in g]) for i in range(3))
         self.d_alpha = np.array([d_filter_alpha(x.rate_d_cutoff_hz, self.dt_s) for x in g])
         st = [state_to_floats(s) for s in initial_states]
-        self.s = [np.array([x[0][i] for x in st]) for i in range(13)]
-        self.f = [np.array([x[1][i] for x in st]) for i in range(4)]
+        self.s = np.array([[x[0][i] for x in st] for i in range(13)])  # (13, N)
+        self.f = np.array([[x[1][i] for x in st] for i in range(4)])  # (4, N)
         if model == "paper":
             pss = [paper_from_ned_f(x[0]) for x in st]
             self.ps = [np.array([x[i] for x in pss]) for i in range(12)]
@@ -363,8 +366,8 @@ class BatchVehicles:
     def t_ns(self) -> int:
         return self.steps * self.dt_ns
 
-    def rigid_body(self) -> list[Arr]:
-        """The 13 truth floats per vehicle (NED/FRD), as 13 (N,) arrays."""
+    def rigid_body(self) -> Any:
+        """The 13 truth floats per vehicle (NED/FRD), as 13 rows of N."""
         return batch_ned_from_paper(self.ps) if self.model == "paper" else self.s
 
     def truth(self) -> tuple[Arr, Arr]:
@@ -441,13 +444,11 @@ class BatchVehicles:
         s = self.s
         c = self.c
         if self.mode == 0:
-            z = np.zeros(self.n)
-            cmd = [z, z, z, z]
+            cmd = np.zeros((4, self.n))
         else:
             tx, ty, tz = self._command_torque_now(s)
             cmd = batch_mix_f(self.thrust, tx, ty, tz, c["inv_4d"], c["inv_4km"], c["mix_fm"])
-        wn, we, wd = self._env.wind_step()
-        new, self.f = batch_rk4_f(s, self.f, cmd, c, self.dt_s, wn, we, wd)
+        new, self.f = batch_rk4_f(s, self.f, cmd, c, self.dt_s, self._env.wind_step())
         self.landed = batch_ground_contact_f(new, s)
         self.s = new
         self._update_contact()
@@ -562,15 +563,15 @@ def batch_rate_pid(
         out.append(kp[i] * e + mem[i] - kd[i] * f)
         ii = mem[i] + ki[i] * e * dt_s
         lim = ilim[i]
-        mem[i] = np.where(ii > lim, lim, np.where(ii < -lim, -lim, ii))
+        mem[i] = np.minimum(np.maximum(ii, -lim), lim)
         mem[3 + i] = omega[i]
         mem[6 + i] = f
     return out[0], out[1], out[2]
 
 
 def batch_mix_f(T: Arr, tx: Arr, ty: Arr, tz: Arr, inv_4d: Arr, inv_4km: Arr,
-                fm: Arr) -> list[Arr]:  # fmt: skip
-    """`mixer.mix_f` on arrays (same saturation priority, same operations)."""
+                fm: Arr) -> Arr:  # fmt: skip
+    """`mixer.mix_f` on arrays (rotor commands (4, N)) (same saturation priority, same operations)."""
     base = np.minimum(np.maximum(0.25 * T, 0.0), fm)
     ax = tx * inv_4d
     ay = ty * inv_4d
@@ -599,90 +600,72 @@ def batch_mix_f(T: Arr, tx: Arr, ty: Arr, tz: Arr, inv_4d: Arr, inv_4km: Arr,
     k = np.where(room > 1.0, 1.0, np.where(room > 0.0, room, 0.0))
     y = np.where(az == 0.0, 0.0, k * az)
     nz = az != 0.0
-    return [np.where(nz, u0 + y, u0), np.where(nz, u1 + y, u1), np.where(nz, u2 - y, u2),
-            np.where(nz, u3 - y, u3)]  # fmt: skip
+    return np.stack((np.where(nz, u0 + y, u0), np.where(nz, u1 + y, u1),
+                     np.where(nz, u2 - y, u2), np.where(nz, u3 - y, u3)))  # fmt: skip
 
 
-def _stage(q4: tuple[Arr, Arr, Arr, Arr], w3: tuple[Arr, Arr, Arr], v3: tuple[Arr, Arr, Arr],
-           T: Arr, tq: tuple[Arr, Arr, Arr], c: dict[str, Any],
-           wind: tuple[Any, Any, Any]) -> tuple[Arr, ...]:  # fmt: skip
-    """One RK4 stage of `physics.rk4_step_f`: (an, ae, ad, dw, dx, dy, dz, dp, dq, dr)."""
-    qw, qx, qy, qz = q4
-    p, q, r = w3
-    vn, ve, vd = v3
-    k, cw = c["drag_per_mass"], c["ang_drag"]
-    ix, iy, iz = c["ix"], c["iy"], c["iz"]
+_QA, _WA = [1, 0, 0, 0], [0, 0, 1, 2]  # q' = (L1 + S L2 - L3) / 2, the terms of rk4_step_f
+_QB, _WB = [2, 2, 3, 1], [1, 2, 0, 1]
+_QC, _WC = [3, 3, 1, 2], [2, 1, 2, 0]
+_S1 = np.array([-1.0, 1.0, 1.0, 1.0])[:, None]
+_WX, _WY = [1, 2, 0], [2, 0, 1]  # gyroscopic term (I_j - I_k) w_j w_k per axis
+
+
+def _stage(Q: Arr, W: Arr, V: Arr, T: Arr, TQ: Arr, c: dict[str, Any],
+           wind: Any) -> tuple[Arr, Arr, Arr]:  # fmt: skip
+    """One RK4 stage of `physics.rk4_step_f` on stacked rows: (v' (3,N), 2q' (4,N), w' (3,N)).
+
+    Every element is computed with the scalar core's operations in its order (rows of the
+    same shape are just done in one numpy call)."""
+    qw, qx, qy, qz = Q[0], Q[1], Q[2], Q[3]
+    D = c["drag_per_mass"] * (V - wind)
     tt = -T * 2.0
-    an = tt * (qx * qz + qw * qy) - k * (vn - wind[0])
-    ae = tt * (qy * qz - qw * qx) - k * (ve - wind[1])
-    ad = c["gravity"] - T * (1.0 - 2.0 * (qx * qx + qy * qy)) - k * (vd - wind[2])
-    dw = -qx * p - qy * q - qz * r
-    dx = qw * p + qy * r - qz * q
-    dy = qw * q + qz * p - qx * r
-    dz = qw * r + qx * q - qy * p
-    dp = (tq[0] - (iz - iy) * q * r - cw * p) / ix
-    dq = (tq[1] - (ix - iz) * r * p - cw * q) / iy
-    dr = (tq[2] - (iy - ix) * p * q - cw * r) / iz
-    return an, ae, ad, dw, dx, dy, dz, dp, dq, dr
+    acc = np.empty_like(V)
+    acc[0] = tt * (qx * qz + qw * qy) - D[0]
+    acc[1] = tt * (qy * qz - qw * qx) - D[1]
+    acc[2] = c["gravity"] - T * (1.0 - 2.0 * (qx * qx + qy * qy)) - D[2]
+    dq = ((Q[_QA] * _S1) * W[_WA] + _S1 * (Q[_QB] * W[_WB])) - Q[_QC] * W[_WC]
+    dw = (TQ - (c["gyro"] * W[_WX]) * W[_WY] - c["ang_drag"] * W) / c["inertia"]
+    return acc, dq, dw
 
 
-def _wrench(f: list[Arr], c: dict[str, Any]) -> tuple[Arr, tuple[Arr, Arr, Arr]]:
-    f0, f1, f2, f3 = f
-    ax, ay, az = c["tqx"], c["tqy"], c["tqz"]
-    return (f0 + f1 + f2 + f3) * c["inv_mass"], (
-        ax[0] * f0 + ax[1] * f1 + ax[2] * f2 + ax[3] * f3,
-        ay[0] * f0 + ay[1] * f1 + ay[2] * f2 + ay[3] * f3,
-        az[0] * f0 + az[1] * f1 + az[2] * f2 + az[3] * f3,
-    )
+def _wrench3(M: Arr, c: dict[str, Any]) -> tuple[Arr, Arr]:
+    """Thrust per unit mass (3, N) and torques (3, 3, N) of the rotor thrusts M (3 stages, 4, N)."""
+    T = (M[:, 0] + M[:, 1] + M[:, 2] + M[:, 3]) * c["inv_mass"]
+    P = c["tq"][None] * M[:, None]  # (stage, axis, motor, N)
+    return T, P[:, :, 0] + P[:, :, 1] + P[:, :, 2] + P[:, :, 3]
 
 
-def batch_rk4_f(s: list[Arr], motors: list[Arr], cmd: list[Arr], c: dict[str, Any], dt_s: float,
-                wn: Any, we: Any, wd: Any) -> tuple[list[Arr], list[Arr]]:  # fmt: skip
-    """`physics.rk4_step_f` for N vehicles: exact rotor lag, RK4 rigid body, same operations."""
-    fm = c["max_motor_n"]
-    cm = [np.minimum(np.maximum(x, 0.0), fm) for x in cmd]
-    ef, eh = c["ef"], c["eh"]
-    hm = [cm[i] + (motors[i] - cm[i]) * eh for i in range(4)]
-    em = [cm[i] + (motors[i] - cm[i]) * ef for i in range(4)]
-    Ta, tqa = _wrench(motors, c)
-    Tb, tqb = _wrench(hm, c)
-    Tc, tqc = _wrench(em, c)
-    pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, p, q, r = s
-    wind = (wn, we, wd)
+def batch_rk4_f(s: Arr, motors: Arr, cmd: Arr, c: dict[str, Any], dt_s: float,
+                wind: Any) -> tuple[Arr, Arr]:  # fmt: skip
+    """`physics.rk4_step_f` for N vehicles: state (13, N), rotors (4, N), commands (4, N);
+    exact rotor lag, RK4 rigid body, the same operations element by element."""
+    cm = np.minimum(np.maximum(cmd, 0.0), c["max_motor_n"])
+    d = motors - cm
+    M = np.stack((motors, cm + d * c["eh"], cm + d * c["ef"]))
+    T, TQ = _wrench3(M, c)
+    P, V, Q, W = s[0:3], s[3:6], s[6:10], s[10:13]
     h = dt_s
     hh = 0.5 * h
     hq = 0.5 * hh
-    k1 = _stage((qw, qx, qy, qz), (p, q, r), (vn, ve, vd), Ta, tqa, c, wind)
-    v2 = (vn + hh * k1[0], ve + hh * k1[1], vd + hh * k1[2])
-    q2 = (qw + hq * k1[3], qx + hq * k1[4], qy + hq * k1[5], qz + hq * k1[6])
-    w2 = (p + hh * k1[7], q + hh * k1[8], r + hh * k1[9])
-    k2 = _stage(q2, w2, v2, Tb, tqb, c, wind)
-    v3 = (vn + hh * k2[0], ve + hh * k2[1], vd + hh * k2[2])
-    q3 = (qw + hq * k2[3], qx + hq * k2[4], qy + hq * k2[5], qz + hq * k2[6])
-    w3 = (p + hh * k2[7], q + hh * k2[8], r + hh * k2[9])
-    k3 = _stage(q3, w3, v3, Tb, tqb, c, wind)
-    v4 = (vn + h * k3[0], ve + h * k3[1], vd + h * k3[2])
-    q4 = (qw + hh * k3[3], qx + hh * k3[4], qy + hh * k3[5], qz + hh * k3[6])
-    w4 = (p + h * k3[7], q + h * k3[8], r + h * k3[9])
-    k4 = _stage(q4, w4, v4, Tc, tqc, c, wind)
+    a1, q1, w1 = _stage(Q, W, V, T[0], TQ[0], c, wind)
+    V2, Q2, W2 = V + hh * a1, Q + hq * q1, W + hh * w1
+    a2, q2, w2 = _stage(Q2, W2, V2, T[1], TQ[1], c, wind)
+    V3, Q3, W3 = V + hh * a2, Q + hq * q2, W + hh * w2
+    a3, q3, w3 = _stage(Q3, W3, V3, T[1], TQ[1], c, wind)
+    V4, Q4, W4 = V + h * a3, Q + hh * q3, W + h * w3
+    a4, q4, w4 = _stage(Q4, W4, V4, T[2], TQ[2], c, wind)
     h6 = h / 6.0
     h12 = 0.5 * h6
-
-    def comb(y: Arr, i: int, hk: float) -> Arr:
-        return y + hk * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-
-    nqw, nqx, nqy, nqz = comb(qw, 3, h12), comb(qx, 4, h12), comb(qy, 5, h12), comb(qz, 6, h12)
-    inv = 1.0 / np.sqrt(nqw * nqw + nqx * nqx + nqy * nqy + nqz * nqz)
-    inv = np.where(nqw < 0.0, -inv, inv)
-    out = [
-        pn + h6 * (vn + 2.0 * (v2[0] + v3[0]) + v4[0]),
-        pe + h6 * (ve + 2.0 * (v2[1] + v3[1]) + v4[1]),
-        pd + h6 * (vd + 2.0 * (v2[2] + v3[2]) + v4[2]),
-        comb(vn, 0, h6), comb(ve, 1, h6), comb(vd, 2, h6),
-        nqw * inv, nqx * inv, nqy * inv, nqz * inv,
-        comb(p, 7, h6), comb(q, 8, h6), comb(r, 9, h6),
-    ]  # fmt: skip
-    return out, em
+    out = np.empty_like(s)
+    out[0:3] = P + h6 * (V + 2.0 * (V2 + V3) + V4)
+    out[3:6] = V + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+    qn = Q + h12 * (q1 + 2.0 * (q2 + q3) + q4)
+    inv = 1.0 / np.sqrt(qn[0] * qn[0] + qn[1] * qn[1] + qn[2] * qn[2] + qn[3] * qn[3])
+    inv = np.where(qn[0] < 0.0, -inv, inv)
+    out[6:10] = qn * inv
+    out[10:13] = W + h6 * (w1 + 2.0 * (w2 + w3) + w4)
+    return out, M[2]
 
 
 def batch_ground_contact_f(s: list[Arr], prev: list[Arr]) -> Any:
@@ -809,6 +792,8 @@ class BatchEnvironment:
             if np.any(self.std[i] > 0.0):
                 self.wind_rng[i] = rng
         self.turb = np.array(sorted(self.wind_rng), dtype=int)
+        self.any_wind = bool(np.any(self.wind_on))
+        self.all_turb = self.turb.size == n
         self._wblock = np.zeros((self.BLOCK, len(self.turb), 3))
         self._wi = self.BLOCK
         self.noise_on = np.array([z is not None for z in noises])
@@ -820,12 +805,13 @@ class BatchEnvironment:
         self._nblock: list[Arr] = []
         self._ni = self.BLOCK
 
-    def wind_step(self) -> tuple[Any, Any, Any]:
-        """The wind of every vehicle for this step (N,) x 3, then the turbulence advanced."""
-        if not np.any(self.wind_on):
-            return 0.0, 0.0, 0.0
+    def wind_step(self) -> Any:
+        """The wind of every vehicle for this step (3, N) (0.0 without wind anywhere), then
+        the turbulence advanced."""
+        if not self.any_wind:
+            return 0.0
         m, g = self.mean, self.gust
-        cur = (m[:, 0] + g[:, 0], m[:, 1] + g[:, 1], m[:, 2] + g[:, 2])
+        cur = (m + g).T
         if self.turb.size:
             if self._wi >= self.BLOCK:
                 blk = [self.wind_rng[int(i)].standard_normal((self.BLOCK, 3)) for i in self.turb]
@@ -833,9 +819,12 @@ class BatchEnvironment:
                 self._wi = 0
             nz = self._wblock[self._wi]
             self._wi += 1
-            t = self.turb
-            a, b, s = self.a[t, None], self.b[t, None], self.std[t]
-            g[t] = a * g[t] + b * s * nz
+            if self.all_turb:
+                self.gust = self.a[:, None] * g + self.b[:, None] * self.std * nz
+            else:
+                t = self.turb
+                a, b, s = self.a[t, None], self.b[t, None], self.std[t]
+                g[t] = a * g[t] + b * s * nz
         return cur
 
     def _noise_draws(self) -> Arr:
