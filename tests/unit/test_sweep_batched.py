@@ -3,7 +3,9 @@ on a `sitl_plant` Simulator), flight for flight, on a short hop mission (the pap
 11-s version of this is tests/slow/test_sweep_equivalence.py).
 
 The batched laws, plant, wind, noise and link are written operation for operation like the
-scalar code, so the figures agree to the bit here; the stated tolerance is 1e-9 m.
+scalar code: on the paper mission (heading 0) the figures agree to the bit; with this hop's
+20 deg heading numpy's and libm's sin/cos may differ in the last bit, which moves the figures
+by about 1e-15 m. The stated tolerance is 1e-9 m.
 """
 
 from __future__ import annotations
