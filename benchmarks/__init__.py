@@ -21,6 +21,7 @@ MODULES: tuple[str, ...] = (
     "benchmarks.bench_logging",
     "benchmarks.bench_loop",
     "benchmarks.bench_peers",
+    "benchmarks.bench_sweep",
 )
 
 

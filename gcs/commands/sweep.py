@@ -160,7 +160,7 @@ def _auto_chunk(n: int, workers: int, engine: str) -> int:
     over the workers (and to lose little when a cluster worker dies)."""
     if engine == "single":
         return max(1, min(8, n // (4 * workers) or 1))
-    return max(1, min(256, -(-n // workers)))
+    return max(1, min(1024, -(-n // workers)))
 
 
 def _meta(args: argparse.Namespace, cfg: Any, space: Any, samples: list[Any], kind: str,
