@@ -13,6 +13,7 @@ The ratios are rows too: batched over one-by-one (target >= 10x), local over Das
 
 from __future__ import annotations
 
+import importlib
 import resource
 import time
 from collections.abc import Mapping
@@ -53,9 +54,16 @@ def bench_sweep(ctx: Context) -> Mapping[str, Measurement | str]:
     cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (cpu1.ru_utime + cpu1.ru_stime) - (cpu0.ru_utime + cpu0.ru_stime)
     local = 60.0 * n / wall
-    extra = {"flights": n, "workers": workers, "chunk": chunk, "mission": "paper", "vary": VARY,
-             "wall_s": round(wall, 2), "worker_cpu_s": round(cpu, 2),
-             "flights_per_cpu_min": round(60.0 * n / cpu, 1) if cpu > 0 else None}  # fmt: skip
+    extra = {
+        "flights": n,
+        "workers": workers,
+        "chunk": chunk,
+        "mission": "paper",
+        "vary": VARY,
+        "wall_s": round(wall, 2),
+        "worker_cpu_s": round(cpu, 2),
+        "flights_per_cpu_min": round(60.0 * n / cpu, 1) if cpu > 0 else None,
+    }
     out[LOCAL] = Measurement([local], extra)
 
     k = ctx.pick(6, 2)
@@ -65,24 +73,31 @@ def bench_sweep(ctx: Context) -> Mapping[str, Measurement | str]:
     ex.run_inline(single)
     wall1, cpu1s = time.perf_counter() - t0, time.process_time() - c0
     one = 60.0 * k / wall1
-    out[SINGLE] = Measurement([one], {"flights": k, "processes": 1,
-                                      "flights_per_cpu_min": round(60.0 * k / cpu1s, 1)})  # fmt: skip
+    out[SINGLE] = Measurement(
+        [one], {"flights": k, "processes": 1, "flights_per_cpu_min": round(60.0 * k / cpu1s, 1)}
+    )
     out[SPEEDUP] = Measurement([local / one], {"what": f"{LOCAL} / {SINGLE}"})
     out.update(_dask(ctx, ex, chunks, n, local))
     return out
 
 
-def _dask(ctx: Context, ex: Any, chunks: list[Any], n: int,
-          local: float) -> dict[str, Measurement | str]:  # fmt: skip
+def _dask(
+    ctx: Context, ex: Any, chunks: list[Any], n: int, local: float
+) -> dict[str, Measurement | str]:
     try:
-        import distributed
+        distributed: Any = importlib.import_module("distributed")
     except ImportError:
         why = "dask/distributed not installed (pip install 'flatsmc[cluster]')"
         return {DASK: why, DASK_RATIO: why, DASK_START: why}
     t0 = time.perf_counter()
     with (
-        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                 host="127.0.0.1", dashboard_address=None) as cluster,  # fmt: skip
+        distributed.LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        ) as cluster,
         distributed.Client(cluster) as client,
     ):
         client.wait_for_workers(2)
@@ -102,17 +117,32 @@ BENCHES = [
     Bench(
         "sweep",
         (
-            RowSpec(LOCAL, "flights/min", target=Target(">=", 3000.0),
-                    description="gcs sweep local executor, paper mission, noise+wind+delay"),
-            RowSpec(SINGLE, "flights/min",
-                    description="the same flights one by one with gcs.sim, one process"),
-            RowSpec(SPEEDUP, "x", target=Target(">=", 10.0),
-                    description="local executor over one-by-one"),
+            RowSpec(
+                LOCAL,
+                "flights/min",
+                target=Target(">=", 3000.0),
+                description="gcs sweep local executor, paper mission, noise+wind+delay",
+            ),
+            RowSpec(
+                SINGLE,
+                "flights/min",
+                description="the same flights one by one with gcs.sim, one process",
+            ),
+            RowSpec(
+                SPEEDUP,
+                "x",
+                target=Target(">=", 10.0),
+                description="local executor over one-by-one",
+            ),
             RowSpec(DASK, "flights/min", description="the same chunks on a 2-worker LocalCluster"),
-            RowSpec(DASK_RATIO, "x", target=Target("<=", 1.5),
-                    description="local executor over Dask (1 = no overhead)"),
+            RowSpec(
+                DASK_RATIO,
+                "x",
+                target=Target("<=", 1.5),
+                description="local executor over Dask (1 = no overhead)",
+            ),
             RowSpec(DASK_START, "s", description="LocalCluster start-up (not in the Dask row)"),
-        ),  # fmt: skip
+        ),
         bench_sweep,
     ),
 ]

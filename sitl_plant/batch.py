@@ -69,9 +69,14 @@ class BatchState:
 
 
 def _rates(
-    v: FloatArray, q: FloatArray, w: FloatArray, Tm: FloatArray, tau: FloatArray,
-    c: PhysicsCoeffs, wind: FloatArray,
-) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    v: FloatArray,
+    q: FloatArray,
+    w: FloatArray,
+    Tm: FloatArray,
+    tau: FloatArray,
+    c: PhysicsCoeffs,
+    wind: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
     qw, qx, qy, qz = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     p, qq, r = w[:, 0], w[:, 1], w[:, 2]
     k = c.drag_per_mass
@@ -332,8 +337,10 @@ class BatchVehicles:
         self._pending_ns = 0
         self.c = _coeff_arrays(params, self.dt_s)
         g = [p.attitude_control for p in params]
-        self.att_p = (np.array([x.attitude_p_1_s[0] for x in g]),
-                      np.array([x.attitude_p_1_s[1] for x in g]))  # fmt: skip
+        self.att_p = (
+            np.array([x.attitude_p_1_s[0] for x in g]),
+            np.array([x.attitude_p_1_s[1] for x in g]),
+        )
         self.yaw_w = np.array([x.yaw_weight for x in g])
         self.max_rate = np.array([x.max_body_rate_rad_s for x in g])
         self.kp = tuple(np.array([x.rate_p_nm_s_rad[i] for x in g]) for i in range(3))
@@ -358,8 +365,9 @@ class BatchVehicles:
         self._hold = hold
         self.landed = self._contact_now()
         self.contact_left = np.where(self.landed, hold, 0)
-        self._env = BatchEnvironment(winds or [None] * n, noises or [None] * n,
-                                     seeds or [0] * n, self.dt_s)  # fmt: skip
+        self._env = BatchEnvironment(
+            winds or [None] * n, noises or [None] * n, seeds or [0] * n, self.dt_s
+        )
 
     # -------------------------------------------------------------- state access
     @property
@@ -392,8 +400,9 @@ class BatchVehicles:
         self.torque = torque
         self.mode = _TORQUE
 
-    def command_attitude(self, q: tuple[Arr, Arr, Arr, Arr], thrust_n: Arr,
-                         omega_ff: tuple[Arr, Arr, Arr]) -> None:  # fmt: skip
+    def command_attitude(
+        self, q: tuple[Arr, Arr, Arr, Arr], thrust_n: Arr, omega_ff: tuple[Arr, Arr, Arr]
+    ) -> None:
         w, x, y, z = q
         nq = np.sqrt(w * w + x * x + y * y + z * z)
         self.thrust = thrust_n
@@ -412,30 +421,45 @@ class BatchVehicles:
                 self._step_full()
         self.steps += steps
 
-    def _loop_torque(self, s: list[Arr]) -> tuple[Arr, Arr, Arr]:
+    def _loop_torque(self, s: Any) -> tuple[Arr, Arr, Arr]:
         landed = self.contact_left > 0
         if self.mode == _ATTITUDE:
             q_sp = self.q_sp
             if np.any(landed):
                 hw, hx, hy, hz = batch_heading_only(q_sp)
-                q_sp = tuple(np.where(landed, a, b) for a, b in zip((hw, hx, hy, hz), q_sp,
-                                                                    strict=True))  # type: ignore[assignment]  # fmt: skip
+                q_sp = tuple(
+                    np.where(landed, a, b) for a, b in zip((hw, hx, hy, hz), q_sp, strict=True)
+                )  # type: ignore[assignment]
             rate_sp = batch_attitude_rate_setpoint(
-                (s[6], s[7], s[8], s[9]), q_sp, self.omega_ff, self.att_p[0], self.att_p[1],
-                self.yaw_w, self.max_rate,
-            )  # fmt: skip
+                (s[6], s[7], s[8], s[9]),
+                q_sp,
+                self.omega_ff,
+                self.att_p[0],
+                self.att_p[1],
+                self.yaw_w,
+                self.max_rate,
+            )
         else:  # pragma: no cover - rates mode is not used by the campaign
             raise RuntimeError("BatchVehicles: only torque and attitude commands")
         pid = self.pid
         frozen = (pid[0], pid[1], pid[2])
-        torque = batch_rate_pid(pid, rate_sp, (s[10], s[11], s[12]), self.kp, self.ki, self.kd,
-                                self.ilim, self.d_alpha, self.dt_s)  # fmt: skip
+        torque = batch_rate_pid(
+            pid,
+            rate_sp,
+            (s[10], s[11], s[12]),
+            self.kp,
+            self.ki,
+            self.kd,
+            self.ilim,
+            self.d_alpha,
+            self.dt_s,
+        )
         if np.any(landed):
             for i in range(3):
                 pid[i] = np.where(landed, frozen[i], pid[i])
         return torque
 
-    def _command_torque_now(self, s: list[Arr]) -> tuple[Arr, Arr, Arr]:
+    def _command_torque_now(self, s: Any) -> tuple[Arr, Arr, Arr]:
         if self.mode == _TORQUE:
             return self.torque
         return self._loop_torque(s)
@@ -484,9 +508,14 @@ def batch_heading_only(q: tuple[Arr, Arr, Arr, Arr]) -> tuple[Arr, Arr, Arr, Arr
 
 
 def batch_attitude_rate_setpoint(
-    q: tuple[Arr, Arr, Arr, Arr], qd: tuple[Arr, Arr, Arr, Arr], omega_ff: tuple[Arr, Arr, Arr],
-    roll_p: Arr, pitch_p: Arr, yaw_weight: Arr, max_rate: Arr,
-) -> tuple[Arr, Arr, Arr]:  # fmt: skip
+    q: tuple[Arr, Arr, Arr, Arr],
+    qd: tuple[Arr, Arr, Arr, Arr],
+    omega_ff: tuple[Arr, Arr, Arr],
+    roll_p: Arr,
+    pitch_p: Arr,
+    yaw_weight: Arr,
+    max_rate: Arr,
+) -> tuple[Arr, Arr, Arr]:
     """`attitude_control.attitude_rate_setpoint_f` on arrays (same operations, same order)."""
     w, x, y, z = q
     dw, dx, dy, dz = qd
@@ -540,15 +569,24 @@ def batch_attitude_rate_setpoint(
     qr = sgn * ey * pitch_p + omega_ff[1]
     r = sgn * ez * roll_p + omega_ff[2]
     lo = -max_rate
-    return (np.minimum(max_rate, np.maximum(lo, p)), np.minimum(max_rate, np.maximum(lo, qr)),
-            np.minimum(max_rate, np.maximum(lo, r)))  # fmt: skip
+    return (
+        np.minimum(max_rate, np.maximum(lo, p)),
+        np.minimum(max_rate, np.maximum(lo, qr)),
+        np.minimum(max_rate, np.maximum(lo, r)),
+    )
 
 
 def batch_rate_pid(
-    mem: list[Arr], sp: tuple[Arr, Arr, Arr], omega: tuple[Arr, Arr, Arr],
-    kp: tuple[Arr, ...], ki: tuple[Arr, ...], kd: tuple[Arr, ...], ilim: tuple[Arr, ...],
-    d_alpha: Arr, dt_s: float,
-) -> tuple[Arr, Arr, Arr]:  # fmt: skip
+    mem: list[Arr],
+    sp: tuple[Arr, Arr, Arr],
+    omega: tuple[Arr, Arr, Arr],
+    kp: tuple[Arr, ...],
+    ki: tuple[Arr, ...],
+    kd: tuple[Arr, ...],
+    ilim: tuple[Arr, ...],
+    d_alpha: Arr,
+    dt_s: float,
+) -> tuple[Arr, Arr, Arr]:
     """`attitude_control.rate_pid_f` on arrays; `mem` (10 arrays) is updated in place."""
     first = mem[9] == 0.0
     if np.any(first):
@@ -569,9 +607,8 @@ def batch_rate_pid(
     return out[0], out[1], out[2]
 
 
-def batch_mix_f(T: Arr, tx: Arr, ty: Arr, tz: Arr, inv_4d: Arr, inv_4km: Arr,
-                fm: Arr) -> Arr:  # fmt: skip
-    """`mixer.mix_f` on arrays (rotor commands (4, N)) (same saturation priority, same operations)."""
+def batch_mix_f(T: Arr, tx: Arr, ty: Arr, tz: Arr, inv_4d: Arr, inv_4km: Arr, fm: Arr) -> Arr:
+    """`mixer.mix_f` on arrays: rotor commands (4, N), same saturation priority and operations."""
     base = np.minimum(np.maximum(0.25 * T, 0.0), fm)
     ax = tx * inv_4d
     ay = ty * inv_4d
@@ -600,8 +637,14 @@ def batch_mix_f(T: Arr, tx: Arr, ty: Arr, tz: Arr, inv_4d: Arr, inv_4km: Arr,
     k = np.where(room > 1.0, 1.0, np.where(room > 0.0, room, 0.0))
     y = np.where(az == 0.0, 0.0, k * az)
     nz = az != 0.0
-    return np.stack((np.where(nz, u0 + y, u0), np.where(nz, u1 + y, u1),
-                     np.where(nz, u2 - y, u2), np.where(nz, u3 - y, u3)))  # fmt: skip
+    return np.stack(
+        (
+            np.where(nz, u0 + y, u0),
+            np.where(nz, u1 + y, u1),
+            np.where(nz, u2 - y, u2),
+            np.where(nz, u3 - y, u3),
+        )
+    )
 
 
 _QA, _WA = [1, 0, 0, 0], [0, 0, 1, 2]  # q' = (L1 + S L2 - L3) / 2, the terms of rk4_step_f
@@ -611,8 +654,9 @@ _S1 = np.array([-1.0, 1.0, 1.0, 1.0])[:, None]
 _WX, _WY = [1, 2, 0], [2, 0, 1]  # gyroscopic term (I_j - I_k) w_j w_k per axis
 
 
-def _stage(Q: Arr, W: Arr, V: Arr, T: Arr, TQ: Arr, c: dict[str, Any],
-           wind: Any) -> tuple[Arr, Arr, Arr]:  # fmt: skip
+def _stage(
+    Q: Arr, W: Arr, V: Arr, T: Arr, TQ: Arr, c: dict[str, Any], wind: Any
+) -> tuple[Arr, Arr, Arr]:
     """One RK4 stage of `physics.rk4_step_f` on stacked rows: (v' (3,N), 2q' (4,N), w' (3,N)).
 
     Every element is computed with the scalar core's operations in its order (rows of the
@@ -636,8 +680,9 @@ def _wrench3(M: Arr, c: dict[str, Any]) -> tuple[Arr, Arr]:
     return T, P[:, :, 0] + P[:, :, 1] + P[:, :, 2] + P[:, :, 3]
 
 
-def batch_rk4_f(s: Arr, motors: Arr, cmd: Arr, c: dict[str, Any], dt_s: float,
-                wind: Any) -> tuple[Arr, Arr]:  # fmt: skip
+def batch_rk4_f(
+    s: Arr, motors: Arr, cmd: Arr, c: dict[str, Any], dt_s: float, wind: Any
+) -> tuple[Arr, Arr]:
     """`physics.rk4_step_f` for N vehicles: state (13, N), rotors (4, N), commands (4, N);
     exact rotor lag, RK4 rigid body, the same operations element by element."""
     cm = np.minimum(np.maximum(cmd, 0.0), c["max_motor_n"])
@@ -668,7 +713,7 @@ def batch_rk4_f(s: Arr, motors: Arr, cmd: Arr, c: dict[str, Any], dt_s: float,
     return out, M[2]
 
 
-def batch_ground_contact_f(s: list[Arr], prev: list[Arr]) -> Any:
+def batch_ground_contact_f(s: Any, prev: Any) -> Any:
     """`physics.ground_contact_f(s, prev)` for N vehicles, `s` changed in place; landed (N,)."""
     pd, vd = s[2], s[5]
     hit = ~((pd < 0.0) | ((pd == 0.0) & (vd < 0.0)))
@@ -701,19 +746,24 @@ def _paper_deriv(s: list[Arr], u: tuple[Arr, Arr, Arr, Arr], c: dict[str, Any]) 
     a = u1 / c["paper_mass"]
     ix, iy, iz, arm = c["paper_ix"], c["paper_iy"], c["paper_iz"], c["arm"]
     return [
-        xd, yd, zd,
+        xd,
+        yd,
+        zd,
         a * (cps * sth * cph + sps * sph),
         a * (sps * sth * cph - cps * sph),
         a * cth * cph - c["gravity"],
-        phid, thd, psid,
+        phid,
+        thd,
+        psid,
         thd * psid * (iz - iy) / ix + arm / ix * u3,
         phid * psid * (iz - ix) / iy + arm / iy * u2,
         phid * thd * (iy - ix) / iz + arm / iz * u4,
-    ]  # fmt: skip
+    ]
 
 
-def batch_rk4_paper(s: list[Arr], u: tuple[Arr, Arr, Arr, Arr], c: dict[str, Any],
-                    dt_s: float) -> list[Arr]:  # fmt: skip
+def batch_rk4_paper(
+    s: list[Arr], u: tuple[Arr, Arr, Arr, Arr], c: dict[str, Any], dt_s: float
+) -> list[Arr]:
     """`paper_model.rk4_step_paper_f` on arrays."""
     h, h2 = dt_s, 0.5 * dt_s
     k1 = _paper_deriv(s, u, c)
@@ -750,8 +800,12 @@ def batch_ned_from_paper(s: list[Arr]) -> list[Arr]:
     qy = cr * sp * cy + sr * cp * sy
     qz = cr * cp * sy - sr * sp * cy
     neg = w < 0.0
-    w, qx, qy, qz = (np.where(neg, -w, w), np.where(neg, -qx, qx), np.where(neg, -qy, qy),
-                     np.where(neg, -qz, qz))  # fmt: skip
+    w, qx, qy, qz = (
+        np.where(neg, -w, w),
+        np.where(neg, -qx, qx),
+        np.where(neg, -qy, qy),
+        np.where(neg, -qz, qz),
+    )
     droll, dpitch, dyaw = phid, -thd, -psid
     s_r, c_r = np.sin(roll), np.cos(roll)
     s_p, c_p = np.sin(pitch), np.cos(pitch)
@@ -768,8 +822,13 @@ class BatchEnvironment:
 
     BLOCK = 1024
 
-    def __init__(self, winds: list[WindConfig | None], noises: list[NoiseConfig | None],
-                 seeds: list[int], dt_s: float) -> None:  # fmt: skip
+    def __init__(
+        self,
+        winds: list[WindConfig | None],
+        noises: list[NoiseConfig | None],
+        seeds: list[int],
+        dt_s: float,
+    ) -> None:
         n = len(winds)
         self.n = n
         seqs = [np.random.SeedSequence(s).spawn(2) for s in seeds]

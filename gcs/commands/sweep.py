@@ -70,7 +70,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("sweep-out"), help="output directory")
     p.add_argument("--no-figures", action="store_true", help="no PNG figures")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")  # fmt: skip
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -150,8 +150,10 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(doc, allow_nan=False))
     else:
         print(format_table(summary))
-        print(f"{total} flights in {wall:.1f} s ({60.0 * total / max(wall, 1e-9):.0f}/min); "
-              f"wrote {args.out}/results.csv, summary.json")  # fmt: skip
+        print(
+            f"{total} flights in {wall:.1f} s ({60.0 * total / max(wall, 1e-9):.0f}/min); "
+            f"wrote {args.out}/results.csv, summary.json"
+        )
     return 0
 
 
@@ -163,8 +165,17 @@ def _auto_chunk(n: int, workers: int, engine: str) -> int:
     return max(1, min(1024, -(-n // workers)))
 
 
-def _meta(args: argparse.Namespace, cfg: Any, space: Any, samples: list[Any], kind: str,
-          workers: int, chunk: int, wall: float, total: int) -> dict[str, Any]:  # fmt: skip
+def _meta(
+    args: argparse.Namespace,
+    cfg: Any,
+    space: Any,
+    samples: list[Any],
+    kind: str,
+    workers: int,
+    chunk: int,
+    wall: float,
+    total: int,
+) -> dict[str, Any]:
     return {
         "mission": str(cfg.mission_path),
         "laws": list(cfg.laws),
@@ -189,8 +200,9 @@ def _meta(args: argparse.Namespace, cfg: Any, space: Any, samples: list[Any], ki
     }
 
 
-def _outputs(args: argparse.Namespace, cfg: Any, space: Any, samples: list[Any],
-             rows: list[dict[str, Any]]) -> dict[str, Any]:  # fmt: skip
+def _outputs(
+    args: argparse.Namespace, cfg: Any, space: Any, samples: list[Any], rows: list[dict[str, Any]]
+) -> dict[str, Any]:
     files: dict[str, Any] = {}
     if not args.no_figures:
         from gcs.sweep.figures import write_figures

@@ -129,8 +129,13 @@ def fly_setups(cfg: CampaignConfig, setups: list[FlightSetup]) -> list[dict[str,
             t_s = (k * dt_ns) * 1e-9
             truth_pos, truth_q = plant.truth()
             m = link.apply(k, plant.measure())
-            st = BatchState(t_s, (m[0], m[1], m[2]), (m[3], m[4], m[5]),
-                            (m[6], m[7], m[8], m[9]), (m[10], m[11], m[12]))  # fmt: skip
+            st = BatchState(
+                t_s,
+                (m[0], m[1], m[2]),
+                (m[3], m[4], m[5]),
+                (m[6], m[7], m[8], m[9]),
+                (m[10], m[11], m[12]),
+            )
             ref = _reference(setups, t_s)
             out, law_state = law.step(law_state, st, ref)
             if out.q is not None:
@@ -141,12 +146,21 @@ def fly_setups(cfg: CampaignConfig, setups: list[FlightSetup]) -> list[dict[str,
                 assert out.torque is not None
                 plant.command_torque(out.thrust_n, out.torque)
                 q_sp, torque = nan4, np.stack(out.torque, axis=1)
-            metrics.update(StepData(
-                t_s=t_s, active=k < n_steps, truth_pos_ned_m=truth_pos, truth_q_ned_frd=truth_q,
-                est_pos_ned_m=np.stack(st.pos, axis=1), ref_pos_ned_m=np.stack(ref.pos, axis=1),
-                thrust_n=out.thrust_n, raw_thrust_n=out.raw_thrust_n, q_sp_ned_frd=q_sp,
-                torque_frd_nm=torque, clamped=out.clamped,
-            ))  # fmt: skip
+            metrics.update(
+                StepData(
+                    t_s=t_s,
+                    active=k < n_steps,
+                    truth_pos_ned_m=truth_pos,
+                    truth_q_ned_frd=truth_q,
+                    est_pos_ned_m=np.stack(st.pos, axis=1),
+                    ref_pos_ned_m=np.stack(ref.pos, axis=1),
+                    thrust_n=out.thrust_n,
+                    raw_thrust_n=out.raw_thrust_n,
+                    q_sp_ned_frd=q_sp,
+                    torque_frd_nm=torque,
+                    clamped=out.clamped,
+                )
+            )
             plant.advance(dt_ns)
     cols = metrics.finish()
     return [{c: float(v[i]) for c, v in cols.items()} for i in range(len(setups))]

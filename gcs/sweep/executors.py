@@ -46,8 +46,14 @@ class Chunk:
     @property
     def key(self) -> str:
         """A name unique to the chunk's content (the Dask task key)."""
-        text = repr((self.cfg, self.law, [(s.index, s.seed, sorted(s.values.items()))
-                                          for s in self.samples], self.engine))  # fmt: skip
+        text = repr(
+            (
+                self.cfg,
+                self.law,
+                [(s.index, s.seed, sorted(s.values.items())) for s in self.samples],
+                self.engine,
+            )
+        )
         digest = hashlib.sha1(text.encode()).hexdigest()[:16]
         return f"flatsmc-sweep-{self.law}-{self.samples[0].index}-{digest}"
 
@@ -72,12 +78,12 @@ def run_chunk(chunk: Chunk) -> list[Row]:
 
 
 def _row(law: str, s: Sample, metrics: dict[str, float], wall_s: float) -> Row:
-    return {"law": law, "sample": s.index, "seed": s.seed, **s.values, **metrics,
-            "wall_s": wall_s}  # fmt: skip
+    return {"law": law, "sample": s.index, "seed": s.seed, **s.values, **metrics, "wall_s": wall_s}
 
 
-def make_chunks(cfg: CampaignConfig, samples: Sequence[Sample], engine: Engine,
-                chunk_size: int) -> list[Chunk]:  # fmt: skip
+def make_chunks(
+    cfg: CampaignConfig, samples: Sequence[Sample], engine: Engine, chunk_size: int
+) -> list[Chunk]:
     """Every (law, run of samples) chunk, laws in the configured order."""
     if engine not in ENGINES:
         raise UserError(f"--engine {engine!r}: expected one of {', '.join(ENGINES)}")
@@ -173,14 +179,15 @@ def run_dask(
             processes=True,
             host="127.0.0.1",
             dashboard_address=None,
-        ) as cluster,  # fmt: skip
+        ) as cluster,
         distributed.Client(cluster) as c,
     ):
         return _gather(c, chunks, progress, distributed)
 
 
-def _gather(client: Any, chunks: Sequence[Chunk], progress: Progress | None,
-            distributed: Any) -> list[Row]:  # fmt: skip
+def _gather(
+    client: Any, chunks: Sequence[Chunk], progress: Progress | None, distributed: Any
+) -> list[Row]:
     by_key = {c.key: c for c in chunks}
     futures = [client.submit(run_chunk, c, key=c.key, pure=False, retries=2) for c in chunks]
     done: dict[str, list[Row]] = {}
@@ -195,5 +202,4 @@ def _gather(client: Any, chunks: Sequence[Chunk], progress: Progress | None,
 
 
 def _as_completed(distributed: Any, futures: list[Any]) -> Iterator[tuple[Any, Any]]:
-    for fut, result in distributed.as_completed(futures, with_results=True):
-        yield fut, result
+    yield from distributed.as_completed(futures, with_results=True)

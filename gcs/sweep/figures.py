@@ -99,11 +99,13 @@ def _maps(plt: Any, rows: Sequence[Row], laws: list[str], space: Space, out: Pat
             grid[i, j] = 100.0 * r["err_truth_rms_m"]
             failed[i, j] = r["completed"] != 1.0
         shown = np.where(failed, np.nan, np.clip(grid, 0.1, 100.0))
-        mesh = ax.pcolormesh(xb * scale_b, xa * scale_a, shown, norm=norm, cmap="viridis",
-                             shading="nearest")  # fmt: skip
+        mesh = ax.pcolormesh(
+            xb * scale_b, xa * scale_a, shown, norm=norm, cmap="viridis", shading="nearest"
+        )
         fy, fx = np.nonzero(failed)
-        ax.scatter(xb[fx] * scale_b, xa[fy] * scale_a, marker="x", color="red", s=12,
-                   label="failed")  # fmt: skip
+        ax.scatter(
+            xb[fx] * scale_b, xa[fy] * scale_a, marker="x", color="red", s=12, label="failed"
+        )
         ax.set_title(f"{law}: {int((~failed).sum())}/{failed.size} fly")
         ax.set_xlabel(_label(b.name))
         ax.set_ylabel(_label(a.name))

@@ -135,9 +135,14 @@ class LinkedSimulator:
             dt,
         )
         return Measurement(
-            m.t_ns, np.array(pos), src.vel_ned_m_s, np.array(q), src.omega_frd_rad_s,
-            src.specific_force_frd_m_s2, src.landed,
-        )  # fmt: skip
+            m.t_ns,
+            np.array(pos),
+            src.vel_ned_m_s,
+            np.array(q),
+            src.omega_frd_rad_s,
+            src.specific_force_frd_m_s2,
+            src.landed,
+        )
 
     def advance(self, duration_ns: int) -> None:
         self.sim.advance(duration_ns)

@@ -110,7 +110,7 @@ class _ErrorStats:
 
 class TruthError(_ErrorStats):
     which = "truth"
-    columns = (
+    columns: ClassVar[tuple[tuple[str, str, str], ...]] = (
         ("err_truth_rms_m", "m", "RMS of the true position error"),
         ("err_truth_max_m", "m", "largest true position error"),
         ("err_truth_final_m", "m", "true position error at the last step"),
@@ -122,7 +122,7 @@ class TruthError(_ErrorStats):
 
 class EstimateError(_ErrorStats):
     which = "est"
-    columns = (
+    columns: ClassVar[tuple[tuple[str, str, str], ...]] = (
         ("err_est_rms_m", "m", "RMS of the error the law saw (estimate vs reference)"),
         ("err_est_max_m", "m", "largest error the law saw"),
         ("err_est_final_m", "m", "error the law saw at the last step"),
@@ -135,7 +135,9 @@ class EstimateError(_ErrorStats):
 class Completion:
     """Finite everywhere and the true error never above the failure threshold."""
 
-    columns = (("completed", "", "1 = flew the mission (finite, true error <= fail_error_m)"),)
+    columns: ClassVar[tuple[tuple[str, str, str], ...]] = (
+        ("completed", "", "1 = flew the mission (finite, true error <= fail_error_m)"),
+    )
 
     def __init__(self, ctx: MetricContext) -> None:
         self.ok = np.ones(ctx.n, dtype=bool)
@@ -153,7 +155,7 @@ class Completion:
 class TiltAndSaturation:
     """Peak true tilt, seconds of thrust demand outside the limits, clamped steps."""
 
-    columns = (
+    columns: ClassVar[tuple[tuple[str, str, str], ...]] = (
         ("peak_tilt_deg", "deg", "largest true tilt"),
         ("thrust_sat_s", "s", "time the law asked for thrust beyond its limits"),
         ("clamped_steps", "", "steps where validation changed the setpoint"),
@@ -182,7 +184,7 @@ class TiltAndSaturation:
 class SetpointVariation:
     """Total variation per second of the thrust, attitude and torque setpoints."""
 
-    columns = (
+    columns: ClassVar[tuple[tuple[str, str, str], ...]] = (
         ("tv_thrust_per_s", "1/s", "total variation per second of thrust / F_max"),
         ("tv_att_deg_per_s", "deg/s", "total variation per second of the attitude setpoint"),
         ("tv_torque_per_s", "1/s", "total variation per second of torque / max torque"),
@@ -224,8 +226,11 @@ class SetpointVariation:
         nan = np.full(self.ctx.n, np.nan)
         att = self.att / span if self.ctx.output_kind == "attitude" else nan
         torque = self.torque / span if self.ctx.output_kind == "torque" else nan
-        return {"tv_thrust_per_s": self.thrust / span, "tv_att_deg_per_s": att,
-                "tv_torque_per_s": torque}  # fmt: skip
+        return {
+            "tv_thrust_per_s": self.thrust / span,
+            "tv_att_deg_per_s": att,
+            "tv_torque_per_s": torque,
+        }
 
 
 def _rotation_deg(q0: FloatArray, q1: FloatArray) -> FloatArray:
@@ -241,8 +246,13 @@ def _rotation_deg(q0: FloatArray, q1: FloatArray) -> FloatArray:
     return out
 
 
-METRICS: list[type[Metric]] = [TruthError, EstimateError, Completion, TiltAndSaturation,
-                               SetpointVariation]  # fmt: skip
+METRICS: list[type[Metric]] = [
+    TruthError,
+    EstimateError,
+    Completion,
+    TiltAndSaturation,
+    SetpointVariation,
+]
 """Every metric, in column order (append here to add columns)."""
 
 

@@ -93,8 +93,15 @@ def summarize(rows: Sequence[Row], laws: Sequence[str]) -> dict[str, Any]:
             "err_truth_rms_m": _percentiles_inf(rms_all),
             "err_truth_rms_m_completed": _stats(rms[ok]),
         }
-        for col in ("err_truth_max_m", "err_est_rms_m", "peak_tilt_deg", "thrust_sat_s",
-                    "tv_thrust_per_s", "tv_att_deg_per_s", "tv_torque_per_s"):  # fmt: skip
+        for col in (
+            "err_truth_max_m",
+            "err_est_rms_m",
+            "peak_tilt_deg",
+            "thrust_sat_s",
+            "tv_thrust_per_s",
+            "tv_att_deg_per_s",
+            "tv_torque_per_s",
+        ):
             vals = np.array([r.get(col, math.nan) for r in mine], dtype=float)
             finite = vals[np.isfinite(vals)]
             entry[f"{col}_median"] = float(np.median(finite)) if finite.size else None
@@ -121,8 +128,10 @@ def _cm(v: float | None) -> str:
 
 def format_table(summary: dict[str, Any]) -> str:
     """The per-law table printed at the end (and live, while the campaign runs)."""
-    head = f"{'law':6s} {'flights':>7s} {'complete':>9s} {'RMS med cm':>11s} {'p95 cm':>9s} " \
-           f"{'max cm':>9s} {'TV thrust/s':>11s}"  # fmt: skip
+    head = (
+        f"{'law':6s} {'flights':>7s} {'complete':>9s} {'RMS med cm':>11s} {'p95 cm':>9s} "
+        f"{'max cm':>9s} {'TV thrust/s':>11s}"
+    )
     lines = [head, "-" * len(head)]
     for law, e in summary.items():
         r = e["err_truth_rms_m"]
@@ -181,7 +190,7 @@ class ProgressBar:
 def _hms(s: float) -> str:
     if not math.isfinite(s):
         return "--:--"
-    s = int(round(s))
+    s = round(s)
     return (
         f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
     )

@@ -204,8 +204,9 @@ def truth_params(cfg: CampaignConfig, sample: Sample) -> PlantParams:
     return p
 
 
-def hover_thrust_scale(cfg: CampaignConfig, law: ControlLaw, sample: Sample,
-                       params: PlantParams) -> float:  # fmt: skip
+def hover_thrust_scale(
+    cfg: CampaignConfig, law: ControlLaw, sample: Sample, params: PlantParams
+) -> float:
     """What an attitude setpoint's thrust force becomes on the vehicle.
 
     Over MAVLink the ground station sends F / (m_nom g) * c(t_hover) and the vehicle makes

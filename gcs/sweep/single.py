@@ -132,7 +132,7 @@ def single_metrics(cfg: CampaignConfig, flight: SingleFlight) -> dict[str, float
                 raw_thrust_n=r.raw_thrust_n[k : k + 1],
                 q_sp_ned_frd=r.q_sp_ned_frd[k : k + 1],
                 torque_frd_nm=r.torque_frd_nm[k : k + 1],
-                clamped=r.clamped[k : k + 1],
+                clamped=r.clamped[k : k + 1].astype(bool),
             )
         )
     return {k: float(v[0]) for k, v in ms.finish().items()}

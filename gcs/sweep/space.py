@@ -235,8 +235,10 @@ def parse_space(vary: str | None, grid: str | None = None) -> Space:
         seen.add(t.name)
     if grid is not None:
         if len(axes) != 2:
-            raise UserError(f"--grid {grid!r}: expected two axes (a robustness map), e.g. "
-                            "mass=-40%..+40%:17,inertia=-40%..+40%:17")  # fmt: skip
+            raise UserError(
+                f"--grid {grid!r}: expected two axes (a robustness map), e.g. "
+                "mass=-40%..+40%:17,inertia=-40%..+40%:17"
+            )
         drawn = [t for t in terms if not t.fixed]
         if drawn:
             raise UserError(

@@ -79,27 +79,44 @@ def write_log(cfg: CampaignConfig, flight: SingleFlight, path: Path) -> Path:
         log.metadata("vehicle", toml_metadata(resolve_vehicle_path(mission.vehicle)))
         log.metadata("law", {"name": setup.law_name})
         log.metadata("gains", {"path": "<sweep: merged gains>", "toml": toml_text(gains.tables)})
-        log.metadata("sweep_sample", {"index": str(setup.sample.index),
-                                      "seed": str(setup.sample.seed), "plant": cfg.plant,
-                                      **{k: repr(v) for k, v in setup.sample.values.items()}})  # fmt: skip
+        log.metadata(
+            "sweep_sample",
+            {
+                "index": str(setup.sample.index),
+                "seed": str(setup.sample.seed),
+                "plant": cfg.plant,
+                **{k: repr(v) for k, v in setup.sample.values.items()},
+            },
+        )
         t_ns0 = round(flight.steps[0][0].t_s * 1e9)
         plan_t = np.linspace(0.0, setup.trajectory.duration_s, 200)
         log.planned_path(t_ns0, setup.trajectory.sample_many(plan_t).pos_ned_m)
         log.phase(t_ns0, "track")
         for state, ref, out in flight.steps:
             t_ns = round(state.t_s * 1e9)
-            log.controller_step(t_ns, ControllerStepRecord(
-                t_vehicle_s=state.t_s, law=setup.law_name, phase="track", state=state,
-                reference=ref, raw_setpoint=out.raw_setpoint, setpoint=out.setpoint,
-                diagnostics=out.diagnostics, deadline_lateness_s=0.0, compute_time_s=0.0,
-            ))  # fmt: skip
+            log.controller_step(
+                t_ns,
+                ControllerStepRecord(
+                    t_vehicle_s=state.t_s,
+                    law=setup.law_name,
+                    phase="track",
+                    state=state,
+                    reference=ref,
+                    raw_setpoint=out.raw_setpoint,
+                    setpoint=out.setpoint,
+                    diagnostics=out.diagnostics,
+                    deadline_lateness_s=0.0,
+                    compute_time_s=0.0,
+                ),
+            )
             log.vehicle_pose(t_ns, state.pos_ned_m, state.q_ned_frd)
             log.reference_point(t_ns, ref.pos_ned_m)
     return path
 
 
-def write_worst(rows: Sequence[Row], cfg: CampaignConfig, samples: Sequence[Sample], k: int,
-                out: Path) -> list[Path]:  # fmt: skip
+def write_worst(
+    rows: Sequence[Row], cfg: CampaignConfig, samples: Sequence[Sample], k: int, out: Path
+) -> list[Path]:
     """Re-fly and log each law's k worst flights; a figure of their trajectories."""
     by_index = {s.index: s for s in samples}
     folder = out / "worst"

@@ -19,8 +19,9 @@ HOP = HOP.split('HOP = """', 1)[1].split('"""', 1)[0]
 
 
 def gcs(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "gcs.cli", *args], capture_output=True,
-                          text=True, timeout=800)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "gcs.cli", *args], capture_output=True, text=True, timeout=800
+    )
 
 
 @pytest.fixture(scope="module")
@@ -36,9 +37,20 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 
 def test_campaign_is_reproducible_and_writes_everything(mission: Path, tmp_path: Path) -> None:
-    common = [str(mission), "--laws", "smc2,smc4", "--n", "3", "--seed", "4", "--workers", "1",
-              "--vary", "mass=-30%..+30%,inertia=-30%..+30%,noise=on,delay_ms=0..20",
-              "--no-progress"]  # fmt: skip
+    common = [
+        str(mission),
+        "--laws",
+        "smc2,smc4",
+        "--n",
+        "3",
+        "--seed",
+        "4",
+        "--workers",
+        "1",
+        "--vary",
+        "mass=-30%..+30%,inertia=-30%..+30%,noise=on,delay_ms=0..20",
+        "--no-progress",
+    ]
     a = gcs("sweep", *common, "--out", str(tmp_path / "a"), "--worst", "1", "--json")
     assert a.returncode == 0, a.stderr
     doc = json.loads(a.stdout)
@@ -51,8 +63,17 @@ def test_campaign_is_reproducible_and_writes_everything(mission: Path, tmp_path:
     assert ra == rb and len(ra) == 6
     # the same campaign one by one (today's gcs.sim) gives the same figures within 1e-9 m
     # (here a few ulps: numpy's and libm's sin/cos of the 20 deg heading differ in the last bit)
-    c = gcs("sweep", *common, "--out", str(tmp_path / "c"), "--worst", "0", "--no-figures",
-            "--engine", "single")  # fmt: skip
+    c = gcs(
+        "sweep",
+        *common,
+        "--out",
+        str(tmp_path / "c"),
+        "--worst",
+        "0",
+        "--no-figures",
+        "--engine",
+        "single",
+    )
     assert c.returncode == 0, c.stderr
     rc = _rows(tmp_path / "c" / "results.csv")
     assert [(r["law"], r["sample"], r["seed"]) for r in rc] == [
@@ -64,8 +85,12 @@ def test_campaign_is_reproducible_and_writes_everything(mission: Path, tmp_path:
                 assert float(y[key]) == pytest.approx(float(x[key]), rel=1e-9, abs=1e-9), key
             elif not key.startswith(("err_", "tv_", "peak_")):
                 assert x[key] == y[key], key
-    for name in ("rms_distribution.png", "rms_boxplot.png", "summary.json",
-                 "worst/worst_trajectories.png"):  # fmt: skip
+    for name in (
+        "rms_distribution.png",
+        "rms_boxplot.png",
+        "summary.json",
+        "worst/worst_trajectories.png",
+    ):
         assert (tmp_path / "a" / name).stat().st_size > 0, name
     logs = sorted((tmp_path / "a" / "worst").glob("*.mcap"))
     assert [p.name.split("_")[0] for p in logs] == ["smc2", "smc4"]
@@ -89,8 +114,9 @@ def test_campaign_is_reproducible_and_writes_everything(mission: Path, tmp_path:
         (["--vary", "gains.smc2.xy.k=-1"], "smc2.xy.k = -1.0: must be >= 0"),
     ],
 )
-def test_bad_input_is_one_line_and_exit_2(mission: Path, tmp_path: Path, args: list[str],
-                                          needle: str) -> None:  # fmt: skip
+def test_bad_input_is_one_line_and_exit_2(
+    mission: Path, tmp_path: Path, args: list[str], needle: str
+) -> None:
     r = gcs("sweep", str(mission), "--n", "2", "--out", str(tmp_path / "x"), *args)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()

@@ -16,17 +16,21 @@ from gcs.sweep.single import fly_single, single_metrics
 from gcs.sweep.space import parse_space, sample_space
 
 pytestmark = pytest.mark.slow
-EVERYTHING = ("mass=-30%..+30%,inertia=-30%..+30%,noise=on,wind=0..6,gust=0..1.5,"
-              "delay_ms=0..40,jitter_ms=0..8,loss=0..0.1,hover=true,time_scale=0.9..1.2,"
-              "com_x=-0.01..0.01,com_y=-0.01..0.01,thrust_k=-10%..+10%,motor_tau=-50%..+50%,"
-              "drag=-50%..+50%")  # fmt: skip
+EVERYTHING = (
+    "mass=-30%..+30%,inertia=-30%..+30%,noise=on,wind=0..6,gust=0..1.5,"
+    "delay_ms=0..40,jitter_ms=0..8,loss=0..0.1,hover=true,time_scale=0.9..1.2,"
+    "com_x=-0.01..0.01,com_y=-0.01..0.01,thrust_k=-10%..+10%,motor_tau=-50%..+50%,"
+    "drag=-50%..+50%"
+)
 
 
 @pytest.mark.parametrize(
     ("law", "plant", "vary"),
     [(law, "full", EVERYTHING) for law in ("smc2", "smc4", "se3", "pid", "ff")]
-    + [(law, "paper", "mass=-30%..+30%,inertia=-30%..+30%,noise=on,delay_ms=0..40")
-       for law in ("smc2", "smc4")],  # fmt: skip
+    + [
+        (law, "paper", "mass=-30%..+30%,inertia=-30%..+30%,noise=on,delay_ms=0..40")
+        for law in ("smc2", "smc4")
+    ],
 )
 def test_paper_mission_batched_equals_one_by_one(law: str, plant: str, vary: str) -> None:
     cfg = CampaignConfig(DEFAULT_MISSION, (law,), plant=plant)  # type: ignore[arg-type]

@@ -49,9 +49,11 @@ vel_ned_m_s = [0.0, 0.0, 0.0]
 acc_ned_m_s2 = [0.0, 0.0, 0.0]
 """
 TOLERANCE_M = 1e-9
-EVERYTHING = ("mass=-30%..+30%,inertia=-30%..+30%,noise=on,wind=0..6,gust=0..1.5,"
-              "delay_ms=0..40,jitter_ms=0..8,loss=0..0.1,hover=true,time_scale=0.8..1.3,"
-              "com_x=-0.01..0.01,thrust_k=-10%..+10%,motor_tau=-50%..+50%,drag=-50%..+50%")  # fmt: skip
+EVERYTHING = (
+    "mass=-30%..+30%,inertia=-30%..+30%,noise=on,wind=0..6,gust=0..1.5,"
+    "delay_ms=0..40,jitter_ms=0..8,loss=0..0.1,hover=true,time_scale=0.8..1.3,"
+    "com_x=-0.01..0.01,thrust_k=-10%..+10%,motor_tau=-50%..+50%,drag=-50%..+50%"
+)
 
 
 @pytest.fixture(scope="module")
@@ -102,11 +104,21 @@ def test_transparent_link_is_todays_gcs_sim(hop: Path) -> None:
     (sample,) = sample_space(parse_space("mass=+20%,noise=on"), 1, 3)
     setup = build_setup(cfg, "smc2", sample)
     dt_ns, n = control_steps(cfg, setup.duration_s)
-    bare = run_closed_loop(setup.law, setup.trajectory, make_simulator(cfg, setup),
-                           control_rate_hz=cfg.control_rate_hz, duration_s=setup.duration_s)  # fmt: skip
+    bare = run_closed_loop(
+        setup.law,
+        setup.trajectory,
+        make_simulator(cfg, setup),
+        control_rate_hz=cfg.control_rate_hz,
+        duration_s=setup.duration_s,
+    )
     wrapped = LinkedSimulator(make_simulator(cfg, setup), setup.link, setup.seed, n, dt_ns)
-    via = run_closed_loop(setup.law, setup.trajectory, wrapped,
-                          control_rate_hz=cfg.control_rate_hz, duration_s=setup.duration_s)  # fmt: skip
+    via = run_closed_loop(
+        setup.law,
+        setup.trajectory,
+        wrapped,
+        control_rate_hz=cfg.control_rate_hz,
+        duration_s=setup.duration_s,
+    )
     for name in ("pos_ned_m", "q_sp_ned_frd", "thrust_n", "t_s"):
         assert np.array_equal(getattr(bare, name), getattr(via, name))
     assert len(wrapped.truth_pos) == n

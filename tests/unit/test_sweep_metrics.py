@@ -11,9 +11,16 @@ from gcs.sweep.metrics import METRICS, MetricContext, MetricSet, StepData, metri
 
 
 def _ctx(kind: str = "attitude") -> MetricContext:
-    return MetricContext(n=2, dt_s=0.004, output_kind=kind, max_thrust_n=np.full(2, 9.81),
-                         min_thrust_n=np.full(2, 0.49), max_collective_thrust_n=9.81,
-                         max_torque_frd_nm=np.array([0.6, 0.6, 0.08]), fail_error_m=0.5)  # fmt: skip
+    return MetricContext(
+        n=2,
+        dt_s=0.004,
+        output_kind=kind,
+        max_thrust_n=np.full(2, 9.81),
+        min_thrust_n=np.full(2, 0.49),
+        max_collective_thrust_n=9.81,
+        max_torque_frd_nm=np.array([0.6, 0.6, 0.08]),
+        fail_error_m=0.5,
+    )
 
 
 def _run(kind: str, n: int, f: object) -> dict[str, np.ndarray]:
@@ -23,20 +30,37 @@ def _run(kind: str, n: int, f: object) -> dict[str, np.ndarray]:
     return ms.finish()
 
 
-def _step(k: int, *, err: tuple[float, float], thrust: float, yaw: float = 0.0,
-          torque: float = 0.0, active: tuple[bool, bool] = (True, True)) -> StepData:  # fmt: skip
+def _step(
+    k: int,
+    *,
+    err: tuple[float, float],
+    thrust: float,
+    yaw: float = 0.0,
+    torque: float = 0.0,
+    active: tuple[bool, bool] = (True, True),
+) -> StepData:
     ref = np.zeros((2, 3))
     truth = np.array([[err[0], 0.0, 0.0], [0.0, err[1], 0.0]])
     q = np.array([[math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]] * 2)
-    return StepData(t_s=k * 0.004, active=np.array(active), truth_pos_ned_m=truth,
-                    truth_q_ned_frd=np.array([[1.0, 0, 0, 0]] * 2), est_pos_ned_m=truth * 2.0,
-                    ref_pos_ned_m=ref, thrust_n=np.full(2, thrust), raw_thrust_n=np.full(2, thrust),
-                    q_sp_ned_frd=q, torque_frd_nm=np.full((2, 3), torque),
-                    clamped=np.zeros(2, dtype=bool))  # fmt: skip
+    return StepData(
+        t_s=k * 0.004,
+        active=np.array(active),
+        truth_pos_ned_m=truth,
+        truth_q_ned_frd=np.array([[1.0, 0, 0, 0]] * 2),
+        est_pos_ned_m=truth * 2.0,
+        ref_pos_ned_m=ref,
+        thrust_n=np.full(2, thrust),
+        raw_thrust_n=np.full(2, thrust),
+        q_sp_ned_frd=q,
+        torque_frd_nm=np.full((2, 3), torque),
+        clamped=np.zeros(2, dtype=bool),
+    )
 
 
 def test_error_columns_and_completion() -> None:
-    out = _run("attitude", 251, lambda k: _step(k, err=(0.03, 0.6 if k == 100 else 0.1), thrust=5.0))
+    out = _run(
+        "attitude", 251, lambda k: _step(k, err=(0.03, 0.6 if k == 100 else 0.1), thrust=5.0)
+    )
     assert out["err_truth_rms_m"][0] == pytest.approx(0.03)
     assert out["err_truth_max_m"].tolist() == pytest.approx([0.03, 0.6])
     assert out["err_truth_final_m"].tolist() == pytest.approx([0.03, 0.1])
@@ -46,23 +70,29 @@ def test_error_columns_and_completion() -> None:
 
 def test_thrust_total_variation_of_a_sine_is_4_a_f() -> None:
     a, f = 0.1 * 9.81, 2.0  # amplitude (N), frequency (Hz): TV/s of a sine = 4 A f
-    out = _run("attitude", 251, lambda k: _step(k, err=(0.0, 0.0),
-                                                thrust=5.0 + a * math.sin(2 * math.pi * f * k * 0.004)))  # fmt: skip
+    out = _run(
+        "attitude",
+        251,
+        lambda k: _step(k, err=(0.0, 0.0), thrust=5.0 + a * math.sin(2 * math.pi * f * k * 0.004)),
+    )
     assert out["tv_thrust_per_s"][0] == pytest.approx(4 * 0.1 * f, rel=1e-3)
     assert math.isnan(out["tv_torque_per_s"][0])
 
 
 def test_attitude_variation_of_a_steady_yaw_turn_is_its_rate() -> None:
     rate = math.radians(30.0)
-    out = _run("attitude", 251, lambda k: _step(k, err=(0.0, 0.0), thrust=5.0, yaw=rate * k * 0.004))
+    out = _run(
+        "attitude", 251, lambda k: _step(k, err=(0.0, 0.0), thrust=5.0, yaw=rate * k * 0.004)
+    )
     assert out["tv_att_deg_per_s"][0] == pytest.approx(30.0, rel=1e-9)
 
 
 def test_torque_variation_and_inactive_steps_do_not_count() -> None:
     # torque alternates +-0.06 N m on every axis: |dtau|/tau_max = 0.12/0.6 + 0.12/0.6 + 0.12/0.08
     def f(k: int) -> StepData:
-        return _step(k, err=(0.01, 0.01), thrust=5.0, torque=0.06 * (-1) ** k,
-                     active=(True, k < 126))  # fmt: skip
+        return _step(
+            k, err=(0.01, 0.01), thrust=5.0, torque=0.06 * (-1) ** k, active=(True, k < 126)
+        )
 
     out = _run("torque", 251, f)
     per_step = 0.12 / 0.6 + 0.12 / 0.6 + 0.12 / 0.08

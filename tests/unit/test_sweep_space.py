@@ -39,7 +39,7 @@ def test_bad_vary_terms_are_one_line_errors_naming_the_term(vary: str, needle: s
 
 
 def test_bad_grid_terms() -> None:
-    with pytest.raises(UserError, match="a grid axis is NAME=LO..HI:COUNT"):
+    with pytest.raises(UserError, match=r"a grid axis is NAME=LO\.\.HI:COUNT"):
         parse_space(None, "mass=-40%..+40%")
     with pytest.raises(UserError, match="expected two axes"):
         parse_space(None, "mass=-40%..+40%:5")

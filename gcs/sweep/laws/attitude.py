@@ -10,8 +10,8 @@ import numpy as np
 from gcs.laws.base import ControlLaw
 from gcs.sweep.laws.base import BatchOut, BatchRef, BatchState, stack, switch, time_step
 from gcs.sweep.laws.vmath import (
-    A,
     V3,
+    A,
     BatchLimits,
     Q,
     attitude_from_thrust_axis,
@@ -44,8 +44,11 @@ class BatchSmc2:
         if len(switching) != 1:
             raise ValueError("smc2: one switching function per batch")
         self.switching = switching.pop()
-        self.c1, self.c0, self.k = stack([g.c1 for g in gs]), stack([g.c0 for g in gs]), \
-            stack([g.k for g in gs])  # fmt: skip
+        self.c1, self.c0, self.k = (
+            stack([g.c1 for g in gs]),
+            stack([g.c0 for g in gs]),
+            stack([g.k for g in gs]),
+        )
         self.alpha, self.tau = stack([g.alpha for g in gs]), stack([g.tau for g in gs])
         self.lim_i = np.array([g.max_integral_m_s for g in gs])
         m = laws[0].model  # type: ignore[attr-defined]
@@ -76,10 +79,12 @@ class BatchSmc2:
             )
             ints.append(i)
             acc.append(a)
-        thrust, q, omega = flat_attitude((acc[0], acc[1], acc[2]), ref.jerk, ref.yaw,
-                                         ref.yaw_rate, self.mass, self.g)  # fmt: skip
-        return _out(q, omega, thrust, self.limits, st), Smc2State(st.t_s, (ints[0], ints[1],
-                                                                            ints[2]))  # fmt: skip
+        thrust, q, omega = flat_attitude(
+            (acc[0], acc[1], acc[2]), ref.jerk, ref.yaw, ref.yaw_rate, self.mass, self.g
+        )
+        return _out(q, omega, thrust, self.limits, st), Smc2State(
+            st.t_s, (ints[0], ints[1], ints[2])
+        )
 
 
 class BatchSe3:
@@ -192,6 +197,7 @@ class BatchFf:
         return None
 
     def step(self, ls: Any, st: BatchState, ref: BatchRef) -> tuple[BatchOut, None]:
-        thrust, q, omega = flat_attitude(ref.acc, ref.jerk, ref.yaw, ref.yaw_rate, self.mass,
-                                         self.g)  # fmt: skip
+        thrust, q, omega = flat_attitude(
+            ref.acc, ref.jerk, ref.yaw, ref.yaw_rate, self.mass, self.g
+        )
         return _out(q, omega, thrust, self.limits, st), None

@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from gcs.sweep.laws.vmath import B, Q, V3, A
+from gcs.sweep.laws.vmath import V3, A, B, Q
 from trajectories import FlatOutput, FlatOutputBatch
 
 
@@ -50,9 +50,16 @@ class BatchRef:
             a = np.asarray(v, dtype=float)
             return (np.full(n, a[0]), np.full(n, a[1]), np.full(n, a[2]))
 
-        return BatchRef(v3(ref.pos_ned_m), v3(ref.vel_ned_m_s), v3(ref.acc_ned_m_s2),
-                        v3(ref.jerk_ned_m_s3), v3(ref.snap_ned_m_s4), np.full(n, ref.yaw_rad),
-                        np.full(n, ref.yaw_rate_rad_s), np.full(n, ref.yaw_acc_rad_s2))  # fmt: skip
+        return BatchRef(
+            v3(ref.pos_ned_m),
+            v3(ref.vel_ned_m_s),
+            v3(ref.acc_ned_m_s2),
+            v3(ref.jerk_ned_m_s3),
+            v3(ref.snap_ned_m_s4),
+            np.full(n, ref.yaw_rad),
+            np.full(n, ref.yaw_rate_rad_s),
+            np.full(n, ref.yaw_acc_rad_s2),
+        )
 
     @staticmethod
     def from_batch(b: FlatOutputBatch) -> BatchRef:
@@ -61,9 +68,16 @@ class BatchRef:
         def v3(a: A) -> V3:
             return (a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy())
 
-        return BatchRef(v3(b.pos_ned_m), v3(b.vel_ned_m_s), v3(b.acc_ned_m_s2),
-                        v3(b.jerk_ned_m_s3), v3(b.snap_ned_m_s4), b.yaw_rad.copy(),
-                        b.yaw_rate_rad_s.copy(), b.yaw_acc_rad_s2.copy())  # fmt: skip
+        return BatchRef(
+            v3(b.pos_ned_m),
+            v3(b.vel_ned_m_s),
+            v3(b.acc_ned_m_s2),
+            v3(b.jerk_ned_m_s3),
+            v3(b.snap_ned_m_s4),
+            b.yaw_rad.copy(),
+            b.yaw_rate_rad_s.copy(),
+            b.yaw_acc_rad_s2.copy(),
+        )
 
     def derivative(self, k: int) -> V3:
         return (self.pos, self.vel, self.acc, self.jerk, self.snap)[k]

@@ -9,7 +9,7 @@ import numpy as np
 
 from gcs.laws.base import ControlLaw
 from gcs.sweep.laws.base import BatchOut, BatchRef, BatchState, stack, switch, time_step
-from gcs.sweep.laws.vmath import A, V3, BatchLimits, euler_from_quat, validate_torque
+from gcs.sweep.laws.vmath import V3, A, BatchLimits, euler_from_quat, validate_torque
 
 
 @dataclass(frozen=True, eq=False)

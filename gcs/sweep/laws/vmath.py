@@ -30,8 +30,7 @@ def quat_normalize(w: A, x: A, y: A, z: A) -> Q:
     return (w / n, x / n, y / n, z / n)
 
 
-def quat_from_rotmat(m00: A, m01: A, m02: A, m10: A, m11: A, m12: A, m20: A, m21: A,
-                     m22: A) -> Q:  # fmt: skip
+def quat_from_rotmat(m00: A, m01: A, m02: A, m10: A, m11: A, m12: A, m20: A, m21: A, m22: A) -> Q:
     """`quat_from_rotmat_f`: Shepperd's four branches, chosen per vehicle."""
     trace = m00 + m11 + m22
     b0 = trace > 0.0
@@ -101,8 +100,9 @@ def attitude_from_thrust_axis(zx: A, zy: A, zz: A, yaw: A) -> M9:
     return (xx, yx, zx, xy, yy, zy, xz, yz, zz)
 
 
-def flat_attitude(acc: V3, jerk: V3, yaw: A, yaw_rate: A, mass: float | A,
-                  g: float) -> tuple[A, Q, V3]:  # fmt: skip
+def flat_attitude(
+    acc: V3, jerk: V3, yaw: A, yaw_rate: A, mass: float | A, g: float
+) -> tuple[A, Q, V3]:
     """`flat_attitude_f`: (thrust, q_ned_frd, omega_frd) of the flatness map."""
     (zx, zy, zz), c = thrust_direction(acc[0], acc[1], acc[2], g)
     R = attitude_from_thrust_axis(zx, zy, zz, yaw)
@@ -113,7 +113,7 @@ def flat_attitude(acc: V3, jerk: V3, yaw: A, yaw_rate: A, mass: float | A,
     z1x, z1y, z1z = (f1x - zx * c1) / c, (f1y - zy * c1) / c, (f1z - zz * c1) / c
     roll, pitch, _ = euler_from_quat(*q)
     sr, cr = np.sin(roll), np.cos(roll)
-    sp, cp = np.sin(pitch), np.cos(pitch)
+    cp = np.cos(pitch)
     wx = -(ybx * z1x + yby * z1y + ybz * z1z)
     wy = xbx * z1x + xby * z1y + xbz * z1z
     th1 = (wy - yaw_rate * cp * sr) / cr
@@ -141,9 +141,14 @@ class BatchLimits:
             return np.array([getattr(lim, name) for lim in limits], dtype=float)
 
         tq = np.array([lim.max_torque_frd_nm for lim in limits], dtype=float)
-        return BatchLimits(col("min_thrust_n"), col("max_thrust_n"), col("hover_thrust_n"),
-                           col("max_tilt_rad"), col("max_body_rate_rad_s"),
-                           (tq[:, 0], tq[:, 1], tq[:, 2]))  # fmt: skip
+        return BatchLimits(
+            col("min_thrust_n"),
+            col("max_thrust_n"),
+            col("hover_thrust_n"),
+            col("max_tilt_rad"),
+            col("max_body_rate_rad_s"),
+            (tq[:, 0], tq[:, 1], tq[:, 2]),
+        )
 
 
 def _level(mq: Q) -> Q:
@@ -166,8 +171,12 @@ def limit_tilt(w: A, x: A, y: A, z: A, max_tilt: A) -> Q:
     st, ct = np.sin(max_tilt), np.cos(max_tilt)
     yaw = yaw_of(w, x, y, z)
     lw, lx, ly, lz = quat_from_rotmat(*attitude_from_thrust_axis(st * dx, st * dy, ct, yaw))
-    return (np.where(over, lw, w), np.where(over, lx, x), np.where(over, ly, y),
-            np.where(over, lz, z))  # fmt: skip
+    return (
+        np.where(over, lw, w),
+        np.where(over, lx, x),
+        np.where(over, ly, y),
+        np.where(over, lz, z),
+    )
 
 
 def _clamp_thrust(t: A, lim: BatchLimits) -> tuple[A, B]:
@@ -176,13 +185,20 @@ def _clamp_thrust(t: A, lim: BatchLimits) -> tuple[A, B]:
     return out, hi | lo
 
 
-def validate_attitude(q: Q, omega: V3, thrust: A, lim: BatchLimits,
-                      mq: Q) -> tuple[Q, V3, A, B]:  # fmt: skip
+def validate_attitude(q: Q, omega: V3, thrust: A, lim: BatchLimits, mq: Q) -> tuple[Q, V3, A, B]:
     """`validate_attitude_f`: (q, omega_ff, thrust, clamped)."""
     w, x, y, z = q
     p, r, yr = omega
-    finite = (np.isfinite(w) & np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & np.isfinite(p)
-              & np.isfinite(r) & np.isfinite(yr) & np.isfinite(thrust))  # fmt: skip
+    finite = (
+        np.isfinite(w)
+        & np.isfinite(x)
+        & np.isfinite(y)
+        & np.isfinite(z)
+        & np.isfinite(p)
+        & np.isfinite(r)
+        & np.isfinite(yr)
+        & np.isfinite(thrust)
+    )
     norm = np.where(finite, np.sqrt(w * w + x * x + y * y + z * z), 0.0)
     bad = norm < 1e-9
     clamped = bad | (np.abs(norm - 1.0) > 1e-6)
@@ -203,8 +219,12 @@ def validate_attitude(q: Q, omega: V3, thrust: A, lim: BatchLimits,
     if np.any(bad):
         lw, lx, ly, lz = _level(mq)
         zero = np.zeros_like(w)
-        w, x, y, z = (np.where(bad, lw, w), np.where(bad, lx, x), np.where(bad, ly, y),
-                      np.where(bad, lz, z))  # fmt: skip
+        w, x, y, z = (
+            np.where(bad, lw, w),
+            np.where(bad, lx, x),
+            np.where(bad, ly, y),
+            np.where(bad, lz, z),
+        )
         p, r, yr = np.where(bad, zero, p), np.where(bad, zero, r), np.where(bad, zero, yr)
         thrust = np.where(bad, lim.hover_thrust_n, thrust)
     return (w, x, y, z), (p, r, yr), thrust, clamped
