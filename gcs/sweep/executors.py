@@ -60,7 +60,10 @@ class Chunk:
 
 def run_chunk(chunk: Chunk) -> list[Row]:
     """Fly every sample of the chunk; one row per flight, in sample order."""
-    if chunk.engine == "single":
+    from gcs.sweep.laws import BATCHED_LAWS
+
+    if chunk.engine == "single" or chunk.law not in BATCHED_LAWS:
+        # the reference path; also any law that has no batched form yet
         from gcs.sweep.scenario import build_setup
         from gcs.sweep.single import fly_single, single_metrics
 
