@@ -94,12 +94,26 @@ def _check(args: argparse.Namespace) -> None:
         raise UserError(f"{args.out}/results.csv exists: choose another --out (nothing written)")
 
 
-def _validate_flights(cfg: Any, samples: list[Any]) -> None:
-    """Build every law on the extreme samples (a bad gains value fails here, before flying)."""
+def _validate_flights(cfg: Any, space: Any, samples: list[Any]) -> None:
+    """Build every law on the first sample and with every term at its low and its high end
+    (a bad gains value or an impossible combination fails here, before anything flies)."""
+    from dataclasses import replace
+
     from gcs.sweep.scenario import build_setup
 
+    first = samples[0]
+    ends = [
+        replace(
+            first,
+            values={
+                **first.values,
+                **{t.name: getattr(t, end) for t in (*space.terms, *space.grid)},
+            },
+        )
+        for end in ("lo", "hi")
+    ]
     for law in cfg.laws:
-        for s in (samples[0], samples[-1]):
+        for s in (first, *ends):
             build_setup(cfg, law, s)
 
 
@@ -124,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         fail_error_m=args.fail_error,
     )
     samples = sample_space(space, args.n, args.seed, args.sampler)
-    _validate_flights(cfg, samples)
+    _validate_flights(cfg, space, samples)
     workers = args.workers or ex.default_workers()
     chunk = args.chunk or _auto_chunk(len(samples), workers, args.engine)
     chunks = ex.make_chunks(cfg, samples, args.engine, chunk)

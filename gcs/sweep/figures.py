@@ -83,8 +83,7 @@ def _maps(plt: Any, rows: Sequence[Row], laws: list[str], space: Space, out: Pat
     a, b = space.grid
     xa = np.linspace(float(a.lo), float(a.hi), a.count)
     xb = np.linspace(float(b.lo), float(b.hi), b.count)
-    scale_a = 100.0 if PARAMS.get(a.name, PARAMS["mass"]).kind == "relative" else 1.0
-    scale_b = 100.0 if PARAMS.get(b.name, PARAMS["mass"]).kind == "relative" else 1.0
+    scale_a, scale_b = _scale(a.name), _scale(b.name)
     cols = min(len(laws), 3)
     nrow = -(-len(laws) // cols)
     fig, axes = plt.subplots(nrow, cols, figsize=(5.2 * cols, 4.4 * nrow), squeeze=False)
@@ -113,6 +112,12 @@ def _maps(plt: Any, rows: Sequence[Row], laws: list[str], space: Space, out: Pat
     for ax in list(axes.flat)[len(laws) :]:
         ax.set_visible(False)
     return [_save(plt, fig, out / "robustness_map.png")]
+
+
+def _scale(name: str) -> float:
+    """Percent for relative parameters (stored as fractions), 1 for the rest."""
+    p = PARAMS.get(name)
+    return 100.0 if p is not None and p.kind == "relative" else 1.0
 
 
 def _save(plt: Any, fig: Any, path: Path) -> Path:
