@@ -112,9 +112,17 @@ def _validate_flights(cfg: Any, space: Any, samples: list[Any]) -> None:
         )
         for end in ("lo", "hi")
     ]
+    from gcs.errors import UserError
+
     for law in cfg.laws:
         for s in (first, *ends):
-            build_setup(cfg, law, s)
+            try:
+                build_setup(cfg, law, s)
+            except UserError as exc:
+                if str(exc).startswith("<override>: "):  # a gains.LAW.KEY term
+                    key = str(exc)[len("<override>: ") :]
+                    raise UserError(f"--vary gains.{key}") from None
+                raise
 
 
 def run(args: argparse.Namespace) -> int:
