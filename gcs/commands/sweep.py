@@ -36,7 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--vary",
         default=None,
         metavar="TERMS",
-        help=f"parameters to draw, NAME=LO..HI or NAME=VALUE (default {DEFAULT_VARY})",
+        help="parameters to draw, NAME=LO..HI or NAME=VALUE (default "
+        + DEFAULT_VARY.replace("%", "%%")
+        + ")",
     )
     p.add_argument(
         "--grid",

@@ -122,3 +122,11 @@ def test_bad_input_is_one_line_and_exit_2(
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], r.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_help_shows_an_example_and_writes_nothing(tmp_path: Path) -> None:
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "sweep", "--help"], capture_output=True,
+                       text=True, cwd=tmp_path, timeout=60)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "example" in r.stdout and "gcs sweep --laws" in r.stdout
+    assert list(tmp_path.iterdir()) == []
