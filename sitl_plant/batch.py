@@ -861,7 +861,7 @@ class BatchEnvironment:
         cols = ("pos_std_m", "vel_std_m_s", "gyro_std_rad_s", "att_std_rad")
         self.nstd = {c: np.array([getattr(noises[i], c) for i in self.noise_idx]) for c in cols}
         self.att_draws = np.array([noises[i].att_std_rad > 0.0 for i in self.noise_idx])  # type: ignore[union-attr]
-        self._nblock: list[Arr] = []
+        self._nblock: Arr = np.zeros((0, 0, 15))
         self._ni = self.BLOCK
 
     def wind_step(self) -> Any:
@@ -887,17 +887,17 @@ class BatchEnvironment:
         return cur
 
     def _noise_draws(self) -> Arr:
+        """This measurement's draws (vehicles with noise, 15 columns; 12 without attitude
+        noise, the rest zero), from blocks of each vehicle's stream."""
         if self._ni >= self.BLOCK:
-            self._nblock = [
-                rng.standard_normal((self.BLOCK, 15 if att else 12))
-                for rng, att in zip(self.noise_rng, self.att_draws, strict=True)
-            ]
+            blk = np.zeros((len(self.noise_rng), self.BLOCK, 15))
+            for j, (rng, att) in enumerate(zip(self.noise_rng, self.att_draws, strict=True)):
+                k = 15 if att else 12
+                blk[j, :, :k] = rng.standard_normal((self.BLOCK, k))
+            self._nblock = blk
             self._ni = 0
-        rows = [blk[self._ni] for blk in self._nblock]
+        out: Arr = self._nblock[:, self._ni, :]
         self._ni += 1
-        out = np.zeros((len(rows), 15))
-        for j, r in enumerate(rows):
-            out[j, : r.size] = r
         return out
 
     def measure(self, s: list[Arr]) -> list[Arr]:

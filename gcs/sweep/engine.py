@@ -92,14 +92,22 @@ def control_steps_for(setup: FlightSetup, dt_ns: int) -> tuple[int, int]:
     return dt_ns, max(1, round(setup.duration_s * 1e9 / dt_ns))
 
 
-def _reference(setups: list[FlightSetup], t_s: float) -> BatchRef:
-    n = len(setups)
-    if all(s.time_scale == 1.0 for s in setups):
-        return BatchRef.from_flat(setups[0].trajectory.sample(t_s), n)
-    base = setups[0].trajectory
-    base = base.base if isinstance(base, TimeScaled) else base
-    factors = np.array([s.time_scale for s in setups])
-    return BatchRef.from_batch(scaled_sample(base, np.full(n, t_s), factors))
+class _Reference:
+    """The reference of every vehicle at a control instant: one shared sample when no vehicle
+    is time-scaled, else the base trajectory at each vehicle's own time."""
+
+    def __init__(self, setups: list[FlightSetup]) -> None:
+        self.n = len(setups)
+        self.shared = all(s.time_scale == 1.0 for s in setups)
+        self.traj = setups[0].trajectory
+        base = setups[0].trajectory
+        self.base = base.base if isinstance(base, TimeScaled) else base
+        self.factors = np.array([s.time_scale for s in setups])
+
+    def at(self, t_s: float) -> BatchRef:
+        if self.shared:
+            return BatchRef.from_flat(self.traj.sample(t_s), self.n)
+        return BatchRef.from_batch(scaled_sample(self.base, np.full(self.n, t_s), self.factors))
 
 
 def fly_setups(cfg: CampaignConfig, setups: list[FlightSetup]) -> list[dict[str, float]]:
@@ -119,6 +127,7 @@ def fly_setups(cfg: CampaignConfig, setups: list[FlightSetup]) -> list[dict[str,
     )
     law = BATCHED_LAWS[name]([s.law for s in setups])
     link = _Link(setups, n_max, dt_ns)
+    reference = _Reference(setups)
     scale = np.array([s.thrust_scale for s in setups])
     metrics = MetricSet(metric_context(cfg, [s.law for s in setups], dt_ns * 1e-9))
     law_state = law.initial_state()
@@ -136,7 +145,7 @@ def fly_setups(cfg: CampaignConfig, setups: list[FlightSetup]) -> list[dict[str,
                 (m[6], m[7], m[8], m[9]),
                 (m[10], m[11], m[12]),
             )
-            ref = _reference(setups, t_s)
+            ref = reference.at(t_s)
             out, law_state = law.step(law_state, st, ref)
             if out.q is not None:
                 assert out.omega_ff is not None

@@ -168,10 +168,27 @@ def mission_of(cfg: CampaignConfig) -> Mission:
     return _mission(Path(cfg.mission_path))
 
 
+@lru_cache(maxsize=1)
+def _default_gains() -> dict[str, Any]:
+    return load_gains(None).tables
+
+
+@lru_cache(maxsize=4096)
+def _law(name: str, mission_path: Path, gains_file: Path | None,
+         overrides: tuple[tuple[str, Any], ...]) -> ControlLaw:  # fmt: skip
+    """One law object per (law, gains, overrides): laws are immutable, so the flights of a
+    campaign that share their gains share the object (and its gains file is parsed once)."""
+    model = _mission(mission_path).vehicle_model
+    values = {k: list(v) if isinstance(v, tuple) else v for k, v in overrides}
+    return make_law(name, model, gains_file, overrides=values or None)
+
+
 def gains_overrides(law: str, sample: Sample) -> dict[str, Any]:
     """The sample's gains terms that concern `law` (its own table and `validation`), with a
     single number broadcast over a list-valued key (e.g. poles_rad_s = 2 -> [2, 2])."""
-    defaults = load_gains(None).tables
+    if not any(k.startswith("gains.") for k in sample.values):
+        return {}
+    defaults = _default_gains()
     out: dict[str, Any] = {}
     for key, value in sample.gains().items():
         if key.split(".")[0] not in (law, "validation"):
@@ -251,7 +268,8 @@ def build_setup(cfg: CampaignConfig, law_name: str, sample: Sample) -> FlightSet
     """The flight of `law_name` on `sample`."""
     mission = mission_of(cfg)
     overrides = gains_overrides(law_name, sample)
-    law = make_law(law_name, mission.vehicle_model, cfg.gains_file, overrides=overrides or None)
+    frozen = tuple((k, tuple(v) if isinstance(v, list) else v) for k, v in overrides.items())
+    law = _law(law_name, Path(cfg.mission_path), cfg.gains_file, frozen)
     params = truth_params(cfg, sample)
     alt = mission.takeoff_altitude_m
     start = np.array([0.0, 0.0, -alt])
