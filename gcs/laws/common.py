@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -17,10 +18,25 @@ from gcs.errors import UserError
 from gcs.laws.base import LawDiagnostics, LawStep
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits, validate_attitude_f, validate_torque_f
-from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
+from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 from trajectories.rotations import QuatLike
+
+T = TypeVar("T")
+_new = object.__new__
+
+
+def build(cls: type[T], **values: Any) -> T:
+    """`cls(**values)` for a frozen dataclass, without its `__init__`'s one
+    `object.__setattr__` per field (~0.3 us each on a slow core, several per control step).
+
+    Every field must be given (defaults are not applied); nothing is converted or checked, as
+    with the generated `__init__` of these dataclasses.
+    """
+    out = _new(cls)
+    out.__dict__.update(values)
+    return out
 
 
 def limits_from_gains(model: ControllerModel, gains: GainsDoc) -> Limits:
@@ -67,14 +83,25 @@ def diagnostics(
     reasons: list[str],
 ) -> LawDiagnostics:
     """The diagnostics record, with the clamp report from validation."""
-    return LawDiagnostics(
-        np.array(pos_err),
-        np.array(vel_err),
-        np.array(sliding_surface),
-        np.array(v),
-        bool(reasons),
-        "; ".join(reasons),
+    return _diagnostics(np.array((*pos_err, *vel_err, *sliding_surface, *v)), 0, reasons)
+
+
+def _diagnostics(a: FloatArray, at: int, reasons: list[str]) -> LawDiagnostics:
+    """Diagnostics whose vectors are views of `a[at:]` (3 + 3 + 4 + 4 floats): one numpy
+    construction per step for all of them."""
+    return build(
+        LawDiagnostics,
+        pos_err_ned_m=a[at : at + 3],
+        vel_err_ned_m_s=a[at + 3 : at + 6],
+        sliding_surface=a[at + 6 : at + 10],
+        v=a[at + 10 : at + 14],
+        clamped=bool(reasons),
+        clamp_reason="; ".join(reasons),
     )
+
+
+Diag = tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]
+"""(position error, velocity error, sliding surface, v): 3, 3, 4 and 4 floats."""
 
 
 def finish_attitude(
@@ -84,16 +111,29 @@ def finish_attitude(
     limits: Limits,
     state: VehicleState,
     law_state: object,
-    diag: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
+    diag: Diag,
 ) -> LawStep:
-    """Validate a raw attitude output, package the step (raw kept as the law produced it)."""
-    raw = AttitudeThrustSetpoint(np.array(q), np.array(omega), thrust_n)
+    """Validate a raw attitude output, package the step (raw kept as the law produced it).
+
+    The raw setpoint's two vectors and the four diagnostics vectors are views of one array.
+    """
+    e, ed, sl, v = diag
+    a = np.array((*q, *omega, *e, *ed, *sl, *v))
+    raw = build(
+        AttitudeThrustSetpoint, q_ned_frd=a[:4], omega_ff_frd_rad_s=a[4:7], thrust_n=thrust_n
+    )
     qv, wv, tv, reasons = validate_attitude_f(q, omega, thrust_n, limits, state.q_ned_frd)
     if qv == tuple(q) and wv == tuple(omega) and tv == thrust_n:
         setpoint = raw  # validation changed nothing (not even a rounding bit)
     else:
         setpoint = AttitudeThrustSetpoint(np.array(qv), np.array(wv), tv)
-    return LawStep(setpoint, raw, law_state, diagnostics(*diag, reasons))
+    return build(
+        LawStep,
+        setpoint=setpoint,
+        raw_setpoint=raw,
+        law_state=law_state,
+        diagnostics=_diagnostics(a, 7, reasons),
+    )
 
 
 def finish_torque(
@@ -102,22 +142,70 @@ def finish_torque(
     limits: Limits,
     measured_q: QuatLike,
     law_state: object,
-    diag: tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]],
+    diag: Diag,
 ) -> LawStep:
-    """Validate a raw torque output, package the step."""
-    raw = TorqueThrustSetpoint(thrust_n, np.array(torque))
+    """Validate a raw torque output, package the step (one array for the raw torque and the
+    diagnostics vectors, as in `finish_attitude`)."""
+    e, ed, sl, v = diag
+    a = np.array((*torque, *e, *ed, *sl, *v))
+    raw = build(TorqueThrustSetpoint, thrust_n=thrust_n, torque_frd_nm=a[:3])
     tv, cv, reasons = validate_torque_f(thrust_n, torque, limits, measured_q)
     if tv == thrust_n and cv == tuple(torque):
         setpoint = raw  # validation changed nothing
     else:
         setpoint = TorqueThrustSetpoint(tv, np.array(cv))
-    return LawStep(setpoint, raw, law_state, diagnostics(*diag, reasons))
+    return build(
+        LawStep,
+        setpoint=setpoint,
+        raw_setpoint=raw,
+        law_state=law_state,
+        diagnostics=_diagnostics(a, 3, reasons),
+    )
+
+
+LawInputs = tuple[
+    list[float], list[float], list[float], list[float], list[float], list[float], list[float]
+]
+"""(p, v, q, p_ref, v_ref, a_ref, jerk_ref): the state's and the reference's vectors as floats."""
+
+
+def law_inputs(state: VehicleState, ref: FlatOutput) -> LawInputs:
+    """Every vector a law reads, as Python floats, in one call (`floats` on each, without
+    seven calls): the types' numpy vectors go through one `tolist` each, any other sequence
+    through `floats`."""
+    try:
+        return (
+            state.pos_ned_m.tolist(),
+            state.vel_ned_m_s.tolist(),
+            state.q_ned_frd.tolist(),
+            ref.pos_ned_m.tolist(),
+            ref.vel_ned_m_s.tolist(),
+            ref.acc_ned_m_s2.tolist(),
+            ref.jerk_ned_m_s3.tolist(),
+        )
+    except AttributeError:  # not numpy arrays
+        return (
+            floats(state.pos_ned_m),
+            floats(state.vel_ned_m_s),
+            floats(state.q_ned_frd),
+            floats(ref.pos_ned_m),
+            floats(ref.vel_ned_m_s),
+            floats(ref.acc_ned_m_s2),
+            floats(ref.jerk_ned_m_s3),
+        )
 
 
 def errors_f(state: VehicleState, ref: FlatOutput) -> tuple[list[float], list[float]]:
     """Position and velocity tracking errors (measured - reference), NED, as floats."""
     p, v = floats(state.pos_ned_m), floats(state.vel_ned_m_s)
     rp, rv = floats(ref.pos_ned_m), floats(ref.vel_ned_m_s)
+    return errors_of(p, v, rp, rv)
+
+
+def errors_of(
+    p: Sequence[float], v: Sequence[float], rp: Sequence[float], rv: Sequence[float]
+) -> tuple[list[float], list[float]]:
+    """`errors_f` on vectors already converted to floats."""
     return (
         [p[0] - rp[0], p[1] - rp[1], p[2] - rp[2]],
         [v[0] - rv[0], v[1] - rv[1], v[2] - rv[2]],
