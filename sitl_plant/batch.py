@@ -4,8 +4,8 @@ The same maths as `physics.rk4_step_f` (exact rotor lag, RK4 rigid body, ground 
 `mixer.mix_f` (same saturation priority), written on (N, k) arrays for Monte-Carlo sweeps and
 the benchmark. `BatchSimulator` holds torque-level commands (thrust + body torque per vehicle).
 
-`BatchVehicles` is the whole `Simulator` for N vehicles at once (inner loops, ground-contact
-hold, per-vehicle truth parameters, wind and sensor noise with each vehicle's own seeded
+`BatchVehicles` is the whole `Simulator` for N vehicles at once (inner loops, rigid ground
+contact, per-vehicle truth parameters, wind and sensor noise with each vehicle's own seeded
 streams, or the paper's model): the batched truth model of `gcs sweep`, written operation for
 operation like the scalar float cores so that each vehicle flies the same numbers.
 """
@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from sitl_plant.attitude_control import d_filter_alpha
+from sitl_plant.batch_contact import BatchContactCoeffs, ground_contact_many
 from sitl_plant.environment import NoiseConfig, WindConfig
 from sitl_plant.mixer import mixer_coeffs
 from sitl_plant.paper_model import paper_coeffs, paper_from_ned_f
@@ -306,9 +307,11 @@ def _coeff_arrays(params: list[PlantParams], dt_s: float) -> dict[str, Any]:
 class BatchVehicles:
     """N emulated vehicles stepped together, each with its own truth parameters, wind, noise and
     seed, with the `Simulator`'s inner loops: the same maths as `sitl_plant.simulator.Simulator`
-    (attitude P + rate PID at physics rate, ground-contact hold, mixer, exact motor lag, RK4,
-    ground projection; or the paper's eqs. 1-6), the same seeded wind and noise streams, written
-    on (N,) arrays in the same operation order (see `batch_rk4_f` and friends).
+    (attitude P + rate PID at physics rate with the rate integrators frozen while the ground
+    carries the vehicle, mixer, exact motor lag, RK4, rigid ground contact on feet and motor
+    tops (`sitl_plant.batch_contact`); or the paper's eqs. 1-6), the same seeded wind and noise
+    streams, written on (N,) arrays in the same operation order (see `batch_rk4_f` and friends).
+    The attitude setpoint is tracked as given on the ground too (no levelling), as `Simulator`.
 
     One command kind for all vehicles (torque or attitude, the first command decides). Commands
     are not checked for finiteness (the campaign's laws validate their outputs).
@@ -360,10 +363,12 @@ class BatchVehicles:
         self.q_sp = (z + 1.0, z.copy(), z.copy(), z.copy())
         self.omega_ff = (z.copy(), z.copy(), z.copy())
         self.pid = [z.copy() for _ in range(10)]
-        hold = max(1, round(GROUND_CONTACT_HOLD_S * physics_rate_hz))
-        self._hold = hold
-        self.landed = self._contact_now()
-        self.contact_left = np.where(self.landed, hold, 0)
+        self.cc = BatchContactCoeffs([contact_coeffs(p) for p in params])
+        # As `Simulator`: the initial state's contact resolved in place (no previous state).
+        if model == "paper":
+            self.landed = batch_paper_ground_contact(self.ps, None)
+        else:
+            self.landed = ground_contact_many(self.s, self.cc)
         self._env = BatchEnvironment(
             winds or [None] * n, noises or [None] * n, seeds or [0] * n, self.dt_s
         )
@@ -385,13 +390,6 @@ class BatchVehicles:
     def measure(self) -> list[Arr]:
         """pos, vel (3 each), q (4), omega (3) as measured: 13 (N,) arrays (`Simulator.measure`)."""
         return self._env.measure(self.rigid_body())
-
-    def _contact_now(self) -> Any:
-        if self.model == "paper":
-            z, zd = self.ps[2], self.ps[5]
-            return ~((z > 0.0) | ((z == 0.0) & (zd > 0.0)))
-        pd, vd = self.s[2], self.s[5]
-        return ~((pd < 0.0) | ((pd == 0.0) & (vd < 0.0)))
 
     # -------------------------------------------------------------- commands
     def command_torque(self, thrust_n: Arr, torque: tuple[Arr, Arr, Arr]) -> None:
@@ -421,17 +419,11 @@ class BatchVehicles:
         self.steps += steps
 
     def _loop_torque(self, s: Any) -> tuple[Arr, Arr, Arr]:
-        landed = self.contact_left > 0
+        landed = self.landed
         if self.mode == _ATTITUDE:
-            q_sp = self.q_sp
-            if np.any(landed):
-                hw, hx, hy, hz = batch_heading_only(q_sp)
-                q_sp = tuple(
-                    np.where(landed, a, b) for a, b in zip((hw, hx, hy, hz), q_sp, strict=True)
-                )  # type: ignore[assignment]
             rate_sp = batch_attitude_rate_setpoint(
                 (s[6], s[7], s[8], s[9]),
-                q_sp,
+                self.q_sp,
                 self.omega_ff,
                 self.att_p[0],
                 self.att_p[1],
@@ -472,9 +464,8 @@ class BatchVehicles:
             tx, ty, tz = self._command_torque_now(s)
             cmd = batch_mix_f(self.thrust, tx, ty, tz, c["inv_4d"], c["inv_4km"], c["mix_fm"])
         new, self.f = batch_rk4_f(s, self.f, cmd, c, self.dt_s, self._env.wind_step())
-        self.landed = batch_ground_contact_f(new, s)
+        self.landed = ground_contact_many(new, self.cc, s)
         self.s = new
-        self._update_contact()
 
     def _step_paper(self) -> None:
         c = self.c
@@ -491,19 +482,6 @@ class BatchVehicles:
         ps = batch_rk4_paper(self.ps, u, c, self.dt_s)
         self.landed = batch_paper_ground_contact(ps, self.ps)
         self.ps = ps
-        self._update_contact()
-
-    def _update_contact(self) -> None:
-        left = self.contact_left
-        self.contact_left = np.where(self.landed, self._hold, np.where(left > 0, left - 1, 0))
-
-
-def batch_heading_only(q: tuple[Arr, Arr, Arr, Arr]) -> tuple[Arr, Arr, Arr, Arr]:
-    """`simulator._heading_only` on arrays."""
-    w, x, y, z = q
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    zero = np.zeros_like(yaw)
-    return (np.cos(0.5 * yaw), zero, zero, np.sin(0.5 * yaw))
 
 
 def batch_attitude_rate_setpoint(
@@ -712,29 +690,6 @@ def batch_rk4_f(
     return out, M[2]
 
 
-def batch_ground_contact_f(s: Any, prev: Any) -> Any:
-    """`physics.ground_contact_f(s, prev)` for N vehicles, `s` changed in place; landed (N,)."""
-    pd, vd = s[2], s[5]
-    hit = ~((pd < 0.0) | ((pd == 0.0) & (vd < 0.0)))
-    if not np.any(hit):
-        return hit
-    resting = hit & (prev[2] >= 0.0)
-    touch = hit & ~resting
-    s[0] = np.where(resting, prev[0], s[0])
-    s[1] = np.where(resting, prev[1], s[1])
-    if np.any(touch):
-        qw, qx, qy, qz = s[6], s[7], s[8], s[9]
-        yaw = np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        lw, lz = np.cos(0.5 * yaw), np.sin(0.5 * yaw)
-    else:
-        lw = lz = s[6]
-    for i, lev in ((6, lw), (7, 0.0), (8, 0.0), (9, lz)):
-        s[i] = np.where(resting, prev[i], np.where(touch, lev, s[i]))
-    for i in (2, 3, 4, 5, 10, 11, 12):
-        s[i] = np.where(hit, 0.0, s[i])
-    return hit
-
-
 def _paper_deriv(s: list[Arr], u: tuple[Arr, Arr, Arr, Arr], c: dict[str, Any]) -> list[Arr]:
     """`paper_model._deriv` on arrays."""
     _, _, _, xd, yd, zd, phi, th, psi, phid, thd, psid = s
@@ -773,15 +728,16 @@ def batch_rk4_paper(
     return [s[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(12)]
 
 
-def batch_paper_ground_contact(s: list[Arr], prev: list[Arr]) -> Any:
+def batch_paper_ground_contact(s: list[Arr], prev: list[Arr] | None) -> Any:
     """`paper_model.paper_ground_contact_f(s, prev)` on arrays, in place; landed (N,)."""
     z, zd = s[2], s[5]
     hit = ~((z > 0.0) | ((z == 0.0) & (zd > 0.0)))
     if not np.any(hit):
         return hit
-    resting = hit & (prev[2] <= 0.0)
-    for i in (0, 1, 8):
-        s[i] = np.where(resting, prev[i], s[i])
+    if prev is not None:
+        resting = hit & (prev[2] <= 0.0)
+        for i in (0, 1, 8):
+            s[i] = np.where(resting, prev[i], s[i])
     for i in (2, 3, 4, 5, 6, 7, 9, 10, 11):
         s[i] = np.where(hit, 0.0, s[i])
     return hit

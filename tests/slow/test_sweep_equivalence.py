@@ -14,6 +14,7 @@ from gcs.sweep.engine import fly_batch
 from gcs.sweep.scenario import CampaignConfig, build_setup
 from gcs.sweep.single import fly_single, single_metrics
 from gcs.sweep.space import parse_space, sample_space
+from sitl_plant import batch_contact
 
 pytestmark = pytest.mark.slow
 EVERYTHING = (
@@ -32,7 +33,17 @@ EVERYTHING = (
         for law in ("smc2", "smc4")
     ],
 )
-def test_paper_mission_batched_equals_one_by_one(law: str, plant: str, vary: str) -> None:
+@pytest.mark.parametrize("contact", ["scalar", "array"])
+def test_paper_mission_batched_equals_one_by_one(
+    law: str, plant: str, vary: str, contact: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The paper mission starts on the ground and ends on it: lift-off, touchdown and the hold
+    on the ground go through the contact solver (the scalar one per vehicle, or the array one,
+    forced)."""
+    if contact == "array":
+        if plant == "paper":
+            pytest.skip("the paper plant has its own ground projection, no contact solver")
+        monkeypatch.setattr(batch_contact, "SCALAR_BELOW", 0)
     cfg = CampaignConfig(DEFAULT_MISSION, (law,), plant=plant)  # type: ignore[arg-type]
     samples = sample_space(parse_space(vary), 3, 7)
     for s, b in zip(samples, fly_batch(cfg, law, samples), strict=True):

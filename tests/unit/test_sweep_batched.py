@@ -22,6 +22,7 @@ from gcs.sweep.linkmodel import LinkConfig, LinkedSimulator, used_indices
 from gcs.sweep.scenario import CampaignConfig, build_setup, control_steps
 from gcs.sweep.single import fly_single, make_simulator, single_metrics
 from gcs.sweep.space import parse_space, sample_space
+from sitl_plant import batch_contact
 
 HOP = """
 [mission]
@@ -82,8 +83,15 @@ def _cfg(hop: Path, law: str, plant: str = "full") -> CampaignConfig:
     return CampaignConfig(hop, (law,), plant=plant, hold_after_s=0.25)  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize("contact", ["scalar", "array"])
 @pytest.mark.parametrize("law", ["smc2", "smc4"])  # every law: tests/slow/test_sweep_equivalence
-def test_batched_equals_one_by_one_full_plant_everything_on(hop: Path, law: str) -> None:
+def test_batched_equals_one_by_one_full_plant_everything_on(
+    hop: Path, law: str, contact: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The hop starts on the ground: lift-off through the contact solver, done by the scalar
+    solver per vehicle (few near the ground) or by the array solver (forced here)."""
+    if contact == "array":
+        monkeypatch.setattr(batch_contact, "SCALAR_BELOW", 0)
     _compare(_cfg(hop, law), law, EVERYTHING)
 
 

@@ -1,0 +1,335 @@
+"""`physics.ground_contact_f` for N vehicles at once: rigid feet and motor tops, friction, tipping.
+
+The scalar solver (`sitl_plant.physics`) resolves one vehicle's contact after a free step:
+the in-flight test, the exact static test of a vehicle parked level, then sequential impulses
+over the touching points of `ContactCoeffs.points` (four feet, four motor tops), the positional
+projection out of the ground, the rest snap and the settle on four feet. Here the same steps
+run on (N,) arrays, with the eight contact points as eight columns: every vehicle sees the same
+floating-point operations in the same order as the scalar solver gives it (a point that does not
+touch, or an impulse change of exactly zero, leaves that vehicle's numbers untouched, as the
+scalar loop's `continue` does; a vehicle whose impulses have converged stops iterating, as the
+scalar loop's `break` does), so the results are the same bits. Python's `max`/`min` are written
+as `np.where` with the same comparison, so NaN and signed zeros behave as in the scalar code.
+
+Two functions the scalar code takes from libm through `math.hypot` are kept per vehicle: the
+settle normalisation (state-changing, a handful of vehicles per step) and the friction test of
+a parked vehicle when numpy's hypot lies within rounding of its limit.
+
+Few vehicles near the ground: the scalar solver itself on each (a vectorised sweep costs the
+same for 1 vehicle as for 500); many: the array solver. Both give the same bits
+(tests/unit/test_batch_contact.py checks the array solver against the scalar one).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from sitl_plant.physics import (
+    _CONTACT_TOL,
+    _REST_SPEED,
+    _SEPARATING,
+    _SETTLE_TILT,
+    CONTACT_ITERATIONS,
+    ContactCoeffs,
+    ground_contact_f,
+)
+
+Arr = np.ndarray[Any, np.dtype[np.float64]]
+Mask = np.ndarray[Any, np.dtype[np.bool_]]
+
+SCALAR_BELOW = 24
+"""Vehicles in the contact solver at one step below which the scalar solver runs on each (its
+cost grows with them; the array solver's is nearly flat). Measured on the paper mission
+(`benchmarks/bench_sweep.py`), see docs/robustness.md."""
+
+
+class BatchContactCoeffs:
+    """`ContactCoeffs` of N vehicles as (N,) arrays; `points` is (8, 3, N) (point, FRD axis)."""
+
+    def __init__(self, ccs: Sequence[ContactCoeffs]) -> None:
+        self.scalar = list(ccs)
+
+        def col(name: str) -> Arr:
+            return np.array([getattr(c, name) for c in ccs], dtype=float)
+
+        self.ground_down_m = col("ground_down_m")
+        self.reach_m = col("reach_m")
+        self.inv_mass, self.friction = col("inv_mass"), col("friction")
+        self.inv_ix, self.inv_iy, self.inv_iz = col("inv_ix"), col("inv_iy"), col("inv_iz")
+        self.mass, self.ix, self.iy, self.iz = col("mass"), col("ix"), col("iy"), col("iz")
+        self.half_span_m = col("half_span_m")
+        self.points = np.array([c.points for c in ccs], dtype=float).transpose(1, 2, 0)
+        self.n_points = self.points.shape[0]
+
+    def take(self, idx: Any) -> _Sub:
+        """The coefficients of vehicles `idx` (an index array)."""
+        return _Sub(self, idx)
+
+
+class _Sub:
+    """A subset of `BatchContactCoeffs` (the vehicles near the ground this step)."""
+
+    def __init__(self, cc: BatchContactCoeffs, idx: Any) -> None:
+        self.ground_down_m = cc.ground_down_m[idx]
+        self.inv_mass, self.friction = cc.inv_mass[idx], cc.friction[idx]
+        self.inv_ix, self.inv_iy, self.inv_iz = cc.inv_ix[idx], cc.inv_iy[idx], cc.inv_iz[idx]
+        self.mass, self.ix, self.iy, self.iz = cc.mass[idx], cc.ix[idx], cc.iy[idx], cc.iz[idx]
+        self.half_span_m = cc.half_span_m[idx]
+        self.points = cc.points[:, :, idx]
+
+
+def _pmax(a: Any, b: Any) -> Any:
+    """Python's `max(a, b)`: b if b > a else a."""
+    return np.where(b > a, b, a)
+
+
+def _pmin(a: Any, b: Any) -> Any:
+    """Python's `min(a, b)`: b if b < a else a."""
+    return np.where(b < a, b, a)
+
+
+def ground_contact_many(
+    s: Arr, cc: BatchContactCoeffs, prev: Arr | None = None, *, scalar_below: int | None = None
+) -> Mask:
+    """`ground_contact_f(s_i, cc_i, prev_i)` for every vehicle i: `s` (13, N) is changed in
+    place; whether the ground carries each vehicle (N,). Fewer than `scalar_below` (default
+    `SCALAR_BELOW`) vehicles near the ground go through the scalar solver one by one."""
+    if scalar_below is None:
+        scalar_below = SCALAR_BELOW
+    n = s.shape[1]
+    landed = np.zeros(n, dtype=bool)
+    near = s[2] + cc.reach_m >= cc.ground_down_m
+    if not near.any():
+        return landed
+    idx = np.flatnonzero(near)
+    if idx.size < scalar_below:
+        for i in idx.tolist():
+            si = s[:, i].tolist()
+            pi = None if prev is None else prev[:, i].tolist()
+            landed[i] = ground_contact_f(si, cc.scalar[i], pi)
+            s[:, i] = si
+        return landed
+    sub = s[:, idx]
+    c = cc.take(idx)
+    if prev is not None:
+        p = prev[:, idx]
+        parked = _parked(p)
+        if parked.any():
+            stays = parked & _stays_parked(sub, p, c)
+            if stays.any():
+                sub[0:3] = np.where(stays, p[0:3], sub[0:3])
+                sub[3:6] = np.where(stays, 0.0, sub[3:6])
+                sub[6:10] = np.where(stays, p[6:10], sub[6:10])
+                sub[10:13] = np.where(stays, 0.0, sub[10:13])
+                landed[idx[stays]] = True
+                rest = np.flatnonzero(~stays)
+                if rest.size == 0:
+                    s[:, idx] = sub
+                    return landed
+                part = sub[:, rest]
+                landed[idx[rest]] = _resolve(part, cc.take(idx[rest]))
+                sub[:, rest] = part
+                s[:, idx] = sub
+                return landed
+    landed[idx] = _resolve(sub, c)
+    s[:, idx] = sub
+    return landed
+
+
+def _parked(p: Arr) -> Mask:
+    """`physics._parked` on arrays."""
+    out: Mask = (
+        (p[2] == 0.0)
+        & (p[3] == 0.0) & (p[4] == 0.0) & (p[5] == 0.0)
+        & (p[10] == 0.0) & (p[11] == 0.0) & (p[12] == 0.0)
+        & (p[7] == 0.0) & (p[8] == 0.0)
+    )  # fmt: skip
+    return out
+
+
+def _stays_parked(s: Arr, prev: Arr, cc: _Sub) -> Mask:
+    """`physics._stays_parked` on arrays (same operations; hypot ties settled by math.hypot)."""
+    qw, qz = prev[6], prev[9]
+    c = 1.0 - 2.0 * qz * qz
+    sn = 2.0 * qw * qz
+    vn, ve, vd = s[3], s[4], s[5]
+    load = cc.mass * vd
+    fx = -cc.mass * (c * vn + sn * ve)
+    fy = -cc.mass * (-sn * vn + c * ve)
+    lx, ly, lz = -cc.ix * s[10], -cc.iy * s[11], -cc.iz * s[12]
+    h, d, mu = cc.ground_down_m, cc.half_span_m, cc.friction
+    with np.errstate(all="ignore"):
+        px = (ly - h * fx) / load
+        py = -(lx + h * fy) / load
+    inside = ~((np.abs(px) > d) | (np.abs(py) > d))
+    limit = mu * load
+    hyp = np.hypot(fx, fy)
+    slide_ok = hyp <= limit
+    tie = np.flatnonzero(np.abs(hyp - limit) <= 1e-12 * np.abs(limit))
+    for i in tie.tolist():
+        slide_ok[i] = math.hypot(float(fx[i]), float(fy[i])) <= float(limit[i])
+    out: Mask = (load > 0.0) & inside & slide_ok & (np.abs(lz) <= mu * load * d)
+    return out
+
+
+def _resolve(s: Arr, cc: _Sub) -> Mask:
+    """The general path of `ground_contact_f` (after the in-flight and parked tests) for the
+    M vehicles of `s` (13, M), in place; supported (M,)."""
+    qw, qx, qy, qz = s[6].copy(), s[7].copy(), s[8].copy(), s[9].copy()
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r01 = 2.0 * (qx * qy - qw * qz)
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r10 = 2.0 * (qx * qy + qw * qz)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r20 = 2.0 * (qx * qz - qw * qy)
+    r21 = 2.0 * (qy * qz + qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    contacts: list[tuple[Mask, Arr, Arr, Arr]] = []  # (touching, world lever arm x, y, z)
+    depth = np.zeros(s.shape[1])
+    count = np.zeros(s.shape[1], dtype=np.int64)
+    for bx, by, bz in cc.points:
+        rz = r20 * bx + r21 * by + r22 * bz
+        d = s[2] + rz - cc.ground_down_m
+        touch = d >= 0.0
+        if not touch.any():
+            continue
+        rx = r00 * bx + r01 * by + r02 * bz
+        ry = r10 * bx + r11 * by + r12 * bz
+        contacts.append((touch, rx, ry, rz))
+        depth = np.where(touch & (d > depth), d, depth)
+        count += touch
+    has = count > 0
+    if not contacts:
+        return has
+    a, b, c = cc.inv_ix, cc.inv_iy, cc.inv_iz
+    inv = (
+        a * r00 * r00 + b * r01 * r01 + c * r02 * r02,
+        a * r00 * r10 + b * r01 * r11 + c * r02 * r12,
+        a * r00 * r20 + b * r01 * r21 + c * r02 * r22,
+        a * r10 * r10 + b * r11 * r11 + c * r12 * r12,
+        a * r10 * r20 + b * r11 * r21 + c * r12 * r22,
+        a * r20 * r20 + b * r21 * r21 + c * r22 * r22,
+    )
+    p, q, r = s[10], s[11], s[12]
+    st = np.array([s[3], s[4], s[5], r00 * p + r01 * q + r02 * r, r10 * p + r11 * q + r12 * r,
+                   r20 * p + r21 * q + r22 * r])  # fmt: skip
+    _solve_contacts(st, contacts, inv, cc, has)
+    _, _, vd, wn, we, wd = st
+    supported = np.zeros(s.shape[1], dtype=bool)
+    for touch, rx, ry, _ in contacts:
+        supported |= touch & (vd + wn * ry - we * rx >= -_SEPARATING)
+    body = (
+        r00 * wn + r10 * we + r20 * wd,
+        r01 * wn + r11 * we + r21 * wd,
+        r02 * wn + r12 * we + r22 * wd,
+    )
+    s[3:6] = np.where(has, st[0:3], s[3:6])
+    s[10:13] = np.where(has, body, s[10:13])
+    s[2] = np.where(has, s[2] - depth, s[2])
+    speed = np.abs(st[0])
+    for k in range(1, 6):
+        speed = _pmax(speed, np.abs(st[k]))
+    rest = has & (count >= 3) & (speed < _REST_SPEED)
+    if rest.any():
+        s[3:6] = np.where(rest, 0.0, s[3:6])
+        s[10:13] = np.where(rest, 0.0, s[10:13])
+        upright = (r22 > 0.0) & (np.abs(r20) < _SETTLE_TILT) & (np.abs(r21) < _SETTLE_TILT)
+        for i in np.flatnonzero(rest & (count == 4) & upright).tolist():
+            w, z = float(qw[i]), float(qz[i])
+            nrm = math.hypot(w, z)
+            s[2, i] = 0.0
+            s[6:10, i] = (w / nrm, 0.0, 0.0, z / nrm)
+    return supported & has
+
+
+def _solve_contacts(
+    st: Arr,
+    contacts: list[tuple[Mask, Arr, Arr, Arr]],
+    inv: tuple[Arr, Arr, Arr, Arr, Arr, Arr],
+    cc: _Sub,
+    active: Mask,
+) -> None:
+    """`physics._solve_contacts` on st = [v_ned, omega_ned] (6, M), in place.
+
+    Point by point in the scalar order, the normal impulse then the two friction impulses; a
+    vehicle takes part in a point's update only where that point touches and the impulse
+    changes, and leaves the sweeps once its own convergence test passes."""
+    i00, i01, i02, i11, i12, i22 = inv
+    im, mu = cc.inv_mass, cc.friction
+    zero = np.zeros(st.shape[1])
+    acc = [[zero, zero, zero] for _ in contacts]
+    eff = []
+    for _, rx, ry, rz in contacts:
+        kd = im + i00 * ry * ry - 2.0 * i01 * ry * rx + i11 * rx * rx
+        kn = im + i11 * rz * rz - 2.0 * i12 * rz * ry + i22 * ry * ry
+        ke = im + i00 * rz * rz - 2.0 * i02 * rz * rx + i22 * rx * rx
+        with np.errstate(divide="ignore"):
+            eff.append((1.0 / kd, 1.0 / kn, 1.0 / ke))
+    # Rows of R^-1 applied to a torque, in the order the scalar adds them.
+    rows = (np.array([i00, i01, i02]), np.array([i01, i11, i12]), np.array([i02, i12, i22]))
+    active = active.copy()
+    for _ in range(CONTACT_ITERATIONS):
+        change = zero
+        for k, (touch, rx, ry, rz) in enumerate(contacts):
+            live = touch & active
+            if not live.any():
+                continue
+            jacc = acc[k]
+            md, mn, me = eff[k]
+            for axis in (2, 0, 1):
+                vn, ve, vd, wn, we, wd = st
+                if axis == 2:
+                    new = _pmax(0.0, jacc[2] + (vd + wn * ry - we * rx) * md)
+                elif axis == 0:
+                    lim = mu * jacc[2]
+                    new = _pmin(lim, _pmax(-lim, jacc[0] + (vn + we * rz - wd * ry) * mn))
+                else:
+                    lim = mu * jacc[2]
+                    new = _pmin(lim, _pmax(-lim, jacc[1] + (ve + wd * rx - wn * rz) * me))
+                dj = new - jacc[axis]
+                upd = live & (dj != 0.0)
+                if not upd.any():
+                    continue
+                jacc[axis] = np.where(upd, new, jacc[axis])
+                adj = np.abs(dj)
+                change = np.where(upd & (adj > change), adj, change)
+                _apply_impulse(st, upd, -dj, axis, rx, ry, rz, im, rows)
+        amax = acc[0][2]
+        for jacc in acc[1:]:
+            amax = _pmax(amax, jacc[2])
+        active &= ~(change <= _CONTACT_TOL * amax)
+        if not active.any():
+            break
+
+
+def _apply_impulse(
+    st: Arr,
+    upd: Mask,
+    impulse: Arr,
+    axis: int,
+    rx: Arr,
+    ry: Arr,
+    rz: Arr,
+    im: Arr,
+    rows: tuple[Arr, Arr, Arr],
+) -> None:
+    """The scalar solver's velocity update for an impulse along `axis` (0 north, 1 east,
+    2 down) at lever arm r, where `upd`: the same expressions with the other two components
+    the literal 0.0 the scalar code uses."""
+    px = impulse if axis == 0 else 0.0
+    py = impulse if axis == 1 else 0.0
+    pz = impulse if axis == 2 else 0.0
+    tx = ry * pz - rz * py
+    ty = rz * px - rx * pz
+    tz = rx * py - ry * px
+    new = np.empty_like(st)
+    new[0] = st[0] + im * px
+    new[1] = st[1] + im * py
+    new[2] = st[2] + im * pz
+    new[3:6] = st[3:6] + rows[0] * tx + rows[1] * ty + rows[2] * tz
+    st[:] = np.where(upd, new, st)
