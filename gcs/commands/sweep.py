@@ -130,7 +130,7 @@ def _validate_flights(cfg: Any, space: Any, samples: list[Any]) -> None:
 def run(args: argparse.Namespace) -> int:
     from gcs.mission import DEFAULT_MISSION
     from gcs.sweep import executors as ex
-    from gcs.sweep.results import ProgressBar, format_table, summarize, write_csv
+    from gcs.sweep.results import ERRORS_NOTE, ProgressBar, format_table, summarize, write_csv
     from gcs.sweep.scenario import CampaignConfig
     from gcs.sweep.space import parse_space, sample_space
 
@@ -163,12 +163,14 @@ def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     write_csv(rows, space.names, args.out / "results.csv")
     summary = summarize(rows, laws)
+    files: dict[str, Any] = {"results": str(args.out / "results.csv")}
+    files.update(_outputs(args, cfg, space, samples, rows))
     doc = {
         "campaign": _meta(args, cfg, space, samples, kind, workers, chunk, wall, total),
+        "errors": ERRORS_NOTE,
         "laws": summary,
-        "files": {"results": str(args.out / "results.csv")},
+        "files": files,
     }
-    doc["files"].update(_outputs(args, cfg, space, samples, rows))
     (args.out / "summary.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
     if args.json:
         print(json.dumps(doc, allow_nan=False))

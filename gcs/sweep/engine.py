@@ -129,7 +129,7 @@ def fly_setups(cfg: CampaignConfig, setups: list[FlightSetup]) -> list[dict[str,
     link = _Link(setups, n_max, dt_ns)
     reference = _Reference(setups)
     scale = np.array([s.thrust_scale for s in setups])
-    metrics = MetricSet(metric_context(cfg, [s.law for s in setups], dt_ns * 1e-9))
+    metrics = MetricSet(metric_context(cfg, [s.law for s in setups], dt_ns * 1e-9, n_max))
     law_state = law.initial_state()
     nan3 = np.full((len(setups), 3), np.nan)
     nan4 = np.full((len(setups), 4), np.nan)

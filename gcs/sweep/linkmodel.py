@@ -21,7 +21,7 @@ simulator measured (same object), so the one-by-one path is today's `gcs.sim` un
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -93,8 +93,9 @@ def extrapolate_f(
 @dataclass
 class LinkedSimulator:
     """A `gcs.sim.SimulatorLike` around a `sitl_plant` Simulator applying the link model to
-    `measure()` and the hover thrust scale to attitude setpoints; it also records the truth at
-    every measurement (for the error against the truth). One `measure()` per control step."""
+    `measure()` and the hover thrust scale to attitude setpoints. It passes the simulator's
+    `truth` through, so `gcs.sim.run_closed_loop` records the true state next to each
+    measurement (`SimResult.truth_*`). One `measure()` per control step."""
 
     sim: Any
     link: LinkConfig
@@ -102,8 +103,6 @@ class LinkedSimulator:
     n_steps: int
     dt_ns: int
     thrust_scale: float = 1.0
-    truth_pos: list[FloatArray] = field(default_factory=list)
-    truth_q: list[FloatArray] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self._used = used_indices(self.link, self.seed, self.n_steps, self.dt_ns)
@@ -113,10 +112,12 @@ class LinkedSimulator:
     def t_ns(self) -> int:
         return int(self.sim.t_ns)
 
+    @property
+    def truth(self) -> Any:
+        """The simulator's true state now (what the vehicle really does)."""
+        return self.sim.truth
+
     def measure(self) -> Any:
-        truth = self.sim.truth
-        self.truth_pos.append(truth.pos_ned_m)
-        self.truth_q.append(truth.q_ned_frd)
         m = self.sim.measure()
         if self.link.transparent:
             return m

@@ -12,10 +12,14 @@ Columns (errors are |p - p_ref| at every control step, the reference taken at th
 - completed: every value finite and the true error never above `fail_error_m`;
 - peak_tilt_deg: largest true tilt; thrust_sat_s: seconds the law asked for more than the
   maximum or less than the minimum collective thrust (before validation clamped it);
-- tv_thrust_per_s: total variation per second of the thrust setpoint / F_max (the chattering
-  measure of the collective); tv_att_deg_per_s: of the attitude setpoint (sum of the rotation
-  angles between consecutive setpoints, deg/s; attitude laws); tv_torque_per_s: of the torque
-  setpoint / max torque, summed over the axes (torque laws); NaN where a law has no such output;
+- thrust_tv_per_s, attitude_tv_rad_per_s, high_freq_share: the setpoint smoothness of
+  `gcs.smoothness` (issue 17; the one definition every report uses), on the validated thrust
+  setpoint / nominal F_max and the attitude setpoint of the flight's steps: total variation of
+  the thrust per second, total rotation of the attitude setpoint per second (attitude laws; NaN
+  for torque laws), share of the signal power above 10 Hz (thrust and attitude; thrust alone
+  for torque laws);
+- tv_torque_per_s: total variation per second of the torque setpoint / max torque, summed over
+  the axes (torque laws; NaN for attitude laws);
 - clamped_steps: control steps where validation changed the setpoint.
 """
 
@@ -25,6 +29,8 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
+
+from gcs.smoothness import smoothness
 
 FloatArray = np.ndarray[Any, np.dtype[np.float64]]
 BoolArray = np.ndarray[Any, np.dtype[np.bool_]]
@@ -42,6 +48,7 @@ class MetricContext:
     max_collective_thrust_n: float  # nominal F_max (normalises the thrust setpoint)
     max_torque_frd_nm: FloatArray  # (3,)
     fail_error_m: float
+    n_steps: int  # control steps of the longest flight (the smoothness buffers' length)
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,26 +188,69 @@ class TiltAndSaturation:
         return {"peak_tilt_deg": self.tilt, "thrust_sat_s": self.sat, "clamped_steps": self.clamped}
 
 
-class SetpointVariation:
-    """Total variation per second of the thrust, attitude and torque setpoints."""
+class SetpointSmoothness:
+    """`gcs.smoothness.smoothness` of each flight's setpoint stream: the normalised thrust and
+    the attitude setpoints are kept for every step (one (steps, N) buffer per batch; the
+    figures need the whole stream) and measured per flight at the end."""
 
     columns: ClassVar[tuple[tuple[str, str, str], ...]] = (
-        ("tv_thrust_per_s", "1/s", "total variation per second of thrust / F_max"),
-        ("tv_att_deg_per_s", "deg/s", "total variation per second of the attitude setpoint"),
+        ("thrust_tv_per_s", "1/s", "total variation per second of thrust / F_max"),
+        ("attitude_tv_rad_per_s", "rad/s", "total rotation per second of the attitude setpoint"),
+        ("high_freq_share", "", "share of the setpoints' signal power above 10 Hz"),
+    )
+
+    def __init__(self, ctx: MetricContext) -> None:
+        self.ctx = ctx
+        steps = ctx.n_steps
+        self.k = 0
+        self.t = np.zeros(steps)
+        self.active = np.zeros((steps, ctx.n), dtype=bool)
+        self.thrust = np.zeros((steps, ctx.n))
+        self.q = np.zeros((steps, ctx.n, 4)) if ctx.output_kind == "attitude" else None
+
+    def update(self, d: StepData) -> None:
+        k = self.k
+        if k >= self.ctx.n_steps:
+            raise ValueError(f"SetpointSmoothness: more than n_steps = {self.ctx.n_steps} steps")
+        self.t[k] = d.t_s
+        self.active[k] = d.active
+        self.thrust[k] = d.thrust_n / self.ctx.max_collective_thrust_n
+        if self.q is not None:
+            self.q[k] = d.q_sp_ned_frd
+        self.k = k + 1
+
+    def finish(self) -> dict[str, FloatArray]:
+        n = self.ctx.n
+        out = {name: np.full(n, np.nan) for name, _, _ in self.columns}
+        k = self.k
+        for i in range(n):
+            on = self.active[:k, i]
+            q = None if self.q is None else self.q[:k, i][on]
+            s = smoothness(self.t[:k][on], self.thrust[:k, i][on], q)
+            out["thrust_tv_per_s"][i] = s.thrust_tv_per_s
+            out["attitude_tv_rad_per_s"][i] = s.attitude_tv_rad_per_s
+            out["high_freq_share"][i] = s.high_freq_share
+        return out
+
+
+class TorqueVariation:
+    """Total variation per second of the torque setpoint / max torque (torque laws)."""
+
+    columns: ClassVar[tuple[tuple[str, str, str], ...]] = (
         ("tv_torque_per_s", "1/s", "total variation per second of torque / max torque"),
     )
 
     def __init__(self, ctx: MetricContext) -> None:
         self.ctx = ctx
         n = ctx.n
-        self.thrust = np.zeros(n)
-        self.att = np.zeros(n)
         self.torque = np.zeros(n)
         self.t_first = np.full(n, np.nan)
         self.t_last = np.full(n, np.nan)
         self.prev: StepData | None = None
 
     def update(self, d: StepData) -> None:
+        if self.ctx.output_kind != "torque":
+            return
         a = d.active
         self.t_first = np.where(a & np.isnan(self.t_first), d.t_s, self.t_first)
         self.t_last = np.where(a, d.t_s, self.t_last)
@@ -209,41 +259,15 @@ class SetpointVariation:
         if p is None:
             return
         a = a & p.active
-        ctx = self.ctx
-        dth = np.abs(d.thrust_n - p.thrust_n) / ctx.max_collective_thrust_n
-        self.thrust = np.where(a, self.thrust + dth, self.thrust)
-        if ctx.output_kind == "attitude":
-            self.att = np.where(
-                a, self.att + _rotation_deg(p.q_sp_ned_frd, d.q_sp_ned_frd), self.att
-            )
-        else:
-            dt = np.abs(d.torque_frd_nm - p.torque_frd_nm) / ctx.max_torque_frd_nm
-            self.torque = np.where(a, self.torque + dt[:, 0] + dt[:, 1] + dt[:, 2], self.torque)
+        dt = np.abs(d.torque_frd_nm - p.torque_frd_nm) / self.ctx.max_torque_frd_nm
+        self.torque = np.where(a, self.torque + dt[:, 0] + dt[:, 1] + dt[:, 2], self.torque)
 
     def finish(self) -> dict[str, FloatArray]:
+        if self.ctx.output_kind != "torque":
+            return {"tv_torque_per_s": np.full(self.ctx.n, np.nan)}
         span = self.t_last - self.t_first
         span = np.where(span > 0.0, span, 1.0)
-        nan = np.full(self.ctx.n, np.nan)
-        att = self.att / span if self.ctx.output_kind == "attitude" else nan
-        torque = self.torque / span if self.ctx.output_kind == "torque" else nan
-        return {
-            "tv_thrust_per_s": self.thrust / span,
-            "tv_att_deg_per_s": att,
-            "tv_torque_per_s": torque,
-        }
-
-
-def _rotation_deg(q0: FloatArray, q1: FloatArray) -> FloatArray:
-    """Angle of the rotation q0^-1 q1 (deg), well conditioned for small angles."""
-    w0, x0, y0, z0 = q0[:, 0], q0[:, 1], q0[:, 2], q0[:, 3]
-    w1, x1, y1, z1 = q1[:, 0], q1[:, 1], q1[:, 2], q1[:, 3]
-    w = w0 * w1 + x0 * x1 + y0 * y1 + z0 * z1
-    x = w0 * x1 - x0 * w1 - y0 * z1 + z0 * y1
-    y = w0 * y1 + x0 * z1 - y0 * w1 - z0 * x1
-    z = w0 * z1 - x0 * y1 + y0 * x1 - z0 * w1
-    v = np.sqrt(x * x + y * y + z * z)
-    out: FloatArray = np.degrees(2.0 * np.arctan2(v, np.abs(w)))
-    return out
+        return {"tv_torque_per_s": self.torque / span}
 
 
 METRICS: list[type[Metric]] = [
@@ -251,7 +275,8 @@ METRICS: list[type[Metric]] = [
     EstimateError,
     Completion,
     TiltAndSaturation,
-    SetpointVariation,
+    SetpointSmoothness,
+    TorqueVariation,
 ]
 """Every metric, in column order (append here to add columns)."""
 

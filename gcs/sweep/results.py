@@ -5,9 +5,10 @@ CSV columns: law, sample, seed, every parameter of the space (relative ones as f
 engine the chunk's wall time divided by its flights). Floats are written at repr precision, so
 the file reads back bit for bit.
 
-Summary per law: flights, completion rate, RMS true error median / p95 / max (over all
-flights: a failed flight counts with its error), the same over completed flights, and the
-medians of the other columns.
+Summary per law: flights, completion rate, RMS error against the truth median / p95 / max
+(over all flights: a failed flight counts with its error; these are the robustness figures,
+the table's and the figures' too), the same over completed flights, the RMS error against the
+estimate the law saw (`err_est_rms_m`, same percentiles), and the medians of the other columns.
 """
 
 from __future__ import annotations
@@ -26,6 +27,11 @@ import numpy as np
 from gcs.sweep.metrics import metric_columns
 
 Row = dict[str, Any]
+ERRORS_NOTE = (
+    "err_truth_*: true position - reference (the robustness figures: summary percentiles, "
+    "table, figures, worst flights); err_est_*: the estimate the law saw (noisy, delayed) - "
+    "reference"
+)
 KEY_COLUMNS = ("law", "sample", "seed")
 
 
@@ -92,14 +98,18 @@ def summarize(rows: Sequence[Row], laws: Sequence[str]) -> dict[str, Any]:
             "completion_rate": float(ok.mean()),
             "err_truth_rms_m": _percentiles_inf(rms_all),
             "err_truth_rms_m_completed": _stats(rms[ok]),
+            "err_est_rms_m": _percentiles_inf(_finite_or_inf(mine, "err_est_rms_m")),
         }
         for col in (
             "err_truth_max_m",
-            "err_est_rms_m",
             "peak_tilt_deg",
             "thrust_sat_s",
-            "tv_thrust_per_s",
-            "tv_att_deg_per_s",
+            "err_truth_final_m",
+            "err_est_max_m",
+            "err_est_final_m",
+            "thrust_tv_per_s",
+            "attitude_tv_rad_per_s",
+            "high_freq_share",
             "tv_torque_per_s",
         ):
             vals = np.array([r.get(col, math.nan) for r in mine], dtype=float)
@@ -107,6 +117,11 @@ def summarize(rows: Sequence[Row], laws: Sequence[str]) -> dict[str, Any]:
             entry[f"{col}_median"] = float(np.median(finite)) if finite.size else None
         out[law] = entry
     return out
+
+
+def _finite_or_inf(rows: Sequence[Row], col: str) -> np.ndarray[Any, Any]:
+    v = np.array([r[col] for r in rows], dtype=float)
+    return np.where(np.isfinite(v), v, np.inf)
 
 
 def _percentiles_inf(x: np.ndarray[Any, Any]) -> dict[str, float | None]:
@@ -130,12 +145,12 @@ def format_table(summary: dict[str, Any]) -> str:
     """The per-law table printed at the end (and live, while the campaign runs)."""
     head = (
         f"{'law':6s} {'flights':>7s} {'complete':>9s} {'RMS med cm':>11s} {'p95 cm':>9s} "
-        f"{'max cm':>9s} {'TV thrust/s':>11s}"
+        f"{'max cm':>9s} {'TV thrust/s':>11s}   (RMS: true position error)"
     )
     lines = [head, "-" * len(head)]
     for law, e in summary.items():
         r = e["err_truth_rms_m"]
-        tv = e["tv_thrust_per_s_median"]
+        tv = e["thrust_tv_per_s_median"]
         lines.append(
             f"{law:6s} {e['flights']:7d} {100 * e['completion_rate']:8.1f}% "
             f"{_cm(r['median']):>11s} {_cm(r['p95']):>9s} {_cm(r['max']):>9s} "

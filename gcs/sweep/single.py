@@ -50,14 +50,27 @@ class RecordingLaw:
 
 @dataclass(frozen=True, eq=False)
 class SingleFlight:
-    """One flight flown alone: the closed-loop result, the truth at every control step."""
+    """One flight flown alone: the closed-loop result (with the truth at every control step,
+    `SimResult.truth_*`), its wall time, and every law step when recorded."""
 
     setup: FlightSetup
     result: SimResult
-    truth_pos_ned_m: np.ndarray[Any, Any]  # (n, 3)
-    truth_q_ned_frd: np.ndarray[Any, Any]  # (n, 4)
     wall_s: float
     steps: list[tuple[VehicleState, FlatOutput, LawStep]] | None = None
+
+    @property
+    def truth_pos_ned_m(self) -> np.ndarray[Any, Any]:
+        """(n, 3) true position at each control step (gcs.sim's record)."""
+        out = self.result.truth_pos_ned_m
+        assert out is not None  # LinkedSimulator exposes the truth
+        return out
+
+    @property
+    def truth_q_ned_frd(self) -> np.ndarray[Any, Any]:
+        """(n, 4) true attitude at each control step."""
+        out = self.result.truth_q_ned_frd
+        assert out is not None
+        return out
 
 
 def make_simulator(cfg: CampaignConfig, setup: FlightSetup) -> Simulator:
@@ -87,18 +100,14 @@ def fly_single(cfg: CampaignConfig, setup: FlightSetup, *, record: bool = False)
         duration_s=setup.duration_s,
     )
     wall = time.perf_counter() - t0
-    return SingleFlight(
-        setup,
-        result,
-        np.array(linked.truth_pos),
-        np.array(linked.truth_q),
-        wall,
-        law.steps if record else None,
-    )
+    return SingleFlight(setup, result, wall, law.steps if record else None)
 
 
-def metric_context(cfg: CampaignConfig, laws: list[ControlLaw], dt_s: float) -> MetricContext:
-    """The accumulators' context for a batch of flights of one law (one entry per flight)."""
+def metric_context(
+    cfg: CampaignConfig, laws: list[ControlLaw], dt_s: float, n_steps: int
+) -> MetricContext:
+    """The accumulators' context for a batch of flights of one law (one entry per flight;
+    `n_steps`: control steps of the longest)."""
     model = mission_of(cfg).vehicle_model
     limits = [law.limits for law in laws]  # type: ignore[attr-defined]
     return MetricContext(
@@ -110,22 +119,24 @@ def metric_context(cfg: CampaignConfig, laws: list[ControlLaw], dt_s: float) -> 
         max_collective_thrust_n=model.max_collective_thrust_n,
         max_torque_frd_nm=np.asarray(model.max_torque_frd_nm, dtype=float),
         fail_error_m=cfg.fail_error_m,
+        n_steps=n_steps,
     )
 
 
 def single_metrics(cfg: CampaignConfig, flight: SingleFlight) -> dict[str, float]:
     """The result columns of one flight (the same accumulators as the batched engine)."""
     r = flight.result
-    dt_ns, _ = control_steps(cfg, flight.setup.duration_s)
-    ms = MetricSet(metric_context(cfg, [flight.setup.law], dt_ns * 1e-9))
+    dt_ns, n = control_steps(cfg, flight.setup.duration_s)
+    ms = MetricSet(metric_context(cfg, [flight.setup.law], dt_ns * 1e-9, n))
     one = np.ones(1, dtype=bool)
+    truth_pos, truth_q = flight.truth_pos_ned_m, flight.truth_q_ned_frd
     for k in range(len(r)):
         ms.update(
             StepData(
                 t_s=float(r.t_s[k]),
                 active=one,
-                truth_pos_ned_m=flight.truth_pos_ned_m[k : k + 1],
-                truth_q_ned_frd=flight.truth_q_ned_frd[k : k + 1],
+                truth_pos_ned_m=truth_pos[k : k + 1],
+                truth_q_ned_frd=truth_q[k : k + 1],
                 est_pos_ned_m=r.pos_ned_m[k : k + 1],
                 ref_pos_ned_m=r.ref_pos_ned_m[k : k + 1],
                 thrust_n=r.thrust_n[k : k + 1],

@@ -56,6 +56,8 @@ def test_campaign_is_reproducible_and_writes_everything(mission: Path, tmp_path:
     doc = json.loads(a.stdout)
     assert set(doc["laws"]) == {"smc2", "smc4"}
     assert doc["campaign"]["flights"] == 6
+    assert doc["errors"].startswith("err_truth_*: true position")  # what the figures use
+    assert {"err_est_rms_m", "thrust_tv_per_s_median"} <= set(doc["laws"]["smc2"])
     b = gcs("sweep", *common, "--out", str(tmp_path / "b"), "--worst", "0", "--no-figures")
     assert b.returncode == 0, b.stderr
     assert "smc2" in b.stdout and "flights in" in b.stdout
@@ -79,11 +81,12 @@ def test_campaign_is_reproducible_and_writes_everything(mission: Path, tmp_path:
     assert [(r["law"], r["sample"], r["seed"]) for r in rc] == [
         (r["law"], r["sample"], r["seed"]) for r in ra
     ]
+    figures = ("err_", "tv_", "peak_", "thrust_tv", "attitude_tv", "high_freq")
     for x, y in zip(ra, rc, strict=True):
         for key in x:
-            if key.startswith(("err_", "tv_", "peak_")) and x[key] != "nan":
+            if key.startswith(figures) and x[key] != "nan":
                 assert float(y[key]) == pytest.approx(float(x[key]), rel=1e-9, abs=1e-9), key
-            elif not key.startswith(("err_", "tv_", "peak_")):
+            elif not key.startswith(figures):
                 assert x[key] == y[key], key
     for name in (
         "rms_distribution.png",

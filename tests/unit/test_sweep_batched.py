@@ -129,7 +129,8 @@ def test_transparent_link_is_todays_gcs_sim(hop: Path) -> None:
     )
     for name in ("pos_ned_m", "q_sp_ned_frd", "thrust_n", "t_s"):
         assert np.array_equal(getattr(bare, name), getattr(via, name))
-    assert len(wrapped.truth_pos) == n
+    assert via.truth_pos_ned_m is not None and len(via.truth_pos_ned_m) == n
+    assert np.array_equal(via.truth_pos_ned_m, bare.truth_pos_ned_m)
 
 
 def test_link_indices() -> None:
@@ -152,3 +153,26 @@ def test_hover_true_scales_attitude_thrust_by_the_true_mass(hop: Path) -> None:
     assert build_setup(cfg, "smc4", s).thrust_scale == 1.0
     (nominal,) = sample_space(parse_space("mass=+25%"), 1, 1)
     assert build_setup(cfg, "smc2", nominal).thrust_scale == 1.0
+
+
+def test_error_columns_are_gcs_sim_metrics_against_truth_and_estimate(hop: Path) -> None:
+    """The campaign's error columns mean what `gcs.sim.compute_metrics` reports for the same
+    flight (truth and estimate kept apart; with noise and delay they differ)."""
+    from gcs.sim import compute_metrics
+    from gcs.sweep.scenario import mission_of
+
+    cfg = _cfg(hop, "smc2")
+    (s,) = sample_space(parse_space("mass=+20%,noise=on,delay_ms=20"), 1, 3)
+    flight = fly_single(cfg, build_setup(cfg, "smc2", s))
+    cols = single_metrics(cfg, flight)
+    m = compute_metrics(flight.result, mission_of(cfg).vehicle_model)
+    for col, want in (
+        ("err_truth_rms_m", m.rms_pos_err_truth_m),
+        ("err_truth_max_m", m.max_pos_err_truth_m),
+        ("err_truth_final_m", m.final_pos_err_truth_m),
+        ("err_est_rms_m", m.rms_pos_err_est_m),
+        ("err_est_max_m", m.max_pos_err_m),
+        ("err_est_final_m", m.final_pos_err_m),
+    ):
+        assert cols[col] == pytest.approx(want, rel=1e-12), col
+    assert abs(cols["err_est_rms_m"] - cols["err_truth_rms_m"]) > 1e-4
