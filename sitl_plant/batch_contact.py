@@ -96,48 +96,70 @@ def ground_contact_many(
     s: Arr, cc: BatchContactCoeffs, prev: Arr | None = None, *, scalar_below: int | None = None
 ) -> Mask:
     """`ground_contact_f(s_i, cc_i, prev_i)` for every vehicle i: `s` (13, N) is changed in
-    place; whether the ground carries each vehicle (N,). Fewer than `scalar_below` (default
-    `SCALAR_BELOW`) vehicles near the ground go through the scalar solver one by one."""
-    if scalar_below is None:
-        scalar_below = SCALAR_BELOW
+    place; whether the ground carries each vehicle (N,). When fewer than `scalar_below` (default
+    `SCALAR_BELOW`) vehicles need the impulse solver, the scalar solver runs on each of them."""
+    below = SCALAR_BELOW if scalar_below is None else scalar_below
     n = s.shape[1]
     landed = np.zeros(n, dtype=bool)
     near = s[2] + cc.reach_m >= cc.ground_down_m
-    if not near.any():
+    if not np.count_nonzero(near):
         return landed
     idx = np.flatnonzero(near)
-    if idx.size < scalar_below:
-        for i in idx.tolist():
-            si = s[:, i].tolist()
-            pi = None if prev is None else prev[:, i].tolist()
-            landed[i] = ground_contact_f(si, cc.scalar[i], pi)
-            s[:, i] = si
-        return landed
     sub = s[:, idx]
-    c = cc.take(idx)
+    todo = idx
     if prev is not None:
         p = prev[:, idx]
         parked = _parked(p)
-        if parked.any():
-            stays = parked & _stays_parked(sub, p, c)
-            if stays.any():
+        if np.count_nonzero(parked):
+            stays = parked & _stays_parked(sub, p, cc.take(idx))
+            if np.count_nonzero(stays):
                 sub[0:3] = np.where(stays, p[0:3], sub[0:3])
                 sub[3:6] = np.where(stays, 0.0, sub[3:6])
                 sub[6:10] = np.where(stays, p[6:10], sub[6:10])
                 sub[10:13] = np.where(stays, 0.0, sub[10:13])
                 landed[idx[stays]] = True
-                rest = np.flatnonzero(~stays)
-                if rest.size == 0:
-                    s[:, idx] = sub
-                    return landed
-                part = sub[:, rest]
-                landed[idx[rest]] = _resolve(part, cc.take(idx[rest]))
-                sub[:, rest] = part
                 s[:, idx] = sub
-                return landed
-    landed[idx] = _resolve(sub, c)
-    s[:, idx] = sub
+                todo = idx[~stays]
+    if todo.size == 0:
+        return landed
+    part = s[:, todo]
+    hit = todo[_touching(part, cc.take(todo))]
+    if hit.size < below:
+        for i in hit.tolist():
+            si = s[:, i].tolist()
+            pi = None if prev is None else prev[:, i].tolist()
+            landed[i] = ground_contact_f(si, cc.scalar[i], pi)
+            s[:, i] = si
+        return landed
+    part = s[:, hit]
+    landed[hit] = _resolve(part, cc.take(hit))
+    s[:, hit] = part
     return landed
+
+
+def _rotation(s: Arr) -> tuple[Arr, ...]:
+    """R(q) of `physics.ground_contact_f`, row by row (r00, r01, ..., r22)."""
+    qw, qx, qy, qz = s[6], s[7], s[8], s[9]
+    return (
+        1.0 - 2.0 * (qy * qy + qz * qz),
+        2.0 * (qx * qy - qw * qz),
+        2.0 * (qx * qz + qw * qy),
+        2.0 * (qx * qy + qw * qz),
+        1.0 - 2.0 * (qx * qx + qz * qz),
+        2.0 * (qy * qz - qw * qx),
+        2.0 * (qx * qz - qw * qy),
+        2.0 * (qy * qz + qw * qx),
+        1.0 - 2.0 * (qx * qx + qy * qy),
+    )
+
+
+def _touching(s: Arr, cc: _Sub) -> Mask:
+    """Some contact point is at or below the ground (the scalar solver's `d >= 0.0`)."""
+    _, _, _, _, _, _, r20, r21, r22 = _rotation(s)
+    out = np.zeros(s.shape[1], dtype=bool)
+    for bx, by, bz in cc.points:
+        out |= s[2] + (r20 * bx + r21 * by + r22 * bz) - cc.ground_down_m >= 0.0
+    return out
 
 
 def _parked(p: Arr) -> Mask:
@@ -179,16 +201,8 @@ def _stays_parked(s: Arr, prev: Arr, cc: _Sub) -> Mask:
 def _resolve(s: Arr, cc: _Sub) -> Mask:
     """The general path of `ground_contact_f` (after the in-flight and parked tests) for the
     M vehicles of `s` (13, M), in place; supported (M,)."""
-    qw, qx, qy, qz = s[6].copy(), s[7].copy(), s[8].copy(), s[9].copy()
-    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r01 = 2.0 * (qx * qy - qw * qz)
-    r02 = 2.0 * (qx * qz + qw * qy)
-    r10 = 2.0 * (qx * qy + qw * qz)
-    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r12 = 2.0 * (qy * qz - qw * qx)
-    r20 = 2.0 * (qx * qz - qw * qy)
-    r21 = 2.0 * (qy * qz + qw * qx)
-    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    qw, qz = s[6].copy(), s[9].copy()
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(s)
     contacts: list[tuple[Mask, Arr, Arr, Arr]] = []  # (touching, world lever arm x, y, z)
     depth = np.zeros(s.shape[1])
     count = np.zeros(s.shape[1], dtype=np.int64)
@@ -218,7 +232,7 @@ def _resolve(s: Arr, cc: _Sub) -> Mask:
     p, q, r = s[10], s[11], s[12]
     st = np.array([s[3], s[4], s[5], r00 * p + r01 * q + r02 * r, r10 * p + r11 * q + r12 * r,
                    r20 * p + r21 * q + r22 * r])  # fmt: skip
-    _solve_contacts(st, contacts, inv, cc, has)
+    _solve_contacts(st, _slots(contacts, count), inv, cc, has)
     _, _, vd, wn, we, wd = st
     supported = np.zeros(s.shape[1], dtype=bool)
     for touch, rx, ry, _ in contacts:
@@ -247,89 +261,154 @@ def _resolve(s: Arr, cc: _Sub) -> Mask:
     return supported & has
 
 
-def _solve_contacts(
-    st: Arr,
-    contacts: list[tuple[Mask, Arr, Arr, Arr]],
-    inv: tuple[Arr, Arr, Arr, Arr, Arr, Arr],
-    cc: _Sub,
-    active: Mask,
-) -> None:
-    """`physics._solve_contacts` on st = [v_ned, omega_ned] (6, M), in place.
+def _slots(
+    contacts: list[tuple[Mask, Arr, Arr, Arr]], count: Any
+) -> list[tuple[Mask, Arr, Arr, Arr]]:
+    """The contacts re-packed by rank: slot j holds each vehicle's j-th touching point (the
+    scalar solver's `contacts[j]`, in the same order), so a vehicle on one foot is swept once
+    per axis whichever foot it is, not once per point that any vehicle touches."""
+    if len(contacts) == 1:
+        return contacts
+    touch = np.array([c[0] for c in contacts])  # (points, M)
+    arms = np.array([c[1:] for c in contacts])  # (points, 3, M)
+    rank = np.cumsum(touch, axis=0) - 1
+    cols = np.arange(touch.shape[1])
+    out = []
+    for j in range(int(count.max())):
+        at = np.argmax(touch & (rank == j), axis=0)  # the point index of slot j
+        r = arms[at, :, cols]  # (M, 3)
+        out.append((count > j, r[:, 0], r[:, 1], r[:, 2]))
+    return out
 
-    Point by point in the scalar order, the normal impulse then the two friction impulses; a
-    vehicle takes part in a point's update only where that point touches and the impulse
-    changes, and leaves the sweeps once its own convergence test passes."""
-    i00, i01, i02, i11, i12, i22 = inv
-    im, mu = cc.inv_mass, cc.friction
-    zero = np.zeros(st.shape[1])
-    acc = [[zero, zero, zero] for _ in contacts]
-    eff = []
-    for _, rx, ry, rz in contacts:
+
+class _Slot:
+    """One contact slot's solver data, for the vehicles that have that slot (`members`, indices
+    into the solver's columns; all of them for slot 0): world lever arm, inverse effective
+    masses, accumulated impulses, the vehicles' coefficients, and the products with the
+    literal 0.0 the scalar update forms for the two zero impulse components."""
+
+    def __init__(
+        self,
+        touch: Mask,
+        r: tuple[Arr, Arr, Arr],
+        inv: tuple[Arr, ...],
+        im: Arr,
+        mu: Arr,
+    ) -> None:
+        self.full = bool(touch.all())
+        m = slice(None) if self.full else np.flatnonzero(touch)
+        self.members = m
+        rx, ry, rz = (x[m] for x in r)
+        i00, i01, i02, i11, i12, i22 = (x[m] for x in inv)
+        im = im[m]
+        self.rx, self.ry, self.rz = rx, ry, rz
         kd = im + i00 * ry * ry - 2.0 * i01 * ry * rx + i11 * rx * rx
         kn = im + i11 * rz * rz - 2.0 * i12 * rz * ry + i22 * ry * ry
         ke = im + i00 * rz * rz - 2.0 * i02 * rz * rx + i22 * rx * rx
         with np.errstate(divide="ignore"):
-            eff.append((1.0 / kd, 1.0 / kn, 1.0 / ke))
-    # Rows of R^-1 applied to a torque, in the order the scalar adds them.
-    rows = (np.array([i00, i01, i02]), np.array([i01, i11, i12]), np.array([i02, i12, i22]))
-    active = active.copy()
+            self.eff = (1.0 / kn, 1.0 / ke, 1.0 / kd)  # by axis: north, east, down
+        self.acc = [np.zeros(rx.shape[0]) for _ in range(3)]  # by axis, updated in place
+        self.rx0, self.ry0, self.rz0 = rx * 0.0, ry * 0.0, rz * 0.0
+        self.im, self.imz, self.mu = im, im * 0.0, mu[m]
+        # Columns of R^-1 (a torque's effect on the world rates), in the scalar's order.
+        self.inv_cols = [np.array(c) for c in ((i00, i01, i02), (i01, i11, i12), (i02, i12, i22))]
+        # The one torque component that has no impulse in it, times its column, per axis:
+        # down: tz = rx 0 - ry 0; north: tx = ry 0 - rz 0; east: ty = rz 0 - rx 0.
+        c0, c1, c2 = self.inv_cols
+        self.fixed = (
+            c0 * (self.ry0 - self.rz0),
+            c1 * (self.rz0 - self.rx0),
+            c2 * (self.rx0 - self.ry0),
+        )
+
+
+def _solve_contacts(
+    st: Arr,
+    slots: list[tuple[Mask, Arr, Arr, Arr]],
+    inv: tuple[Arr, Arr, Arr, Arr, Arr, Arr],
+    cc: _Sub,
+    active: Mask,
+) -> None:
+    """`physics._solve_contacts` on st = [v_ned, omega_ned] (6, M), in place (every vehicle
+    has at least one contact: `active` is all true).
+
+    Slot by slot in the scalar order, the normal impulse then the two friction impulses; a
+    vehicle takes part in an update only where it has that slot, is still iterating and the
+    impulse changes, and leaves the sweeps once its own convergence test passes."""
+    work = [_Slot(t, (rx, ry, rz), inv, cc.inv_mass, cc.friction) for t, rx, ry, rz in slots]
+    live = active.copy()
     for _ in range(CONTACT_ITERATIONS):
-        change = zero
-        for k, (touch, rx, ry, rz) in enumerate(contacts):
-            live = touch & active
-            if not live.any():
+        change = np.zeros(st.shape[1])
+        for sl in work:
+            m = sl.members
+            loc, lv, ch = (st, live, change) if sl.full else (st[:, m], live[m], change[m])
+            if not np.count_nonzero(lv):
                 continue
-            jacc = acc[k]
-            md, mn, me = eff[k]
             for axis in (2, 0, 1):
-                vn, ve, vd, wn, we, wd = st
-                if axis == 2:
-                    new = _pmax(0.0, jacc[2] + (vd + wn * ry - we * rx) * md)
-                elif axis == 0:
-                    lim = mu * jacc[2]
-                    new = _pmin(lim, _pmax(-lim, jacc[0] + (vn + we * rz - wd * ry) * mn))
-                else:
-                    lim = mu * jacc[2]
-                    new = _pmin(lim, _pmax(-lim, jacc[1] + (ve + wd * rx - wn * rz) * me))
-                dj = new - jacc[axis]
-                upd = live & (dj != 0.0)
-                if not upd.any():
-                    continue
-                jacc[axis] = np.where(upd, new, jacc[axis])
-                adj = np.abs(dj)
-                change = np.where(upd & (adj > change), adj, change)
-                _apply_impulse(st, upd, -dj, axis, rx, ry, rz, im, rows)
-        amax = acc[0][2]
-        for jacc in acc[1:]:
-            amax = _pmax(amax, jacc[2])
-        active &= ~(change <= _CONTACT_TOL * amax)
-        if not active.any():
+                ch = _impulse(loc, sl, axis, lv, ch)
+            if sl.full:
+                change = ch
+            else:
+                st[:, m] = loc
+                change[m] = ch
+        amax = work[0].acc[2].copy()
+        for sl in work[1:]:
+            amax[sl.members] = _pmax(amax[sl.members], sl.acc[2])
+        live &= ~(change <= _CONTACT_TOL * amax)
+        if not np.count_nonzero(live):
             break
 
 
-def _apply_impulse(
-    st: Arr,
-    upd: Mask,
-    impulse: Arr,
-    axis: int,
-    rx: Arr,
-    ry: Arr,
-    rz: Arr,
-    im: Arr,
-    rows: tuple[Arr, Arr, Arr],
-) -> None:
-    """The scalar solver's velocity update for an impulse along `axis` (0 north, 1 east,
-    2 down) at lever arm r, where `upd`: the same expressions with the other two components
-    the literal 0.0 the scalar code uses."""
-    px = impulse if axis == 0 else 0.0
-    py = impulse if axis == 1 else 0.0
-    pz = impulse if axis == 2 else 0.0
-    tx = ry * pz - rz * py
-    ty = rz * px - rx * pz
-    tz = rx * py - ry * px
-    new = np.empty_like(st)
-    new[0] = st[0] + im * px
-    new[1] = st[1] + im * py
-    new[2] = st[2] + im * pz
-    new[3:6] = st[3:6] + rows[0] * tx + rows[1] * ty + rows[2] * tz
-    st[:] = np.where(upd, new, st)
+def _impulse(st: Arr, sl: _Slot, axis: int, live: Mask, change: Arr) -> Arr:
+    """One impulse of the scalar sweep (normal or friction, at slot `sl`) for the vehicles
+    where it applies; `st` updated in place, the new `change` returned.
+
+    The velocity update is the scalar's `st[i] = v + im * p_i`, `st[3 + i] = w_i + I_i0 tx +
+    I_i1 ty + I_i2 tz` with the torque `r x p`; for the two zero components of p the products
+    with 0.0 are the precomputed `r*0`, `im*0` (the same bits as forming them)."""
+    vn, ve, vd, wn, we, wd = st
+    rx, ry, rz = sl.rx, sl.ry, sl.rz
+    jacc = sl.acc
+    if axis == 2:
+        new = _pmax(0.0, jacc[2] + (vd + wn * ry - we * rx) * sl.eff[2])
+    elif axis == 0:
+        lim = sl.mu * jacc[2]
+        new = _pmin(lim, _pmax(-lim, jacc[0] + (vn + we * rz - wd * ry) * sl.eff[0]))
+    else:
+        lim = sl.mu * jacc[2]
+        new = _pmin(lim, _pmax(-lim, jacc[1] + (ve + wd * rx - wn * rz) * sl.eff[1]))
+    dj = new - jacc[axis]
+    upd = live & (dj != 0.0)
+    if not np.count_nonzero(upd):
+        return change
+    np.copyto(jacc[axis], new, where=upd)
+    adj = np.abs(dj)
+    np.copyto(change, adj, where=upd & (adj > change))
+    p = -dj
+    im, imz = sl.im, sl.imz
+    c0, c1, c2 = sl.inv_cols
+    out = np.empty_like(st)
+    w = out[3:6]
+    if axis == 2:  # p = (0, 0, p): torque (ry p - rz 0, rz 0 - rx p, rx 0 - ry 0)
+        np.add(vn, imz, out=out[0])
+        np.add(ve, imz, out=out[1])
+        np.add(vd, im * p, out=out[2])
+        np.add(st[3:6], c0 * (ry * p - sl.rz0), out=w)
+        w += c1 * (sl.rz0 - rx * p)
+        w += sl.fixed[2]
+    elif axis == 0:  # p = (p, 0, 0): torque (ry 0 - rz 0, rz p - rx 0, rx 0 - ry p)
+        np.add(vn, im * p, out=out[0])
+        np.add(ve, imz, out=out[1])
+        np.add(vd, imz, out=out[2])
+        np.add(st[3:6], sl.fixed[0], out=w)
+        w += c1 * (rz * p - sl.rx0)
+        w += c2 * (sl.rx0 - ry * p)
+    else:  # p = (0, p, 0): torque (ry 0 - rz p, rz 0 - rx 0, rx p - ry 0)
+        np.add(vn, imz, out=out[0])
+        np.add(ve, im * p, out=out[1])
+        np.add(vd, imz, out=out[2])
+        np.add(st[3:6], c0 * (sl.ry0 - rz * p), out=w)
+        w += sl.fixed[1]
+        w += c2 * (rx * p - sl.ry0)
+    np.copyto(st, out, where=upd)
+    return change
