@@ -41,6 +41,7 @@ def run(argv: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
         ["gcs", "plan", "--help"],
         ["gcs", "replay", "--help"],
         ["gcs", "paper", "--help"],
+        ["gcs", "sweep", "--help"],
         ["gcs", "bench", "--help"],
         ["sitl-plant", "--help"],
     ],
@@ -61,7 +62,7 @@ def test_help_exits_0_and_shows_an_example(argv: list[str], tmp_path: Path) -> N
 
 def test_gcs_help_lists_every_subcommand(tmp_path: Path) -> None:
     text = run(["gcs", "--help"], tmp_path).stdout
-    for name in ("fly", "plan", "replay", "paper", "bench"):
+    for name in ("fly", "plan", "replay", "paper", "sweep", "bench"):
         assert f"    {name} " in text, name
 
 
@@ -75,7 +76,7 @@ def assert_one_line_error(p: subprocess.CompletedProcess[str], prog: str, *names
         assert name in err, (name, err)
 
 
-@pytest.mark.parametrize("command", ["fly", "plan"])
+@pytest.mark.parametrize("command", ["fly", "plan", "sweep"])
 def test_missing_mission_file_is_one_line_and_exit_2(command: str, tmp_path: Path) -> None:
     p = run(["gcs", command, "no/such/mission.toml"], tmp_path)
     assert_one_line_error(p, f"gcs {command}", "no/such/mission.toml")
