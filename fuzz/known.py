@@ -29,15 +29,6 @@ KNOWN_FINDINGS: tuple[KnownFinding, ...] = (
         test="tests/unit/test_fuzz_link.py::test_far_future_odometry_does_not_latch_the_tracker",
     ),
     KnownFinding(
-        id="reemit-deep-json-recursion",
-        where="gcs/flightlog/replay.py vehicle_frames",
-        what="a /mavlink/raw message nested deeper than the recursion limit raises RecursionError "
-        "out of json.loads (only ValueError and friends are caught); `gcs replay --to` turns it "
-        "into a one-line error (gcs/commands/replay.py) but gives up on the whole log",
-        markers=("vehicle_frames", "RecursionError"),
-        test="tests/unit/test_untrusted_mcap.py::test_vehicle_frames_skips_a_deeply_nested_message",
-    ),
-    KnownFinding(
         id="position-target-ignored-field-warning",
         where="sitl_plant/personality/base.py Personality._position_target_common",
         what="SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_BODY_NED rotates the velocity and "

@@ -75,8 +75,8 @@ def vehicle_frames(log: LogReadResult) -> list[tuple[int, bytes]]:
             d = json.loads(m.data)
             if d.get("direction") == vehicle_direction:
                 out.append((m.log_time_ns, base64.b64decode(d["frame_b64"], validate=True)))
-        except (ValueError, KeyError, TypeError, AttributeError, binascii.Error):
-            continue
+        except (ValueError, KeyError, TypeError, AttributeError, binascii.Error, RecursionError):
+            continue  # not a frame record (RecursionError: a hostile, deeply nested message)
     return out
 
 

@@ -92,9 +92,11 @@ def _step_fields(
 
 
 def _loads(data: bytes) -> Any:
+    """One JSON message, or None for anything unreadable (a log may come from anyone: nesting
+    past the recursion limit raises RecursionError, not ValueError)."""
     try:
         return _scan_once(data.decode("utf-8"), 0)[0]
-    except (ValueError, StopIteration):
+    except (ValueError, StopIteration, RecursionError):
         return None
 
 
@@ -113,11 +115,13 @@ def _raw_head(data: bytes) -> tuple[str, str, int, int, int] | None:
             int(d["compid"]),
             int(d["seq"]),
         )
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):  # int(Infinity) overflows
         return None
 
 
 def _stats_ms(x: np.ndarray) -> dict[str, float]:
+    """Mean/p50/p99/max in ms of the finite durations (a logged NaN/Infinity is no duration)."""
+    x = x[np.isfinite(x)]
     if x.size == 0:
         return {}
     return {

@@ -153,30 +153,22 @@ def test_files_past_the_size_bound_and_special_files_are_refused(
         assert code == 2 and out == "" and err.count("\n") == 1 and says in err, err
 
 
-def test_deeply_nested_json_is_a_one_line_error(tmp_path: Path, capsys: Any) -> None:
+def test_deeply_nested_json_is_skipped_not_fatal(tmp_path: Path, capsys: Any) -> None:
+    """One hostile message (nested past the recursion limit) is skipped: the rest of the log is
+    still summarised and re-emitted, quietly."""
     path = tmp_path / "deep.mcap"
     path.write_bytes(_raw_log(sch.TOPIC_MAVLINK_RAW, [b"[" * 100_000 + b"]" * 100_000]))
-    for extra in ((), ("--to", "udpout:127.0.0.1:9", "--speed", "1000")):
-        code, _, err = _replay(path, capsys, *extra)
-        assert code == 2 and err.count("\n") == 1 and "nested too deeply" in err, err
+    code, _, err = _replay(path, capsys)
+    assert code == 0 and "Traceback" not in err, err
+    code, _, err = _replay(path, capsys, "--to", "udpout:127.0.0.1:9", "--speed", "1000")
+    assert code == 2 and err.count("\n") == 1 and "no received MAVLink frames" in err, err
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gcs/flightlog/summary.py _loads catches ValueError and StopIteration, not the "
-    "RecursionError json raises for nesting past the recursion limit: one such message stops "
-    "the whole summary (gcs replay reports it in one line, gcs/commands/replay.py)",
-)
 def test_summary_skips_a_deeply_nested_message() -> None:
     log = read_log(_raw_log(sch.TOPIC_MAVLINK_RAW, [b"[" * 100_000 + b"]" * 100_000]))
     assert summarize(log)["link"]["rx_frames"] == 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gcs/flightlog/replay.py vehicle_frames catches ValueError, KeyError, TypeError, "
-    "AttributeError and binascii.Error, not the RecursionError of a deeply nested message",
-)
 def test_vehicle_frames_skips_a_deeply_nested_message() -> None:
     log = read_log(_raw_log(sch.TOPIC_MAVLINK_RAW, [b"[" * 100_000 + b"]" * 100_000]))
     assert vehicle_frames(log) == []
@@ -192,33 +184,24 @@ def _step(compute_time: str) -> bytes:
 _INF_SYSID = b'{"direction":"in","type":"HEARTBEAT","sysid":Infinity,"compid":1,"seq":0}'
 
 
-def test_out_of_range_numbers_are_one_line_errors_or_nulls(tmp_path: Path, capsys: Any) -> None:
+def test_out_of_range_numbers_are_skipped_or_ignored(tmp_path: Path, capsys: Any) -> None:
+    """A frame record whose sysid is Infinity is no frame; a logged Infinity compute time is no
+    duration: the statistics are those of the finite ones."""
     path = tmp_path / "inf.mcap"
     path.write_bytes(_raw_log(sch.TOPIC_MAVLINK_RAW, [_INF_SYSID]))
     code, _, err = _replay(path, capsys)
-    assert code == 2 and err.count("\n") == 1 and "out of range" in err, err
+    assert code == 0 and "Traceback" not in err, err
     path.write_bytes(_raw_log(sch.TOPIC_STEP, [_step("Infinity"), _step("0.001")]))
     code, out, err = _replay(path, capsys, "--json")
     assert code == 0 and err == "", err
-    assert json.loads(out)["summary"]["control_loop"]["compute_time_ms"]["p99"] is None
+    assert json.loads(out)["summary"]["control_loop"]["compute_time_ms"]["p99"] == 1.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gcs/flightlog/summary.py _raw_head catches KeyError, TypeError and ValueError, not "
-    "the OverflowError of int(Infinity) (a JSON token Python's json accepts)",
-)
 def test_summary_skips_a_raw_frame_with_an_infinite_sysid() -> None:
     log = read_log(_raw_log(sch.TOPIC_MAVLINK_RAW, [_INF_SYSID]))
     assert summarize(log)["link"]["rx_frames"] == 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gcs/flightlog/summary.py _stats_ms takes percentiles of compute times that may be "
-    "inf (a logged Infinity): numpy warns 'invalid value encountered in subtract' (an error "
-    "under -W error; gcs replay silences it with np.errstate)",
-)
 def test_summary_of_an_infinite_compute_time_is_quiet() -> None:
     log = read_log(_raw_log(sch.TOPIC_STEP, [_step("Infinity"), _step("0.001")]))
     assert summarize(log)["control_loop"]["steps"] == 2
