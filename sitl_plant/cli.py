@@ -63,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write every MAVLink frame and the true state to an MCAP file")  # fmt: skip
     p.add_argument("--log-rate", type=float, default=50.0, metavar="HZ",
                    help="truth samples per vehicle second in --log (default 50)")  # fmt: skip
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (mode 0600; 64 hex digits or a passphrase): "
+                   "sign everything, accept unsigned only what the autopilot does")  # fmt: skip
     h = p.add_argument_group("how hard the vehicle is (defaults: as the real autopilots)")
     h.add_argument("--uptime", type=float, default=None, metavar="S",
                    help="vehicle clock at start, s since boot (default: from --seed, "
@@ -222,6 +225,7 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         hover_param=args.hover_param,
         estimator_error=args.estimator_error,
         battery_sag_pct_per_min=args.battery_sag,
+        signing_key_file=args.signing_key,
     )
 
 

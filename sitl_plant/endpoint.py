@@ -38,6 +38,7 @@ from sitl_plant.environment import NoiseConfig, WindConfig
 from sitl_plant.estimator import Estimator, EstimatorConfig
 from sitl_plant.lifecycle import StopSignals, die_with_parent
 from sitl_plant.link_impairment import ImpairedLink, ImpairmentConfig
+from sitl_plant.link_signing import EmulatorSigning
 from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.personality import PERSONALITIES, Personality
 from sitl_plant.personality.base import TICK_MESSAGES, emulator_param_specs
@@ -46,6 +47,7 @@ from sitl_plant.simulator import Simulator
 from sitl_plant.vehicle_clock import RealtimeClock
 
 if TYPE_CHECKING:
+    from mavlink_signing import SigningKey
     from sitl_plant.truth_log import TruthLog
 
 DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
@@ -119,6 +121,9 @@ class EmulatorConfig:
     # off, ArduCopter/motors.cpp); None = ARMING_DELAY_DEFAULT_S (2 s; PX4 has none: 0 only).
     arming_delay_s: float | None = None
     battery_sag_pct_per_min: float = 0.0  # thrust per command lost per armed minute
+    # MAVLink 2 signing key file (sitl_plant/link_signing.py); None: no key until SETUP_SIGNING.
+    # Only the path is kept here (this config goes into the log's metadata), never the key.
+    signing_key_file: str | None = None
 
     def __post_init__(self) -> None:
         if self.autopilot not in PERSONALITIES:
@@ -220,8 +225,9 @@ class _Transport:
         bound_port = self.sock.getsockname()[1] if self.scheme != "udpout" else port
         self.url = f"{self.scheme}:{host}:{bound_port}"
 
-    def poll(self, timeout_s: float) -> list[bytes]:
-        chunks: list[bytes] = []
+    def poll(self, timeout_s: float) -> list[tuple[bytes, tuple[str, int] | None]]:
+        """(datagram or TCP chunk, its sender for udpin, else None) received within timeout."""
+        chunks: list[tuple[bytes, tuple[str, int] | None]] = []
         for key, _ in self.sel.select(max(0.0, timeout_s)):
             sock = key.fileobj
             assert isinstance(sock, socket.socket)
@@ -251,8 +257,16 @@ class _Transport:
                 self._client.close()
             self._client = None
 
-    def _drain(self, sock: socket.socket, chunks: list[bytes]) -> None:
+    def adopt(self, addr: tuple[str, int] | None) -> None:
+        """udpin: answer `addr` from now on (the sender of an accepted datagram)."""
+        if addr is not None and self.scheme == "udpin":
+            self._peer = addr
+
+    def _drain(
+        self, sock: socket.socket, chunks: list[tuple[bytes, tuple[str, int] | None]]
+    ) -> None:
         for _ in range(1000):
+            addr: tuple[str, int] | None = None
             try:
                 if self.scheme == "tcpin":
                     data = sock.recv(65536)
@@ -261,15 +275,13 @@ class _Transport:
                         return
                 else:
                     data, addr = sock.recvfrom(65536)
-                    if self.scheme == "udpin":
-                        self._peer = addr
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
                 if self.scheme == "tcpin":
                     self._close_client()
                 return  # e.g. ICMP port unreachable surfacing on UDP: keep serving
-            chunks.append(data)
+            chunks.append((data, addr))
 
     def send(self, data: bytes) -> None:
         try:
@@ -313,6 +325,7 @@ class EndpointStats:
     lockstep_steps: int = 0
     realtime_rebases: int = 0  # real time: stalls longer than REALTIME_REBASE_S (clock held)
     realtime_max_behind_ns: int = 0  # real time: the largest backlog seen (vehicle ns)
+    refused_frames: int = 0  # signing on: unsigned / wrongly signed / replayed, dropped
 
 
 def build_truth(config: EmulatorConfig) -> tuple[PlantParams, float, float]:
@@ -331,8 +344,11 @@ def build_truth(config: EmulatorConfig) -> tuple[PlantParams, float, float]:
 class Emulator:
     """The built-in vehicle: `start()` (background thread), `run()` (blocking), `stop()`."""
 
-    def __init__(self, config: EmulatorConfig) -> None:
+    def __init__(self, config: EmulatorConfig, signing_key: SigningKey | None = None) -> None:
+        """`signing_key`: in-process callers pass the key itself; otherwise it is read from
+        `config.signing_key_file` (if any)."""
         self.config = config
+        self.signing = _link_signing(config, signing_key)
         overrides = dict(config.params)
         self.truth, mass_pct, inertia_pct = build_truth(config)
         noise_on = bool(overrides.get("SIM_NOISE", 1.0 if config.noise else 0.0))
@@ -426,7 +442,12 @@ class Emulator:
 
     def ready_line(self) -> str:
         clock = "lockstep" if self.config.lockstep else f"real time x{self.config.speed:g}"
-        return f"sitl-plant: listening on {self.listen_url} ({self.config.autopilot}, {clock})"
+        key = self.signing.key_fingerprint
+        signing = "" if key is None else f", signing key {key}"  # a fingerprint, not the key
+        return (
+            f"sitl-plant: listening on {self.listen_url} ({self.config.autopilot}, {clock}"
+            f"{signing})"
+        )
 
     def start(self) -> str:
         """Bind, then serve in a daemon thread; returns the bound URL."""
@@ -567,13 +588,11 @@ class Emulator:
         assert self._transport is not None
         last_activity = time.monotonic()
         while not self._stopping():
-            chunks = self._transport.poll(0.05)
-            for chunk in chunks:
-                self._receive_chunk(chunk)
+            accepted = self._receive_all(self._transport.poll(0.05))
             if self._log is not None:
                 self._log.maybe_flush(self.stats.lockstep_steps)
             now = time.monotonic()
-            if chunks:
+            if accepted:  # refused frames (signing) are not a live client
                 last_activity = now
             elif now - last_activity >= 1.0:
                 # Idle: vehicle time stands still, so keep the link alive on the wall clock.
@@ -604,13 +623,11 @@ class Emulator:
                 self._advance_to(min(target, self.t_ns + CATCH_UP_SLICE_NS))
                 self._flush()
                 if self.t_ns < target:
-                    for chunk in self._transport.poll(0.0):
-                        self._receive_chunk(chunk)
+                    self._receive_all(self._transport.poll(0.0))
             self._flush()
             nxt = self._next_event_ns()
             wait_s = (clock.wall_ns_for(nxt) - time.monotonic_ns()) * 1e-9
-            for chunk in self._transport.poll(min(max(wait_s, 0.0), 0.02)):
-                self._receive_chunk(chunk)
+            self._receive_all(self._transport.poll(min(max(wait_s, 0.0), 0.02)))
             if self._log is not None:
                 self._log.maybe_flush()
 
@@ -648,24 +665,40 @@ class Emulator:
         self._flush()
 
     def inject(self, msg: Any) -> None:
-        """In-process use: handle `msg` as if the GCS (sysid 255) had sent it on the link."""
+        """In-process use: handle `msg` as if the GCS (sysid 255) had sent it on the link
+        (unsigned: with a signing key set, only what the autopilot accepts unsigned acts)."""
         self._receive_chunk(msg.pack(self._gcs_packer))
         self._gcs_packer.seq = (self._gcs_packer.seq + 1) % 256
 
     # ---------------------------------------------------------------- receive path
-    def _receive_chunk(self, chunk: bytes) -> None:
+    def _receive_all(self, chunks: list[tuple[bytes, tuple[str, int] | None]]) -> int:
+        """Handle received chunks; a udpin sender becomes the peer once it sent something
+        accepted (with signing on, an unsigned sender cannot take the downlink over)."""
+        accepted = 0
+        for chunk, addr in chunks:
+            n = self._receive_chunk(chunk)
+            if n or not self.signing.active:
+                assert self._transport is not None
+                self._transport.adopt(addr)
+            accepted += n
+        return accepted
+
+    def _receive_chunk(self, chunk: bytes) -> int:
+        """Parse and handle one chunk; returns how many messages were accepted."""
         try:
             msgs = self._in.parse_buffer(chunk) or []
         except Exception:
             self.stats.bad_packets += 1
             msgs = []
             self._reset_parser()
+        before = self.stats.received_messages
         for msg in msgs:
             try:
                 self._receive(msg)
             except Exception:
                 self.stats.handler_errors += 1
         self._flush()
+        return self.stats.received_messages - before
 
     def _reset_parser(self) -> None:
         self._in = mavlink.MAVLink(
@@ -674,11 +707,19 @@ class Emulator:
         self._in.robust_parsing = True
 
     def _receive(self, msg: Any) -> None:
+        """One parsed message: dropped if bad or refused by signing, else logged and handed
+        to the personality (through the uplink impairment); `received_messages` counts it."""
         name = msg.get_type()
         if name == "BAD_DATA" or name.startswith("UNKNOWN"):
             self.stats.bad_packets += 1
             return
+        if not self.signing.accept(bytes(msg.get_msgbuf())):
+            self.stats.refused_frames += 1
+            return
         self.stats.received_messages += 1
+        if name == "SETUP_SIGNING":  # never logged, never queued: its payload is the key
+            self._setup_signing(msg)
+            return
         if self._log is not None:
             self._log.frame("in", self.t_ns, msg.get_msgbuf())
         if self.config.lockstep and name == "HEARTBEAT":
@@ -690,6 +731,16 @@ class Emulator:
         if self.config.lockstep and name in LOCKSTEP_TICKS:
             self.stats.lockstep_steps += 1
             self._advance_to(self.t_ns + self.config.lockstep_period_ns)
+
+    def _setup_signing(self, msg: Any) -> None:
+        """SETUP_SIGNING (it got through the signature check): as the autopilot handles it;
+        no answer on the link (neither autopilot sends one), one line on stderr."""
+        if msg.target_system not in (0, self.config.sysid):
+            return
+        what = self.signing.handle_setup_signing(msg)
+        fingerprint = self.signing.key_fingerprint
+        shown = f" (key {fingerprint})" if fingerprint is not None and what == "key set" else ""
+        print(f"sitl-plant: SETUP_SIGNING: {what}{shown}", file=sys.stderr, flush=True)
 
     def _deliver_uplink(self) -> None:
         for msg in self.uplink.pop_due(self.t_ns):
@@ -708,7 +759,10 @@ class Emulator:
         if self.outgoing is not None:
             self.outgoing.extend(outbox)
         outbox.clear()
+        signing = self.signing.active
         for packet in self._collector.packets:
+            if signing:
+                packet = self.signing.sign(packet, _crc_extra(packet))
             self.downlink.submit(packet, self.t_ns, len(packet))
         self._collector.packets.clear()
 
@@ -782,6 +836,24 @@ def _startup_params(
     }
 
 
+def _link_signing(config: EmulatorConfig, key: SigningKey | None) -> EmulatorSigning:
+    """The link's signing state: `key`, else the configured key file, else none (yet)."""
+    if key is None and config.signing_key_file is not None:
+        from mavlink_signing import SigningKeyError, load_key_file
+
+        try:
+            key = load_key_file(config.signing_key_file)
+        except SigningKeyError as exc:
+            raise EmulatorError(f"--signing-key {exc}") from None
+    secure = config.listen.startswith("tcpin:")  # ArduPilot SITL's SERIAL0 (channel 0)
+    return EmulatorSigning(config.autopilot, key, secure_link=secure)
+
+
+def _crc_extra(packet: bytes) -> int:
+    """CRC_EXTRA of a packed MAVLink 2 frame's message (the emulator sends only known ones)."""
+    return int(mavlink.mavlink_map[int.from_bytes(packet[7:10], "little")].crc_extra)
+
+
 def _replace(cfg: ImpairmentConfig, **changes: Any) -> ImpairmentConfig:
     return replace(cfg, **changes)
 
@@ -812,5 +884,10 @@ def main_loop(config: EmulatorConfig) -> int:
     if signals.received is not None:
         log = f"; log {config.log_path} closed" if config.log_path is not None else ""
         print(f"sitl-plant: stopped by {signals.received}{log}", file=sys.stderr)
+    refused = emulator.signing.rejected
+    if refused:
+        reasons = ", ".join(f"{n} {why}" for why, n in refused.most_common())
+        print(f"sitl-plant: signing refused {sum(refused.values())} frames ({reasons})",
+              file=sys.stderr)  # fmt: skip
     sys.stdout.flush()
     return 0

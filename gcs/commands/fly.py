@@ -76,6 +76,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="give up (exit 3) when no vehicle answers within S seconds (default 10; > 0)",
     )
+    p.add_argument(
+        "--signing-key",
+        type=Path,
+        metavar="FILE",
+        help="MAVLink 2 signing key file "
+        "(mode 0600; 64 hex digits or a passphrase): sign all, accept only signed",
+    )
     _add_limits(p)
     _add_emulator(p)
 
@@ -190,6 +197,8 @@ def validate_options(args: argparse.Namespace) -> None:
         parse_connect_url(args.connect)
     if args.lockstep and args.connect and args.backend == "mavsdk":
         raise UserError("--lockstep needs the pymavlink backend (MAVSDK re-sends on its own)")
+    if args.signing_key is not None:  # checked before anything is written (exit 2)
+        _signing(args, args.backend != "mavsdk", "--signing-key needs the pymavlink backend")
 
 
 def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
@@ -318,8 +327,10 @@ def _fly_pymavlink(
     from gcs.flight.core import FlightCore
     from gcs.flight.pymavlink_port import PymavlinkPort
     from gcs.link import MavlinkLink, open_transport
+    from gcs.link.signing import open_signed
 
-    link = MavlinkLink(open_transport(url, args.connect_timeout), clock=clock)
+    transport = open_signed(open_transport(url, args.connect_timeout), _signing(args))
+    link = MavlinkLink(transport, clock=clock)
     try:
         port = PymavlinkPort(link, config, log, is_emulator=embedded)
         core = FlightCore(port, law, config.mission.vehicle_model, config, log)
@@ -370,13 +381,25 @@ def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str
             downlink=link,
             **LENIENT_SETTINGS,  # what today's flight core copes with (issue 12 lifts this)
         )
-        emulator = Emulator(cfg)
+        emulator = Emulator(cfg, signing_key=_signing(args))
     except (EmulatorError, ValueError) as exc:
         raise UserError(f"built-in emulator: {exc}") from None
     # lockstep: the emulator in its own process, so physics and the GCS do not share one GIL
     url = emulator.start_process() if args.lockstep else emulator.start()
     port = url.rpartition(":")[2]
     return emulator, f"udpout:127.0.0.1:{port}"
+
+
+def _signing(args: argparse.Namespace, allowed: bool = True, refusal: str = "") -> Any:
+    """The `--signing-key` key (None without the option); UserError (exit 2) when unusable."""
+    from gcs.errors import UserError
+    from gcs.link.signing import load_signing_key
+
+    if args.signing_key is None:
+        return None
+    if not allowed:
+        raise UserError(refusal)
+    return load_signing_key(args.signing_key)
 
 
 def _print_result(result: FlightResult, as_json: bool) -> None:
