@@ -349,6 +349,9 @@ class Emulator:
         `config.signing_key_file` (if any)."""
         self.config = config
         self.signing = _link_signing(config, signing_key)
+        self._signed_peer = False  # udpin: the peer was adopted on a verified frame
+        self._verified_seen = 0  # self.signing.verified when the last frame was handled
+        self._chunk_sender: tuple[str, int] | None = None  # udpin: who sent the chunk at hand
         overrides = dict(config.params)
         self.truth, mass_pct, inertia_pct = build_truth(config)
         noise_on = bool(overrides.get("SIM_NOISE", 1.0 if config.noise else 0.0))
@@ -672,16 +675,29 @@ class Emulator:
 
     # ---------------------------------------------------------------- receive path
     def _receive_all(self, chunks: list[tuple[bytes, tuple[str, int] | None]]) -> int:
-        """Handle received chunks; a udpin sender becomes the peer once it sent something
-        accepted (with signing on, an unsigned sender cannot take the downlink over)."""
+        """Handle received chunks (with their udpin senders); returns the accepted count."""
         accepted = 0
+        assert self._transport is not None
         for chunk, addr in chunks:
-            n = self._receive_chunk(chunk)
-            if n or not self.signing.active:
-                assert self._transport is not None
-                self._transport.adopt(addr)
-            accepted += n
+            if not self.signing.active:
+                self._transport.adopt(addr)  # the last sender is the peer
+            self._chunk_sender = addr
+            accepted += self._receive_chunk(chunk)
+        self._chunk_sender = None
         return accepted
+
+    def _adopt_sender(self) -> None:
+        """Signing on, a frame accepted: its udpin sender becomes the peer (the downlink's
+        address) if the frame's signature verified, or, until there is such a peer, whatever
+        was accepted (an allow-listed HEARTBEAT: a GCS with a wrong key then hears the signed
+        heartbeats and can say so). An unsigned sender cannot take a signed peer's place."""
+        verified = self.signing.verified > self._verified_seen
+        self._verified_seen = self.signing.verified
+        if self._chunk_sender is None or self._transport is None:
+            return
+        if verified or not self._signed_peer:
+            self._signed_peer = self._signed_peer or verified
+            self._transport.adopt(self._chunk_sender)
 
     def _receive_chunk(self, chunk: bytes) -> int:
         """Parse and handle one chunk; returns how many messages were accepted."""
@@ -713,9 +729,11 @@ class Emulator:
         if name == "BAD_DATA" or name.startswith("UNKNOWN"):
             self.stats.bad_packets += 1
             return
-        if not self.signing.accept(bytes(msg.get_msgbuf())):
-            self.stats.refused_frames += 1
-            return
+        if self.signing.active:
+            if not self.signing.accept(bytes(msg.get_msgbuf())):
+                self.stats.refused_frames += 1
+                return
+            self._adopt_sender()
         self.stats.received_messages += 1
         if name == "SETUP_SIGNING":  # never logged, never queued: its payload is the key
             self._setup_signing(msg)

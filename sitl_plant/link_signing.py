@@ -84,6 +84,7 @@ class EmulatorSigning:
         self.verifier: Verifier | None = None
         self.rejected: Counter[str] = Counter()  # reason -> frames dropped
         self.key_changes = 0
+        self.verified = 0  # frames whose signature verified (a udpin peer is adopted on one)
         if key is not None:
             self._activate(key, 0)
 
@@ -106,6 +107,9 @@ class EmulatorSigning:
         if self.verifier is None:
             return True
         verdict = self.verifier.check(frame, self._wall())
+        if verdict.reason == "signed":
+            self.verified += 1
+            return True
         if verdict.accepted or self.secure_link:
             return True
         self.rejected[verdict.reason] += 1

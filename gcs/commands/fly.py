@@ -326,8 +326,8 @@ def _fly_pymavlink(
 ) -> FlightResult:  # fmt: skip
     from gcs.flight.core import FlightCore
     from gcs.flight.pymavlink_port import PymavlinkPort
-    from gcs.link import MavlinkLink, open_transport
-    from gcs.link.signing import open_signed
+    from gcs.link import LinkError, MavlinkLink, open_transport
+    from gcs.link.signing import explain, open_signed
 
     transport = open_signed(open_transport(url, args.connect_timeout), _signing(args))
     link = MavlinkLink(transport, clock=clock)
@@ -335,6 +335,8 @@ def _fly_pymavlink(
         port = PymavlinkPort(link, config, log, is_emulator=embedded)
         core = FlightCore(port, law, config.mission.vehicle_model, config, log)
         return core.run(args.connect_timeout)
+    except LinkError as exc:  # a signing link: say when the key is the likely cause
+        raise explain(exc, transport) from None
     finally:
         link.close()
 

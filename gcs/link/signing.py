@@ -165,6 +165,20 @@ def diagnosis(rejected_heartbeats: Counter[str]) -> str:
     return f"no signed heartbeat from the vehicle: {hint} ({total} heartbeats refused: {reasons})"
 
 
+def explain(exc: LinkError, transport: Transport) -> LinkError:
+    """`exc` with the signing cause when a signing link never verified a frame and the
+    vehicle was not heard (a vehicle that did not adopt us: ArduPilot accepts no unsigned or
+    wrongly signed heartbeat on a telemetry link, so it never answers a GCS with a wrong key)."""
+    if not isinstance(transport, SigningTransport) or transport.accepted_signed:
+        return exc
+    if "no vehicle heartbeat" not in str(exc):
+        return exc
+    return LinkError(
+        "no signed heartbeat from the vehicle: check the signing key, and that the vehicle "
+        f"has it ({exc}; {sum(transport.rejected.values())} frames refused)"
+    )
+
+
 def load_signing_key(path: str | Path) -> SigningKey:
     """`--signing-key FILE` (format and 0600 rule: mavlink_signing.load_key_file); UserError
     (exit 2) with one line naming the file, never the key, when it cannot be used."""
