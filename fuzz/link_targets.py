@@ -329,6 +329,10 @@ class EmulatorTarget:
             chunk, n = self.factory.chunk(ch)
             self.emu._receive_chunk(chunk)
             frames += n
+        if self.emu.signing.active:
+            # a hostile SETUP_SIGNING set a key, as PX4 and ArduPilot let anyone do on a vehicle
+            # without one (sitl_plant/link_signing.py); the genuine sender here does not sign
+            self.emu.signing.disable()
         self._raise_errors()
         assert self.emu.outgoing is not None
         self.emu.outgoing.clear()

@@ -158,7 +158,10 @@ class Signer:
         self.timestamp = max(self.timestamp, timestamp)
 
     def next_timestamp(self, unix_s: float) -> int:
-        self.timestamp = max(self.timestamp + 1, timestamp_from_unix(unix_s))
+        """The next timestamp: the wall clock's, or one past the last. It stays at the 48-bit
+        maximum once there (a receiver then refuses the frames as replays; nothing raises)."""
+        ts = max(self.timestamp + 1, timestamp_from_unix(unix_s))
+        self.timestamp = min(ts, MAX_TIMESTAMP)
         return self.timestamp
 
     def sign(self, frame: bytes, crc_extra: int, unix_s: float) -> bytes:

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from mavlink_signing import Signer, SigningKey, Verifier
-from mavlink_signing.signing import NEW_STREAM_LIMIT_TICKS
+from mavlink_signing.signing import MAX_TIMESTAMP, NEW_STREAM_LIMIT_TICKS
 
 HEARTBEAT = 0
 RADIO_STATUS = 109
@@ -119,22 +119,27 @@ class EmulatorSigning:
         """Apply an accepted SETUP_SIGNING as the autopilot does; returns what happened
         ("key set", "signing off", "refused: ...")."""
         secret = bytes(msg.secret_key)
-        initial = int(msg.initial_timestamp)
+        initial = int(msg.initial_timestamp) & MAX_TIMESTAMP  # the 48 bits a frame carries
         blank = initial == 0 and not any(secret)
         if blank:
             frame = bytes(msg.get_msgbuf())
             signed = len(frame) > 2 and frame[0] == 0xFD and bool(frame[2] & _IFLAG_SIGNED)
             if self.autopilot == "px4" and self.active and not signed:
                 return "refused: a blank key must come signed"  # PX4 BLANK_KEY_REJECTED
-            self.signer = None
-            self.verifier = None
+            self.disable()
             self.key_changes += 1
             return "signing off"
         if len(secret) != 32:
             return "refused: the key is not 32 bytes"
-        self._activate(SigningKey(secret), initial + self.rules.start_offset_ticks)
+        start = min(initial + self.rules.start_offset_ticks, MAX_TIMESTAMP)
+        self._activate(SigningKey(secret), start)
         self.key_changes += 1
         return "key set"
+
+    def disable(self) -> None:
+        """Forget the key (signing off), as a blank-key SETUP_SIGNING would."""
+        self.signer = None
+        self.verifier = None
 
     def sign(self, packet: bytes, crc_extra: int) -> bytes:
         """`packet` signed (signing on), else unchanged."""

@@ -112,3 +112,13 @@ def test_a_blank_key_turns_signing_off() -> None:
         # a zero key with a non-zero timestamp is a key (both autopilots test both fields)
         assert signing.handle_setup_signing(_setup_msg(bytes(32), 5, None)) == "key set"
         assert signing.active
+
+
+def test_a_timestamp_past_48_bits_neither_raises_nor_wraps_back() -> None:
+    """Found by the emulator fuzz target: SETUP_SIGNING's initial_timestamp is a uint64, the
+    wire carries 48 bits; signing at the 48-bit maximum must not raise."""
+    signing = EmulatorSigning("ardupilot", None, wall_clock_unix_s=_wall)
+    assert signing.handle_setup_signing(_setup_msg(KEY.secret, (1 << 64) - 1)) == "key set"
+    first = signing.sign(_pack(HEARTBEAT), HEARTBEAT.crc_extra)
+    second = signing.sign(_pack(HEARTBEAT), HEARTBEAT.crc_extra)
+    assert first[-12:-6] == second[-12:-6] == b"\xff" * 6  # held at the maximum
