@@ -206,3 +206,25 @@ def test_a_key_file_others_can_read_is_refused(tmp_path: Path, command: str) -> 
     ]
     assert SECRET.hex() not in done.stderr + done.stdout
     assert not log.exists()  # refused before anything was written
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["sitl-plant", "--signing-key", "{missing}"], "cannot open signing key"),
+        (["gcs", "fly", "--signing-key", "{missing}"], "cannot open signing key"),
+        (["gcs", "fly", "--backend", "mavsdk", "--signing-key", "{key}"],
+         "--signing-key needs the pymavlink backend"),
+    ],
+)  # fmt: skip
+def test_unusable_signing_options_are_one_line_exit_2(
+    tmp_path: Path, argv: list[str], says: str
+) -> None:
+    key = _key_file(tmp_path, "key", SECRET)
+    args = [a.format(missing=tmp_path / "missing", key=key) for a in argv]
+    done = subprocess.run([str(BIN / args[0]), *args[1:], "--log", str(tmp_path / "x.mcap")],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0], done.stderr
+    assert not (tmp_path / "x.mcap").exists()
