@@ -324,9 +324,10 @@ def _fly_pymavlink(
     url: str, law: ControlLaw, config: FlightConfig, args: argparse.Namespace,
     log: FlightLogWriter, embedded: bool, clock: Clock,
 ) -> FlightResult:  # fmt: skip
+    from gcs.errors import UserError
     from gcs.flight.core import FlightCore
     from gcs.flight.pymavlink_port import PymavlinkPort
-    from gcs.link import LinkError, MavlinkLink, open_transport
+    from gcs.link import MavlinkLink, open_transport
     from gcs.link.signing import explain, open_signed
 
     transport = open_signed(open_transport(url, args.connect_timeout), _signing(args))
@@ -335,8 +336,8 @@ def _fly_pymavlink(
         port = PymavlinkPort(link, config, log, is_emulator=embedded)
         core = FlightCore(port, law, config.mission.vehicle_model, config, log)
         return core.run(args.connect_timeout)
-    except LinkError as exc:  # a signing link: say when the key is the likely cause
-        raise explain(exc, transport) from None
+    except UserError as exc:  # say when signing (a wrong or missing key) is the likely cause
+        raise explain(exc, transport, link.last_heartbeat) from None
     finally:
         link.close()
 

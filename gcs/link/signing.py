@@ -30,6 +30,7 @@ from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
 
+from gcs.errors import UserError
 from gcs.link.mavlink_ids import MAV_TYPE_GCS
 from gcs.link.transport import LinkError, Transport
 from mavlink_signing import (
@@ -165,13 +166,19 @@ def diagnosis(rejected_heartbeats: Counter[str]) -> str:
     return f"no signed heartbeat from the vehicle: {hint} ({total} heartbeats refused: {reasons})"
 
 
-def explain(exc: LinkError, transport: Transport) -> LinkError:
-    """`exc` with the signing cause when a signing link never verified a frame and the
-    vehicle was not heard (a vehicle that did not adopt us: ArduPilot accepts no unsigned or
-    wrongly signed heartbeat on a telemetry link, so it never answers a GCS with a wrong key)."""
-    if not isinstance(transport, SigningTransport) or transport.accepted_signed:
+def explain(exc: UserError, transport: Transport, last_heartbeat: Any = None) -> UserError:
+    """`exc` with the signing cause when it is the likely one: a signing link that never
+    verified a frame and never heard the vehicle (a vehicle that did not adopt us: the
+    emulator's ArduPilot personality accepts no wrongly signed heartbeat on a UDP link), or a
+    link without a key whose vehicle signs (PX4 accepts our unsigned heartbeat, then ignores
+    every command: "no COMMAND_ACK", or a parameter the preflight could not read). The error
+    keeps its class (its exit code)."""
+    if not isinstance(transport, SigningTransport):
+        frame = bytes(last_heartbeat.get_msgbuf()) if last_heartbeat is not None else b""
+        if len(frame) > 2 and frame[0] == _MAGIC_V2 and frame[2] & _IFLAG_SIGNED:
+            return type(exc)(f"{exc} (the vehicle signs its messages: fly with --signing-key)")
         return exc
-    if "no vehicle heartbeat" not in str(exc):
+    if transport.accepted_signed or "no vehicle heartbeat" not in str(exc):
         return exc
     return LinkError(
         "no signed heartbeat from the vehicle: check the signing key, and that the vehicle "
@@ -182,8 +189,6 @@ def explain(exc: LinkError, transport: Transport) -> LinkError:
 def load_signing_key(path: str | Path) -> SigningKey:
     """`--signing-key FILE` (format and 0600 rule: mavlink_signing.load_key_file); UserError
     (exit 2) with one line naming the file, never the key, when it cannot be used."""
-    from gcs.errors import UserError
-
     try:
         return load_key_file(path)
     except SigningKeyError as exc:

@@ -58,10 +58,11 @@ class Plant:
         return err
 
 
-def _start_plant(tmp_path: Path, key: Path) -> Plant:
+def _start_plant(tmp_path: Path, key: Path, lockstep: bool = True) -> Plant:
     log = tmp_path / "vehicle.mcap"
+    clock = ["--lockstep"] if lockstep else []
     proc = subprocess.Popen(
-        [str(BIN / "sitl-plant"), "--listen", "udpin:127.0.0.1:0", "--lockstep", "--log",
+        [str(BIN / "sitl-plant"), "--listen", "udpin:127.0.0.1:0", *clock, "--log",
          str(log), "--signing-key", str(key), *LENIENT_ARGS],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -188,6 +189,22 @@ def test_a_wrong_key_fails_fast_with_one_line(tmp_path: Path) -> None:
     assert len(lines) == 1 and "Traceback" not in err
     assert lines[0].startswith("gcs fly: error: no signed heartbeat from the vehicle: check the")
     assert json.loads(out)["exit_code"] == 3
+
+
+def test_a_gcs_without_a_key_is_told_the_vehicle_signs(tmp_path: Path) -> None:
+    """PX4 takes the unsigned GCS heartbeat (its allow-list) and ignores every command."""
+    plant = _start_plant(tmp_path, _key_file(tmp_path, "key", SECRET), lockstep=False)
+    try:
+        done = subprocess.run(
+            [str(BIN / "gcs"), "fly", "--connect", f"udpout:127.0.0.1:{plant.port}", "--json",
+             "--log", str(tmp_path / "gcs.mcap")],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+    finally:
+        plant.stop()
+    assert done.returncode in (2, 3)  # a refused preflight (2) or a command unanswered (3)
+    (line,) = done.stderr.strip().splitlines()
+    assert line.endswith("(the vehicle signs its messages: fly with --signing-key)"), line
 
 
 @pytest.mark.parametrize("command", ["sitl-plant", "gcs fly"])
