@@ -119,8 +119,8 @@ class EmulatorSigning:
         """Apply an accepted SETUP_SIGNING as the autopilot does; returns what happened
         ("key set", "signing off", "refused: ...")."""
         secret = bytes(msg.secret_key)
+        blank = int(msg.initial_timestamp) == 0 and not any(secret)
         initial = int(msg.initial_timestamp) & MAX_TIMESTAMP  # the 48 bits a frame carries
-        blank = initial == 0 and not any(secret)
         if blank:
             frame = bytes(msg.get_msgbuf())
             signed = len(frame) > 2 and frame[0] == 0xFD and bool(frame[2] & _IFLAG_SIGNED)
