@@ -812,5 +812,17 @@ def main_loop(config: EmulatorConfig) -> int:
     if signals.received is not None:
         log = f"; log {config.log_path} closed" if config.log_path is not None else ""
         print(f"sitl-plant: stopped by {signals.received}{log}", file=sys.stderr)
+    if not (config.uplink.is_transparent and config.downlink.is_transparent):
+        print(f"sitl-plant: link {link_report(emulator)}", file=sys.stderr)
     sys.stdout.flush()
     return 0
+
+
+def link_report(emulator: Emulator) -> str:
+    """What the impairment did, per direction: `uplink lost L of S (B in bursts), ...` (the
+    fault-matrix tests read it to check the loss they asked for was the loss applied)."""
+    parts = []
+    for name, link in (("uplink", emulator.uplink), ("downlink", emulator.downlink)):
+        st = link.stats
+        parts.append(f"{name} lost {st.lost} of {st.submitted} ({st.burst_lost} in bursts)")
+    return ", ".join(parts)

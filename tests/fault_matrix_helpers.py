@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -174,3 +175,39 @@ def fly_all(specs: Sequence[FlightSpec], workdir: Path, parallel: int = 4,
 
 def table(runs: Sequence[FlightRun]) -> str:
     return "\n".join(run.row() for run in runs)
+
+
+# ---------------------------------------------------------------- packet loss rows
+BURST_PACKETS = 10
+RMS_BOUND_M = 0.02  # a clean flight is ~0.1-0.2 cm; the gcs aborts at 1 m
+
+
+def loss_spec(direction: str, kind: str, loss: float, seed: int = 1) -> FlightSpec:
+    option = f"--loss-{direction}" if kind == "iid" else f"--burst-loss-{direction}"
+    value = f"{loss:g}" if kind == "iid" else f"{loss:g},{BURST_PACKETS}"
+    return FlightSpec(
+        f"loss {direction} {kind} {loss:.0%}", plant_args=[option, value, "--seed", str(seed)],
+        lockstep=direction == "up",
+    )  # fmt: skip
+
+
+def applied_loss(run: FlightRun, direction: str) -> tuple[int, int, int]:
+    """(lost, submitted, lost in bursts) of one direction, from the emulator's stop line."""
+    found = re.search(rf"{direction}link lost (\d+) of (\d+) \((\d+) in bursts\)", run.plant_stderr)
+    assert found is not None, run.plant_stderr
+    lost, submitted, burst = (int(g) for g in found.groups())
+    return lost, submitted, burst
+
+
+def check_loss_row(run: FlightRun, direction: str, kind: str, loss: float) -> None:
+    s = run.summary
+    assert run.code == 0 and s.get("completed"), (run.row(), run.stderr[-800:])
+    assert s["rms_pos_err_m"] <= RMS_BOUND_M, run.row()
+    lost, submitted, burst = applied_loss(run, direction)
+    assert submitted > 1000
+    # the loss asked for was applied: within 4 standard deviations of a run of that length
+    # (a burst row's count varies more: runs of mean length BURST_PACKETS)
+    sigmas = 4.0 if kind == "iid" else 4.0 * BURST_PACKETS**0.5
+    spread = (loss * (1 - loss) / submitted) ** 0.5 * sigmas
+    assert abs(lost / submitted - loss) <= spread + 0.002, (lost, submitted)
+    assert (burst == lost) if kind == "burst" else (burst == 0)

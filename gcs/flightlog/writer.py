@@ -304,7 +304,9 @@ class FlightLogWriter:
         try:
             while True:
                 stopping = self._closed
-                self._drain()
+                # a queue refilled as fast as it drains must not hold the flush off (a SIGKILL
+                # then lost everything since the start): drain until the flush is due
+                self._drain(math.inf if stopping else last_flush + self._flush_interval_s)
                 now = time.monotonic()
                 if now - last_flush >= self._flush_interval_s:
                     self._do_flush()
@@ -359,7 +361,9 @@ class FlightLogWriter:
         with contextlib.suppress(Exception):
             self._on_error(text)
 
-    def _drain(self) -> None:
+    def _drain(self, until_s: float = math.inf) -> None:
+        """Write queued items until the queue is empty or the monotonic clock passes
+        `until_s` (checked every _YIELD_EVERY items)."""
         q = self._queue
         handlers = self._handlers
         n = 0
@@ -375,6 +379,8 @@ class FlightLogWriter:
             n += 1
             if n % _YIELD_EVERY == 0:
                 time.sleep(0)  # let a waiting control loop take the GIL
+                if time.monotonic() >= until_s:
+                    return
 
     def _channel(self, topic: str, schema_name: str, schema: Callable[[], sch.Schema]) -> int:
         cid = self._channels.get(topic)
