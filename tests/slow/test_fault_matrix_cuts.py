@@ -1,0 +1,90 @@
+"""Link cuts of 0.3, 0.9, 1.5, 3.5 and 6 s, the gcs side (issue 14): a real-time `gcs fly`
+against `sitl-plant --cut 12:S` (both directions lost from vehicle second 12, mid-track). The
+vehicle side (failsafes at COM_OF_LOSS_T / GUID_TIMEOUT, lockstep):
+tests/integration/test_fault_matrix_cuts.py.
+
+What the gcs does today, pinned: silence longer than --stale-after (0.5 s) is "telemetry stale";
+it aborts (exit 1), stops streaming and commands HOLD (lost in the cut, retried), says why on
+stderr, and never asks for OFFBOARD again (the vehicle's log of what it received holds one
+OFFBOARD request only, before the cut). A cut shorter than --stale-after is flown through.
+Missing (strict xfail, for the flight core's owner): the gcs does not name the event as a lost
+link ("comm lost") nor tell the operator it will not re-engage offboard.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from fault_matrix_helpers import FlightRun, FlightSpec, fly_all
+from pymavlink.dialects.v20 import common as mav
+
+pytestmark = pytest.mark.slow
+
+CUT_AT_S = 12.0  # vehicle s since the emulator started (--uptime 0)
+CUTS_S = (0.3, 0.9, 1.5, 3.5, 6.0)
+STALE_AFTER_S = 0.5  # gcs fly's default --stale-after
+PX4_OFFBOARD_MAIN_MODE = 6
+_runs: dict[float, FlightRun] = {}
+
+
+def run(cut_s: float, tmp_path_factory: pytest.TempPathFactory) -> FlightRun:
+    if not _runs:
+        specs = [FlightSpec(f"cut {c:g} s", plant_args=["--cut", f"{CUT_AT_S:g}:{c:g}"])
+                 for c in CUTS_S]  # fmt: skip
+        workdir: Path = tmp_path_factory.mktemp("cuts")
+        for c, flown in zip(CUTS_S, fly_all(specs, workdir, parallel=1, report=print),
+                            strict=True):  # fmt: skip
+            _runs[c] = flown
+    return _runs[cut_s]
+
+
+def offboard_requests_s(r: FlightRun) -> list[float]:
+    """Vehicle times of every DO_SET_MODE(OFFBOARD) the vehicle received (before the cut's
+    loss is applied: what the gcs sent)."""
+    parser = mav.MAVLink(None)
+    out = []
+    for t_ns, msgid, frame in r.received_by_vehicle():
+        if msgid != mav.MAVLINK_MSG_ID_COMMAND_LONG:
+            continue
+        msg = parser.decode(bytearray(frame))
+        if msg.command == mav.MAV_CMD_DO_SET_MODE and round(msg.param2) == PX4_OFFBOARD_MAIN_MODE:
+            out.append(t_ns / 1e9)
+    return out
+
+
+def track_started_before_cut(r: FlightRun) -> bool:
+    return any(p["phase"] == "track" and p["t_vehicle_s"] < CUT_AT_S for p in r.summary["phases"])
+
+
+@pytest.mark.parametrize("cut_s", CUTS_S)
+def test_what_the_gcs_does_when_the_link_goes(
+    cut_s: float, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    r = run(cut_s, tmp_path_factory)
+    if not track_started_before_cut(r):
+        pytest.skip(f"the flight was not tracking at the cut (host load?): {r.row()}")
+    requests = offboard_requests_s(r)
+    assert requests and max(requests) < CUT_AT_S, requests  # never re-engaged by itself
+    if cut_s < STALE_AFTER_S:
+        assert r.code == 0 and r.summary["completed"], r.row()
+        return
+    assert r.code == 1 and r.summary["abort_reason"] == "telemetry stale", r.row()
+    assert "flight aborted: telemetry stale" in r.stderr
+    assert r.summary["final_mode"] != "OFFBOARD"
+    # the stream stopped at the abort: nothing reaches the vehicle after the link is back
+    # but the handover's commands
+    back_s = CUT_AT_S + cut_s
+    after = [m for t, m, _ in r.received_by_vehicle() if t / 1e9 > back_s + 0.5]
+    assert mav.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET not in after
+
+
+@pytest.mark.xfail(strict=True, reason="issue 14: the gcs calls a lost link 'telemetry stale' and "
+                   "does not say that it will not re-engage offboard (comm-lost reporting in "
+                   "the flight core)")  # fmt: skip
+def test_the_gcs_declares_comm_lost_and_says_it_will_not_re_engage(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    r = run(3.5, tmp_path_factory)
+    text = r.stderr.lower()
+    assert ("comm lost" in text or "link lost" in text) and "re-engage" in text, r.stderr
