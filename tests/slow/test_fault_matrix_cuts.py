@@ -4,8 +4,9 @@ vehicle side (failsafes at COM_OF_LOSS_T / GUID_TIMEOUT, lockstep):
 tests/integration/test_fault_matrix_cuts.py.
 
 What the gcs does today, pinned: silence longer than --stale-after (0.5 s) is "telemetry stale";
-it aborts (exit 1), stops streaming and commands HOLD (lost in the cut, retried), says why on
-stderr, and never asks for OFFBOARD again (the vehicle's log of what it received holds one
+it aborts (exit 1), stops streaming and commands LAND (lost in the cut, retried; a 6 s cut
+outlasts the retries and the vehicle's own failsafe takes over), says why on stderr, and never
+asks for OFFBOARD again (the vehicle's log of what it received holds one
 OFFBOARD request only, before the cut). A cut shorter than --stale-after is flown through.
 Missing (strict xfail, for the flight core's owner): the gcs does not name the event as a lost
 link ("comm lost") nor tell the operator it will not re-engage offboard.
@@ -71,7 +72,10 @@ def test_what_the_gcs_does_when_the_link_goes(
         return
     assert r.code == 1 and r.summary["abort_reason"] == "telemetry stale", r.row()
     assert "flight aborted: telemetry stale" in r.stderr
-    assert r.summary["final_mode"] != "OFFBOARD"
+    # handed over: by the gcs's HOLD/LAND when it gets through, else by the vehicle's own
+    # failsafe (a 6 s cut outlasts the command's retries: the gcs then exits saying "autopilot
+    # did not confirm land: now OFFBOARD", its last news); either way not left in OFFBOARD
+    assert r.truth()[-1]["mode"].lower() != "offboard", r.truth()[-1]
     # the stream stopped at the abort: nothing reaches the vehicle after the link is back
     # but the handover's commands
     back_s = CUT_AT_S + cut_s

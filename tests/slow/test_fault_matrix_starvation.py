@@ -47,10 +47,14 @@ def fly_embedded(log: Path) -> tuple[int, dict[str, Any], str]:
 
 def row(n: int, code: int, s: dict[str, Any]) -> str:
     what = "completed" if s.get("completed") else f"ABORT {s.get('abort_reason')}"
-    return (f"busy {n}: exit {code} {what}, rms {s.get('rms_pos_err_m', float('nan')) * 100:.2f}"
-            f" cm, rate {s.get('setpoint_rate_hz', float('nan')):.1f} Hz, latency "
-            f"{s.get('latency_ms', float('nan')):.0f} ms, deadline misses "
-            f"{s.get('deadline_misses')}")  # fmt: skip
+
+    def num(key: str, scale: float = 1.0) -> str:
+        v = s.get(key)
+        return "-" if v is None else f"{v * scale:.1f}"
+
+    return (f"busy {n}: exit {code} {what} ({s.get('abort_detail', '')}), rms "
+            f"{num('rms_pos_err_m', 100)} cm, rate {num('setpoint_rate_hz')} Hz, latency "
+            f"{num('latency_ms')} ms, deadline misses {s.get('deadline_misses')}")  # fmt: skip
 
 
 @pytest.mark.parametrize("n_busy", LEVELS)
