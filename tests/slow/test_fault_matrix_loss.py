@@ -7,15 +7,17 @@ against a `sitl-plant` process: the mission completes; RMS per row in docs/relia
   period);
 - downlink (telemetry, ACKs, TIMESYNC): real time. A lockstep gcs loses 2 s of wall time on every
   lost end-of-tick marker (`LOCKSTEP_SILENCE_S` in gcs/link/connection.py), so 20 % downlink loss
-  in lockstep takes over ten minutes: not a fault of the link, a limit of lockstep over a lossy
+  in bursts in lockstep took over five minutes (killed at 300 s): not a fault of the link, a limit of lockstep over a lossy
   downlink (docs/reliability.md).
 
-Bursts have a mean run length of 10 packets (`--burst-loss LOSS,10`): at 100 Hz setpoints and
-50 Hz state, 0.1-0.2 s without a packet, well inside COM_OF_LOSS_T (1 s) and the gcs's
+Bursts have a mean run length of 10 packets (`--burst-loss LOSS,10`): 0.1 s of setpoints at
+100 Hz, less of the downlink (it carries several streams), well inside COM_OF_LOSS_T (1 s) and the gcs's
 --stale-after (0.5 s). Each row also checks the loss applied was the loss asked for (the
 emulator's own count, `sitl-plant: link uplink lost L of S ...` on its stderr).
 
-The CI slice (two uplink rows and two downlink rows): tests/integration/test_fault_matrix_loss.py.
+The CI slice (20 % uplink, i.i.d. and bursts): tests/integration/test_fault_matrix_loss.py.
+Real-time rows measure the host too: on the shared machine at load 9-13 the downlink rows were
+load-dominated (docs/reliability.md); re-run them alone before concluding anything.
 """
 
 from __future__ import annotations
@@ -34,11 +36,12 @@ _runs: dict[str, dict[str, FlightRun]] = {}
 
 
 def matrix(direction: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, FlightRun]:
-    """All eight rows of one direction, flown once (two at a time) and kept for the module."""
+    """All eight rows of one direction, flown once and kept for the module."""
     if direction not in _runs:
         specs = [loss_spec(direction, kind, loss) for kind in ("iid", "burst") for loss in LEVELS]
         workdir: Path = tmp_path_factory.mktemp(f"loss_{direction}")
-        runs = fly_all(specs, workdir, parallel=2, report=print)
+        # lockstep rows two at a time; real-time rows one at a time (they measure the host too)
+        runs = fly_all(specs, workdir, parallel=2 if direction == "up" else 1, report=print)
         _runs[direction] = {run.spec.name: run for run in runs}
     return _runs[direction]
 
