@@ -6,13 +6,13 @@ against a `sitl-plant` process: the mission completes; RMS per row in docs/relia
   still ticks the vehicle's clock: what a real vehicle sees is a setpoint missing from its
   period);
 - downlink (telemetry, ACKs, TIMESYNC): real time. A lockstep gcs loses 2 s of wall time on every
-  lost end-of-tick marker (`LOCKSTEP_SILENCE_S` in gcs/link/connection.py), so 20 % downlink loss
-  in bursts in lockstep took over five minutes (killed at 300 s): not a fault of the link, a limit of lockstep over a lossy
-  downlink (docs/reliability.md).
+  lost end-of-tick marker (`LOCKSTEP_SILENCE_S` in gcs/link/connection.py), so 20 % downlink
+  loss in bursts in lockstep took over five minutes (killed at 300 s): not a fault of the link,
+  a limit of lockstep over a lossy downlink (docs/reliability.md).
 
 Bursts have a mean run length of 10 packets (`--burst-loss LOSS,10`): 0.1 s of setpoints at
-100 Hz, less of the downlink (it carries several streams), well inside COM_OF_LOSS_T (1 s) and the gcs's
---stale-after (0.5 s). Each row also checks the loss applied was the loss asked for (the
+100 Hz, less of the downlink (it carries several streams), well inside COM_OF_LOSS_T (1 s) and
+the gcs's --stale-after (0.5 s). Each row also checks the loss applied was the loss asked for (the
 emulator's own count, `sitl-plant: link uplink lost L of S ...` on its stderr).
 
 The CI slice (20 % uplink, i.i.d. and bursts): tests/integration/test_fault_matrix_loss.py.

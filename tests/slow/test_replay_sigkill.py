@@ -1,6 +1,7 @@
 """SIGKILL at 20 random moments of a logged real-time 250 Hz flight (issue 14): every log
 replays, losing at most the last second. Measured here (2026-12, shared 2-core machine at load
-~13): lost tail median 0.26 s, max 0.47 s (seed 7; the 5-kill seed-6 run: 0.15 / 0.49 s) ("Logs under faults")."""
+~13): lost tail median 0.26 s, max 0.47 s (seed 7; seed 6: 0.15 / 0.49 s); docs/reliability.md
+("Logs under faults")."""
 
 from __future__ import annotations
 
