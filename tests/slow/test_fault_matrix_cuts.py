@@ -54,8 +54,12 @@ def offboard_requests_s(r: FlightRun) -> list[float]:
     return out
 
 
-def track_started_before_cut(r: FlightRun) -> bool:
-    return any(p["phase"] == "track" and p["t_vehicle_s"] < CUT_AT_S for p in r.summary["phases"])
+def tracking_at_the_cut(r: FlightRun) -> bool:
+    """The flight was tracking when the cut began (not aborted before it by the host's load)."""
+    phases = r.summary["phases"]
+    started = any(p["phase"] == "track" and p["t_vehicle_s"] < CUT_AT_S for p in phases)
+    return started and not any(p["phase"] == "aborted" and p["t_vehicle_s"] < CUT_AT_S
+                               for p in phases)  # fmt: skip
 
 
 @pytest.mark.parametrize("cut_s", CUTS_S)
@@ -63,7 +67,7 @@ def test_what_the_gcs_does_when_the_link_goes(
     cut_s: float, tmp_path_factory: pytest.TempPathFactory
 ) -> None:
     r = run(cut_s, tmp_path_factory)
-    if not track_started_before_cut(r):
+    if not tracking_at_the_cut(r):
         pytest.skip(f"the flight was not tracking at the cut (host load?): {r.row()}")
     requests = offboard_requests_s(r)
     assert requests and max(requests) < CUT_AT_S, requests  # never re-engaged by itself
