@@ -2,8 +2,8 @@
 the gcs process) beside 2, 4 and 8 CPU-bound processes on this machine, all at the default
 priority: it completes, or it aborts cleanly with the reason (exit 1, a named abort reason, the
 vehicle handed over, the log finished). The achieved setpoint rate and RMS per level are
-printed and written into docs/reliability.md ("CPU starvation"), with the same flights with
-the emulator in its own process (`sitl-plant` + `gcs fly --connect`) for comparison.
+printed; the figures (and the emulator-as-its-own-process comparison) are in
+docs/reliability.md ("CPU starvation").
 """
 
 from __future__ import annotations
