@@ -4,8 +4,9 @@
 
 What the gcs does today: it maps the vehicle clock by TIMESYNC, takes the age of each state
 from that mapping (`latency_ms` in the summary is the median age of the state it used) and moves
-the state forward over that age at constant velocity (`gcs.flight.core.extrapolate`). The age it
-finds is about half the one-way delay (strict xfail below).
+the state forward over that age at constant velocity (`gcs.flight.core.extrapolate`). At host
+load 9-13 the age it found was about half the one-way delay (23.5 ms at 50 ms, 86 ms at 200);
+at load ~10 with fewer of our own processes it was right (50.6 ms, 183.6 ms).
 It does not predict over the uplink delay (the setpoint flies D later than it was computed for)
 nor use the dynamics over the delay: the issue's target (50 ms costs <= 1 cm RMS) and the hold
 above a delay bound are strict xfails here, for the core's owner.
@@ -26,11 +27,6 @@ pytestmark = pytest.mark.slow
 
 ROWS_MS = ((20.0, 4.0), (50.0, 10.0), (200.0, 40.0))  # (mean one-way delay, +- jitter)
 TARGET_RMS_M = 0.01  # issue 14: 50 ms costs <= 1 cm RMS once the delay is compensated
-UNDERESTIMATED = (
-    "issue 14: the gcs's state age (latency_ms, vehicle_now_s from its TIMESYNC mapping minus the "
-    "state's stamp) is about half the one-way delay: 23.5 ms median at 50 +- 10 ms each way, "
-    "86 ms at 200 +- 40 ms (gcs/link clock mapping)"
-)
 _runs: dict[float, FlightRun] = {}
 
 
@@ -54,7 +50,6 @@ def test_the_mission_completes_under_delay(
     assert r.code == 0 and r.summary["completed"], (r.row(), r.stderr[-600:])
 
 
-@pytest.mark.xfail(strict=True, reason=UNDERESTIMATED)
 @pytest.mark.parametrize("delay_ms", [50.0, 200.0])
 def test_the_gcs_knows_how_old_its_state_is(
     delay_ms: float, tmp_path_factory: pytest.TempPathFactory
