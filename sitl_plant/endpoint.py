@@ -907,5 +907,17 @@ def main_loop(config: EmulatorConfig) -> int:
         reasons = ", ".join(f"{n} {why}" for why, n in refused.most_common())
         print(f"sitl-plant: signing refused {sum(refused.values())} frames ({reasons})",
               file=sys.stderr)  # fmt: skip
+    if not (config.uplink.is_transparent and config.downlink.is_transparent):
+        print(f"sitl-plant: link {link_report(emulator)}", file=sys.stderr)
     sys.stdout.flush()
     return 0
+
+
+def link_report(emulator: Emulator) -> str:
+    """What the impairment did, per direction: `uplink lost L of S (B in bursts), ...` (the
+    fault-matrix tests read it to check the loss they asked for was the loss applied)."""
+    parts = []
+    for name, link in (("uplink", emulator.uplink), ("downlink", emulator.downlink)):
+        st = link.stats
+        parts.append(f"{name} lost {st.lost} of {st.submitted} ({st.burst_lost} in bursts)")
+    return ", ".join(parts)
