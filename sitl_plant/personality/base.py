@@ -1166,9 +1166,14 @@ class Personality(Telemetry):
             # BODY_NED: offsets/velocities rotated by yaw only, relative to the vehicle.
             cy, sy = math.cos(self.yaw_rad()), math.sin(self.yaw_rad())
             rot = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-            pos = self._meas.pos_ned_m + rot @ pos
-            vel = rot @ vel
-            acc = rot @ acc
+            # Only the fields type_mask uses are rotated: an ignored field may hold anything
+            # (NaN, inf), and rotating it would spread that into the warnings/errors path.
+            if not pos_ign:
+                pos = self._meas.pos_ned_m + rot @ pos
+            if not vel_ign:
+                vel = rot @ vel
+            if not acc_ign:
+                acc = rot @ acc
         target = PositionTarget(
             np.full(3, math.nan) if pos_ign else pos,
             np.zeros(3) if vel_ign else vel,

@@ -75,14 +75,6 @@ def test_unknown_and_malformed_frames_are_counted_not_handled() -> None:
     assert emu.stats.bad_packets == 2 and emu.stats.received_messages == 0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="sitl_plant/personality/base.py Personality._position_target_common rotates the "
-    "velocity and acceleration of a MAV_FRAME_BODY_NED target even when type_mask says to "
-    "ignore them: an inf there raises numpy's 'invalid value encountered in matmul' "
-    "RuntimeWarning (an error under -W error, swallowed by the endpoint's guard; a stderr line "
-    "in a normal run) and the valid position setpoint is lost",
-)
 def test_body_ned_target_with_ignored_inf_is_quiet() -> None:
     emu = Emulator(EmulatorConfig(lockstep=True))
     emu.outgoing = []
@@ -107,3 +99,10 @@ def test_body_ned_target_with_ignored_inf_is_quiet() -> None:
     )
     emu.inject(msg)
     assert emu.stats.handler_errors == 0
+    # The valid part (1 m ahead of the vehicle) is kept as the position setpoint.
+    sp = emu.personality._setpoint
+    assert sp is not None and sp.position is not None
+    here = emu.personality.measurement.pos_ned_m
+    yaw = emu.personality.yaw_rad()
+    ahead = here + [math.cos(yaw), math.sin(yaw), 0.0]
+    assert max(abs(sp.position.pos_ned_m - ahead)) < 1e-9
