@@ -247,14 +247,38 @@ class Px4Personality(Personality):
             # mode; only the HEARTBEAT tells.
             return int(mav.MAV_RESULT_ACCEPTED)
         if mode == "TAKEOFF":
-            self._takeoff_alt_rel_m = self.params.get("MIS_TAKEOFF_ALT")
+            self._takeoff_alt_amsl_m = math.nan  # no takeoff command: MIS_TAKEOFF_ALT
         self.failsafe = False
         self.enter_mode(mode)
         if mode == "TAKEOFF" and self.armed:
-            self.start_takeoff(self._takeoff_alt_rel_m)
+            self.start_px4_takeoff()
         return int(mav.MAV_RESULT_ACCEPTED)
 
-    _takeoff_alt_rel_m = 2.5
+    _takeoff_alt_amsl_m = math.nan
+    """The requested takeoff altitude, m AMSL (MAV_CMD_NAV_TAKEOFF param 7); NaN = none."""
+
+    def altitude_amsl_m(self) -> float:
+        """The estimated altitude above mean sea level (the EKF origin's altitude - down)."""
+        origin = self.origin_lla()
+        origin_alt = origin[2] if origin is not None else HOME_ALT_AMSL_M
+        return origin_alt - float(self.measurement.pos_ned_m[2])
+
+    def start_px4_takeoff(self) -> None:
+        """navigator/takeoff.cpp `Takeoff::set_takeoff_position`: a finite requested AMSL
+        altitude is taken as is; none (NaN) means the current altitude + MIS_TAKEOFF_ALT
+        ("Using default takeoff altitude"); a target below the current altitude is raised to
+        it ("Already higher than takeoff altitude": no descent, and a landed vehicle stays)."""
+        current = self.altitude_amsl_m()
+        target = self._takeoff_alt_amsl_m
+        if not math.isfinite(target):
+            default = self.params.get("MIS_TAKEOFF_ALT")
+            target = current + default
+            self.statustext(mav.MAV_SEVERITY_INFO, f"Using default takeoff altitude: {default:.1f} m")
+        if target < current:
+            target = current
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Already higher than takeoff altitude")
+        home_amsl = current + float(self.measurement.pos_ned_m[2] - self.home_ned_m[2])
+        self.start_takeoff(target - home_amsl)
 
     def handle_set_mode(self, base_mode: int, custom: float, sub: float) -> int:
         if not base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -275,7 +299,7 @@ class Px4Personality(Personality):
     def on_armed(self) -> None:
         self._lockdown = False
         if self.mode == "TAKEOFF":
-            self.start_takeoff(self._takeoff_alt_rel_m)
+            self.start_px4_takeoff()
         elif self.mode in ("HOLD", "POSCTL"):
             self.enter_mode(self.mode, announce=False)
 
@@ -295,21 +319,17 @@ class Px4Personality(Personality):
         self.enter_mode("HOLD", hold_at=PositionTarget.hold(t.pos_ned_m, t.yaw_rad))
 
     def handle_takeoff(self, p: Any) -> int:
-        alt_amsl = p[6]
-        if math.isfinite(alt_amsl):
-            rel = alt_amsl - (HOME_ALT_AMSL_M - float(self.home_ned_m[2]))
-        else:
-            rel = self.params.get("MIS_TAKEOFF_ALT")
-        if rel < 0.5:
-            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Takeoff altitude below home: denied")
-            return int(mav.MAV_RESULT_DENIED)
+        """MAV_CMD_NAV_TAKEOFF: param 7 is an AMSL altitude, NaN = MIS_TAKEOFF_ALT above the
+        current altitude; never refused for being low (navigator/takeoff.cpp, see
+        `start_px4_takeoff`). Commander switches to AUTO.TAKEOFF; refused while landing/
+        returning in the air (emulator reading of commander's mode transition rules)."""
         if self.mode in ("RTL", "LAND") and not self.landed:
             return int(mav.MAV_RESULT_TEMPORARILY_REJECTED)
-        self._takeoff_alt_rel_m = rel
+        self._takeoff_alt_amsl_m = float(p[6])
         self.failsafe = False
         self.enter_mode("TAKEOFF")
         if self.armed:
-            self.start_takeoff(rel)
+            self.start_px4_takeoff()
         return int(mav.MAV_RESULT_ACCEPTED)
 
     # ---------------------------------------------------------------- setpoints & failsafes

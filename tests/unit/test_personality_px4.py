@@ -264,3 +264,41 @@ def test_hover_parameter_defaults_to_the_configured_value() -> None:
     for kw in ({"hover_param": "true"}, {"params": (("SIM_HOVER_TRUE", 1.0),)}):
         true = make_emulator("px4", hardened=True, perturb_mass_pct=20.0, **kw)
         assert true.personality.params.get("MPC_THR_HOVER") == pytest.approx(0.6, abs=1e-4)
+
+
+def test_takeoff_below_current_altitude_is_accepted_and_does_not_descend() -> None:
+    """PX4 `src/modules/navigator/takeoff.cpp` (Takeoff::set_takeoff_position): a takeoff AMSL
+    altitude below the current one is raised to the current altitude with "Already higher than
+    takeoff altitude" (the event says "(not descending)"); the command is ACCEPTED. MAVProxy's
+    `takeoff 2.5` sends 2.5 m AMSL, far below the field (488 m): the vehicle stays put."""
+    em = _emulator()
+    _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert _cmd(em, mav.MAV_CMD_NAV_TAKEOFF, *([0.0] * 6), 2.5) == mav.MAV_RESULT_ACCEPTED
+    texts = [str(t.text) for t in _sent(em, "STATUSTEXT")]  # type: ignore[attr-defined]
+    assert "Already higher than takeoff altitude" in texts
+    assert not any("denied" in t for t in texts)
+    for _ in range(300):
+        em.step()
+    assert em.personality.mode == "HOLD"
+    assert abs(em.sim.truth.pos_ned_m[2]) < 0.1  # still on the ground
+
+
+def test_takeoff_nan_in_the_air_climbs_mis_takeoff_alt_above_the_current_altitude() -> None:
+    """takeoff.cpp: NaN param 7 = current altitude + MIS_TAKEOFF_ALT ("Using default takeoff
+    altitude"), not home + MIS_TAKEOFF_ALT; a lower AMSL target in the air holds altitude."""
+    em = _emulator(params=(("MIS_TAKEOFF_ALT", 1.5),))
+    _cmd(em, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert _cmd(em, mav.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), 488.0 + 3.0) == 0
+    for _ in range(800):
+        em.step()
+    assert -em.sim.truth.pos_ned_m[2] == pytest.approx(3.0, abs=0.2)
+    assert _cmd(em, mav.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)) == mav.MAV_RESULT_ACCEPTED
+    texts = [str(t.text) for t in _sent(em, "STATUSTEXT")]  # type: ignore[attr-defined]
+    assert "Using default takeoff altitude: 1.5 m" in texts
+    for _ in range(800):
+        em.step()
+    assert -em.sim.truth.pos_ned_m[2] == pytest.approx(4.5, abs=0.2)
+    assert _cmd(em, mav.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), 488.0 + 1.0) == 0
+    for _ in range(500):
+        em.step()
+    assert -em.sim.truth.pos_ned_m[2] == pytest.approx(4.5, abs=0.2)  # not descending
