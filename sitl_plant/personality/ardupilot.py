@@ -150,6 +150,30 @@ class ArduPilotPersonality(Personality):
             flags |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
         return int(flags)
 
+    def sensor_bits(self) -> tuple[int, int, int]:
+        """SYS_STATUS as `libraries/GCS_MAVLink/GCS_Common.cpp` `update_sensor_status_flags`
+        plus ArduCopter's `update_vehicle_sensor_status_flags` (`GCS_MAVLink_Copter.cpp`):
+        the sensors (base), angular-rate / attitude / yaw control always present, enabled and
+        healthy; altitude control enabled in the modes that run it, horizontal position control
+        in those that also hold a position. No fence is configured: `AC_Fence::sys_status_*`
+        leave GEOFENCE not present, not enabled and *healthy* ("not failed if not present")."""
+        present, enabled, health = super().sensor_bits()
+        control = int(
+            mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+            | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+            | mav.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+        )
+        z_ctrl = int(mav.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL)
+        xy_ctrl = int(mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL)
+        present |= control | z_ctrl | xy_ctrl
+        enabled |= control
+        health |= control | z_ctrl | xy_ctrl | int(mav.MAV_SYS_STATUS_GEOFENCE)
+        if self.mode in ("ALT_HOLD", "LOITER", "GUIDED", "RTL", "LAND", "BRAKE"):
+            enabled |= z_ctrl
+        if self.mode in ("LOITER", "GUIDED", "RTL", "LAND", "BRAKE"):
+            enabled |= xy_ctrl
+        return present, enabled, health
+
     def flight_sw_version(self) -> int:
         return (4 << 24) | (5 << 16) | (0 << 8) | 255  # 4.5.0 official
 

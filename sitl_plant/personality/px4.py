@@ -167,6 +167,37 @@ class Px4Personality(Personality):
             flags |= mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
         return int(flags)
 
+    def sensor_bits(self) -> tuple[int, int, int]:
+        """SYS_STATUS as `src/modules/mavlink/streams/SYS_STATUS.hpp` fills it from commander's
+        health_report: per component present if detected, healthy unless it has an error or
+        warning (so an absent component with no error is "healthy"), enabled if present or
+        unhealthy; PREARM_CHECK only in health, when the current mode could arm. GEOFENCE is
+        not a health component: PX4 never sets its bits (present, enabled or healthy)."""
+        est = self.est
+        gps_ok = est.gps_fix_3d if est.gps_detected else not self.estimator.config.gps
+        components = [  # (bit, present, healthy)
+            (mav.MAV_SYS_STATUS_SENSOR_BATTERY, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_3D_MAG, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_GPS, est.gps_detected, gps_ok),
+            (mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION, True, est.attitude),
+            (mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL, True, est.local_position),
+            (mav.MAV_SYS_STATUS_AHRS, True, est.attitude),
+            (mav.MAV_SYS_STATUS_LOGGING, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE, False, True),
+        ]
+        present = enabled = health = 0
+        for bit, is_present, healthy in components:
+            present |= int(bit) if is_present else 0
+            health |= int(bit) if healthy else 0
+            enabled |= int(bit) if is_present or not healthy else 0
+        if self.arming_check() is None:
+            health |= int(mav.MAV_SYS_STATUS_PREARM_CHECK)
+        return present, enabled, health
+
     def flight_sw_version(self) -> int:
         return (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0 official
 
