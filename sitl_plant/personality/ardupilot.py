@@ -33,6 +33,7 @@ from sitl_plant.ardupilot_motors import (
     angle_boost,
     arming_delay_over,
 )
+from sitl_plant.mission_protocol import ARDUPILOT_MISSION_PROFILE
 from sitl_plant.params_store import MAV_PARAM_TYPE_INT8 as I8
 from sitl_plant.params_store import MAV_PARAM_TYPE_INT16 as I16
 from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
@@ -78,6 +79,7 @@ class ArduPilotPersonality(Personality):
     GCS_LOSS_ACTION_PARAM = "FS_GCS_ENABLE"
     GCS_LOSS_TIMEOUT_PARAM = "FS_GCS_TIMEOUT"
     EKF_NOT_READY_TEXT = "PreArm: EKF not ready (waiting for GPS)"
+    MISSION_PROFILE = ARDUPILOT_MISSION_PROFILE
 
     def param_specs(self) -> list[ParamSpec]:
         # The configured hover throttle; MOT_HOVER_LEARN (default 2) then learns the true one
@@ -180,7 +182,6 @@ class ArduPilotPersonality(Personality):
     def capabilities(self) -> int:
         return super().capabilities() | int(
             mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
         )
 
     def params_gcs_sysid(self) -> int:

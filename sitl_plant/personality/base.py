@@ -24,6 +24,12 @@ from sitl_plant.estimator import (
     EstimatorStatus,
     yaw_rotated,
 )
+from sitl_plant.mission_protocol import (
+    MISSION_MESSAGES,
+    PX4_MISSION_PROFILE,
+    MissionProfile,
+    MissionStore,
+)
 from sitl_plant.params import PlantParams
 from sitl_plant.params_store import (
     MAV_PARAM_TYPE_INT32,
@@ -135,6 +141,8 @@ class Personality(Telemetry):
     HOVER_PARAM: str = ""
     """The autopilot's hover-thrust parameter (MPC_THR_HOVER / MOT_THST_HOVER), "" = none."""
     EKF_NOT_READY_TEXT: str = "Arming denied: estimator not ready"
+    MISSION_PROFILE: MissionProfile = PX4_MISSION_PROFILE
+    """How this autopilot runs the mission protocol (`sitl_plant/mission_protocol.py`)."""
 
     def __init__(
         self,
@@ -181,6 +189,7 @@ class Personality(Telemetry):
                 hover_thrust_norm=self.hover_norm(), gravity_m_s2=truth.gravity_m_s2
             )
         )
+        self.missions = MissionStore(self.MISSION_PROFILE, sysid, compid)
         self.streams: dict[int, Stream] = {}
         for msg_id, rate_hz in self.default_streams().items():
             self._set_stream(msg_id, rate_hz)
@@ -305,6 +314,9 @@ class Personality(Telemetry):
             | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
             | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
             | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
         )
 
     def ardupilot_stream_groups(self) -> dict[int, tuple[int, ...]]:
@@ -435,6 +447,10 @@ class Personality(Telemetry):
     def set_home_here(self) -> None:
         self.home_ned_m = np.array(self._meas.pos_ned_m, dtype=float)
         self.home_set = True
+        origin = self.origin_lla()
+        if hasattr(self, "missions") and origin is not None:
+            lat, lon, alt_mm = lat_lon_alt(origin, self.home_ned_m)
+            self.missions.set_home(lat, lon, alt_mm / 1000.0)
 
     def on_origin_set(self) -> None:
         """The EKF origin has just been set (GPS fusion started, or SET_GPS_GLOBAL_ORIGIN)."""
@@ -700,6 +716,7 @@ class Personality(Telemetry):
             self._next_control_ns += CONTROL_PERIOD_NS
             if self._next_control_ns <= t_ns:
                 self._next_control_ns = t_ns + CONTROL_PERIOD_NS
+            self._send_mission_replies(self.missions.on_time(t_ns))
         self._emit_due(t_ns)
 
     def _refresh_measurement(self) -> None:
@@ -851,9 +868,19 @@ class Personality(Telemetry):
         target_sys = getattr(msg, "target_system", 0)
         if target_sys not in (0, self.sysid) and name != "HEARTBEAT":
             return
+        if name in MISSION_MESSAGES:
+            self._send_mission_replies(self.missions.handle(msg, t_ns))
+            return
         handler = getattr(self, "_on_" + name.lower(), None)
         if handler is not None:
             handler(msg)
+
+    def _send_mission_replies(self, replies: list[Any]) -> None:
+        for reply in replies:
+            self.send(reply)
+        for severity, text in self.missions.texts:
+            self.statustext(severity, text)
+        self.missions.texts.clear()
 
     def _on_heartbeat(self, msg: Any) -> None:
         if msg.get_srcSystem() == self.params_gcs_sysid():

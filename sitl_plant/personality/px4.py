@@ -204,7 +204,6 @@ class Px4Personality(Personality):
     def capabilities(self) -> int:
         return super().capabilities() | int(
             mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
         )
 
     def land_speed_m_s(self) -> float:

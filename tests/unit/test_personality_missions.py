@@ -1,0 +1,183 @@
+"""The mission protocol (mission, fence, rally) as each autopilot runs it, in-process.
+
+`sitl_plant/mission_protocol.py` alone (timeouts on an explicit vehicle clock) and through the
+emulator's personalities (routing to the requester, home as ArduPilot's item 0).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+from personality_helpers import make_emulator, sent
+from pymavlink.dialects.v20 import common as mav
+
+from sitl_plant.mission_protocol import (
+    ARDUPILOT_MISSION_PROFILE,
+    FENCE,
+    MISSION,
+    PX4_MISSION_PROFILE,
+    RALLY,
+    MissionStore,
+)
+
+_GCS = mav.MAVLink(None, srcSystem=255, srcComponent=190)
+_OTHER = mav.MAVLink(None, srcSystem=254, srcComponent=190)
+
+
+def _from(link: Any, msg: Any) -> Any:
+    """`msg` as received from `link`'s system (source ids set, as the parser sets them)."""
+    return link.decode(bytearray(msg.pack(link)))
+
+
+def _item(seq: int, mtype: int, lat_e7: int = 473977420) -> Any:
+    cmd = {MISSION: 16, FENCE: 5001, RALLY: 5100}[mtype]  # waypoint, fence vertex, rally point
+    return mav.MAVLink_mission_item_int_message(
+        1, 1, seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, cmd, 0, 1,
+        4.0 if mtype == FENCE else 0.0, 0, 0, 0, lat_e7 + seq * 100, 85455940, 10.0 + seq, mtype,
+    )  # fmt: skip
+
+
+def _upload(store: MissionStore, mtype: int, n: int, t_ns: int = 0) -> list[Any]:
+    replies = store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, n, mtype)), t_ns)
+    for seq in range(n):
+        assert replies[-1].get_type() == "MISSION_REQUEST_INT" and replies[-1].seq == seq
+        replies = store.handle(_from(_GCS, _item(seq, mtype)), t_ns)
+    return replies
+
+
+@pytest.mark.parametrize("mtype", [MISSION, FENCE, RALLY])
+def test_upload_is_requested_item_by_item_acknowledged_and_read_back(mtype: int) -> None:
+    """mavlink.io mission protocol (PX4 `mavlink_mission.cpp`, ArduPilot
+    `MissionItemProtocol.cpp`): MISSION_COUNT -> MISSION_REQUEST_INT per item -> MISSION_ACK
+    ACCEPTED, every reply addressed to the uploader; the download returns the items as sent."""
+    store = MissionStore(PX4_MISSION_PROFILE)
+    replies = store.handle(_from(_GCS, mav.MAVLink_mission_request_list_message(1, 1, mtype)), 0)
+    assert replies[0].get_type() == "MISSION_COUNT" and replies[0].count == 0
+    ack = _upload(store, mtype, 3)[-1]
+    assert ack.get_type() == "MISSION_ACK" and ack.type == mav.MAV_MISSION_ACCEPTED
+    assert (ack.target_system, ack.target_component, ack.mission_type) == (255, 190, mtype)
+    count = store.handle(_from(_GCS, mav.MAVLink_mission_request_list_message(1, 1, mtype)), 0)
+    assert count[0].count == 3
+    for seq in range(3):
+        req = mav.MAVLink_mission_request_int_message(1, 1, seq, mtype)
+        got = store.handle(_from(_GCS, req), 0)[0]
+        want = _item(seq, mtype)
+        assert got.get_type() == "MISSION_ITEM_INT"
+        assert (got.seq, got.command, got.x, got.y, got.z, got.param1, got.mission_type) == (
+            seq, want.command, want.x, want.y, want.z, want.param1, mtype,
+        )  # fmt: skip
+    other = MISSION if mtype != MISSION else FENCE
+    count = store.handle(_from(_GCS, mav.MAVLink_mission_request_list_message(1, 1, other)), 0)
+    assert count[0].count == 0  # the three lists are separate
+
+
+def test_legacy_mission_request_is_answered_with_mission_item_in_degrees() -> None:
+    """ArduPilot `MissionItemProtocol::handle_mission_request` (and PX4 in non-int mode)
+    answer the deprecated MISSION_REQUEST with MISSION_ITEM, lat/lon as float degrees."""
+    store = MissionStore(PX4_MISSION_PROFILE)
+    _upload(store, MISSION, 1)
+    got = store.handle(_from(_GCS, mav.MAVLink_mission_request_message(1, 1, 0, MISSION)), 0)[0]
+    assert got.get_type() == "MISSION_ITEM"
+    assert got.x == pytest.approx(47.397742, abs=1e-6)
+
+
+def test_clear_all_and_count_zero_empty_a_list() -> None:
+    """MISSION_CLEAR_ALL -> MISSION_ACK ACCEPTED; MISSION_COUNT 0 is an upload of nothing,
+    acknowledged at once (`MissionItemProtocol::handle_mission_count`: "no requests to send")."""
+    store = MissionStore(PX4_MISSION_PROFILE)
+    _upload(store, FENCE, 4)
+    _upload(store, RALLY, 2)
+    ack = store.handle(_from(_GCS, mav.MAVLink_mission_clear_all_message(1, 1, FENCE)), 0)[0]
+    assert ack.type == mav.MAV_MISSION_ACCEPTED and not store.items(FENCE)
+    assert len(store.items(RALLY)) == 2
+    ack = store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 0, RALLY)), 0)[0]
+    assert ack.get_type() == "MISSION_ACK" and ack.type == mav.MAV_MISSION_ACCEPTED
+    assert not store.items(RALLY)
+
+
+def test_px4_repeats_a_request_after_250_ms_and_drops_the_upload_after_5_s_silently() -> None:
+    """PX4 `src/modules/mavlink/mavlink_mission.h`: MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT
+    250000 us, MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT 5000000 us; on timeout
+    `mavlink_mission.cpp` sends "Operation timeout" and no MISSION_ACK."""
+    store = MissionStore(PX4_MISSION_PROFILE)
+    store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 2, MISSION)), 0)
+    assert store.on_time(250_000_000) == []  # not yet: strictly more than 250 ms
+    again = store.on_time(251_000_000)
+    assert [(m.get_type(), m.seq) for m in again] == [("MISSION_REQUEST_INT", 0)]
+    store.handle(_from(_GCS, _item(0, MISSION)), 1_000_000_000)
+    assert store.on_time(5_900_000_000)[0].seq == 1  # item 1 still requested
+    assert store.on_time(6_001_000_000) == []  # 5 s after the last item: given up, no ACK
+    assert store.texts == [(mav.MAV_SEVERITY_CRITICAL, "Operation timeout")]
+    assert store.upload is None and store.items(MISSION) == []  # nothing half-stored
+
+
+def test_ardupilot_repeats_after_1_s_and_cancels_after_8_s_with_an_ack() -> None:
+    """ArduPilot `MissionItemProtocol::update`: resend after 1000 ms, give up after
+    upload_timeout_ms (8 s) with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED to the uploader."""
+    store = MissionStore(ARDUPILOT_MISSION_PROFILE)
+    store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 1, RALLY)), 0)
+    assert store.on_time(900_000_000) == []
+    assert store.on_time(1_001_000_000)[0].get_type() == "MISSION_REQUEST_INT"
+    ack = store.on_time(8_001_000_000)[0]
+    assert ack.get_type() == "MISSION_ACK"
+    assert ack.type == mav.MAV_MISSION_OPERATION_CANCELLED and ack.target_system == 255
+
+
+def test_second_gcs_is_denied_during_an_upload_and_out_of_sequence_items_refused() -> None:
+    """ArduPilot `MissionItemProtocol.cpp`: during an upload another system's MISSION_COUNT,
+    list request or item request is DENIED; an item out of sequence gets INVALID_SEQUENCE
+    (the transfer goes on); the uploader itself may restart."""
+    store = MissionStore(ARDUPILOT_MISSION_PROFILE)
+    store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 2, FENCE)), 0)
+    for msg in (
+        mav.MAVLink_mission_count_message(1, 1, 1, FENCE),
+        mav.MAVLink_mission_request_list_message(1, 1, MISSION),
+    ):
+        ack = store.handle(_from(_OTHER, msg), 0)[0]
+        assert ack.type == mav.MAV_MISSION_DENIED and ack.target_system == 254
+    ack = store.handle(_from(_GCS, _item(1, FENCE)), 0)[0]
+    assert ack.type == mav.MAV_MISSION_INVALID_SEQUENCE
+    restart = store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 1, FENCE)), 0)
+    assert restart[0].get_type() == "MISSION_REQUEST_INT" and restart[0].seq == 0
+    assert store.handle(_from(_GCS, _item(0, FENCE)), 0)[0].type == mav.MAV_MISSION_ACCEPTED
+
+
+def test_too_many_items_get_no_space() -> None:
+    """`MissionItemProtocol::handle_mission_count`: count > max_items -> MAV_MISSION_NO_SPACE."""
+    store = MissionStore(PX4_MISSION_PROFILE)
+    big = PX4_MISSION_PROFILE.max_items[RALLY] + 1
+    ack = store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, big, RALLY)), 0)[0]
+    assert ack.type == mav.MAV_MISSION_NO_SPACE and store.upload is None
+
+
+def test_ardupilot_mission_holds_home_as_item_0() -> None:
+    """ArduPilot `AP_Mission`: home is command 0 once home is set (`write_home_to_storage`),
+    read back as the current home whatever was uploaded there (`read_cmd_from_storage`);
+    `clear()` empties the list. PX4 keeps no home in its mission (count 0 when empty)."""
+    em = make_emulator("ardupilot")
+    em.inject(mav.MAVLink_mission_request_list_message(1, 1, MISSION))
+    assert sent(em, "MISSION_COUNT")[-1].count == 1  # type: ignore[attr-defined]
+    em.inject(mav.MAVLink_mission_request_int_message(1, 1, 0, MISSION))
+    home = sent(em, "MISSION_ITEM_INT")[-1]
+    assert home.x == 473977420 and home.y == 85455940  # type: ignore[attr-defined]
+    em.inject(mav.MAVLink_mission_clear_all_message(1, 1, MISSION))
+    em.inject(mav.MAVLink_mission_request_list_message(1, 1, MISSION))
+    assert sent(em, "MISSION_COUNT")[-1].count == 0  # type: ignore[attr-defined]
+    px4 = make_emulator("px4")
+    px4.inject(mav.MAVLink_mission_request_list_message(1, 1, MISSION))
+    assert sent(px4, "MISSION_COUNT")[-1].count == 0  # type: ignore[attr-defined]
+
+
+def test_autopilot_version_advertises_the_mission_types_implemented() -> None:
+    """AUTOPILOT_VERSION capabilities: MISSION_INT, MISSION_FENCE and MISSION_RALLY (all three
+    implemented), and no MAV_PROTOCOL_CAPABILITY_FTP (MAVLink FTP is not)."""
+    for autopilot in ("px4", "ardupilot"):
+        caps = make_emulator(autopilot).personality.capabilities()
+        for cap in (
+            mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+            mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
+            mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY,
+        ):
+            assert caps & cap
+        assert not caps & mav.MAV_PROTOCOL_CAPABILITY_FTP
