@@ -24,6 +24,7 @@ from sitl_plant.estimator import (
     EstimatorStatus,
     yaw_rotated,
 )
+from sitl_plant.ftp import ftp_reply
 from sitl_plant.mission_protocol import (
     MISSION_MESSAGES,
     PX4_MISSION_PROFILE,
@@ -1047,6 +1048,12 @@ class Personality(Telemetry):
     def _on_set_mode(self, msg: Any) -> None:
         result = self.handle_set_mode(msg.base_mode, float(msg.custom_mode), 0.0)
         self.ack(mav.MAVLINK_MSG_ID_SET_MODE, result)
+
+    def _on_file_transfer_protocol(self, msg: Any) -> None:
+        """MAVLink FTP is not implemented (and not advertised): NAK at once (`sitl_plant/ftp.py`)."""
+        reply = ftp_reply(msg, self.sysid, self.compid)
+        if reply is not None:
+            self.send(reply)
 
     def _on_timesync(self, msg: Any) -> None:
         if msg.tc1 == 0:
