@@ -145,12 +145,21 @@ class ArduPilotPersonality(Personality):
         return MODE_NUMBERS[self.mode]
 
     def base_mode_flags(self) -> int:
-        flags = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if self.mode in GUIDED_MODES or self.mode in ("RTL", "LAND"):
-            flags |= mav.MAV_MODE_FLAG_GUIDED_ENABLED
-        if self.mode in ("STABILIZE", "ALT_HOLD", "LOITER"):
-            flags |= mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-        return int(flags)
+        """`ArduCopter/GCS_MAVLink_Copter.cpp` `GCS_MAVLINK_Copter::base_mode`: STABILIZE and
+        MANUAL_INPUT always ("all modes except INITIALISING have some form of manual
+        override"), CUSTOM_MODE always, GUIDED only while the horizontal position controller is
+        active (`pos_control->is_active_NE()`: it ran on the last loop), never AUTO. Armed
+        GUIDED flying attitude targets: 209; position targets (or LOITER/RTL/LAND flying): 217;
+        disarmed: 81. ALT_HOLD runs only the vertical controller on ArduCopter (the emulator
+        holds x/y there as with centred sticks), so it never reports GUIDED."""
+        flags = int(
+            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+            | mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        )
+        if self.mode != "ALT_HOLD" and self.position_control_ran_last_tick():
+            flags |= int(mav.MAV_MODE_FLAG_GUIDED_ENABLED)
+        return flags
 
     def sensor_bits(self) -> tuple[int, int, int]:
         """SYS_STATUS as `libraries/GCS_MAVLink/GCS_Common.cpp` `update_sensor_status_flags`

@@ -235,6 +235,8 @@ class Personality(Telemetry):
         self._last_thrust_cmd = 0.0  # collective command last handed to the motors (0..1)
         self._climb_int = 0.0
         self._applied: InnerSetpoint | None = None
+        self._last_tick_ns = self.t_ns  # vehicle time of the latest control tick
+        self._pos_ctrl_ran_ns: int | None = None  # vehicle time the position controller last ran
 
     # ------------------------------------------------------------------ subclass hooks
     def param_specs(self) -> list[ParamSpec]:
@@ -648,9 +650,15 @@ class Personality(Telemetry):
             self.pos_ctrl.reset(self.yaw_rad())
             return
         cmd = self.pos_ctrl.update(dt_s, meas.pos_ned_m, meas.vel_ned_m_s, nav.target)
+        self._pos_ctrl_ran_ns = self.t_ns
         q, thrust = self.shape_position_output(cmd.q_ned_frd, cmd.thrust_norm)
         self.out_attitude(q, thrust, np.array([0.0, 0.0, cmd.yaw_rate_ff_rad_s]))
         self._last_attitude_target = (q, np.zeros(3), thrust)
+
+    def position_control_ran_last_tick(self) -> bool:
+        """The position controller produced the latest control tick's output (ArduPilot
+        `AC_PosControl::is_active_NE`: updated within the last loop)."""
+        return self._pos_ctrl_ran_ns is not None and self._pos_ctrl_ran_ns >= self._last_tick_ns
 
     def _idle_on_ground(self) -> None:
         """Motors at idle, attitude held level: no thrust (idle is thrust 0 for both)."""
@@ -711,6 +719,7 @@ class Personality(Telemetry):
         self.t_ns = t_ns
         if t_ns >= self._next_control_ns:
             dt_s = CONTROL_PERIOD_NS * 1e-9
+            self._last_tick_ns = t_ns
             self._refresh_measurement()
             self.update_estimator_state()
             self.control_tick(dt_s)

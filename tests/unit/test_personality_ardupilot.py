@@ -128,3 +128,28 @@ def test_guided_thrust_option_is_linear_in_newtons() -> None:
         em.inject(target)
     assert not em.personality.landed
     assert calls[-1] == pytest.approx(0.25 * f_max)
+
+
+def test_base_mode_follows_the_position_controller_not_the_mode() -> None:
+    """`ArduCopter/GCS_MAVLink_Copter.cpp` `GCS_MAVLINK_Copter::base_mode`: STABILIZE (16) |
+    MANUAL_INPUT (64) | CUSTOM_MODE (1) always, SAFETY_ARMED (128) when armed, GUIDED (8)
+    only while `pos_control->is_active_NE()`. So disarmed 81, armed GUIDED on attitude targets
+    209, on position targets 217, and back to 209 once attitude targets return."""
+    em = _emulator()
+    assert em.personality.msg_heartbeat().base_mode == 81  # STABILIZE, disarmed
+    _guided_armed(em)
+    for _ in range(100):  # 1 s climbing on attitude targets
+        em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.7))
+    assert em.personality.msg_heartbeat().base_mode == 209
+    here = em.sim.truth.pos_ned_m
+    pos_only = 0b110111111000
+    for _ in range(50):
+        em.inject(
+            mav.MAVLink_set_position_target_local_ned_message(
+                0, 1, 1, mav.MAV_FRAME_LOCAL_NED, pos_only, here[0], here[1], here[2],
+                0, 0, 0, 0, 0, 0, 0, 0,
+            )
+        )  # fmt: skip
+    assert em.personality.msg_heartbeat().base_mode == 217
+    em.inject(mav.MAVLink_set_attitude_target_message(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.5))
+    assert em.personality.msg_heartbeat().base_mode == 209
