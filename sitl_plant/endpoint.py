@@ -42,6 +42,7 @@ from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.personality import PERSONALITIES, Personality
 from sitl_plant.personality.base import TICK_MESSAGES, emulator_param_specs
 from sitl_plant.personality.telemetry import GPS_FIELD_LLA
+from sitl_plant.routing import PeerTable
 from sitl_plant.simulator import Simulator
 from sitl_plant.vehicle_clock import RealtimeClock
 
@@ -195,6 +196,7 @@ class _Transport:
         self.scheme, host, port = parse_url(url)
         self.host = host
         self._peer: tuple[str, int] | None = None
+        self._peers = PeerTable()  # udpin: every ground station that has sent us something
         self._client: socket.socket | None = None
         self.sel = selectors.DefaultSelector()
         try:
@@ -263,6 +265,7 @@ class _Transport:
                     data, addr = sock.recvfrom(65536)
                     if self.scheme == "udpin":
                         self._peer = addr
+                        self._peers.heard(addr, data, time.monotonic())
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:
@@ -276,6 +279,10 @@ class _Transport:
             if self.scheme == "tcpin":
                 if self._client is not None:
                     self._client.sendall(data)
+            elif self.scheme == "udpin":
+                # Several ground stations: routed as ArduPilot does (sitl_plant/routing.py).
+                for addr in self._peers.destinations(data, time.monotonic()):
+                    self._sendto(data, addr)
             elif self._peer is not None:
                 self.sock.sendto(data, self._peer)
         except (BlockingIOError, InterruptedError):
@@ -283,6 +290,11 @@ class _Transport:
         except OSError:
             if self.scheme == "tcpin":
                 self._close_client()
+
+    def _sendto(self, data: bytes, addr: tuple[str, int]) -> None:
+        """One datagram to one peer; a full buffer or a vanished peer drops only this one."""
+        with contextlib.suppress(BlockingIOError, InterruptedError, OSError):
+            self.sock.sendto(data, addr)
 
     def close(self) -> None:
         self._close_client()

@@ -1,7 +1,7 @@
 """A small pymavlink client for driving the emulator from tests and benchmarks (loopback only).
 
-It plays the GCS (sysid 255): sends commands, setpoints and lockstep ticks, and collects what the
-vehicle answers. Not part of the flight loop; `gcs` has its own link layer.
+It plays a GCS (sysid 255 unless told otherwise): sends commands, setpoints and lockstep ticks,
+and collects what the vehicle answers. Not part of the flight loop; `gcs` has its own link layer.
 """
 
 from __future__ import annotations
@@ -18,7 +18,9 @@ from pymavlink.dialects.v20 import common as mav
 class PlantClient:
     """GCS-side helper around a pymavlink connection to a running emulator."""
 
-    def __init__(self, vehicle_url: str, *, timeout_s: float = 5.0) -> None:
+    def __init__(
+        self, vehicle_url: str, *, timeout_s: float = 5.0, source_system: int = 255
+    ) -> None:
         scheme, _, rest = vehicle_url.partition(":")
         if scheme == "udpin":
             url = "udpout:" + rest
@@ -27,7 +29,7 @@ class PlantClient:
         else:
             raise ValueError(f"client for {vehicle_url!r} not supported")
         self.conn: Any = mavutil.mavlink_connection(
-            url, source_system=255, source_component=190, dialect="common"
+            url, source_system=source_system, source_component=190, dialect="common"
         )
         self.conn.mav.robust_parsing = True
         self.timeout_s = timeout_s

@@ -189,9 +189,7 @@ class ArduPilotPersonality(Personality):
         return (4 << 24) | (5 << 16) | (0 << 8) | 255  # 4.5.0 official
 
     def capabilities(self) -> int:
-        return super().capabilities() | int(
-            mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-        )
+        return super().capabilities() | int(mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
 
     def params_gcs_sysid(self) -> int:
         return self.params.get_int("SYSID_MYGCS")

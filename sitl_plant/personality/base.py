@@ -1059,7 +1059,7 @@ class Personality(Telemetry):
         self.ack(mav.MAVLINK_MSG_ID_SET_MODE, result)
 
     def _on_file_transfer_protocol(self, msg: Any) -> None:
-        """MAVLink FTP is not implemented (and not advertised): NAK at once (`sitl_plant/ftp.py`)."""
+        """MAVLink FTP is not implemented (nor advertised): NAK at once (`sitl_plant/ftp.py`)."""
         reply = ftp_reply(msg, self.sysid, self.compid)
         if reply is not None:
             self.send(reply)

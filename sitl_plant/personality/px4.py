@@ -202,9 +202,7 @@ class Px4Personality(Personality):
         return (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0 official
 
     def capabilities(self) -> int:
-        return super().capabilities() | int(
-            mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-        )
+        return super().capabilities() | int(mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 
     def land_speed_m_s(self) -> float:
         return self.params.get("MPC_LAND_SPEED")
@@ -303,7 +301,8 @@ class Px4Personality(Personality):
         if not math.isfinite(target):
             default = self.params.get("MIS_TAKEOFF_ALT")
             target = current + default
-            self.statustext(mav.MAV_SEVERITY_INFO, f"Using default takeoff altitude: {default:.1f} m")
+            text = f"Using default takeoff altitude: {default:.1f} m"
+            self.statustext(mav.MAV_SEVERITY_INFO, text)
         if target < current:
             target = current
             self.statustext(mav.MAV_SEVERITY_CRITICAL, "Already higher than takeoff altitude")

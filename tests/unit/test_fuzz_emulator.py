@@ -10,6 +10,7 @@ import math
 import random
 from pathlib import Path
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common
 
@@ -104,5 +105,5 @@ def test_body_ned_target_with_ignored_inf_is_quiet() -> None:
     assert sp is not None and sp.position is not None
     here = emu.personality.measurement.pos_ned_m
     yaw = emu.personality.yaw_rad()
-    ahead = here + [math.cos(yaw), math.sin(yaw), 0.0]
+    ahead = here + np.array([math.cos(yaw), math.sin(yaw), 0.0])
     assert max(abs(sp.position.pos_ned_m - ahead)) < 1e-9
