@@ -40,6 +40,7 @@ from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
 from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
 from sitl_plant.params_store import ParamSpec
 from sitl_plant.personality.base import InnerSetpoint, NavState, Personality
+from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
 from sitl_plant.personality.telemetry import MSG_ID_DEBUG_FLOAT_ARRAY
 from sitl_plant.position_control import PositionTarget
 from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler, rotmat_from_quat
@@ -112,14 +113,14 @@ class ArduPilotPersonality(Personality):
     def boot_mode(self) -> str:
         return "STABILIZE"
 
-    def nav_mode_for(self, mode: str) -> str | None:
+    def nav_mode_for(self, mode: str) -> Navigator | None:
         return {
-            "GUIDED": "hold",
-            "LOITER": "hold",
-            "ALT_HOLD": "hold",
-            "BRAKE": "hold",
-            "LAND": "land",
-            "RTL": "rtl",
+            "GUIDED": Navigator.HOLD,
+            "LOITER": Navigator.HOLD,
+            "ALT_HOLD": Navigator.HOLD,
+            "BRAKE": Navigator.HOLD,
+            "LAND": Navigator.LAND,
+            "RTL": Navigator.RTL,
         }.get(mode)
 
     def default_streams(self) -> dict[int, float]:
@@ -348,7 +349,7 @@ class ArduPilotPersonality(Personality):
         self._applied = None
         pos = np.array(self.measurement.pos_ned_m, dtype=float)
         self.pos_ctrl.reset(self.yaw_rad())
-        self._nav = NavState("hold", PositionTarget.hold(pos, self.yaw_rad()))
+        self._nav = NavState(NavKind.HOLD, PositionTarget.hold(pos, self.yaw_rad()))
 
     def parse_attitude_target(self, msg: Any) -> InnerSetpoint | None:
         """GCS_Mavlink.cpp handle_message_set_attitude_target, rule for rule."""
@@ -392,10 +393,13 @@ class ArduPilotPersonality(Personality):
             thrust_norm = math.nan
         if q is None:  # attitude ignored: rate control (zero rates if all rates ignored)
             return InnerSetpoint(
-                "rates", omega_frd_rad_s=omega, thrust_norm=thrust_norm, climb_rate_up_m_s=climb
+                SetpointKind.RATES,
+                omega_frd_rad_s=omega,
+                thrust_norm=thrust_norm,
+                climb_rate_up_m_s=climb,
             )
         return InnerSetpoint(
-            "attitude", q_ned_frd=q / math.sqrt(float(q @ q)), omega_frd_rad_s=omega,
+            SetpointKind.ATTITUDE, q_ned_frd=q / math.sqrt(float(q @ q)), omega_frd_rad_s=omega,
             thrust_norm=thrust_norm, climb_rate_up_m_s=climb,
         )  # fmt: skip
 
@@ -412,7 +416,7 @@ class ArduPilotPersonality(Personality):
         if silence is None or silence <= self.params.get("GUID_TIMEOUT") * 1e9:
             return
         if (
-            sp.kind == "position"
+            sp.kind == SetpointKind.POSITION
             and sp.position is not None
             and not np.all(np.isnan(sp.position.pos_ned_m))
         ):
@@ -420,7 +424,7 @@ class ArduPilotPersonality(Personality):
         self._guid_timed_out = True
         yaw = euler_from_quat(self.measurement.q_ned_frd)[2]
         self._setpoint = InnerSetpoint(
-            "attitude", q_ned_frd=quat_from_euler(0.0, 0.0, yaw), climb_rate_up_m_s=0.0
+            SetpointKind.ATTITUDE, q_ned_frd=quat_from_euler(0.0, 0.0, yaw), climb_rate_up_m_s=0.0
         )
 
     def gcs_loss_action(self) -> None:
@@ -434,7 +438,8 @@ class ArduPilotPersonality(Personality):
     _land: LandDetector | None = None
     _crash: CrashCheck | None = None
     _in_setpoint = False
-    _request: tuple[str, Any, float, Any, bool] | None = None  # kind, q/omega, thrust, ff, boost
+    # kind, q or omega, thrust, feed-forward, angle boost
+    _request: tuple[SetpointKind, Any, float, Any, bool] | None = None
     _desired = DesiredSpool.SHUT_DOWN
     _throttle = 0.0  # throttle after angle boost (motors->get_throttle())
     _throttle_lower = True
@@ -492,15 +497,15 @@ class ArduPilotPersonality(Personality):
         return self._in_setpoint and bool(self.params.get_int("GUID_OPTIONS") & GUID_OPTION_THRUST)
 
     def out_attitude(self, q: FloatArray, thrust_norm: float, omega_ff: FloatArray) -> None:
-        self._request = ("attitude", q, thrust_norm, omega_ff, self._boost_wanted())
+        self._request = (SetpointKind.ATTITUDE, q, thrust_norm, omega_ff, self._boost_wanted())
         self._apply_output()
 
     def out_rates(self, omega: FloatArray, thrust_norm: float) -> None:
-        self._request = ("rates", omega, thrust_norm, None, self._boost_wanted())
+        self._request = (SetpointKind.RATES, omega, thrust_norm, None, self._boost_wanted())
         self._apply_output()
 
     def out_torque(self, thrust_norm: float, torque_frd_nm: FloatArray) -> None:
-        self._request = ("torque", torque_frd_nm, thrust_norm, None, False)
+        self._request = (SetpointKind.TORQUE, torque_frd_nm, thrust_norm, None, False)
         self._apply_output()
 
     def out_motors_off(self) -> None:
@@ -512,7 +517,7 @@ class ArduPilotPersonality(Personality):
         navigator's modes: a target above, or a take-off."""
         sp = self._setpoint
         if self.setpoint_allowed_mode() and sp is not None and self._nav_is_offboard():
-            if sp.kind == "position":
+            if sp.kind == SetpointKind.POSITION:
                 return self.nav_wants_up()
             if math.isfinite(sp.thrust_norm):
                 return sp.thrust_norm > 0.0
@@ -547,14 +552,14 @@ class ArduPilotPersonality(Personality):
         out, self._throttle_lower = spool.output(throttle)
         self._last_thrust_cmd = out
         self.sim.freeze_rate_integrators(False)
-        if kind == "attitude":
+        if kind == SetpointKind.ATTITUDE:
             self._target_tilt = math.acos(
                 min(1.0, max(-1.0, float(rotmat_from_quat(target)[2, 2])))
             )
             dot = min(1.0, abs(float(np.dot(target, q_now))))
             self._angle_error = 2.0 * math.acos(dot)
             self.sim.command_attitude(self.sim_attitude(target), self.thrust_n(out), ff)
-        elif kind == "rates":
+        elif kind == SetpointKind.RATES:
             self._target_tilt, self._angle_error = math.acos(min(1.0, cos_now)), 0.0
             self.sim.command_rates(target, self.thrust_n(out))
         else:
@@ -604,7 +609,7 @@ class ArduPilotPersonality(Personality):
         return (
             self.setpoint_allowed_mode()
             and sp is not None
-            and sp.kind != "position"
+            and sp.kind != SetpointKind.POSITION
             and self._nav_is_offboard()
         )
 
@@ -651,7 +656,8 @@ class ArduPilotPersonality(Personality):
             return not math.isfinite(sp.thrust_norm) and sp.climb_rate_up_m_s == 0.0
         nav = self._nav
         holding = nav is not None and (
-            nav.kind in ("hold", "offboard") or (nav.kind == "takeoff" and nav.done)
+            nav.kind in (NavKind.HOLD, NavKind.OFFBOARD)
+            or (nav.kind == NavKind.TAKEOFF and nav.done)
         )
         if nav is None or not holding:
             return False
@@ -666,7 +672,7 @@ class ArduPilotPersonality(Personality):
             self._landed_since_ns = None
             return
         landing = self.mode in LANDING_MODES or (
-            self._nav is not None and self._nav.kind == "rtl_land"
+            self._nav is not None and self._nav.kind == NavKind.RTL_LAND
         )
         if landing and self._flew_since_arm and spool.state == GROUND_IDLE:
             self.disarm("Disarmed: landed")

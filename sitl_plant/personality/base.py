@@ -39,6 +39,7 @@ from sitl_plant.params_store import (
     ParamSpec,
     ParamStore,
 )
+from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
 from sitl_plant.personality.telemetry import (
     GPS_FIELD_LLA,
     HOME_ALT_AMSL_M,
@@ -98,11 +99,11 @@ class SimulatorLike(Protocol):
 class InnerSetpoint:
     """A validated offboard/guided setpoint, in the emulator's units.
 
-    kind: "attitude" (q + yaw-rate/body-rate feed-forward), "rates", "torque", "position".
+    kind: attitude (q + yaw-rate/body-rate feed-forward), rates, torque or position.
     Exactly one of thrust_norm / climb_rate_up_m_s is finite for attitude and rates.
     """
 
-    kind: str
+    kind: SetpointKind
     q_ned_frd: FloatArray | None = None
     omega_frd_rad_s: FloatArray = field(default_factory=lambda: np.zeros(3))
     thrust_norm: float = math.nan
@@ -118,7 +119,7 @@ class InnerSetpoint:
 class NavState:
     """What the emulator's own navigator is doing in a position-controlled mode."""
 
-    kind: str  # "hold", "takeoff", "land", "rtl_climb", "rtl_return", "rtl_land", "velocity"
+    kind: NavKind
     target: PositionTarget
     done: bool = False
 
@@ -303,8 +304,8 @@ class Personality(Telemetry):
     def mode_name(self) -> str:
         return self.mode
 
-    def nav_mode_for(self, mode: str) -> str | None:
-        """Which navigator a mode uses: "hold", "takeoff", "land", "rtl", "idle" or None."""
+    def nav_mode_for(self, mode: str) -> Navigator | None:
+        """Which navigator a mode uses (None: no navigator)."""
         return None
 
     def flight_sw_version(self) -> int:
@@ -517,17 +518,15 @@ class Personality(Telemetry):
         nav = self.nav_mode_for(mode)
         pos = np.array(self._meas.pos_ned_m, dtype=float)
         yaw = self.yaw_rad()
-        if nav in ("hold", "takeoff", "land", "rtl", "idle") and not (
-            nav == "hold" and hold_at is not None
-        ):
+        if nav is not None and not (nav == Navigator.HOLD and hold_at is not None):
             self.pos_ctrl.reset(yaw)
-        if nav == "hold":
-            self._nav = NavState("hold", hold_at or PositionTarget.hold(pos, yaw))
-        elif nav == "land":
-            self._nav = NavState("land", self._land_target(pos, yaw))
-        elif nav == "rtl":
-            self._nav = NavState("rtl_climb", PositionTarget.hold(pos, yaw))
-        elif nav == "takeoff":
+        if nav == Navigator.HOLD:
+            self._nav = NavState(NavKind.HOLD, hold_at or PositionTarget.hold(pos, yaw))
+        elif nav == Navigator.LAND:
+            self._nav = NavState(NavKind.LAND, self._land_target(pos, yaw))
+        elif nav == Navigator.RTL:
+            self._nav = NavState(NavKind.RTL_CLIMB, PositionTarget.hold(pos, yaw))
+        elif nav == Navigator.TAKEOFF:
             pass  # the takeoff command sets _nav itself
         else:
             self._nav = None
@@ -566,7 +565,7 @@ class Personality(Telemetry):
             self.yaw_rad(),
             vel_max_up_m_s=self.takeoff_speed_m_s(),
         )
-        self._nav = NavState("takeoff", target)
+        self._nav = NavState(NavKind.TAKEOFF, target)
 
     def takeoff_reached(self) -> None:
         """Called once when a takeoff reaches its altitude."""
@@ -580,11 +579,11 @@ class Personality(Telemetry):
         if nav is None:
             return
         pos = self._meas.pos_ned_m
-        if nav.kind == "takeoff" and not nav.done:
+        if nav.kind == NavKind.TAKEOFF and not nav.done:
             if abs(pos[2] - nav.target.pos_ned_m[2]) < self.takeoff_acceptance_m():
                 nav.done = True
                 self.takeoff_reached()
-        elif nav.kind == "rtl_climb":
+        elif nav.kind == NavKind.RTL_CLIMB:
             climb_z = min(pos[2], self.home_ned_m[2] - self.rtl_altitude_m())
             if nav.target.pos_ned_m[2] != climb_z and not math.isnan(nav.target.pos_ned_m[2]):
                 nav.target = PositionTarget.hold(
@@ -592,7 +591,7 @@ class Personality(Telemetry):
                 )
             if abs(pos[2] - climb_z) < 0.3:
                 self._nav = NavState(
-                    "rtl_return",
+                    NavKind.RTL_RETURN,
                     PositionTarget(
                         np.array([self.home_ned_m[0], self.home_ned_m[1], climb_z]),
                         np.zeros(3),
@@ -602,11 +601,11 @@ class Personality(Telemetry):
                     ),
                 )
         elif (
-            nav.kind == "rtl_return"
+            nav.kind == NavKind.RTL_RETURN
             and math.hypot(pos[0] - self.home_ned_m[0], pos[1] - self.home_ned_m[1]) < 0.5
         ):
             self._nav = NavState(
-                "rtl_land", self._land_target(np.array(self.home_ned_m), self.yaw_rad())
+                NavKind.RTL_LAND, self._land_target(np.array(self.home_ned_m), self.yaw_rad())
             )
 
     def nav_wants_up(self) -> bool:
@@ -615,7 +614,7 @@ class Personality(Telemetry):
         if nav is None:
             return False
         target, meas = nav.target, self._meas
-        if nav.kind == "takeoff" and not nav.done:
+        if nav.kind == NavKind.TAKEOFF and not nav.done:
             return True
         if math.isnan(target.pos_ned_m[2]):
             return bool(target.vel_ff_ned_m_s[2] < -0.05)
@@ -668,21 +667,21 @@ class Personality(Telemetry):
     def _fly_setpoint(self, sp: InnerSetpoint, dt_s: float) -> None:
         """Apply an offboard/guided setpoint to the simulator."""
         self._applied = sp
-        if sp.kind == "position" and sp.position is not None:
-            if self._nav is None or self._nav.kind != "offboard":
+        if sp.kind == SetpointKind.POSITION and sp.position is not None:
+            if self._nav is None or self._nav.kind != NavKind.OFFBOARD:
                 self.pos_ctrl.reset(self.yaw_rad())
-                self._nav = NavState("offboard", sp.position)
+                self._nav = NavState(NavKind.OFFBOARD, sp.position)
             self._nav.target = sp.position
             self._fly_position(dt_s)
             return
-        if sp.kind == "torque" and sp.torque_norm_frd is not None:
+        if sp.kind == SetpointKind.TORQUE and sp.torque_norm_frd is not None:
             torque = sp.torque_norm_frd * np.asarray(self.truth.max_torque_frd_nm, dtype=float)
             self.out_torque(sp.thrust_norm, torque)
             return
         thrust_norm = sp.thrust_norm
         if not math.isfinite(thrust_norm):
             thrust_norm = self._climb_rate_thrust(sp, dt_s)
-        if sp.kind == "rates":
+        if sp.kind == SetpointKind.RATES:
             self.out_rates(sp.omega_frd_rad_s, thrust_norm)
         elif sp.q_ned_frd is not None:
             omega_ff = sp.omega_frd_rad_s
@@ -796,12 +795,12 @@ class Personality(Telemetry):
         nav = self._nav
         if self.setpoint_allowed_mode() and self._setpoint is not None:
             sp = self._setpoint
-            if sp.kind in ("attitude", "rates", "torque"):
+            if sp.kind in (SetpointKind.ATTITUDE, SetpointKind.RATES, SetpointKind.TORQUE):
                 if math.isfinite(sp.thrust_norm):
                     return sp.thrust_norm > 0.5 * self.hover_norm()
                 return sp.climb_rate_up_m_s > 0.05
             return True
-        return nav is not None and nav.kind == "takeoff"
+        return nav is not None and nav.kind == NavKind.TAKEOFF
 
     def actuate(self, dt_s: float) -> None:
         if not self.armed:
@@ -821,7 +820,7 @@ class Personality(Telemetry):
             self.fly_manual()
 
     def _nav_is_offboard(self) -> bool:
-        return self._nav is None or self._nav.kind == "offboard"
+        return self._nav is None or self._nav.kind == NavKind.OFFBOARD
 
     def fly_manual(self) -> None:
         """Modes without navigator and without setpoint (e.g. STABILIZE with sticks centred)."""
@@ -1139,7 +1138,12 @@ class Personality(Telemetry):
 
     def _apply_if_active(self) -> None:
         sp = self._setpoint
-        if self.armed and self.setpoint_allowed_mode() and sp is not None and sp.kind != "position":
+        if (
+            self.armed
+            and self.setpoint_allowed_mode()
+            and sp is not None
+            and sp.kind != SetpointKind.POSITION
+        ):
             self._fly_setpoint(sp, 0.0)
 
     def _on_set_attitude_target(self, msg: Any) -> None:
@@ -1181,7 +1185,7 @@ class Personality(Telemetry):
         if any(abs(v) > 1.0 for v in c[:3]) or not 0.0 <= c[3] <= 1.0:
             self.reject_setpoint("Actuator setpoint out of range: ignored")
             return None
-        return InnerSetpoint("torque", thrust_norm=c[3], torque_norm_frd=np.array(c[:3]))
+        return InnerSetpoint(SetpointKind.TORQUE, thrust_norm=c[3], torque_norm_frd=np.array(c[:3]))
 
     def _position_target_common(self, msg: Any) -> InnerSetpoint | None:
         if msg.coordinate_frame not in (mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_NED):
@@ -1224,7 +1228,7 @@ class Personality(Telemetry):
             yaw,
             yaw_rate,
         )
-        return InnerSetpoint("position", position=target)
+        return InnerSetpoint(SetpointKind.POSITION, position=target)
 
     # ------------------------------------------------------------------ telemetry
     def _emit_due(self, t_ns: int) -> None:

@@ -27,6 +27,7 @@ from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
 from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
 from sitl_plant.params_store import ParamSpec
 from sitl_plant.personality.base import HOME_ALT_AMSL_M, InnerSetpoint, Personality
+from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
 from sitl_plant.position_control import PositionTarget
 from sitl_plant.px4_land_detector import (
     FailureDetector,
@@ -125,13 +126,13 @@ class Px4Personality(Personality):
     def boot_mode(self) -> str:
         return "HOLD"
 
-    def nav_mode_for(self, mode: str) -> str | None:
+    def nav_mode_for(self, mode: str) -> Navigator | None:
         return {
-            "POSCTL": "hold",
-            "HOLD": "hold",
-            "TAKEOFF": "takeoff",
-            "LAND": "land",
-            "RTL": "rtl",
+            "POSCTL": Navigator.HOLD,
+            "HOLD": Navigator.HOLD,
+            "TAKEOFF": Navigator.TAKEOFF,
+            "LAND": Navigator.LAND,
+            "RTL": Navigator.RTL,
         }.get(mode)
 
     def mode_name(self) -> str:
@@ -341,7 +342,7 @@ class Px4Personality(Personality):
         # loiters at the current position *setpoint*, i.e. the takeoff target (x, y of the
         # takeoff start, takeoff altitude), not where the vehicle happens to be.
         nav = self._nav
-        if nav is None or nav.kind != "takeoff":
+        if nav is None or nav.kind != NavKind.TAKEOFF:
             self.enter_mode("HOLD")
             return
         t = nav.target
@@ -392,7 +393,7 @@ class Px4Personality(Personality):
             if not np.all(np.isfinite(omega)):
                 self.reject_setpoint("Rate target not finite: ignored")
                 return None
-            return InnerSetpoint("rates", omega_frd_rad_s=omega, thrust_norm=thrust)
+            return InnerSetpoint(SetpointKind.RATES, omega_frd_rad_s=omega, thrust_norm=thrust)
         q = np.array([float(v) for v in msg.q])
         n = float(np.linalg.norm(q)) if np.all(np.isfinite(q)) else math.nan
         if not math.isfinite(n) or n < 1e-6:
@@ -405,7 +406,8 @@ class Px4Personality(Personality):
         # yaw_sp_move_rate (mavlink_receiver.cpp), a feed-forward about the WORLD z axis
         # (AttitudeControl.cpp: rate_sp += q.inversed().dcm_z() * yawspeed).
         return InnerSetpoint(
-            "attitude", q_ned_frd=q / n, thrust_norm=thrust, yaw_rate_world_rad_s=yaw_rate,
+            SetpointKind.ATTITUDE, q_ned_frd=q / n, thrust_norm=thrust,
+            yaw_rate_world_rad_s=yaw_rate,
         )  # fmt: skip
 
     def setpoint_loss_check(self) -> None:
