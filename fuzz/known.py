@@ -37,16 +37,6 @@ KNOWN_FINDINGS: tuple[KnownFinding, ...] = (
         markers=("vehicle_frames", "RecursionError"),
         test="tests/unit/test_untrusted_mcap.py::test_vehicle_frames_skips_a_deeply_nested_message",
     ),
-    KnownFinding(
-        id="position-target-ignored-field-warning",
-        where="sitl_plant/personality/base.py Personality._position_target_common",
-        what="SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_BODY_NED rotates the velocity and "
-        "acceleration even when type_mask says to ignore them; inf there raises numpy's "
-        "'invalid value encountered in matmul' RuntimeWarning (an error under -W error, a "
-        "stderr line otherwise; the result is discarded)",
-        markers=("_position_target_common", "invalid value encountered"),
-        test="tests/unit/test_fuzz_emulator.py::test_body_ned_target_with_ignored_inf_is_quiet",
-    ),
 )
 
 
