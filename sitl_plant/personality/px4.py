@@ -28,6 +28,14 @@ from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
 from sitl_plant.params_store import ParamSpec
 from sitl_plant.personality.base import HOME_ALT_AMSL_M, InnerSetpoint, Personality
 from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
+from sitl_plant.personality.px4_modes import (
+    BY_CODE,
+    DISPLAY,
+    DLL_ACTIONS,
+    MAIN_POSCTL,
+    OBL_ACTIONS,
+    PX4_MODES,
+)
 from sitl_plant.position_control import PositionTarget
 from sitl_plant.px4_land_detector import (
     FailureDetector,
@@ -36,36 +44,6 @@ from sitl_plant.px4_land_detector import (
     LandDetectorParams,
 )
 from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler
-
-MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO = 1, 2, 3, 4
-MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 5, 6, 7
-SUB_READY, SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 1, 2, 3, 4, 5, 6
-
-# Internal mode name -> (main, sub)
-PX4_MODES: dict[str, tuple[int, int]] = {
-    "POSCTL": (MAIN_POSCTL, 0),
-    "OFFBOARD": (MAIN_OFFBOARD, 0),
-    "TAKEOFF": (MAIN_AUTO, SUB_TAKEOFF),
-    "HOLD": (MAIN_AUTO, SUB_LOITER),
-    "RTL": (MAIN_AUTO, SUB_RTL),
-    "LAND": (MAIN_AUTO, SUB_LAND),
-}
-_BY_CODE = {code: name for name, code in PX4_MODES.items()}
-_DISPLAY = {
-    "POSCTL": "Position",
-    "OFFBOARD": "Offboard",
-    "TAKEOFF": "Takeoff",
-    "HOLD": "Hold",
-    "RTL": "Return",
-    "LAND": "Land",
-}
-
-# COM_OBL_RC_ACT: 0 Position, 1 Altitude, 2 Manual, 3 Return, 4 Land, 5 Hold, 6 Terminate,
-# 7 Disarm. Without RC the emulator flies Position/Altitude as position hold (sticks centred)
-# and Manual as Hold.
-OBL_ACTIONS = {0: "POSCTL", 1: "POSCTL", 2: "HOLD", 3: "RTL", 4: "LAND", 5: "HOLD"}
-# NAV_DLL_ACT: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm.
-DLL_ACTIONS = {1: "HOLD", 2: "RTL", 3: "LAND"}
 
 TYPEMASK_ROLL_RATE_IGNORE = 1
 TYPEMASK_PITCH_RATE_IGNORE = 2
@@ -136,7 +114,7 @@ class Px4Personality(Personality):
         }.get(mode)
 
     def mode_name(self) -> str:
-        return _DISPLAY.get(self.mode, self.mode)
+        return DISPLAY.get(self.mode, self.mode)
 
     def default_streams(self) -> dict[int, float]:
         # Roughly PX4's "onboard" MAVLink mode defaults.
@@ -318,7 +296,7 @@ class Px4Personality(Personality):
         main_mode, sub_mode = round(custom), round(sub)
         if main_mode == MAIN_POSCTL:
             sub_mode = 0
-        mode = _BY_CODE.get((main_mode, sub_mode))
+        mode = BY_CODE.get((main_mode, sub_mode))
         if mode is None:
             self.statustext(
                 mav.MAV_SEVERITY_CRITICAL, f"Mode {main_mode}/{sub_mode} not available (no RC)"
