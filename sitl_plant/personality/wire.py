@@ -296,6 +296,7 @@ class WireProtocol(Telemetry):
             self._set_stream(msg_id, rate)
 
     def _on_set_mode(self, msg: Any) -> None:
+        self._remember_sender(msg)  # its ACK goes to whoever asked
         result = self.handle_set_mode(msg.base_mode, float(msg.custom_mode), 0.0)
         self.ack(mav.MAVLINK_MSG_ID_SET_MODE, result)
 
