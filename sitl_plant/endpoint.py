@@ -43,6 +43,7 @@ from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.personality import PERSONALITIES, Personality
 from sitl_plant.personality.base import TICK_MESSAGES, emulator_param_specs
 from sitl_plant.personality.telemetry import GPS_FIELD_LLA
+from sitl_plant.routing import PeerTable
 from sitl_plant.simulator import Simulator
 from sitl_plant.vehicle_clock import RealtimeClock
 
@@ -200,6 +201,7 @@ class _Transport:
         self.scheme, host, port = parse_url(url)
         self.host = host
         self._peer: tuple[str, int] | None = None
+        self._peers = PeerTable()  # udpin: every ground station that has sent us something
         self._client: socket.socket | None = None
         self.sel = selectors.DefaultSelector()
         try:
@@ -257,10 +259,13 @@ class _Transport:
                 self._client.close()
             self._client = None
 
-    def adopt(self, addr: tuple[str, int] | None) -> None:
-        """udpin: answer `addr` from now on (the sender of an accepted datagram)."""
+    def adopt(self, addr: tuple[str, int] | None, datagram: bytes) -> None:
+        """udpin: `addr` (the sender of an accepted datagram) is a ground station from now on:
+        the latest peer, and a channel of the routing table, which learns the system ids it
+        sends from (`sitl_plant/routing.py`)."""
         if addr is not None and self.scheme == "udpin":
             self._peer = addr
+            self._peers.heard(addr, datagram, time.monotonic())
 
     def _drain(
         self, sock: socket.socket, chunks: list[tuple[bytes, tuple[str, int] | None]]
@@ -288,6 +293,10 @@ class _Transport:
             if self.scheme == "tcpin":
                 if self._client is not None:
                     self._client.sendall(data)
+            elif self.scheme == "udpin":
+                # Several ground stations: routed as ArduPilot does (sitl_plant/routing.py).
+                for addr in self._peers.destinations(data, time.monotonic()):
+                    self._sendto(data, addr)
             elif self._peer is not None:
                 self.sock.sendto(data, self._peer)
         except (BlockingIOError, InterruptedError):
@@ -295,6 +304,11 @@ class _Transport:
         except OSError:
             if self.scheme == "tcpin":
                 self._close_client()
+
+    def _sendto(self, data: bytes, addr: tuple[str, int]) -> None:
+        """One datagram to one peer; a full buffer or a vanished peer drops only this one."""
+        with contextlib.suppress(BlockingIOError, InterruptedError, OSError):
+            self.sock.sendto(data, addr)
 
     def close(self) -> None:
         self._close_client()
@@ -352,6 +366,7 @@ class Emulator:
         self._signed_peer = False  # udpin: the peer was adopted on a verified frame
         self._verified_seen = 0  # self.signing.verified when the last frame was handled
         self._chunk_sender: tuple[str, int] | None = None  # udpin: who sent the chunk at hand
+        self._chunk_data = b""  # the datagram at hand (the routing table learns its sysids)
         overrides = dict(config.params)
         self.truth, mass_pct, inertia_pct = build_truth(config)
         noise_on = bool(overrides.get("SIM_NOISE", 1.0 if config.noise else 0.0))
@@ -680,10 +695,12 @@ class Emulator:
         assert self._transport is not None
         for chunk, addr in chunks:
             if not self.signing.active:
-                self._transport.adopt(addr)  # the last sender is the peer
+                self._transport.adopt(addr, chunk)  # every sender is a peer
             self._chunk_sender = addr
+            self._chunk_data = chunk
             accepted += self._receive_chunk(chunk)
         self._chunk_sender = None
+        self._chunk_data = b""
         return accepted
 
     def _adopt_sender(self) -> None:
@@ -697,7 +714,7 @@ class Emulator:
             return
         if verified or not self._signed_peer:
             self._signed_peer = self._signed_peer or verified
-            self._transport.adopt(self._chunk_sender)
+            self._transport.adopt(self._chunk_sender, self._chunk_data)
 
     def _receive_chunk(self, chunk: bytes) -> int:
         """Parse and handle one chunk; returns how many messages were accepted."""
