@@ -86,6 +86,18 @@ def attitude_from_thrust_axis_f(zx: float, zy: float, zz: float, yaw_rad: float)
     return (xx, yx, zx, xy, yy, zy, xz, yz, zz)
 
 
+def attitude_projected_heading_f(b3x: float, b3y: float, b3z: float, yaw_rad: float) -> Mat33:
+    """R_ned_frd (row by row) with body down axis b3 and Lee et al.'s heading construction:
+    b1d = (cos psi, sin psi, 0), b2 = b3 x b1d / |.|, b1 = b2 x b3 (b1 is b1d projected on the
+    plane normal to b3; its ZYX yaw equals psi only for a tilt along or across the heading)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
+    nb = max(math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z), 1e-9)
+    b2x, b2y, b2z = b2x / nb, b2y / nb, b2z / nb
+    b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+    return (b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
+
+
 _FirstOrder = tuple[
     float,
     Vec3,

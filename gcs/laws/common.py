@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 from gcs.errors import UserError
 from gcs.laws.base import LawDiagnostics, LawStep
 from gcs.laws.gains import GainsDoc
-from gcs.laws.validation import Limits, validate_attitude_f, validate_torque_f
+from gcs.laws.validation import Limits, ThrustIntent, validate_attitude_f, validate_torque_f
 from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
@@ -47,7 +47,10 @@ def limits_from_gains(model: ControllerModel, gains: GainsDoc) -> Limits:
     tilt = gains.number("validation.max_tilt_deg", allow_zero=True)
     if tilt >= 90.0:
         raise gains_error(gains, "validation.max_tilt_deg", tilt, "must be < 90")
-    return Limits.from_model(model, frac, tilt if tilt > 0.0 else None)
+    margin = gains.number("validation.horizontal_margin_fraction", allow_zero=True)
+    if margin >= 1.0:
+        raise gains_error(gains, "validation.horizontal_margin_fraction", margin, "must be < 1")
+    return Limits.from_model(model, frac, tilt if tilt > 0.0 else None, margin)
 
 
 def gains_error(gains: GainsDoc, key: str, value: object, why: str) -> UserError:
@@ -112,9 +115,12 @@ def finish_attitude(
     state: VehicleState,
     law_state: object,
     diag: Diag,
+    intent: ThrustIntent,
 ) -> LawStep:
     """Validate a raw attitude output, package the step (raw kept as the law produced it).
 
+    `intent` (the law's thrust vector and reference heading) is what validation rebuilds the
+    setpoint from when the raw one is outside the tilt or thrust bounds.
     The raw setpoint's two vectors and the four diagnostics vectors are views of one array.
     """
     e, ed, sl, v = diag
@@ -122,7 +128,7 @@ def finish_attitude(
     raw = build(
         AttitudeThrustSetpoint, q_ned_frd=a[:4], omega_ff_frd_rad_s=a[4:7], thrust_n=thrust_n
     )
-    qv, wv, tv, reasons = validate_attitude_f(q, omega, thrust_n, limits, state.q_ned_frd)
+    qv, wv, tv, reasons = validate_attitude_f(q, omega, thrust_n, limits, state.q_ned_frd, intent)
     if qv == tuple(q) and wv == tuple(omega) and tv == thrust_n:
         setpoint = raw  # validation changed nothing (not even a rounding bit)
     else:

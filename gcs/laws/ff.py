@@ -9,7 +9,7 @@ from gcs.flatness import flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import build, errors_of, finish_attitude, law_inputs, limits_from_gains
 from gcs.laws.gains import GainsDoc
-from gcs.laws.validation import Limits
+from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
@@ -62,6 +62,11 @@ class FeedForward:
             state,
             build(FfState, t_s=state.t_s),
             (pos_err, vel_err, nan4, nan4),
+            ThrustIntent(
+                (-m.mass_kg * ra[0], -m.mass_kg * ra[1], m.mass_kg * (m.gravity_m_s2 - ra[2])),
+                ref.yaw_rad,
+                ref.yaw_rate_rad_s,
+            ),
         )
 
 

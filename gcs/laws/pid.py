@@ -27,7 +27,7 @@ from gcs.laws.common import (
     time_step,
 )
 from gcs.laws.gains import GainsDoc
-from gcs.laws.validation import Limits
+from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
@@ -131,6 +131,10 @@ class Pid:
         zx, zy, zz = zx / n, zy / n, zz / n
         thrust = self.model.mass_kg * (g - acc[2]) / zz
         q = quat_from_rotmat_f(*attitude_from_thrust_axis_f(zx, zy, zz, ref.yaw_rad))
+        # The thrust vector PX4 bounds: along body z, the collective at least the minimum
+        # (PositionControl: min(thrust_ned_z / cos, -MPC_THR_MIN)), so it never reverses.
+        t = max(thrust, self.limits.min_thrust_n)
+        intent = ThrustIntent((t * zx, t * zy, t * zz), ref.yaw_rad, ref.yaw_rate_rad_s)
         return finish_attitude(
             q,
             (0.0, 0.0, ref.yaw_rate_rad_s),
@@ -144,4 +148,5 @@ class Pid:
                 prev_vel_ned_m_s=np.array(vel, dtype=float),
             ),
             (e, ed, (math.nan,) * 4, (*acc, math.nan)),
+            intent,
         )

@@ -13,11 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from gcs.flatness import flat_attitude_f
+from gcs.flatness import attitude_projected_heading_f, flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import build, errors_of, finish_attitude, law_inputs, limits_from_gains
 from gcs.laws.gains import GainsDoc
-from gcs.laws.validation import Limits
+from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
@@ -69,12 +69,7 @@ class Se3:
         n = math.sqrt(Ax * Ax + Ay * Ay + Az * Az)
         # b3d = -A/|A|, b1d = (cos psi, sin psi, 0), b2d = b3d x b1d / |.|, b1 = b2d x b3d.
         b3x, b3y, b3z = (-Ax / n, -Ay / n, -Az / n) if n > 1e-9 else (0.0, 0.0, 1.0)
-        c, s = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
-        b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
-        nb = max(math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z), 1e-9)
-        b2x, b2y, b2z = b2x / nb, b2y / nb, b2z / nb
-        b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
-        q = quat_from_rotmat_f(b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
+        q = quat_from_rotmat_f(*attitude_projected_heading_f(b3x, b3y, b3z, ref.yaw_rad))
         # f = -A . (R e3): the thrust projected on the current body down axis.
         w, x, y, z = q_meas
         thrust = -(
@@ -99,4 +94,5 @@ class Se3:
             state,
             build(Se3State, t_s=state.t_s),
             (e, ed, nan4, nan4),
+            ThrustIntent((-Ax, -Ay, -Az), ref.yaw_rad, ref.yaw_rate_rad_s, lee=True),
         )

@@ -30,7 +30,7 @@ from gcs.laws.common import (
     time_step,
 )
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
-from gcs.laws.validation import Limits
+from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
@@ -173,4 +173,9 @@ class Smc2:
             state,
             build(Smc2State, t_s=state.t_s, integral_ned_m_s=np.array((ix, iy, iz))),
             ((ex, ey, ez), (edx, edy, edz), (sx, sy, sz, nan), (ax, ay, az, nan)),
+            ThrustIntent(
+                (-m.mass_kg * ax, -m.mass_kg * ay, m.mass_kg * (m.gravity_m_s2 - az)),
+                ref.yaw_rad,
+                ref.yaw_rate_rad_s,
+            ),
         )

@@ -5,6 +5,13 @@ Guarantees for what leaves a law: no NaN/inf, a unit quaternion (w >= 0), thrust
 max_body_rate_rad_s, torques within +-max_torque_frd_nm. A non-finite raw setpoint is replaced
 by a level, hover-thrust setpoint holding the measured yaw (the safest thing that still flies).
 
+An attitude setpoint outside the tilt or thrust bounds is rebuilt from the law's thrust vector
+(`ThrustIntent`) the way PX4's PositionControl bounds its thrust setpoint (vertical priority,
+`bound_thrust_vector_f`) and turned into an attitude on the reference heading: a law asking to
+fall faster than gravity gets a level attitude at minimum thrust, not a flipped one, and the
+commanded attitude is a continuous function of what the law asked for (docs/theory.md, Part III
+section 6). A setpoint within the bounds is passed on unchanged, to the bit.
+
 The checks run on plain floats (`*_f`, what the laws call every step); the array functions wrap
 them.
 """
@@ -14,10 +21,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from gcs.flatness import Vec3, attitude_from_thrust_axis_f
+from gcs.flatness import Vec3, attitude_from_thrust_axis_f, attitude_projected_heading_f
 from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint
 from gcs.vehicle_model import ControllerModel
 from trajectories.rotations import (
@@ -39,10 +47,16 @@ class Limits:
     max_tilt_rad: float
     max_body_rate_rad_s: float
     max_torque_frd_nm: FloatArray
+    horizontal_margin_n: float = 0.0
+    """Thrust kept for horizontal control when the vertical demand saturates (PX4's
+    MPC_THR_XY_MARG, as a force)."""
 
     @staticmethod
     def from_model(
-        model: ControllerModel, min_thrust_fraction: float, max_tilt_deg: float | None
+        model: ControllerModel,
+        min_thrust_fraction: float,
+        max_tilt_deg: float | None,
+        horizontal_margin_fraction: float = 0.0,
     ) -> Limits:
         tilt = model.max_tilt_deg if max_tilt_deg is None else max_tilt_deg
         return Limits(
@@ -52,7 +66,26 @@ class Limits:
             max_tilt_rad=math.radians(tilt),
             max_body_rate_rad_s=model.max_body_rate_rad_s,
             max_torque_frd_nm=np.asarray(model.max_torque_frd_nm, dtype=float),
+            horizontal_margin_n=horizontal_margin_fraction * model.max_collective_thrust_n,
         )
+
+
+class ThrustIntent(NamedTuple):
+    """What an attitude law asked for, for validation to fall back on at the bounds.
+
+    `thrust_vec_ned_n` is the thrust force the law wants as a vector along the body-down axis
+    it would give the vehicle (T z_b, N, NED: m (g e3 - a) for an acceleration a; its down
+    component is positive for an upright vehicle). `yaw_rad` / `yaw_rate_rad_s` are the
+    reference heading and its rate. `lee` selects se3's constructions (Lee et al.): the heading
+    b1d = (cos psi, sin psi, 0) projected on the plane normal to the thrust axis, and the
+    thrust projected on the measured body-down axis; otherwise the flatness map's (PX4's
+    `bodyzToAttitude`: x_b = y_c x z_b, thrust |T z_b|).
+    """
+
+    thrust_vec_ned_n: Vec3
+    yaw_rad: float
+    yaw_rate_rad_s: float
+    lee: bool = False
 
 
 def _clamp_thrust(thrust_n: float, limits: Limits, reasons: list[str]) -> float:
@@ -63,6 +96,78 @@ def _clamp_thrust(thrust_n: float, limits: Limits, reasons: list[str]) -> float:
         reasons.append(f"thrust {thrust_n:.3g} N < min {limits.min_thrust_n:.3g} N")
         return limits.min_thrust_n
     return thrust_n
+
+
+def bound_thrust_vector_f(tx: float, ty: float, tz: float, limits: Limits) -> Vec3:
+    """The thrust vector T z_b (NED, N) brought into the bounds, vertical first, as PX4's
+    PositionControl bounds its thrust setpoint (mc_pos_control `_accelerationControl`,
+    `_velocityControl`; `ControlMath::limitTilt`). In order, with h = |t_xy| (its direction
+    kept throughout):
+
+    1. upright: t_z >= min_thrust cos(max_tilt) (a thrust axis pointing sideways or up, a law
+       asking to fall faster than gravity, is turned back to the floor of the bounds);
+    2. tilt: h <= t_z tan(max_tilt);
+    3. minimum thrust: |t| >= min_thrust, scaling t up (t is not 0 after step 1);
+    4. maximum thrust, vertical priority with PX4's horizontal margin (MPC_THR_XY_MARG):
+       t_z <= sqrt(max^2 - min(h, margin)^2), then h <= sqrt(max^2 - t_z^2).
+
+    The identity on the bounds' set (tilt <= max, min <= |t| <= max) and continuous in t, so
+    the setpoint is continuous across the bounds and wherever the law asks for."""
+    t_min, t_max = limits.min_thrust_n, limits.max_thrust_n
+    tan_tilt, cos_tilt = math.tan(limits.max_tilt_rad), math.cos(limits.max_tilt_rad)
+    h = math.sqrt(tx * tx + ty * ty)
+    vz = max(tz, t_min * cos_tilt)
+    hh = min(h, vz * tan_tilt)
+    n = math.sqrt(vz * vz + hh * hh)
+    if n < t_min:
+        vz, hh = vz * (t_min / n), hh * (t_min / n)
+    margin = min(hh, limits.horizontal_margin_n)
+    vz = min(vz, math.sqrt(max(t_max * t_max - margin * margin, 0.0)))
+    hh = min(hh, math.sqrt(max(t_max * t_max - vz * vz, 0.0)))
+    if hh == h:
+        return tx, ty, vz
+    k = hh / h
+    return tx * k, ty * k, vz
+
+
+def bounded_attitude_f(
+    intent: ThrustIntent, limits: Limits, measured_q_ned_frd: QuatLike
+) -> tuple[Quat, Vec3, float]:
+    """(q_ned_frd, omega_ff_frd, thrust_n) of the bounded thrust vector on the reference
+    heading. The rate feed-forward is the reference yaw rate about the world vertical
+    (omega = R^T e3 psi'): at the bounds the law's roll/pitch feed-forward belonged to a thrust
+    trajectory that is not flown, so it is dropped."""
+    tx, ty, tz = intent.thrust_vec_ned_n
+    bx, by, bz = bound_thrust_vector_f(tx, ty, tz, limits)
+    thrust = math.sqrt(bx * bx + by * by + bz * bz)
+    zx, zy, zz = (bx / thrust, by / thrust, bz / thrust) if thrust > 0.0 else (0.0, 0.0, 1.0)
+    if intent.lee:
+        R = attitude_projected_heading_f(zx, zy, zz, intent.yaw_rad)
+        w, x, y, z = measured_q_ned_frd
+        projected = (
+            bx * (2.0 * (x * z + w * y))
+            + by * (2.0 * (y * z - w * x))
+            + bz * (1.0 - 2.0 * (x * x + y * y))
+        )
+        thrust = min(max(projected, limits.min_thrust_n), limits.max_thrust_n)
+    else:
+        R = attitude_from_thrust_axis_f(zx, zy, zz, intent.yaw_rad)
+        thrust = min(thrust, limits.max_thrust_n)  # rounding only
+    r = intent.yaw_rate_rad_s
+    return quat_from_rotmat_f(*R), (R[6] * r, R[7] * r, R[8] * r), thrust
+
+
+def intent_of_attitude_f(q: Quat, thrust_n: float, omega: Vec3) -> ThrustIntent:
+    """The intent a bare attitude setpoint implies (for callers that have no law's intent):
+    its thrust (>= 0) along its body-down axis, the heading of its body x axis taken on the
+    upright side (x_b = y_c x z_b flips with z_b, so an upside-down attitude from the
+    flatness map keeps its heading) and its yaw-rate feed-forward."""
+    w, x, y, z = q
+    zx, zy, zz = 2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)
+    xx, xy = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z)
+    side = -1.0 if zz < 0.0 else 1.0
+    t = max(thrust_n, 0.0)
+    return ThrustIntent((t * zx, t * zy, t * zz), math.atan2(side * xy, side * xx), omega[2])
 
 
 def limit_tilt_f(w: float, x: float, y: float, z: float, max_tilt_rad: float) -> Quat:
@@ -92,8 +197,13 @@ def validate_attitude_f(
     thrust_n: float,
     limits: Limits,
     measured_q_ned_frd: QuatLike,
+    intent: ThrustIntent | None = None,
 ) -> tuple[Quat, Vec3, float, list[str]]:
-    """`validate_attitude` on plain floats: (q, omega_ff, thrust, reasons)."""
+    """`validate_attitude` on plain floats: (q, omega_ff, thrust, reasons).
+
+    Outside the tilt or thrust bounds the setpoint is rebuilt from `intent` (the law's thrust
+    vector and reference heading; None: the one the setpoint implies, `intent_of_attitude_f`)
+    by `bounded_attitude_f`."""
     reasons: list[str] = []
     w, x, y, z = q[0], q[1], q[2], q[3]
     p, r, yr = omega[0], omega[1], omega[2]
@@ -115,18 +225,20 @@ def validate_attitude_f(
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
     # tilt_angle_rad((w, x, y, z)) written out (this runs every control step)
     tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
-    if tilt > limits.max_tilt_rad + 1e-9:
-        reasons.append(
-            f"tilt {math.degrees(tilt):.1f} deg > limit {math.degrees(limits.max_tilt_rad):.1f} deg"
-        )
-        w, x, y, z = limit_tilt_f(w, x, y, z, limits.max_tilt_rad)
+    tilted = tilt > limits.max_tilt_rad + 1e-9
+    if tilted or thrust_n > limits.max_thrust_n or thrust_n < limits.min_thrust_n:
+        if tilted:
+            limit = math.degrees(limits.max_tilt_rad)
+            reasons.append(f"tilt {math.degrees(tilt):.1f} deg > limit {limit:.1f} deg")
+        _clamp_thrust(thrust_n, limits, reasons)  # the reason only: the bound is below
+        if intent is None:
+            intent = intent_of_attitude_f((w, x, y, z), thrust_n, (p, r, yr))
+        (w, x, y, z), (p, r, yr), thrust_n = bounded_attitude_f(intent, limits, measured_q_ned_frd)
     rate = math.sqrt(p * p + r * r + yr * yr)
     if rate > limits.max_body_rate_rad_s:
         reasons.append(f"rate feed-forward {rate:.3g} rad/s > {limits.max_body_rate_rad_s:.3g}")
         k = limits.max_body_rate_rad_s / rate
         p, r, yr = p * k, r * k, yr * k
-    if thrust_n > limits.max_thrust_n or thrust_n < limits.min_thrust_n:
-        thrust_n = _clamp_thrust(thrust_n, limits, reasons)
     return (w, x, y, z), (p, r, yr), thrust_n, reasons
 
 

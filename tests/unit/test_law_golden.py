@@ -3,11 +3,19 @@
 The laws' per-step code is tuned for speed (fewer arrays and dataclass constructions); a lockstep
 flight digest or `gcs replay --verify` must not move by a bit. Each scenario steps a law along
 the paper mission (states off the reference by up to 0.5 m, tilted, spinning; a few steps far
-enough off to trip the validation clamps) and hashes every float of every `LawStep`: setpoint,
-raw setpoint, diagnostics, clamp report and next law state.
+enough off to trip the validation bounds) and hashes every float of every `LawStep`: setpoint,
+raw setpoint, diagnostics, clamp report and next law state. Two digests per scenario: `all`
+steps, and the steps `within_bounds` (no clamp reported), so a change confined to the bounds
+(docs/theory.md Part III section 6) shows as exactly that.
 
-The reference was recorded before the speed work, with the code of commit e7561b0
-(`python tests/unit/test_law_golden.py --write` with that tree first on PYTHONPATH).
+History of the reference (`python tests/unit/test_law_golden.py --write`):
+- recorded before the speed work, with the code of commit e7561b0;
+- re-recorded for issue 12 item 7 (the attitude bounds rebuilt from the law's thrust vector,
+  vertical priority, reference heading): only the steps that trip the tilt/thrust bounds
+  changed (smc2 4, smc2_no_integral 4, smc2_tanh 187, pid 8, se3 4 steps; smc4 and ff none);
+  the `within_bounds` digests are those of the code before that change, checked then.
+The scenarios fly the gains of tests/data/gains_e7561b0.toml (the defaults until the
+equal-bandwidth rule), so a change of the bundled defaults does not move them.
 Pure-Python float arithmetic is IEEE and the same everywhere, but sin/cos/atan2/asin come from
 the C library, so the digests are checked exactly where they were recorded (same machine
 architecture, C library and numpy); elsewhere the test is skipped with the reason.
@@ -29,27 +37,29 @@ import pytest
 
 from gcs.laws import make_law
 from gcs.mission import DEFAULT_MISSION, load_mission
-from gcs.paths import bundled_data_dir
 from gcs.types import VehicleState
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "law_golden.json"
 RATE_HZ = 250.0
 STEPS = 400
 
-SCENARIOS: dict[str, tuple[str, dict[str, Any] | None, str | None]] = {
-    "smc2": ("smc2", None, None),
+GAINS = Path(__file__).resolve().parents[1] / "data" / "gains_e7561b0.toml"
+NONE: dict[str, Any] = {}
+SCENARIOS: dict[str, tuple[str, dict[str, Any] | None, dict[str, Any]]] = {
+    "smc2": ("smc2", None, NONE),
     "smc2_no_integral": (
         "smc2",
         {"smc2.integral": False, "smc2.xy.poles_rad_s": [1.5], "smc2.z.poles_rad_s": [2.0]},
-        None,
+        NONE,
     ),
-    "smc2_tanh": ("smc2", {"smc2.switching": "tanh"}, None),
-    "smc4": ("smc4", None, None),
-    "smc4_sgn": ("smc4", {"smc4.switching": "sgn"}, None),
-    "smc4_observer": ("smc4", None, "observer.toml"),
-    "pid": ("pid", None, None),
-    "se3": ("se3", None, None),
-    "ff": ("ff", None, None),
+    "smc2_tanh": ("smc2", {"smc2.switching": "tanh"}, NONE),
+    "smc4": ("smc4", None, NONE),
+    "smc4_sgn": ("smc4", {"smc4.switching": "sgn"}, NONE),
+    # gains/observer.toml's one key
+    "smc4_observer": ("smc4", None, {"smc4.observer_time_constant_s": 0.05}),
+    "pid": ("pid", None, NONE),
+    "se3": ("se3", None, NONE),
+    "ff": ("ff", None, NONE),
 }
 
 
@@ -102,23 +112,28 @@ def states_along(traj: Any, rng: np.random.Generator) -> tuple[list[VehicleState
     return states, refs
 
 
-def law_stream_digests() -> dict[str, str]:
-    """sha256 of every LawStep of every scenario (see the module docstring)."""
+def law_stream_digests() -> dict[str, dict[str, str]]:
+    """sha256 of every LawStep of every scenario, and of those within the bounds (see the
+    module docstring)."""
     mission = load_mission(DEFAULT_MISSION)
     traj = mission.placed([0.3, -0.2, -1.0], 100.0)
-    out: dict[str, str] = {}
-    for name, (law_name, overrides, gains_file) in SCENARIOS.items():
+    out: dict[str, dict[str, str]] = {}
+    for name, (law_name, overrides, extra) in SCENARIOS.items():
         rng = np.random.default_rng(sum(name.encode()))
         states, refs = states_along(traj, rng)
-        gains = bundled_data_dir("gains") / gains_file if gains_file else None
-        law = make_law(law_name, mission.vehicle_model, gains, overrides=overrides)
-        h = hashlib.sha256()
+        law = make_law(
+            law_name, mission.vehicle_model, GAINS, overrides={**(overrides or {}), **extra}
+        )
+        h_all, h_within = hashlib.sha256(), hashlib.sha256()
         law_state = law.initial_state()
         for st, ref in zip(states, refs, strict=True):
             step = law.step(law_state, st, ref)
-            h.update(_bytes(step))
+            data = _bytes(step)
+            h_all.update(data)
+            if not step.diagnostics.clamped:
+                h_within.update(data)
             law_state = step.law_state
-        out[name] = h.hexdigest()
+        out[name] = {"all": h_all.hexdigest(), "within_bounds": h_within.hexdigest()}
     return out
 
 
@@ -128,8 +143,9 @@ def test_every_law_step_is_bit_identical_to_the_reference() -> None:
         pytest.skip(f"reference recorded on {golden['platform']}, this is {platform_key()}")
     got = law_stream_digests()
     assert set(got) == set(golden["digests"])
-    changed = [name for name, digest in got.items() if digest != golden["digests"][name]]
-    assert not changed, f"law outputs changed (not bit-identical): {changed}"
+    for part in ("within_bounds", "all"):
+        changed = [n for n, d in got.items() if d[part] != golden["digests"][n][part]]
+        assert not changed, f"law outputs changed (not bit-identical), {part} steps: {changed}"
 
 
 if __name__ == "__main__":  # python tests/unit/test_law_golden.py --write
