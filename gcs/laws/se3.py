@@ -1,6 +1,7 @@
 """se3: the geometric tracking controller of Lee, Leok and McClamroch (CDC 2010), attitude out.
 
-In NED with thrust along body -z: A = -kx e_x - kv e_v - m g e3 + m a_d, desired body z
+In NED with thrust along body -z: A = -kx e_x - kv e_v - m g e3 + m a_d (kx, kv diagonal:
+horizontal and vertical gains), desired body z
 b3d = -A/|A|, heading b1d = (cos psi, sin psi, 0), b2d = b3d x b1d / |.|,
 R_d = [b2d x b3d, b2d, b3d], thrust f = -A . (R e3) (projected on the current body axis, as
 in the paper). The autopilot's attitude loop plays the role of Lee's attitude controller; the
@@ -33,13 +34,16 @@ class Se3State:
 
 @dataclass(frozen=True)
 class Se3:
-    """Lee et al.'s position loop on SE(3)."""
+    """Lee et al.'s position loop on SE(3), with diagonal gains (horizontal, vertical) as
+    RotorPy's SE3Control has them; `kx`, `kv` are the horizontal ones."""
 
     model: ControllerModel
     kx: float
     kv: float
     limits: Limits
     name: str = "se3"
+    kx_z: float | None = None  # None: the same as kx (Lee's scalar gains)
+    kv_z: float | None = None
 
     @property
     def output_kind(self) -> OutputKind:
@@ -52,6 +56,8 @@ class Se3:
             doc.number("se3.kx_per_kg") * model.mass_kg,
             doc.number("se3.kv_per_kg") * model.mass_kg,
             limits_from_gains(model, doc),
+            kx_z=doc.number("se3.kx_z_per_kg") * model.mass_kg,
+            kv_z=doc.number("se3.kv_z_per_kg") * model.mass_kg,
         )
 
     def initial_state(self) -> Se3State:
@@ -60,12 +66,14 @@ class Se3:
     def step(self, law_state: Se3State, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, g = self.model.mass_kg, self.model.gravity_m_s2
         kx, kv = self.kx, self.kv
+        kx_z = kx if self.kx_z is None else self.kx_z
+        kv_z = kv if self.kv_z is None else self.kv_z
         p, v, q_meas, rp, rv, ra, jerk = law_inputs(state, ref)
         e, ed = errors_of(p, v, rp, rv)
         # A = -kx e_x - kv e_v - m g e3 + m a_d.
         Ax = -kx * e[0] - kv * ed[0] + m * ra[0]
         Ay = -kx * e[1] - kv * ed[1] + m * ra[1]
-        Az = -kx * e[2] - kv * ed[2] - m * g + m * ra[2]
+        Az = -kx_z * e[2] - kv_z * ed[2] - m * g + m * ra[2]
         n = math.sqrt(Ax * Ax + Ay * Ay + Az * Az)
         # b3d = -A/|A|, b1d = (cos psi, sin psi, 0), b2d = b3d x b1d / |.|, b1 = b2d x b3d.
         b3x, b3y, b3z = (-Ax / n, -Ay / n, -Az / n) if n > 1e-9 else (0.0, 0.0, 1.0)

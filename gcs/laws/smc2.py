@@ -7,6 +7,13 @@ map turns (a, reference jerk, reference yaw) into the attitude quaternion, the b
 feed-forward and the thrust (nominal mass). The integral term absorbs constant disturbances
 (a wrong mass is a constant vertical acceleration error) that a boundary layer alone leaves
 as an offset.
+
+Against chattering under sensor noise (issue 17; docs/theory.md Part III section 4.1) the
+gains select, alone or together: a first-order low-pass on the sliding variable
+(`smc2.xy/z.surface_filter_hz`; the reaching law acts on the filtered s), a noise-scaled boundary
+layer (`smc2.boundary = "adaptive"`: tau widened to `boundary_noise_gain` times an online
+estimate of the noise in s), and the super-twisting reaching law (`smc2.switching =
+"super_twisting"`: s' = -k s - k1 |s|^(1/2) sgn(s) + v, v' = -k2 sgn(s)).
 """
 
 from __future__ import annotations
@@ -19,7 +26,7 @@ from functools import cached_property
 import numpy as np
 
 from gcs.errors import UserError
-from gcs.flatness import flat_attitude_f
+from gcs.flatness import Vec3, flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import (
     build,
@@ -34,6 +41,10 @@ from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
+from trajectories.rotations import Quat
+
+SMC2_SWITCHING_NAMES = (*SWITCHING_NAMES, "super_twisting")
+BOUNDARY_NAMES = ("fixed", "adaptive")
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,8 +56,21 @@ class Smc2State:
 
 
 @dataclass(frozen=True, eq=False)
+class Smc2SmoothState(Smc2State):
+    """`Smc2State` plus what the anti-chattering options remember, per NED axis: the filtered
+    sliding variable (None before the first step), the super-twisting integral v (m/s^2), the
+    estimated noise variance of s and the last s the reaching law saw (None before)."""
+
+    surface_filtered: FloatArray | None = None
+    twist_m_s2: FloatArray = field(default_factory=lambda: np.zeros(3))
+    surface_noise_var: FloatArray = field(default_factory=lambda: np.zeros(3))
+    prev_surface: FloatArray | None = None
+
+
+@dataclass(frozen=True, eq=False)
 class Smc2Gains:
-    """Per NED axis (x, y, z): surface coefficients c1, c0, reaching gains k, alpha, tau."""
+    """Per NED axis (x, y, z): surface coefficients c1, c0, reaching gains k, alpha, tau and the
+    super-twisting gains k1, k2; the anti-chattering options (see the module docstring)."""
 
     c1: FloatArray
     c0: FloatArray
@@ -55,11 +79,29 @@ class Smc2Gains:
     tau: FloatArray
     switching: str
     max_integral_m_s: float
+    st_k1: FloatArray = field(default_factory=lambda: np.zeros(3))
+    st_k2: FloatArray = field(default_factory=lambda: np.zeros(3))
+    max_twist_m_s2: float = 0.0
+    surface_filter_hz: FloatArray = field(default_factory=lambda: np.zeros(3))
+    boundary: str = "fixed"
+    boundary_noise_gain: float = 0.0
+    boundary_noise_time_s: float = 1.0
+    gravity_term: str = "command"
+
+    @property
+    def smooth(self) -> bool:
+        """Whether any anti-chattering option is on (then the law keeps `Smc2SmoothState`)."""
+        return (
+            self.switching == "super_twisting"
+            or bool(np.any(self.surface_filter_hz > 0.0))
+            or self.boundary == "adaptive"
+        )
 
     @staticmethod
     def from_doc(doc: GainsDoc) -> Smc2Gains:
         integral = doc.flag("smc2.integral")
-        c1, c0, k, alpha, tau = [], [], [], [], []
+        per_axis: dict[str, list[float]] = {n: [] for n in ("c1", "c0", "k", "alpha", "tau")}
+        per_axis.update(k1=[], k2=[], f=[])
         for axis in ("xy", "xy", "z"):
             # (s + p1)(s + p2) with the integral term; one pole (c1 = p1, c0 = 0) without it
             try:
@@ -67,23 +109,31 @@ class Smc2Gains:
             except UserError as exc:
                 mode = "true takes two poles" if integral else "false takes one pole"
                 raise UserError(f"{exc} (smc2.integral = {mode})") from None
-            if integral:
-                a1, a0 = poly_from_poles(poles)
-            else:
-                a1, a0 = float(poles[0]), 0.0
-            c1.append(a1)
-            c0.append(a0)
-            k.append(doc.number(f"smc2.{axis}.k", allow_zero=True))
-            alpha.append(doc.number(f"smc2.{axis}.alpha", allow_zero=True))
-            tau.append(doc.number(f"smc2.{axis}.tau"))
+            a1, a0 = poly_from_poles(poles) if integral else (float(poles[0]), 0.0)
+            per_axis["c1"].append(float(a1))
+            per_axis["c0"].append(float(a0))
+            for key in ("k", "alpha", "k1", "k2"):
+                name = f"st_{key}" if key in ("k1", "k2") else key
+                per_axis[key].append(doc.number(f"smc2.{axis}.{name}", allow_zero=True))
+            per_axis["tau"].append(doc.number(f"smc2.{axis}.tau"))
+            per_axis["f"].append(doc.number(f"smc2.{axis}.surface_filter_hz", allow_zero=True))
+        arr = {name: np.array(v) for name, v in per_axis.items()}
         return Smc2Gains(
-            np.array(c1),
-            np.array(c0),
-            np.array(k),
-            np.array(alpha),
-            np.array(tau),
-            doc.choice("smc2.switching", SWITCHING_NAMES),
+            arr["c1"],
+            arr["c0"],
+            arr["k"],
+            arr["alpha"],
+            arr["tau"],
+            doc.choice("smc2.switching", SMC2_SWITCHING_NAMES),
             doc.number("smc2.max_integral_m_s"),
+            st_k1=arr["k1"],
+            st_k2=arr["k2"],
+            max_twist_m_s2=doc.number("smc2.max_twist_m_s2"),
+            surface_filter_hz=arr["f"],
+            boundary=doc.choice("smc2.boundary", BOUNDARY_NAMES),
+            boundary_noise_gain=doc.number("smc2.boundary_noise_gain", allow_zero=True),
+            boundary_noise_time_s=doc.number("smc2.boundary_noise_time_s"),
+            gravity_term=doc.choice("smc2.gravity_term", ("command", "reference")),
         )
 
 
@@ -105,7 +155,7 @@ class Smc2:
         return Smc2(model, Smc2Gains.from_doc(doc), limits_from_gains(model, doc))
 
     def initial_state(self) -> Smc2State:
-        return Smc2State()
+        return Smc2SmoothState() if self.gains.smooth else Smc2State()
 
     @cached_property
     def _gain_floats(self) -> tuple[list[float], list[float], list[float], list[float]]:
@@ -115,8 +165,10 @@ class Smc2:
 
     @cached_property
     def _switching(self) -> tuple[Callable[[float], float], ...]:
-        """The switching function of each NED axis, built once."""
-        return tuple(switching_function(self.gains.switching, t) for t in self.gains.tau.tolist())
+        """The switching function of each NED axis, built once (super-twisting: the boundary
+        layer's, unused)."""
+        name = "boundary" if self.gains.switching == "super_twisting" else self.gains.switching
+        return tuple(switching_function(name, t) for t in self.gains.tau.tolist())
 
     @cached_property
     def _boundary_tau(self) -> tuple[float, float, float] | None:
@@ -146,24 +198,38 @@ class Smc2:
         sz = edz + c1z * ez + c0z * iz
         # Corrected acceleration a = a_d - c1 e' - c0 e - k s - alpha sw(s).
         boundary = self._boundary_tau
-        if boundary is not None:
-            tx, ty, tz = boundary
-            wx, wy, wz = sx / (abs(sx) + tx), sy / (abs(sy) + ty), sz / (abs(sz) + tz)
+        if isinstance(law_state, Smc2SmoothState):
+            law_state, (sx, sy, sz), (rx, ry, rz) = self._smooth_reaching(
+                law_state, (sx, sy, sz), dt
+            )
+            ax = rax - c1x * edx - c0x * ex - rx
+            ay = ray - c1y * edy - c0y * ey - ry
+            az = raz - c1z * edz - c0z * ez - rz
         else:
-            swx, swy, swz = self._switching
-            wx, wy, wz = swx(sx), swy(sy), swz(sz)
-        ax = rax - c1x * edx - c0x * ex - kx * sx - alx * wx
-        ay = ray - c1y * edy - c0y * ey - ky * sy - aly * wy
-        az = raz - c1z * edz - c0z * ez - kz * sz - alz * wz
+            if boundary is not None:
+                tx, ty, tz = boundary
+                wx, wy, wz = sx / (abs(sx) + tx), sy / (abs(sy) + ty), sz / (abs(sz) + tz)
+            else:
+                swx, swy, swz = self._switching
+                wx, wy, wz = swx(sx), swy(sy), swz(sz)
+            ax = rax - c1x * edx - c0x * ex - kx * sx - alx * wx
+            ay = ray - c1y * edy - c0y * ey - ky * sy - aly * wy
+            az = raz - c1z * edz - c0z * ez - kz * sz - alz * wz
         m = self.model
-        thrust, q, omega = flat_attitude_f(
-            (ax, ay, az),
-            jerk,
-            ref.yaw_rad,
-            ref.yaw_rate_rad_s,
-            m.mass_kg,
-            m.gravity_m_s2,
-        )
+        if self.gains.gravity_term == "reference" and m.gravity_m_s2 - raz > 0.1 * m.gravity_m_s2:
+            thrust, q, omega, intent = self._map_reference_gravity((ax, ay, az), raz, jerk, ref)
+        else:
+            thrust, q, omega = flat_attitude_f(
+                (ax, ay, az),
+                jerk,
+                ref.yaw_rad,
+                ref.yaw_rate_rad_s,
+                m.mass_kg,
+                m.gravity_m_s2,
+            )
+            g_az = m.mass_kg * (m.gravity_m_s2 - az)
+            vec = (-m.mass_kg * ax, -m.mass_kg * ay, g_az)
+            intent = ThrustIntent(vec, ref.yaw_rad, ref.yaw_rate_rad_s)
         nan = math.nan
         return finish_attitude(
             q,
@@ -171,11 +237,105 @@ class Smc2:
             thrust,
             self.limits,
             state,
-            build(Smc2State, t_s=state.t_s, integral_ned_m_s=np.array((ix, iy, iz))),
+            _next_state(law_state, state.t_s, (ix, iy, iz)),
             ((ex, ey, ez), (edx, edy, edz), (sx, sy, sz, nan), (ax, ay, az, nan)),
-            ThrustIntent(
-                (-m.mass_kg * ax, -m.mass_kg * ay, m.mass_kg * (m.gravity_m_s2 - az)),
-                ref.yaw_rad,
-                ref.yaw_rate_rad_s,
-            ),
+            intent,
         )
+
+    def _map_reference_gravity(
+        self, acc: Vec3, ref_az: float, jerk: list[float], ref: FlatOutput
+    ) -> tuple[float, Quat, Vec3, ThrustIntent]:
+        """`gravity_term = "reference"`: the thrust axis from (a_x, a_y, a_z,ref), the flatness
+        map of the horizontal command with the reference's vertical acceleration, and the
+        collective thrust that meets the commanded vertical acceleration along that axis,
+        T = m (g - a_z) / z_b,z (PX4's projection). The vertical feedback (the integral that
+        absorbs a mass error above all) then scales the thrust without shrinking the tilt."""
+        m = self.model
+        _, q, omega = flat_attitude_f(
+            (acc[0], acc[1], ref_az),
+            jerk,
+            ref.yaw_rad,
+            ref.yaw_rate_rad_s,
+            m.mass_kg,
+            m.gravity_m_s2,
+        )
+        g = m.gravity_m_s2
+        fx, fy, fz = -acc[0], -acc[1], g - ref_az
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        thrust = m.mass_kg * (g - acc[2]) * norm / fz
+        t = max(thrust, self.limits.min_thrust_n) / norm
+        intent = ThrustIntent((t * fx, t * fy, t * fz), ref.yaw_rad, ref.yaw_rate_rad_s)
+        return thrust, q, omega, intent
+
+    def _smooth_reaching(
+        self, law_state: Smc2SmoothState, s: Vec3, dt: float
+    ) -> tuple[Smc2SmoothState, Vec3, Vec3]:
+        """The reaching term r (a = a_d - c1 e' - c0 e - r) with the anti-chattering options,
+        the next option state and the sliding variable the reaching law used, per axis.
+
+        Filter: s_f <- s_f + (1 - exp(-2 pi f dt)) (s - s_f) (exact for a first-order lag
+        under a zero-order hold; s_f = s on the first step). Adaptive layer: the noise variance
+        of the used s from its increments, var <- var + (1 - exp(-dt/T)) ((ds)^2/2 - var),
+        tau_eff = max(tau, kappa sqrt(var)). Super-twisting: v <- clamp(v - k2 sgn(s) dt),
+        r = k s + k1 |s|^(1/2) sgn(s) - v; otherwise r = k s + alpha sw(s; tau_eff)."""
+        g = self.gains
+        used = list(s)
+        prev = law_state.surface_filtered
+        if prev is not None:
+            for i, (f_hz, p) in enumerate(
+                zip(g.surface_filter_hz.tolist(), prev.tolist(), strict=True)
+            ):
+                if f_hz > 0.0:
+                    used[i] = p + (1.0 - math.exp(-2.0 * math.pi * f_hz * dt)) * (used[i] - p)
+        var = law_state.surface_noise_var.tolist()
+        taus = g.tau.tolist()
+        if g.boundary == "adaptive":
+            last = law_state.prev_surface
+            if last is not None and dt > 0.0:
+                b = 1.0 - math.exp(-dt / g.boundary_noise_time_s)
+                var = [
+                    v + b * (0.5 * (x - p) ** 2 - v)
+                    for v, x, p in zip(var, used, last.tolist(), strict=True)
+                ]
+            taus = [
+                max(t, g.boundary_noise_gain * math.sqrt(v)) for t, v in zip(taus, var, strict=True)
+            ]
+        twist = law_state.twist_m_s2.tolist()
+        r = []
+        k_lin, alpha = g.k.tolist(), g.alpha.tolist()
+        if g.switching == "super_twisting":
+            lim = g.max_twist_m_s2
+            for i, (x, k1, k2) in enumerate(
+                zip(used, g.st_k1.tolist(), g.st_k2.tolist(), strict=True)
+            ):
+                sign = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+                twist[i] = min(max(twist[i] - k2 * sign * dt, -lim), lim)
+                r.append(k_lin[i] * x + k1 * math.sqrt(abs(x)) * sign - twist[i])
+        else:
+            for x, k, al, t in zip(used, k_lin, alpha, taus, strict=True):
+                r.append(k * x + al * switching_function(g.switching, t)(x))
+        new = build(
+            Smc2SmoothState,
+            t_s=law_state.t_s,
+            integral_ned_m_s=law_state.integral_ned_m_s,
+            surface_filtered=np.array(used),
+            twist_m_s2=np.array(twist),
+            surface_noise_var=np.array(var),
+            prev_surface=np.array(used),
+        )
+        return new, (used[0], used[1], used[2]), (r[0], r[1], r[2])
+
+
+def _next_state(law_state: Smc2State, t_s: float, integral: Vec3) -> Smc2State:
+    """The next law state: time and integral, plus the option state when there is one."""
+    if isinstance(law_state, Smc2SmoothState):
+        return build(
+            Smc2SmoothState,
+            t_s=t_s,
+            integral_ned_m_s=np.array(integral),
+            surface_filtered=law_state.surface_filtered,
+            twist_m_s2=law_state.twist_m_s2,
+            surface_noise_var=law_state.surface_noise_var,
+            prev_surface=law_state.prev_surface,
+        )
+    return build(Smc2State, t_s=t_s, integral_ned_m_s=np.array(integral))

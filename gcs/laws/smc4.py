@@ -9,6 +9,10 @@ surface s_psi = e4' + b41 e4. e2'' and e2''' come from the measured attitude thr
 x'' = theta G, x''' = theta' G + theta z''' (z''' := zd'''). At any yaw the model is eqs. 1-2
 linearised at the measured psi: (theta G, -phi G) is the acceleration in the heading frame,
 rotated into the world frame with the exact psi' terms. See docs/theory.md (Part III, 3).
+
+`smc4.switching = "super_twisting"` replaces each channel's alpha sw(s) by the super-twisting
+term k1 |s|^(1/2) sgn(s) - v, v' = -k2 sgn(s) (a second-order sliding mode: the discontinuity
+only in v', so the command is continuous without a boundary layer; Part III section 4.1).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, partial
 
 import numpy as np
 
@@ -48,6 +52,17 @@ class Smc4State:
     disturbance_xy_m_s2: FloatArray = field(default_factory=lambda: np.zeros(2))
 
 
+@dataclass(frozen=True, eq=False)
+class Smc4TwistState(Smc4State):
+    """`Smc4State` plus the super-twisting integrals v of the channels (z, x, y, yaw), in the
+    paper frame, in the unit of each channel's v (m/s^2, m/s^4, m/s^4, rad/s^2)."""
+
+    twist: FloatArray = field(default_factory=lambda: np.zeros(4))
+
+
+SMC4_SWITCHING_NAMES = (*SWITCHING_NAMES, "super_twisting")
+
+
 @dataclass(frozen=True)
 class Smc4Gains:
     """Sliding-surface coefficients and reaching-law gains (paper notation)."""
@@ -61,6 +76,9 @@ class Smc4Gains:
     gravity_term: str
     tilt_compensation: bool
     observer_time_constant_s: float  # 0 = off (the paper's pure model-based e'', e''')
+    st_k1: FloatArray = field(default_factory=lambda: np.zeros(4))  # same order as alpha
+    st_k2: FloatArray = field(default_factory=lambda: np.zeros(4))
+    max_twist: FloatArray = field(default_factory=lambda: np.zeros(4))
 
     @staticmethod
     def from_doc(doc: GainsDoc) -> Smc4Gains:
@@ -84,11 +102,37 @@ class Smc4Gains:
                     doc.number("smc4.yaw.tau"),
                 ]
             ),
-            switching=doc.choice("smc4.switching", SWITCHING_NAMES),
+            switching=doc.choice("smc4.switching", SMC4_SWITCHING_NAMES),
             gravity_term=doc.choice("smc4.gravity_term", ("reference", "command")),
             tilt_compensation=doc.flag("smc4.tilt_compensation"),
             observer_time_constant_s=doc.number("smc4.observer_time_constant_s", allow_zero=True),
+            st_k1=_per_channel(doc, "st_k1"),
+            st_k2=_per_channel(doc, "st_k2"),
+            max_twist=_per_channel(doc, "max_twist"),
         )
+
+
+def _per_channel(doc: GainsDoc, key: str) -> FloatArray:
+    """A smc4 gain of every channel in the order z, x, y, yaw (x and y share smc4.xy)."""
+    tables = ("z", "xy", "xy", "yaw")
+    return np.array([doc.number(f"smc4.{t}.{key}", allow_zero=True) for t in tables])
+
+
+class _Twist:
+    """The super-twisting terms of one step: term(i, s) = k1 |s|^(1/2) sgn(s) - v_i with
+    v_i <- clamp(v_i - k2 sgn(s) dt, +-max) (the v of this step; `v` keeps them)."""
+
+    def __init__(self, gains: Smc4Gains, twist: FloatArray, dt: float) -> None:
+        self.k1: list[float] = gains.st_k1.tolist()
+        self.k2: list[float] = gains.st_k2.tolist()
+        self.lim: list[float] = gains.max_twist.tolist()
+        self.v: list[float] = twist.tolist()
+        self.dt = dt
+
+    def term(self, i: int, s: float) -> float:
+        sign = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+        self.v[i] = min(max(self.v[i] - self.k2[i] * sign * self.dt, -self.lim[i]), self.lim[i])
+        return self.k1[i] * math.sqrt(abs(s)) * sign - self.v[i]
 
 
 def _chain(
@@ -103,6 +147,19 @@ def _chain(
     s = e[3] + b3 * e[2] + b2 * e[1] + b1 * e[0]
     v = ref4 - b3 * e[3] - b2 * e[2] - b1 * e[1] - alpha * sw(s)
     return s, v
+
+
+def _reaching_terms(
+    alpha: list[float], sws: list[Callable[[float], float]], twist: _Twist | None
+) -> list[Callable[[float], float]]:
+    """Each channel's reaching term as a function of s: alpha sw(s), or super-twisting's."""
+    if twist is None:
+        return [partial(_scaled, a, sw) for a, sw in zip(alpha, sws, strict=True)]
+    return [partial(twist.term, i) for i in range(4)]
+
+
+def _scaled(alpha: float, sw: Callable[[float], float], s: float) -> float:
+    return alpha * sw(s)
 
 
 def _angle_acc(v: float, d2: float, d3: float, G: float, z3: float, z4: float) -> float:
@@ -128,7 +185,7 @@ class Smc4:
         return Smc4(model, Smc4Gains.from_doc(doc), limits_from_gains(model, doc))
 
     def initial_state(self) -> Smc4State:
-        return Smc4State()
+        return Smc4TwistState() if self.gains.switching == "super_twisting" else Smc4State()
 
     @cached_property
     def _consts(
@@ -136,8 +193,33 @@ class Smc4:
     ) -> tuple[list[float], list[float], list[Callable[[float], float]], list[float]]:
         """(b2 coefficients, alphas, switching functions, inertia) as plain floats, built once."""
         gk = self.gains
-        sws = [switching_function(gk.switching, t) for t in gk.tau.tolist()]
+        name = "boundary" if gk.switching == "super_twisting" else gk.switching
+        sws = [switching_function(name, t) for t in gk.tau.tolist()]
         return gk.b2.tolist(), gk.alpha.tolist(), sws, floats(self.model.inertia_kg_m2)
+
+    def _observe(
+        self, law_state: Smc4State, v: Sequence[float], mx: float, my: float, dt: float
+    ) -> tuple[FloatArray, float, float]:
+        """The disturbance estimate (world frame; drag, wind) after this step, as an array and
+        as floats: the velocity difference over the last step against the model acceleration
+        averaged over it, through a first-order filter of `observer_time_constant_s` (0: off,
+        the estimate stays 0)."""
+        dist = law_state.disturbance_xy_m_s2
+        dx, dy = floats(dist)
+        T = self.gains.observer_time_constant_s
+        if (
+            T > 0.0
+            and dt > 0.0
+            and law_state.vel_paper_m_s is not None
+            and law_state.model_acc_xy_m_s2 is not None
+        ):
+            pvx, pvy = floats(law_state.vel_paper_m_s[:2])
+            pmx, pmy = floats(law_state.model_acc_xy_m_s2)
+            gain = dt / (T + dt)
+            dx = dx + gain * ((0.5 * (pmx + mx) - (v[0] - pvx) / dt) - dx)
+            dy = dy + gain * ((0.5 * (pmy + my) - (v[1] - pvy) / dt) - dy)
+            dist = np.array([dx, dy])
+        return dist, dx, dy
 
     def step(self, law_state: Smc4State, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, gk = self.model, self.gains
@@ -157,7 +239,10 @@ class Smc4:
         # z channel (relative degree 2): eqs. (30), (48), (45).
         e1, e1d = p[2] - rd[0][2], v[2] - rd[1][2]
         s_z = e1d + gk.b11 * e1
-        v1 = rd[2][2] - gk.b11 * e1d - alpha[0] * sws[0](s_z)
+        dt = time_step(law_state.t_s, state.t_s)
+        twist = _Twist(gk, law_state.twist, dt) if isinstance(law_state, Smc4TwistState) else None
+        reach = _reaching_terms(alpha, sws, twist)
+        v1 = rd[2][2] - gk.b11 * e1d - reach[0](s_z)
         u1 = M * (g + v1)
         if gk.tilt_compensation:
             u1 /= max(math.cos(phi) * math.cos(theta), 0.5)
@@ -169,7 +254,7 @@ class Smc4:
         # yaw channel (ours): psi'' = l u4 / Iz.
         e4, e4d = wrap_angle(psi - psi_d), psi1 - psi_d1
         s_psi = e4d + gk.b41 * e4
-        v4 = psi_d2 - gk.b41 * e4d - alpha[3] * sws[3](s_psi)
+        v4 = psi_d2 - gk.b41 * e4d - reach[3](s_psi)
         u4 = (Iz / arm) * v4
 
         # Horizontal model in the heading frame (eqs. 1-2 linearised in phi, theta at the
@@ -181,24 +266,8 @@ class Smc4:
         h1, h2 = theta * G, -phi * G
         hd1, hd2 = theta1 * G + theta * z3, -(phi1 * G + phi * z3)
         mx, my = cps * h1 - sps * h2, sps * h1 + cps * h2
-        # Minus an optional first-order estimate (world frame) of what the model misses (drag,
-        # wind): the velocity difference over the last step against the model acceleration.
-        dist = law_state.disturbance_xy_m_s2
-        dx, dy = floats(dist)
-        dt = time_step(law_state.t_s, state.t_s)
-        T = gk.observer_time_constant_s
-        if (
-            T > 0.0
-            and dt > 0.0
-            and law_state.vel_paper_m_s is not None
-            and law_state.model_acc_xy_m_s2 is not None
-        ):
-            pvx, pvy = floats(law_state.vel_paper_m_s[:2])
-            pmx, pmy = floats(law_state.model_acc_xy_m_s2)
-            gain = dt / (T + dt)
-            dx = dx + gain * ((0.5 * (pmx + mx) - (v[0] - pvx) / dt) - dx)
-            dy = dy + gain * ((0.5 * (pmy + my) - (v[1] - pvy) / dt) - dy)
-            dist = np.array([dx, dy])
+        # Minus an optional first-order estimate (world frame) of what the model misses.
+        dist, dx, dy = self._observe(law_state, v, mx, my, dt)
 
         # x, y channels (relative degree 4) on world-frame errors (eqs. 31-32, 49-50).
         x2, y2 = mx - dx, my - dy
@@ -207,9 +276,9 @@ class Smc4:
             sps * (hd1 - psi1 * h2) + cps * (hd2 + psi1 * h1),
         )
         ex = (p[0] - rd[0][0], v[0] - rd[1][0], x2 - rd[2][0], x3 - rd[3][0])
-        s_x, v2 = _chain(ex, rd[4][0], b2, alpha[1], sws[1])
+        s_x, v2 = _chain(ex, rd[4][0], b2, 1.0, reach[1])
         ey = (p[1] - rd[0][1], v[1] - rd[1][1], y2 - rd[2][1], y3 - rd[3][1])
-        s_y, v3 = _chain(ey, rd[4][1], b2, alpha[2], sws[2])
+        s_y, v3 = _chain(ey, rd[4][1], b2, 1.0, reach[2])
 
         # Back to the heading frame: the world snap command (v2, v3) = (R h)'' fixes
         # h'' = R(-psi)(v2, v3) - 2 psi' J h' - psi'' J h + psi'^2 h (psi'' := psi_d''), then eqs.
@@ -225,11 +294,12 @@ class Smc4:
         torque = paper_torque_to_frd_f(u2, u3, u4, arm)
         rp, rv = rd[0], rd[1]
         new_state = build(
-            Smc4State,
+            Smc4State if twist is None else Smc4TwistState,
             t_s=state.t_s,
             vel_paper_m_s=np.array(v),
             model_acc_xy_m_s2=np.array([mx, my]),
             disturbance_xy_m_s2=dist,
+            **({} if twist is None else {"twist": np.array(twist.v)}),
         )
         return finish_torque(
             float(u1),

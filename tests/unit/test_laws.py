@@ -83,7 +83,7 @@ def test_bad_gains_name_file_key_and_value(
     [
         (
             "[smc2]\nintegral = false\n",
-            r"default.toml: smc2.xy.poles_rad_s = \[1.5, 1.5\]: expected 1 .*integral = false",
+            r"default.toml: smc2.xy.poles_rad_s = \[[0-9., ]+\]: expected 1 .*integral = false",
         ),
         (
             "[smc2.xy]\npoles_rad_s = [1.5]\n",
