@@ -20,6 +20,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from gcs.laws.base import ControlLaw
+from gcs.smoothness import Smoothness, smoothness
 from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput, Trajectory
@@ -272,3 +273,12 @@ def compute_metrics(result: SimResult, model: ControllerModel) -> Metrics:
         max_pos_err_truth_m=t_max,
         final_pos_err_truth_m=t_final,
     )
+
+
+def setpoint_smoothness(result: SimResult, model: ControllerModel) -> Smoothness:
+    """`gcs.smoothness` of a run's validated setpoints: thrust normalised by the vehicle's
+    F_max (PX4's normalised thrust for a vehicle hovering at 0.5), the attitude setpoints of
+    an attitude law (a torque law has none: its attitude figure is NaN)."""
+    thrust = result.thrust_n / model.max_collective_thrust_n
+    q_sp = None if result.output_kind == "torque" else result.q_sp_ned_frd
+    return smoothness(result.t_s, thrust, q_sp)

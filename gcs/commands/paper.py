@@ -9,10 +9,15 @@ per usable core by default, `--jobs`); each figure is drawn in the main process 
 runs it shows are done, while the workers fly the rest. The table and JSON are the same as a
 serial run's, to the bit (rows in the sweep's order, whatever order the runs finish in).
 
+Every row has the setpoint-smoothness figures of `gcs.smoothness` (thrust and attitude total
+variation per second, the share above 10 Hz); `--noise` flies with the emulator's default sensor
+noise, where the chattering of issue 17 shows; `--variant` adds rows of smc2/smc4 variants.
+
 example:
   gcs paper --out paper_out            # figures + table, the paper's own model (eqs. 1-6)
   gcs paper --model full --json        # full 6-DoF plant with rotors and drag, JSON only
   gcs paper --quick --jobs 1           # smc4 and smc2 only, serially, no figures
+  gcs paper --model full --noise --variant no_filter --variant super_twisting
 """
 
 from __future__ import annotations
@@ -42,8 +47,20 @@ class Case:
     """One run of the sweep: a law (with an optional gains variant) and a perturbation."""
 
     law: str
-    variant: str  # "default" or "sgn" (same gains, sign switching)
+    variant: str  # a key of VARIANTS: "default", or the same gains with one option changed
     perturbation: float
+
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "sgn": {"smc4.switching": "sgn"},
+    "super_twisting": {"smc4.switching": "super_twisting", "smc2.switching": "super_twisting"},
+    "no_filter": {"smc2.xy.surface_filter_hz": 0.0, "smc2.z.surface_filter_hz": 0.0},
+}
+"""Gains overrides of each variant (docs/theory.md Part III sections 4.1, 7)."""
+OPTIONAL_VARIANTS = {"super_twisting": ("smc4", "smc2"), "no_filter": ("smc2",)}
+"""The variants `--variant` adds, and the laws they have rows for."""
+NOISE_SEED = 7
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,6 +77,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--quick", action="store_true", help="smc4 and smc2 only, no figures (a smoke run)"
     )
     parser.add_argument(
+        "--noise",
+        action="store_true",
+        help="sensor noise on (the emulator's default levels, seeded): smoothness under noise",
+    )
+    parser.add_argument(
+        "--variant",
+        action="append",
+        choices=sorted(OPTIONAL_VARIANTS),
+        default=[],
+        help="also fly this variant (super_twisting: smc4 and smc2; no_filter: smc2); repeatable",
+    )
+    parser.add_argument(
         "--jobs",
         type=int,
         default=None,
@@ -68,11 +97,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def cases(quick: bool) -> list[Case]:
-    """The sweep: every law x every perturbation, plus smc4 with sgn switching."""
+def cases(quick: bool, variants: tuple[str, ...] = ()) -> list[Case]:
+    """The sweep: every law x every perturbation, plus smc4 with sgn switching, plus the rows
+    of the optional `variants` (OPTIONAL_VARIANTS)."""
     laws = ("smc4", "smc2") if quick else ("smc4", "smc2", "ff", "pid", "se3")
     out = [Case(law, "default", p) for law in laws for p in PERTURBATIONS]
     out += [Case("smc4", "sgn", p) for p in PERTURBATIONS]
+    for v in variants:
+        out += [Case(law, v, p) for law in OPTIONAL_VARIANTS[v] for p in PERTURBATIONS]
     return out
 
 
@@ -85,25 +117,39 @@ def usable_cores() -> int:
 
 
 def run_case(
-    case: Case, plant_model: str, gains: Path | None, control_rate_hz: float = CONTROL_RATE_HZ
+    case: Case,
+    plant_model: str,
+    gains: Path | None,
+    control_rate_hz: float = CONTROL_RATE_HZ,
+    noise: bool = False,
 ) -> SimResult:
-    """Fly one case from rest on the ground at the origin."""
+    """Fly one case from rest on the ground at the origin (with `noise`: the emulator's
+    default sensor noise, seed NOISE_SEED)."""
     import numpy as np
 
     from gcs.laws import make_law
     from gcs.mission import DEFAULT_MISSION, load_mission
     from gcs.sim import run_closed_loop
+    from sitl_plant.endpoint import DEFAULT_NOISE
     from sitl_plant.params import load_plant_params
     from sitl_plant.simulator import Simulator
 
     mission = load_mission(DEFAULT_MISSION)
-    overrides = {"smc4.switching": "sgn"} if case.variant == "sgn" else None
+    overrides = VARIANTS[case.variant] or None
     law = make_law(case.law, mission.vehicle_model, gains, overrides=overrides)
     scale = 1.0 + case.perturbation
     params = load_plant_params(mission.vehicle).perturbed(scale, np.array([scale, scale, 1.0]))
     model: Any = plant_model
-    sim = Simulator(params, model=model, physics_rate_hz=PHYSICS_RATE_HZ)
-    trajectory = mission.placed(sim.measure().pos_ned_m, sim.t_ns * 1e-9)
+    sim = Simulator(
+        params,
+        model=model,
+        physics_rate_hz=PHYSICS_RATE_HZ,
+        noise=DEFAULT_NOISE if noise else None,
+        seed=NOISE_SEED,
+    )
+    # placed where the vehicle truly is (a noisy first measurement would put the reference,
+    # and its landing, below the ground); without noise the two are the same
+    trajectory = mission.placed(sim.truth.pos_ned_m, sim.t_ns * 1e-9)
     return run_closed_loop(
         law,
         trajectory,
@@ -121,8 +167,9 @@ def _nominal_model() -> ControllerModel:
 
 
 def metrics_row(case: Case, plant_model: str, result: SimResult) -> dict[str, Any]:
-    """One row of the table / JSON (tracking errors against the estimate and the truth)."""
-    from gcs.sim import compute_metrics
+    """One row of the table / JSON (tracking errors against the estimate and the truth, the
+    setpoint smoothness)."""
+    from gcs.sim import compute_metrics, setpoint_smoothness
 
     m = compute_metrics(result, _nominal_model())
     return {
@@ -131,6 +178,7 @@ def metrics_row(case: Case, plant_model: str, result: SimResult) -> dict[str, An
         "perturbation": case.perturbation,
         "model": plant_model,
         **asdict(m),
+        **setpoint_smoothness(result, _nominal_model()).as_dict(),
         "clamped_steps": int(result.clamped.sum()),
     }
 
@@ -143,9 +191,11 @@ def _announce(i: int, n: int, case: Case) -> None:
     )
 
 
-def _run_in_worker(case: Case, plant_model: str, gains: Path | None) -> tuple[Case, SimResult]:
+def _run_in_worker(
+    case: Case, plant_model: str, gains: Path | None, noise: bool
+) -> tuple[Case, SimResult]:
     """A pool task (module level, so it pickles by name)."""
-    return case, run_case(case, plant_model, gains)
+    return case, run_case(case, plant_model, gains, noise=noise)
 
 
 def _pool_context() -> Any:
@@ -167,6 +217,7 @@ def sweep(
     *,
     jobs: int = 1,
     out: Path | None = None,
+    noise: bool = False,
 ) -> tuple[list[dict[str, Any]], dict[Case, SimResult], list[Path]]:
     """Run every case on `jobs` processes (1: in this one) and, with `out`, draw the figures.
 
@@ -191,11 +242,10 @@ def sweep(
         for i, case in enumerate(todo):
             if progress:
                 _announce(i + 1, len(todo), case)
-            results[case] = run_case(case, plant_model, gains)
+            results[case] = run_case(case, plant_model, gains, noise=noise)
     else:
-        _run_pool(
-            plant_model, gains, schedule_order(todo, plans), jobs, progress, results, draw_ready
-        )
+        order = schedule_order(todo, plans)
+        _run_pool(plant_model, gains, noise, order, jobs, progress, results, draw_ready)
     draw_ready()
     rows = [metrics_row(case, plant_model, results[case]) for case in todo]
     return rows, results, [drawn[name] for name, _, _ in plans]
@@ -204,6 +254,7 @@ def sweep(
 def _run_pool(
     plant_model: str,
     gains: Path | None,
+    noise: bool,
     order: list[Case],
     jobs: int,
     progress: bool,
@@ -216,7 +267,7 @@ def _run_pool(
     workers = max(1, min(jobs, len(order)))
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context())
     try:
-        pending = {pool.submit(_run_in_worker, c, plant_model, gains) for c in order}
+        pending = {pool.submit(_run_in_worker, c, plant_model, gains, noise) for c in order}
         done_count = 0
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -246,19 +297,26 @@ def schedule_order(todo: list[Case], plans: list[FigurePlan]) -> list[Case]:
 def format_table(rows: list[dict[str, Any]]) -> str:
     """The metrics as a fixed-width text table (RMS against the estimate and the truth)."""
     head = (
-        f"{'law':5s} {'switch':7s} {'pert':>5s} {'rms cm':>9s} {'rms tru':>9s} {'max cm':>9s} "
-        f"{'final cm':>9s} {'effort N':>9s} {'chatter/s':>10s} {'clamps':>6s}"
+        f"{'law':5s} {'variant':9s} {'pert':>5s} {'rms cm':>9s} {'rms tru':>9s} {'max cm':>9s} "
+        f"{'final cm':>9s} {'effort N':>9s} {'chatter/s':>10s} {'thrTV/s':>8s} "
+        f"{'attTV':>7s} {'>10Hz':>6s} {'clamps':>6s}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
+        att = r["attitude_tv_rad_per_s"]
         lines.append(
-            f"{r['law']:5s} {r['variant']:7s} {r['perturbation']:+5.0%} "
+            f"{r['law']:5s} {r['variant'][:9]:9s} {r['perturbation']:+5.0%} "
             f"{100 * r['rms_pos_err_est_m']:9.3f} {100 * r['rms_pos_err_truth_m']:9.3f} "
             f"{100 * r['max_pos_err_m']:9.3f} "
             f"{100 * r['final_pos_err_m']:9.3f} {r['effort']:9.3f} {r['chattering']:10.3f} "
-            f"{r['clamped_steps']:6d}"
+            f"{r['thrust_tv_per_s']:8.3f} {'-' if att != att else f'{att:.3f}':>7s} "
+            f"{r['high_freq_share']:6.3f} {r['clamped_steps']:6d}"
         )
     lines.append("rms cm: against the estimate (what the law saw); rms tru: against the truth")
+    lines.append(
+        "thrTV/s: total variation of thrust/F_max per s; attTV: rotation of the attitude "
+        "setpoint, rad/s; >10Hz: share of the setpoints' power above 10 Hz (gcs.smoothness)"
+    )
     return "\n".join(lines)
 
 
@@ -271,12 +329,15 @@ def run(args: argparse.Namespace) -> int:
     if jobs < 1:
         raise UserError(f"--jobs {jobs}: must be >= 1")
     out = args.out if not args.quick else None
-    rows, _, paths = sweep(args.model, args.gains, cases(args.quick), True, jobs=jobs, out=out)
+    todo = cases(args.quick, tuple(dict.fromkeys(args.variant)))
+    rows, _, paths = sweep(args.model, args.gains, todo, True, jobs=jobs, out=out, noise=args.noise)
     figures = [str(p) for p in paths]
     if args.json:
-        print(json.dumps({"model": args.model, "cases": rows, "figures": figures}))
+        doc = {"model": args.model, "noise": args.noise, "cases": rows, "figures": figures}
+        print(json.dumps(doc))
     else:
-        print(f"paper scenario, truth model = {args.model}, control {CONTROL_RATE_HZ:g} Hz")
+        noise = ", sensor noise on" if args.noise else ""
+        print(f"paper scenario, truth model = {args.model}, control {CONTROL_RATE_HZ:g} Hz{noise}")
         print(format_table(rows))
         for f in figures:
             print(f"wrote {f}")

@@ -79,13 +79,24 @@ def _v(name: str, law: str, gains: Path | None = None, **overrides: Any) -> Vari
     return Variant(name, law, tuple((k.replace("__", "."), v) for k, v in overrides.items()), gains)
 
 
+NO_FILTER = {"smc2__xy__surface_filter_hz": 0.0, "smc2__z__surface_filter_hz": 0.0}
 VARIANTS: dict[str, Variant] = {
     v.name: v
     for v in (
+        # the bundled defaults (the equal-bandwidth rule; smc2 with its default options)
         _v("smc2", "smc2"),
-        _v("se3", "se3"),
         _v("pid", "pid"),
+        _v("se3", "se3"),
         _v("smc4", "smc4"),
+        # smc2's anti-chattering candidates, each from the default by one change
+        _v("smc2/no-filter", "smc2", **NO_FILTER),
+        _v("smc2/gravity=command", "smc2", smc2__gravity_term="command"),
+        _v("smc2/adaptive", "smc2", smc2__boundary="adaptive"),
+        _v("smc2/adaptive+no-filter", "smc2", smc2__boundary="adaptive", **NO_FILTER),
+        _v("smc2/super-twisting", "smc2", smc2__switching="super_twisting"),
+        _v("smc2/super-twisting+no-filter", "smc2", smc2__switching="super_twisting", **NO_FILTER),
+        _v("smc4/super-twisting", "smc4", smc4__switching="super_twisting"),
+        # the defaults of e7561b0 (before the rule): the issue's "today"
         _v("smc2@e7561b0", "smc2", E7561B0),
         _v("se3@e7561b0", "se3", E7561B0),
         _v("pid@e7561b0", "pid", E7561B0),
