@@ -1,8 +1,11 @@
 """PX4 personality: commander-style modes, offboard entry/loss rules, PX4 parameter encoding.
 
 Modes (custom_mode = main << 16 | sub << 24): POSCTL 3, OFFBOARD 6, AUTO 4 with sub TAKEOFF 2,
-LOITER (HOLD) 3, RTL 5, LAND 6. Offboard needs setpoints streaming at > 2 Hz for >= 1 s before
-the switch; losing them for COM_OF_LOSS_T switches to the COM_OBL_RC_ACT action.
+LOITER (HOLD) 3, RTL 5, LAND 6. Offboard is available as soon as an offboard setpoint newer
+than COM_OF_LOSS_T has arrived (HealthAndArmingChecks/checks/offboardCheck.cpp); DO_SET_MODE is
+ACKed ACCEPTED whatever (as observed on PX4 main SIH), disarmed the mode changes anyway, armed
+without an available offboard it does not; losing the setpoints for COM_OF_LOSS_T while armed
+in OFFBOARD switches to the COM_OBL_RC_ACT action.
 
 Ground handling follows PX4: the land detector (`px4_land_detector.py`, from
 MulticopterLandDetector.cpp) decides landed / maybe landed / ground contact; the rate
@@ -91,6 +94,7 @@ class Px4Personality(Personality):
             ParamSpec("LNDMC_Z_VEL_MAX", 0.25, F32, 0.0, 10.0),
             ParamSpec("LNDMC_XY_VEL_MAX", 1.5, F32, 0.0, 10.0),
             ParamSpec("LNDMC_ROT_MAX", 20.0, F32, 0.1, 180.0),
+            ParamSpec("LNDMC_ALT_GND", 2.0, F32, -1.0, 10000.0),
             ParamSpec("COM_SPOOLUP_TIME", 1.0, F32, 0.0, 5.0),
             ParamSpec("COM_LKDOWN_TKO", 3.0, F32, -1.0, 5.0),
             ParamSpec("FD_FAIL_R", 60, I32, 0, 180),
@@ -225,17 +229,23 @@ class Px4Personality(Personality):
         return None if seconds <= 0 else int(seconds * 1e9)
 
     def _offboard_available(self) -> bool:
-        age = self.setpoint_stream_age_ns()
-        return age is not None and age >= 1_000_000_000
+        """offboardCheck.cpp: an offboard setpoint newer than COM_OF_LOSS_T (`hrt_absolute_time()
+        < timestamp + COM_OF_LOSS_T`), and for position (velocity) setpoints a valid local
+        position (velocity): else `offboard_control_signal_lost`."""
+        silence = self.setpoint_silence_ns()
+        if silence is None or silence >= self.params.get("COM_OF_LOSS_T") * 1e9:
+            return False
+        return self._setpoint_type != "position" or self.est.local_position
 
     def request_mode(self, mode: str) -> int:
         if mode == self.mode:
             return int(mav.MAV_RESULT_ACCEPTED)
-        if mode == "OFFBOARD" and not self._offboard_available():
-            self.statustext(
-                mav.MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available"
-            )
-            return int(mav.MAV_RESULT_TEMPORARILY_REJECTED)
+        if mode == "OFFBOARD" and self.armed and not self._offboard_available():
+            # Commander (UserModeIntention::change): while disarmed any mode may be selected;
+            # armed, a mode that cannot run is not entered. Observed on PX4 main SIH (DESIGN.md
+            # section 4): ACKed ACCEPTED all the same, no STATUSTEXT, the vehicle stays in its
+            # mode; only the HEARTBEAT tells.
+            return int(mav.MAV_RESULT_ACCEPTED)
         if mode == "TAKEOFF":
             self._takeoff_alt_rel_m = self.params.get("MIS_TAKEOFF_ALT")
         self.failsafe = False
@@ -350,7 +360,9 @@ class Px4Personality(Personality):
         )  # fmt: skip
 
     def setpoint_loss_check(self) -> None:
-        if self.mode != "OFFBOARD":
+        """Offboard loss failsafe: armed only (PX4's failsafe framework takes no action while
+        disarmed, so a disarmed vehicle may sit in OFFBOARD without any setpoint)."""
+        if self.mode != "OFFBOARD" or not self.armed:
             return
         silence = self.setpoint_silence_ns()
         limit = self.params.get("COM_OF_LOSS_T") * 1e9
@@ -401,6 +413,26 @@ class Px4Personality(Personality):
 
     def land_detected(self) -> bool:
         return self.land_detector().landed.state
+
+    def in_ground_effect(self) -> bool:
+        """MulticopterLandDetector::_get_ground_effect_state: (in descend and no horizontal
+        movement) or (below LNDMC_ALT_GND and takeoff state FLIGHT) or takeoff state RAMPUP.
+        TakeoffHandling::updateTakeoffState: without position control (OFFBOARD attitude, rate
+        or torque setpoints) `skip_takeoff` puts an armed vehicle in FLIGHT at once; with it,
+        FLIGHT once not landed and RAMPUP while a take-off leaves the ground. The height above
+        ground is the estimate's (dist_bottom from the EKF's terrain, the ground at down 0)."""
+        m = self._meas
+        vxy = math.hypot(float(m.vel_ned_m_s[0]), float(m.vel_ned_m_s[1]))
+        moving = vxy > self.params.get("LNDMC_XY_VEL_MAX")
+        position_control = self.climb_rate_control()
+        if position_control and self.nav_wants_down() and not moving:
+            return True
+        landed = self.land_detected()
+        flight = not position_control or not landed
+        rampup = position_control and landed and self.nav_wants_up()
+        alt_gnd = self.params.get("LNDMC_ALT_GND")
+        below = alt_gnd > 0.0 and -float(m.pos_ned_m[2]) < alt_gnd
+        return (below and flight) or rampup
 
     def maybe_landed(self) -> bool:
         ld = self.land_detector()
