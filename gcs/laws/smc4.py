@@ -224,7 +224,7 @@ class Smc4:
     def step(self, law_state: Smc4State, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, gk = self.model, self.gains
         g, M, arm = m.gravity_m_s2, m.mass_kg, m.arm_length_m
-        b2, alpha, sws, (Ix, Iy, Iz) = self._consts
+        _, alpha, sws, (Ix, Iy, Iz) = self._consts
 
         # Everything below is in the paper frame (x north, y west, z up; FLU body):
         # p_paper = (n, -e, -d), and likewise for every reference derivative.
@@ -233,7 +233,8 @@ class Smc4:
         p, v = (pn, -pe, -pd), (vn, -ve, -vd)
         rd = [(x, -y, -z) for x, y, z in (*derivs, floats(ref.snap_ned_m_s4))]
         # Paper Euler angles (phi, theta, psi) = (roll, -pitch, -yaw) and their rates.
-        phi, theta, psi, phi1, theta1, psi1 = paper_euler_f(qm, floats(state.omega_frd_rad_s))
+        euler = paper_euler_f(qm, floats(state.omega_frd_rad_s))
+        phi, theta, psi, _, _, psi1 = euler
         psi_d, psi_d1, psi_d2 = -ref.yaw_rad, -ref.yaw_rate_rad_s, -ref.yaw_acc_rad_s2
 
         # z channel (relative degree 2): eqs. (30), (48), (45).
@@ -249,7 +250,6 @@ class Smc4:
 
         G = g + (rd[2][2] if gk.gravity_term == "reference" else v1)
         G = max(G, 0.1 * g)  # the inversion divides by G; never by ~0 (free fall)
-        z3, z4 = rd[3][2], rd[4][2]
 
         # yaw channel (ours): psi'' = l u4 / Iz.
         e4, e4d = wrap_angle(psi - psi_d), psi1 - psi_d1
@@ -257,6 +257,57 @@ class Smc4:
         v4 = psi_d2 - gk.b41 * e4d - reach[3](s_psi)
         u4 = (Iz / arm) * v4
 
+        # x, y channels: sliding variables, snap commands, commanded theta'' and phi''.
+        (s_x, s_y, v2, v3), (theta2, phi2), (mx, my), dist = self._horizontal(
+            law_state, p, v, rd, euler, G, psi_d2, dt, reach
+        )
+        u2, u3 = (Iy / arm) * theta2, (Ix / arm) * phi2
+
+        # Paper torque (l u3, l u2, l u4) about FLU is (l u3, -l u2, -l u4) about FRD.
+        torque = paper_torque_to_frd_f(u2, u3, u4, arm)
+        rp, rv = rd[0], rd[1]
+        new_state = build(
+            Smc4State if twist is None else Smc4TwistState,
+            t_s=state.t_s,
+            vel_paper_m_s=np.array(v),
+            model_acc_xy_m_s2=np.array([mx, my]),
+            disturbance_xy_m_s2=dist,
+            **({} if twist is None else {"twist": np.array(twist.v)}),
+        )
+        return finish_torque(
+            float(u1),
+            torque,
+            self.limits,
+            qm,
+            new_state,
+            (
+                (pn - rp[0], pe + rp[1], pd + rp[2]),
+                (vn - rv[0], ve + rv[1], vd + rv[2]),
+                # paper (x, y, z, psi) -> NED axes: (x, -y, -z, -psi)
+                (s_x, -s_y, -s_z, -s_psi),
+                (v2, -v3, -v1, -v4),
+            ),
+        )
+
+    def _horizontal(
+        self,
+        law_state: Smc4State,
+        p: Sequence[float],
+        v: Sequence[float],
+        rd: Sequence[Sequence[float]],
+        euler: Sequence[float],
+        G: float,
+        psi_d2: float,
+        dt: float,
+        reach: Sequence[Callable[[float], float]],
+    ) -> tuple[
+        tuple[float, float, float, float], tuple[float, float], tuple[float, float], FloatArray
+    ]:
+        """The x, y channels in the paper frame: ((s_x, s_y, v2, v3), the commanded theta'' and
+        phi'', the model's world acceleration (mx, my), the disturbance estimate after it)."""
+        b2 = self._consts[0]
+        phi, theta, psi, phi1, theta1, psi1 = euler
+        z3, z4 = rd[3][2], rd[4][2]
         # Horizontal model in the heading frame (eqs. 1-2 linearised in phi, theta at the
         # measured psi): h = (theta G, -phi G) and h' = (theta' G + theta z''', -(phi' G +
         # phi z''')) are the heading-frame acceleration and its derivative; the world ones are
@@ -287,31 +338,6 @@ class Smc4:
         w2 = psi1 * psi1
         hdd1 = cps * v2 + sps * v3 + 2.0 * psi1 * hd2 + psi_d2 * h2 + w2 * h1
         hdd2 = -sps * v2 + cps * v3 - 2.0 * psi1 * hd1 - psi_d2 * h1 + w2 * h2
-        u2 = (Iy / arm) * _angle_acc(hdd1, k1, hd1, G, z3, z4)
-        u3 = (Ix / arm) * -_angle_acc(hdd2, k2, hd2, G, z3, z4)
-
-        # Paper torque (l u3, l u2, l u4) about FLU is (l u3, -l u2, -l u4) about FRD.
-        torque = paper_torque_to_frd_f(u2, u3, u4, arm)
-        rp, rv = rd[0], rd[1]
-        new_state = build(
-            Smc4State if twist is None else Smc4TwistState,
-            t_s=state.t_s,
-            vel_paper_m_s=np.array(v),
-            model_acc_xy_m_s2=np.array([mx, my]),
-            disturbance_xy_m_s2=dist,
-            **({} if twist is None else {"twist": np.array(twist.v)}),
-        )
-        return finish_torque(
-            float(u1),
-            torque,
-            self.limits,
-            qm,
-            new_state,
-            (
-                (pn - rp[0], pe + rp[1], pd + rp[2]),
-                (vn - rv[0], ve + rv[1], vd + rv[2]),
-                # paper (x, y, z, psi) -> NED axes: (x, -y, -z, -psi)
-                (s_x, -s_y, -s_z, -s_psi),
-                (v2, -v3, -v1, -v4),
-            ),
-        )
+        theta2 = _angle_acc(hdd1, k1, hd1, G, z3, z4)
+        phi2 = -_angle_acc(hdd2, k2, hd2, G, z3, z4)
+        return (s_x, s_y, v2, v3), (theta2, phi2), (mx, my), dist

@@ -21,7 +21,6 @@ LONG_FUNCTIONS = {
     ("gcs/commands/paper.py", "write_figures"): 112,
     ("gcs/flightlog/summary.py", "summarize"): 146,
     ("gcs/flightlog/synthetic.py", "synthetic_steps"): 93,
-    ("gcs/laws/smc4.py", "step"): 101,
 }
 # gcs may import sitl_plant only lazily (inside a function), for the embedded emulator and the
 # in-process simulation; and benchmarks only lazily, from `gcs bench`
