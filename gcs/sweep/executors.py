@@ -59,25 +59,41 @@ class Chunk:
 
 
 def run_chunk(chunk: Chunk) -> list[Row]:
-    """Fly every sample of the chunk; one row per flight, in sample order."""
-    from gcs.sweep.laws import BATCHED_LAWS
+    """Fly every sample of the chunk; one row per flight, in sample order.
 
-    if chunk.engine == "single" or chunk.law not in BATCHED_LAWS:
-        # the reference path; also any law that has no batched form yet
-        from gcs.sweep.scenario import build_setup
-        from gcs.sweep.single import fly_single, single_metrics
+    The batched engine flies what it has a batched form for (`gcs.sweep.laws.batchable`); an
+    attitude-law flight it reports with clamped steps is flown again one by one, because the
+    batched validation lacks the scalar one's rebuild of a setpoint outside the tilt/thrust
+    bounds (docs/theory.md Part III section 6): within the bounds the two are the same
+    flight, beyond them only the one-by-one path is the law that flies over MAVLink."""
+    from gcs.sweep.laws import batchable
+    from gcs.sweep.scenario import build_setup
 
-        rows: list[Row] = []
-        for s in chunk.samples:
-            flight = fly_single(chunk.cfg, build_setup(chunk.cfg, chunk.law, s))
-            rows.append(_row(chunk.law, s, single_metrics(chunk.cfg, flight), flight.wall_s))
-        return rows
-    from gcs.sweep.engine import fly_batch
+    setups = [build_setup(chunk.cfg, chunk.law, s) for s in chunk.samples]
+    if chunk.engine == "single" or not all(batchable(s.law) for s in setups):
+        # the reference path; also any law (or law option) that has no batched form yet
+        return [_fly_one(chunk, s) for s in chunk.samples]
+    from gcs.sweep.engine import fly_setups
 
     t0 = time.perf_counter()
-    metrics = fly_batch(chunk.cfg, chunk.law, list(chunk.samples))
+    metrics = fly_setups(chunk.cfg, setups)
     wall = (time.perf_counter() - t0) / len(chunk.samples)
-    return [_row(chunk.law, s, m, wall) for s, m in zip(chunk.samples, metrics, strict=True)]
+    rows = [_row(chunk.law, s, m, wall) for s, m in zip(chunk.samples, metrics, strict=True)]
+    if setups[0].law.output_kind == "attitude":
+        rows = [
+            _fly_one(chunk, s) if r["clamped_steps"] > 0 else r
+            for s, r in zip(chunk.samples, rows, strict=True)
+        ]
+    return rows
+
+
+def _fly_one(chunk: Chunk, s: Sample) -> Row:
+    """One flight on the one-by-one reference path (`gcs.sweep.single`)."""
+    from gcs.sweep.scenario import build_setup
+    from gcs.sweep.single import fly_single, single_metrics
+
+    flight = fly_single(chunk.cfg, build_setup(chunk.cfg, chunk.law, s))
+    return _row(chunk.law, s, single_metrics(chunk.cfg, flight), flight.wall_s)
 
 
 def _row(law: str, s: Sample, metrics: dict[str, float], wall_s: float) -> Row:

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from gcs.laws.base import ControlLaw
-from gcs.sweep.laws.attitude import BatchFf, BatchPid, BatchSe3, BatchSmc2
+from gcs.sweep.laws.attitude import BatchFf, BatchPid, BatchSe3, BatchSmc2, smc2_batchable
 from gcs.sweep.laws.base import BatchLaw, BatchOut, BatchRef, BatchState
 from gcs.sweep.laws.smc4 import BatchSmc4
 
@@ -23,4 +23,18 @@ BATCHED_LAWS: dict[str, Callable[[list[ControlLaw]], BatchLaw]] = {
     "ff": BatchFf,
 }
 
-__all__ = ["BATCHED_LAWS", "BatchLaw", "BatchOut", "BatchRef", "BatchState"]
+
+def batchable(law: ControlLaw) -> bool:
+    """Whether the batched form of `law` (a scalar law object) has every option its gains
+    select: smc2's adaptive boundary and super-twisting and smc4's super-twisting fly one by
+    one (`gcs.sweep.executors.run_chunk`)."""
+    if law.name not in BATCHED_LAWS:
+        return False
+    if law.name == "smc2":
+        return smc2_batchable(law)
+    if law.name == "smc4":
+        return bool(law.gains.switching != "super_twisting")  # type: ignore[attr-defined]
+    return True
+
+
+__all__ = ["BATCHED_LAWS", "BatchLaw", "BatchOut", "BatchRef", "BatchState", "batchable"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +31,14 @@ def _out(q: Q, omega: V3, thrust: A, lim: BatchLimits, state: BatchState) -> Bat
 class Smc2State:
     t_s: float | None
     integral: V3
+    surface_filtered: V3 | None = None  # the low-pass sliding variable (None: first step)
+
+
+def smc2_batchable(law: ControlLaw) -> bool:
+    """Whether `BatchSmc2` has this smc2's options: the surface low-pass and both gravity
+    terms, not the adaptive boundary layer or super-twisting (those fly one by one)."""
+    g = law.gains  # type: ignore[attr-defined]
+    return bool(g.switching != "super_twisting" and g.boundary == "fixed")
 
 
 class BatchSmc2:
@@ -51,6 +60,15 @@ class BatchSmc2:
         )
         self.alpha, self.tau = stack([g.alpha for g in gs]), stack([g.tau for g in gs])
         self.lim_i = np.array([g.max_integral_m_s for g in gs])
+        if not all(smc2_batchable(law) for law in laws):
+            raise ValueError("smc2: adaptive boundary / super-twisting have no batched form")
+        gravity = {g.gravity_term for g in gs}
+        if len(gravity) != 1:
+            raise ValueError("smc2: one gravity_term per batch")
+        self.reference_gravity = gravity.pop() == "reference"
+        self.filter_hz = stack([g.surface_filter_hz for g in gs])
+        self.smooth = np.array([g.smooth for g in gs])  # per vehicle: Smc2SmoothState
+        self.filtered = bool(np.any(self.smooth))
         m = laws[0].model  # type: ignore[attr-defined]
         self.mass, self.g = m.mass_kg, m.gravity_m_s2
         self.limits = BatchLimits.stack([law.limits for law in laws])  # type: ignore[attr-defined]
@@ -60,30 +78,70 @@ class BatchSmc2:
         z = np.zeros(self.n)
         return Smc2State(None, (z, z.copy(), z.copy()))
 
+    def _filter(self, s: A, prev: V3 | None, j: int, dt: float) -> A:
+        """`Smc2._smooth_reaching`'s low-pass: s_f + (1 - exp(-2 pi f dt)) (s - s_f) where
+        f > 0, s on the first step."""
+        if prev is None:
+            return s
+        f, p = self.filter_hz[j], prev[j]
+        out: A = np.where(f > 0.0, p + (1.0 - np.exp(-2.0 * math.pi * f * dt)) * (s - p), s)
+        return out
+
+    def _map(self, acc: V3, ref: BatchRef) -> tuple[A, Q, V3]:
+        """The flatness map of `Smc2.step`: exact, or with `gravity_term = "reference"` the
+        axis from (a_x, a_y, a_z,ref) and T = M (g - a_z) |f| / f_z (`_map_reference_gravity`)
+        where g - a_z,ref > 0.1 g."""
+        m, g = self.mass, self.g
+        exact = flat_attitude(acc, ref.jerk, ref.yaw, ref.yaw_rate, m, g)
+        if not self.reference_gravity:
+            return exact
+        raz = ref.acc[2]
+        use = g - raz > 0.1 * g
+        if not np.any(use):
+            return exact
+        _, q, omega = flat_attitude((acc[0], acc[1], raz), ref.jerk, ref.yaw, ref.yaw_rate, m, g)
+        fx, fy, fz = -acc[0], -acc[1], g - raz
+        norm = np.sqrt(fx * fx + fy * fy + fz * fz)
+        thrust = m * (g - acc[2]) * norm / np.where(use, fz, 1.0)
+        t0, q0, w0 = exact
+        return (
+            np.where(use, thrust, t0),
+            (
+                np.where(use, q[0], q0[0]),
+                np.where(use, q[1], q0[1]),
+                np.where(use, q[2], q0[2]),
+                np.where(use, q[3], q0[3]),
+            ),
+            (
+                np.where(use, omega[0], w0[0]),
+                np.where(use, omega[1], w0[1]),
+                np.where(use, omega[2], w0[2]),
+            ),
+        )
+
     def step(self, ls: Smc2State, st: BatchState, ref: BatchRef) -> tuple[BatchOut, Smc2State]:
         dt = time_step(ls.t_s, st.t_s)
         lim = self.lim_i
-        ints, acc = [], []
+        ints, acc, used = [], [], []
         for j in range(3):
             e = st.pos[j] - ref.pos[j]
             ed = st.vel[j] - ref.vel[j]
             i = np.minimum(np.maximum(ls.integral[j] + e * dt, -lim), lim)
             c1, c0 = self.c1[j], self.c0[j]
             s = ed + c1 * e + c0 * i
-            a = (
-                ref.acc[j]
-                - c1 * ed
-                - c0 * e
-                - self.k[j] * s
-                - self.alpha[j] * switch(self.switching, s, self.tau[j])
-            )
+            if self.filtered:
+                s = self._filter(s, ls.surface_filtered, j, dt)
+            k_s, a_sw = self.k[j] * s, self.alpha[j] * switch(self.switching, s, self.tau[j])
+            base = ref.acc[j] - c1 * ed - c0 * e
+            # the scalar law's two groupings: a - k s - alpha sw, or (options on) a - (k s + ...)
+            a = np.where(self.smooth, base - (k_s + a_sw), base - k_s - a_sw)
             ints.append(i)
             acc.append(a)
-        thrust, q, omega = flat_attitude(
-            (acc[0], acc[1], acc[2]), ref.jerk, ref.yaw, ref.yaw_rate, self.mass, self.g
-        )
+            used.append(s)
+        thrust, q, omega = self._map((acc[0], acc[1], acc[2]), ref)
+        filtered = (used[0], used[1], used[2]) if self.filtered else None
         return _out(q, omega, thrust, self.limits, st), Smc2State(
-            st.t_s, (ints[0], ints[1], ints[2])
+            st.t_s, (ints[0], ints[1], ints[2]), filtered
         )
 
 
