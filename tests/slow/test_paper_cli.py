@@ -34,6 +34,8 @@ METRIC_KEYS = (
     "rms_pos_err_truth_m",
     "max_pos_err_truth_m",
     "final_pos_err_truth_m",
+    "thrust_tv_per_s",
+    "high_freq_share",
 )
 FIGURES = ("fig3_position.png", "fig4_attitude.png", "fig5_path3d.png", "fig6_inputs_surfaces.png")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -65,6 +67,9 @@ def check_rows(doc: dict[str, Any], laws: tuple[str, ...]) -> None:
             r["final_pos_err_m"] <= r["max_pos_err_m"] and r["rms_pos_err_m"] <= r["max_pos_err_m"]
         )
         assert r["effort"] > 0.0  # it flew: the thrust carried the weight
+        # gcs.smoothness: the attitude figure is the attitude laws' (smc4 commands torques)
+        att = r["attitude_tv_rad_per_s"]
+        assert math.isnan(att) if r["law"] == "smc4" else (math.isfinite(att) and att >= 0.0)
         assert r["model"] == doc["model"] == "paper"
         # the historical figure is the estimate's; the emulator adds no noise here, so the
         # error against the truth is the same number
@@ -91,6 +96,26 @@ def test_pool_results_are_the_serial_results_to_the_bit() -> None:
                 assert value.tobytes() == getattr(b, name).tobytes(), (case, name)
             else:
                 assert value == getattr(b, name), (case, name)
+
+
+def test_noise_and_variants_give_the_smoothness_of_issue_17(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """With sensor noise the default smc2 (low-pass on the sliding variable) moves its thrust
+    setpoint less than the same gains without the filter, and its attitude setpoint too; the
+    rows of `--variant no_filter` are smc2's, the noisy estimate is not the truth."""
+    doc, _ = paper(capsys, "--quick", "--json", "--noise", "--variant", "no_filter")
+    assert doc["noise"] is True
+    rows = {(r["law"], r["variant"], r["perturbation"]): r for r in doc["cases"]}
+    assert {k for k in rows if k[1] == "no_filter"} == {
+        ("smc2", "no_filter", p) for p in (0.0, 0.2, -0.2)
+    }
+    for p in PERTURBATIONS:
+        smooth, raw = rows[("smc2", "default", p)], rows[("smc2", "no_filter", p)]
+        assert smooth["thrust_tv_per_s"] < 0.7 * raw["thrust_tv_per_s"], p
+        assert smooth["attitude_tv_rad_per_s"] < raw["attitude_tv_rad_per_s"], p
+        assert smooth["high_freq_share"] < raw["high_freq_share"], p
+        assert smooth["rms_pos_err_est_m"] != smooth["rms_pos_err_truth_m"]
 
 
 def test_jobs_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
