@@ -1,0 +1,70 @@
+"""Issue 17's target on a seeded campaign small enough for CI (`gcs sweep`'s engine, paper
+mission, mass and inertia +-30 %, hover nominal, sensor noise on; every law on the SAME
+samples): with the default gains smc2's setpoints move no more than se3's under noise (thrust
+and attitude total variation per second, medians), its p95 RMS true error stays within 1.5x of
+smc2's at the gains of e7561b0 (before the equal-bandwidth rule and the low-pass on the
+sliding variable) and well below (under half) se3's and pid's, and it completes every flight.
+The 200-sample campaign of docs/theory.md Part III section 8 is the same measure at scale."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.sweep.executors import make_chunks, run_local
+from gcs.sweep.scenario import CampaignConfig
+from gcs.sweep.space import parse_space, sample_space
+
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[2]
+E7561B0 = ROOT / "tests" / "data" / "gains_e7561b0.toml"
+VARY = "mass=-30%..+30%,inertia=-30%..+30%,hover=nominal,noise=on"
+N, SEED = 16, 7
+
+
+def _campaign(laws: tuple[str, ...], gains: Path | None) -> dict[str, list[dict[str, float]]]:
+    cfg = CampaignConfig(ROOT / "missions" / "paper.toml", laws, gains_file=gains)
+    samples = sample_space(parse_space(VARY), N, SEED)
+    rows = run_local(make_chunks(cfg, samples, "batched", N), workers=2)
+    return {law: [r for r in rows if r["law"] == law] for law in laws}
+
+
+@pytest.fixture(scope="module")
+def flights() -> dict[str, list[dict[str, float]]]:
+    out = _campaign(("smc2", "se3", "pid"), None)
+    out["smc2@e7561b0"] = _campaign(("smc2",), E7561B0)["smc2"]
+    return out
+
+
+def _median(rows: list[dict[str, float]], key: str) -> float:
+    return float(np.median([r[key] for r in rows]))
+
+
+def _p95(rows: list[dict[str, float]]) -> float:
+    return float(np.percentile([r["err_truth_rms_m"] for r in rows], 95))
+
+
+def test_same_samples_for_every_law(flights: dict[str, list[dict[str, float]]]) -> None:
+    keys = [
+        [(r["sample"], r["mass"], r["inertia"], r["seed"]) for r in rs] for rs in flights.values()
+    ]
+    assert all(k == keys[0] for k in keys) and len(keys[0]) == N
+
+
+def test_smc2_setpoints_no_rougher_than_se3(flights: dict[str, list[dict[str, float]]]) -> None:
+    smc2, se3 = flights["smc2"], flights["se3"]
+    assert _median(smc2, "thrust_tv_per_s") <= _median(se3, "thrust_tv_per_s")
+    assert _median(smc2, "attitude_tv_rad_per_s") <= _median(se3, "attitude_tv_rad_per_s")
+
+
+def test_smc2_p95_within_1_5x_of_e7561b0_and_well_below_baselines(
+    flights: dict[str, list[dict[str, float]]],
+) -> None:
+    smc2 = flights["smc2"]
+    assert all(r["completed"] == 1.0 for r in smc2)
+    assert _p95(smc2) <= 1.5 * _p95(flights["smc2@e7561b0"])
+    assert _p95(smc2) < 0.5 * _p95(flights["se3"])
+    assert _p95(smc2) < 0.5 * _p95(flights["pid"])
