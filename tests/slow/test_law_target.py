@@ -1,10 +1,12 @@
 """Issue 17's target on a seeded campaign small enough for CI (`gcs sweep`'s engine, paper
 mission, mass and inertia +-30 %, hover nominal, sensor noise on; every law on the SAME
-samples): with the default gains smc2's setpoints move no more than se3's under noise (thrust
-and attitude total variation per second, medians), its p95 RMS true error stays within 1.5x of
-smc2's at the gains of e7561b0 (before the equal-bandwidth rule and the low-pass on the
-sliding variable) and well below (under half) se3's and pid's, and it completes every flight.
-The 200-sample campaign of docs/theory.md Part III section 8 is the same measure at scale."""
+samples), at the bundled gains and at e7561b0's (before the equal-bandwidth rule and the
+low-pass on the sliding variable; PX4's MPC defaults for pid, Lee's gains for se3): smc2's
+setpoints move no more than se3's under noise (thrust and attitude total variation per second,
+medians), its p95 RMS true error stays within 1.5x of smc2's at e7561b0 and well below (under
+half) se3's and PX4-default pid's; at equal bandwidth pid is smc2's peer (the same linear loop),
+and smc2 stays within 1.5x of it. Every smc2 flight completes. The 200-sample campaign of
+docs/theory.md Part III section 8 is the same measure at scale."""
 
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from gcs.sweep.executors import make_chunks, run_local
 from gcs.sweep.scenario import CampaignConfig
 from gcs.sweep.space import parse_space, sample_space
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]  # 96 flights, ~2 CPU-min
 
 ROOT = Path(__file__).resolve().parents[2]
 E7561B0 = ROOT / "tests" / "data" / "gains_e7561b0.toml"
@@ -34,8 +36,9 @@ def _campaign(laws: tuple[str, ...], gains: Path | None) -> dict[str, list[dict[
 
 @pytest.fixture(scope="module")
 def flights() -> dict[str, list[dict[str, float]]]:
-    out = _campaign(("smc2", "se3", "pid"), None)
-    out["smc2@e7561b0"] = _campaign(("smc2",), E7561B0)["smc2"]
+    laws = ("smc2", "se3", "pid")
+    out = _campaign(laws, None)
+    out.update({f"{law}@e7561b0": rows for law, rows in _campaign(laws, E7561B0).items()})
     return out
 
 
@@ -54,10 +57,13 @@ def test_same_samples_for_every_law(flights: dict[str, list[dict[str, float]]]) 
     assert all(k == keys[0] for k in keys) and len(keys[0]) == N
 
 
-def test_smc2_setpoints_no_rougher_than_se3(flights: dict[str, list[dict[str, float]]]) -> None:
-    smc2, se3 = flights["smc2"], flights["se3"]
-    assert _median(smc2, "thrust_tv_per_s") <= _median(se3, "thrust_tv_per_s")
-    assert _median(smc2, "attitude_tv_rad_per_s") <= _median(se3, "attitude_tv_rad_per_s")
+@pytest.mark.parametrize("se3", ["se3", "se3@e7561b0"])
+def test_smc2_setpoints_no_rougher_than_se3(
+    flights: dict[str, list[dict[str, float]]], se3: str
+) -> None:
+    smc2 = flights["smc2"]
+    for key in ("thrust_tv_per_s", "attitude_tv_rad_per_s"):
+        assert _median(smc2, key) <= _median(flights[se3], key), key
 
 
 def test_smc2_p95_within_1_5x_of_e7561b0_and_well_below_baselines(
@@ -66,5 +72,6 @@ def test_smc2_p95_within_1_5x_of_e7561b0_and_well_below_baselines(
     smc2 = flights["smc2"]
     assert all(r["completed"] == 1.0 for r in smc2)
     assert _p95(smc2) <= 1.5 * _p95(flights["smc2@e7561b0"])
-    assert _p95(smc2) < 0.5 * _p95(flights["se3"])
-    assert _p95(smc2) < 0.5 * _p95(flights["pid"])
+    for baseline in ("se3", "se3@e7561b0", "pid@e7561b0"):
+        assert _p95(smc2) < 0.5 * _p95(flights[baseline]), baseline
+    assert _p95(smc2) <= 1.5 * _p95(flights["pid"])
