@@ -1,7 +1,7 @@
 """Acceptance: on the paper mission (10 s + 1 s hold, 250 Hz control, 1 kHz physics, full
-plant), every law's batched flights give the one-by-one reference path's figures (today's
-`gcs.sim.run_closed_loop` on a Simulator) within 1e-9 m, with every variation on at once;
-and the paper plant likewise. Observed: identical to the bit."""
+plant), every law's batched flights, as `gcs sweep` flies them, give the one-by-one reference
+path's figures (today's `gcs.sim.run_closed_loop` on a Simulator) within 1e-9 m, with every
+variation on at once; and the paper plant likewise. Observed: identical to the bit."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import math
 import pytest
 
 from gcs.mission import DEFAULT_MISSION
-from gcs.sweep.engine import fly_batch
+from gcs.sweep.executors import Chunk, run_chunk
 from gcs.sweep.scenario import CampaignConfig, build_setup
 from gcs.sweep.single import fly_single, single_metrics
 from gcs.sweep.space import parse_space, sample_space
@@ -46,7 +46,10 @@ def test_paper_mission_batched_equals_one_by_one(
         monkeypatch.setattr(batch_contact, "SCALAR_BELOW", 0)
     cfg = CampaignConfig(DEFAULT_MISSION, (law,), plant=plant)  # type: ignore[arg-type]
     samples = sample_space(parse_space(vary), 3, 7)
-    for s, b in zip(samples, fly_batch(cfg, law, samples), strict=True):
+    # run_chunk: the batched engine, with an attitude-law flight that left the tilt/thrust
+    # bounds re-flown one by one (the batched validation lacks the rebuild beyond them)
+    batched = run_chunk(Chunk(cfg, law, tuple(samples), "batched"))
+    for s, b in zip(samples, batched, strict=True):
         one = single_metrics(cfg, fly_single(cfg, build_setup(cfg, law, s)))
         for key in ("err_truth_rms_m", "err_truth_max_m", "err_est_rms_m", "err_truth_final_m"):
             if math.isnan(one[key]):
