@@ -102,3 +102,12 @@ def test_flights_beyond_the_bounds_are_the_scalar_laws(tmp_path: Path, law: str)
     batched, single = _rows(tmp_path, law, "[validation]\nmax_tilt_deg = 4.0\n", "mass=-20%..+20%")
     assert all(r["clamped_steps"] > 0 for r in single)
     _same(batched, single)
+
+
+@pytest.mark.parametrize("law", ["se3", "pid"])
+def test_batched_baselines_fly_their_bundled_gains(tmp_path: Path, law: str) -> None:
+    """Within the bounds the batched form itself flies (a flight not re-flown): se3 with its
+    diagonal gains (vertical kx_z, kv_z of the equal-bandwidth rule), pid with its own."""
+    batched, single = _rows(tmp_path, law, "", "mass=-20%..+20%,noise=on")
+    assert any(r["clamped_steps"] == 0 for r in batched)
+    _same(batched, single)

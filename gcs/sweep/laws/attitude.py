@@ -154,6 +154,9 @@ class BatchSe3:
     def __init__(self, laws: list[ControlLaw]) -> None:
         self.kx = np.array([law.kx for law in laws])  # type: ignore[attr-defined]
         self.kv = np.array([law.kv for law in laws])  # type: ignore[attr-defined]
+        # the vertical gains (None: Lee's scalar gains, the horizontal ones)
+        self.kx_z = np.array([law.kx if law.kx_z is None else law.kx_z for law in laws])  # type: ignore[attr-defined]
+        self.kv_z = np.array([law.kv if law.kv_z is None else law.kv_z for law in laws])  # type: ignore[attr-defined]
         m = laws[0].model  # type: ignore[attr-defined]
         self.mass, self.g = m.mass_kg, m.gravity_m_s2
         self.limits = BatchLimits.stack([law.limits for law in laws])  # type: ignore[attr-defined]
@@ -168,7 +171,7 @@ class BatchSe3:
         ra = ref.acc
         Ax = -kx * e[0] - kv * ed[0] + m * ra[0]
         Ay = -kx * e[1] - kv * ed[1] + m * ra[1]
-        Az = -kx * e[2] - kv * ed[2] - m * g + m * ra[2]
+        Az = -self.kx_z * e[2] - self.kv_z * ed[2] - m * g + m * ra[2]
         n = np.sqrt(Ax * Ax + Ay * Ay + Az * Az)
         big = n > 1e-9
         b3x = np.where(big, -Ax / n, 0.0)
