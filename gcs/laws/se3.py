@@ -1,6 +1,7 @@
 """se3: the geometric tracking controller of Lee, Leok and McClamroch (CDC 2010), attitude out.
 
-In NED with thrust along body -z: A = -kx e_x - kv e_v - m g e3 + m a_d, desired body z
+In NED with thrust along body -z: A = -kx e_x - kv e_v - m g e3 + m a_d (kx, kv diagonal:
+horizontal and vertical gains), desired body z
 b3d = -A/|A|, heading b1d = (cos psi, sin psi, 0), b2d = b3d x b1d / |.|,
 R_d = [b2d x b3d, b2d, b3d], thrust f = -A . (R e3) (projected on the current body axis, as
 in the paper). The autopilot's attitude loop plays the role of Lee's attitude controller; the
@@ -13,11 +14,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from gcs.flatness import flat_attitude_f
+from gcs.flatness import attitude_projected_heading_f, flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import build, errors_of, finish_attitude, law_inputs, limits_from_gains
 from gcs.laws.gains import GainsDoc
-from gcs.laws.validation import Limits
+from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
@@ -33,13 +34,16 @@ class Se3State:
 
 @dataclass(frozen=True)
 class Se3:
-    """Lee et al.'s position loop on SE(3)."""
+    """Lee et al.'s position loop on SE(3), with diagonal gains (horizontal, vertical) as
+    RotorPy's SE3Control has them; `kx`, `kv` are the horizontal ones."""
 
     model: ControllerModel
     kx: float
     kv: float
     limits: Limits
     name: str = "se3"
+    kx_z: float | None = None  # None: the same as kx (Lee's scalar gains)
+    kv_z: float | None = None
 
     @property
     def output_kind(self) -> OutputKind:
@@ -52,6 +56,8 @@ class Se3:
             doc.number("se3.kx_per_kg") * model.mass_kg,
             doc.number("se3.kv_per_kg") * model.mass_kg,
             limits_from_gains(model, doc),
+            kx_z=doc.number("se3.kx_z_per_kg") * model.mass_kg,
+            kv_z=doc.number("se3.kv_z_per_kg") * model.mass_kg,
         )
 
     def initial_state(self) -> Se3State:
@@ -60,21 +66,18 @@ class Se3:
     def step(self, law_state: Se3State, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, g = self.model.mass_kg, self.model.gravity_m_s2
         kx, kv = self.kx, self.kv
+        kx_z = kx if self.kx_z is None else self.kx_z
+        kv_z = kv if self.kv_z is None else self.kv_z
         p, v, q_meas, rp, rv, ra, jerk = law_inputs(state, ref)
         e, ed = errors_of(p, v, rp, rv)
         # A = -kx e_x - kv e_v - m g e3 + m a_d.
         Ax = -kx * e[0] - kv * ed[0] + m * ra[0]
         Ay = -kx * e[1] - kv * ed[1] + m * ra[1]
-        Az = -kx * e[2] - kv * ed[2] - m * g + m * ra[2]
+        Az = -kx_z * e[2] - kv_z * ed[2] - m * g + m * ra[2]
         n = math.sqrt(Ax * Ax + Ay * Ay + Az * Az)
         # b3d = -A/|A|, b1d = (cos psi, sin psi, 0), b2d = b3d x b1d / |.|, b1 = b2d x b3d.
         b3x, b3y, b3z = (-Ax / n, -Ay / n, -Az / n) if n > 1e-9 else (0.0, 0.0, 1.0)
-        c, s = math.cos(ref.yaw_rad), math.sin(ref.yaw_rad)
-        b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
-        nb = max(math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z), 1e-9)
-        b2x, b2y, b2z = b2x / nb, b2y / nb, b2z / nb
-        b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
-        q = quat_from_rotmat_f(b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
+        q = quat_from_rotmat_f(*attitude_projected_heading_f(b3x, b3y, b3z, ref.yaw_rad))
         # f = -A . (R e3): the thrust projected on the current body down axis.
         w, x, y, z = q_meas
         thrust = -(
@@ -99,4 +102,5 @@ class Se3:
             state,
             build(Se3State, t_s=state.t_s),
             (e, ed, nan4, nan4),
+            ThrustIntent((-Ax, -Ay, -Az), ref.yaw_rad, ref.yaw_rate_rad_s, lee=True),
         )
