@@ -17,7 +17,7 @@ from gcs.autopilot import AutopilotKind, ThrustMap
 from gcs.flight.core import FlightCore
 from gcs.flight.pymavlink_port import PymavlinkPort
 from gcs.laws.common import finish_attitude, finish_torque
-from gcs.laws.validation import Limits
+from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import load_controller_model
 
@@ -27,6 +27,17 @@ THRUST_MAP = ThrustMap(hover_thrust_norm=0.5, hover_thrust_n=MODEL.hover_thrust_
 BATCH = 100
 DECODE_EVERY = 10
 DIAG = ((0.0,) * 3, (0.0,) * 3, (0.0,) * 4, (0.0,) * 4)
+
+
+def hostile_intent(q: Any, thrust_n: float, yaw_rad: float) -> ThrustIntent:
+    """The thrust intent a law with this (hostile) output would pass: its thrust along the
+    body-down axis of its own quaternion, not normalised (NaN/inf/huge stay as they are), and
+    the reference heading."""
+    w, x, y, z = (float(c) for c in q)
+    with np.errstate(all="ignore"):
+        zb = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        vec = (thrust_n * zb[0], thrust_n * zb[1], thrust_n * zb[2])
+    return ThrustIntent(vec, yaw_rad, 0.0)
 
 
 def _state(yaw_rad: float) -> VehicleState:
@@ -126,7 +137,9 @@ def attitude_batch(seed: int, yaw_rad: float) -> None:
     state = _state(yaw_rad)
     for k, (q, omega, thrust) in enumerate(bad_attitude(rng) for _ in range(BATCH)):
         assert _raw_is_bad(q, omega, thrust)
-        step = finish_attitude(q, omega, thrust, LIMITS, state, None, DIAG)
+        step = finish_attitude(
+            q, omega, thrust, LIMITS, state, None, DIAG, hostile_intent(q, thrust, yaw_rad)
+        )
         sp = step.setpoint
         assert isinstance(sp, AttitudeThrustSetpoint)
         # logged: the raw output kept as the law produced it, and the reason for the change

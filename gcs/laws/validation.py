@@ -152,7 +152,7 @@ def bounded_attitude_f(
         thrust = min(max(projected, limits.min_thrust_n), limits.max_thrust_n)
     else:
         R = attitude_from_thrust_axis_f(zx, zy, zz, intent.yaw_rad)
-        thrust = min(thrust, limits.max_thrust_n)  # rounding only
+        thrust = min(max(thrust, limits.min_thrust_n), limits.max_thrust_n)  # rounding only
     r = intent.yaw_rate_rad_s
     return quat_from_rotmat_f(*R), (R[6] * r, R[7] * r, R[8] * r), thrust
 

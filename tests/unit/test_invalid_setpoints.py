@@ -37,6 +37,7 @@ from invalid_setpoints import (
     _raw_is_bad,
     _state,
     attitude_batch,
+    hostile_intent,
     torque_batch,
 )
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
@@ -67,7 +68,9 @@ def test_no_invalid_torque_setpoint_reaches_the_wire(seed: int) -> None:
                 max_size=8))  # fmt: skip
 def test_hypothesis_floats_anywhere_are_made_safe(vec: list[float]) -> None:
     q, omega, thrust = vec[:4], vec[4:7], vec[7]
-    step = finish_attitude(q, omega, thrust, LIMITS, _state(0.3), None, DIAG)
+    step = finish_attitude(
+        q, omega, thrust, LIMITS, _state(0.3), None, DIAG, hostile_intent(q, thrust, 0.3)
+    )
     assert step.diagnostics.clamped == _raw_is_bad(q, omega, thrust)
     cmd = FlightCore._command(CORE, step.setpoint, 0.0)
     for port in PORTS.values():
@@ -81,7 +84,10 @@ def test_hypothesis_floats_anywhere_are_made_safe(vec: list[float]) -> None:
 )  # fmt: skip
 def test_a_huge_finite_quaternion_is_normalised() -> None:
     q = [0.0, 0.0, 0.0, 1.3407807929942597e154]
-    step = finish_attitude(q, [0.0] * 3, MODEL.hover_thrust_n, LIMITS, _state(0.0), None, DIAG)
+    intent = hostile_intent(q, MODEL.hover_thrust_n, 0.0)
+    step = finish_attitude(
+        q, [0.0] * 3, MODEL.hover_thrust_n, LIMITS, _state(0.0), None, DIAG, intent
+    )
     assert abs(float(np.linalg.norm(step.setpoint.q_ned_frd)) - 1.0) <= 1e-6
 
 

@@ -13,7 +13,10 @@ History of the reference (`python tests/unit/test_law_golden.py --write`):
 - re-recorded for issue 12 item 7 (the attitude bounds rebuilt from the law's thrust vector,
   vertical priority, reference heading): only the steps that trip the tilt/thrust bounds
   changed (smc2 4, smc2_no_integral 4, smc2_tanh 187, pid 8, se3 4 steps; smc4 and ff none);
-  the `within_bounds` digests are those of the code before that change, checked then.
+  the `within_bounds` digests are those of the code before that change, checked then;
+- re-recorded when the rebuilt thrust was clamped to the minimum as well as the maximum (a
+  rounding bit below min_thrust_n, found by the invalid-setpoint property test): only
+  smc2_tanh's all-steps digest moved, every `within_bounds` digest is unchanged.
 The scenarios fly the gains of tests/data/gains_e7561b0.toml (the defaults until the
 equal-bandwidth rule), so a change of the bundled defaults does not move them.
 Pure-Python float arithmetic is IEEE and the same everywhere, but sin/cos/atan2/asin come from
