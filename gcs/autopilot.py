@@ -16,6 +16,8 @@ from gcs.link.mavlink_ids import (
     MAV_AUTOPILOT_PX4,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
     MAV_MODE_FLAG_SAFETY_ARMED,
+    MAV_PARAM_TYPE_INT8,
+    MAV_PARAM_TYPE_INT32,
 )
 
 GUID_OPTIONS_THRUST_BIT = 8  # ArduPilot: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
@@ -85,6 +87,20 @@ class ThrustMap:
 
 
 @dataclass(frozen=True)
+class ParamChange:
+    """A parameter value gcs needs before it flies: set with --yes, else a refusal."""
+
+    name: str
+    current: float
+    wanted: float
+    param_type: int  # MAV_PARAM_TYPE_* of the parameter
+    why: str
+
+    def describe(self) -> str:
+        return f"{self.name}={self.current:g} -> {self.wanted:g} ({self.why})"
+
+
+@dataclass(frozen=True)
 class ModeRequest:
     """MAV_CMD_DO_SET_MODE parameters 1..3 for one mode."""
 
@@ -138,6 +154,21 @@ class AutopilotFacts:
 
     def thrust_is_climb_rate(self, params: dict[str, float]) -> bool:
         return False
+
+    def required_changes(self, params: dict[str, float], attitude_law: bool) -> list[ParamChange]:
+        """Parameters whose value makes the setpoints mean something else than gcs sends."""
+        return []
+
+    def flies_without_gps(self, gps_present: bool | None) -> bool:
+        """Switch to the no-GPS offboard mode (ArduPilot GUIDED_NOGPS) for this vehicle."""
+        return False
+
+    def use_nogps(self) -> None:
+        """Fly the no-GPS offboard mode from now on (only where `flies_without_gps`)."""
+        raise NotImplementedError
+
+    def offboard_mode_name(self) -> str:
+        raise NotImplementedError
 
 
 class Px4Facts(AutopilotFacts):
@@ -193,6 +224,9 @@ class Px4Facts(AutopilotFacts):
     def offboard_timeout_s(self, params: dict[str, float]) -> float | None:
         return params.get("COM_OF_LOSS_T")
 
+    def offboard_mode_name(self) -> str:
+        return "OFFBOARD"
+
     def takeoff_params(self, altitude_m: float, home_amsl_m: float | None) -> list[float]:
         # param7 is AMSL; NaN makes PX4 use MIS_TAKEOFF_ALT
         alt = math.nan if home_amsl_m is None else home_amsl_m + altitude_m
@@ -211,7 +245,7 @@ class ArduPilotFacts(AutopilotFacts):
     and GUIDED_NOGPS; thrust is a climb rate unless GUID_OPTIONS bit 3 (8) is set."""
 
     kind = AutopilotKind.ARDUPILOT
-    params = ("MOT_THST_HOVER", "GUID_OPTIONS", "GUID_TIMEOUT", "FS_GCS_ENABLE")
+    params = ("MOT_THST_HOVER", "GUID_OPTIONS", "GUID_TIMEOUT", "FS_GCS_ENABLE", "ATC_ANGLE_BOOST")
     hover_param = "MOT_THST_HOVER"
     needs_prestream = False
 
@@ -243,6 +277,12 @@ class ArduPilotFacts(AutopilotFacts):
     def offboard_timeout_s(self, params: dict[str, float]) -> float | None:
         return params.get("GUID_TIMEOUT")
 
+    def use_nogps(self) -> None:
+        self.nogps = True
+
+    def offboard_mode_name(self) -> str:
+        return "GUIDED_NOGPS" if self.nogps else "GUIDED"
+
     def takeoff_params(self, altitude_m: float, home_amsl_m: float | None) -> list[float]:
         return [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, altitude_m]  # param7: relative altitude
 
@@ -254,6 +294,37 @@ class ArduPilotFacts(AutopilotFacts):
 
     def thrust_is_climb_rate(self, params: dict[str, float]) -> bool:
         return not guid_options_thrust_ok(params.get("GUID_OPTIONS", 0.0))
+
+    def required_changes(self, params: dict[str, float], attitude_law: bool) -> list[ParamChange]:
+        """GUID_OPTIONS bit 3 (SET_ATTITUDE_TARGET thrust is thrust, not a climb rate) and
+        ATC_ANGLE_BOOST = 0: with GUID_OPTIONS bit 3 ArduCopter passes the thrust through
+        `set_throttle_out(thrust, apply_angle_boost=true)` (`mode_guided.cpp`
+        `angle_control_run`), and with ATC_ANGLE_BOOST = 1 (the default) divides it by the
+        cosine of the current lean (`AC_AttitudeControl_Multi::get_throttle_boosted`), on top
+        of the law, which already sends the thrust for its lean: a double compensation. gcs
+        requires it off rather than pre-dividing by the measured lean (which would cancel the
+        boost only as far as the telemetry's lean is the one ArduCopter applies, a few ms
+        later)."""
+        if not attitude_law:
+            return []
+        out = []
+        guid = params.get("GUID_OPTIONS", 0.0)
+        if not guid_options_thrust_ok(guid):
+            out.append(ParamChange("GUID_OPTIONS", guid, float(guid_options_with_thrust(guid)),
+                                   MAV_PARAM_TYPE_INT32, "thrust, not a climb rate"))  # fmt: skip
+        boost = params.get("ATC_ANGLE_BOOST")
+        if boost is not None and boost != 0.0:
+            out.append(ParamChange("ATC_ANGLE_BOOST", boost, 0.0, MAV_PARAM_TYPE_INT8,
+                                   "no division of the thrust by the lean's cosine"))  # fmt: skip
+        return out
+
+    def flies_without_gps(self, gps_present: bool | None) -> bool:
+        """No GPS receiver in SYS_STATUS (a motion-capture vehicle). GUIDED requires an
+        absolute position (`Mode::requires_GPS`: an EKF origin and a position), which such a
+        vehicle has only once an origin is set; GUIDED_NOGPS (`mode_guided_nogps.cpp`) flies
+        the attitude targets gcs sends with none, so gcs flies GUIDED_NOGPS there, with LAND
+        as its hold (LOITER, like GUIDED, needs the absolute position)."""
+        return gps_present is False
 
 
 def guid_options_thrust_ok(value: float) -> bool:

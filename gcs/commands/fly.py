@@ -7,10 +7,12 @@ examples:
   gcs fly missions/figure8.toml --law se3 --perturb 20 --noise --delay-ms 10
   gcs fly --connect udpin:0.0.0.0:14540 --autopilot px4          # PX4 SITL (SIH)
   gcs fly --connect tcp:127.0.0.1:5760 --autopilot ardupilot --yes  # ArduCopter SITL
+  gcs fly --connect /dev/ttyUSB0,57600 --autopilot px4          # a serial radio (link budget)
 
 exit codes: 0 flight completed; 1 flight aborted (vehicle handed to HOLD/LAND or to the pilot);
-2 bad input or refused by the preflight; 3 link failure (unreachable, no heartbeat);
-4 the vehicle refused (arming, takeoff, offboard mode); 130 interrupted before flying.
+2 bad input or refused by the preflight; 3 link failure (unreachable, no heartbeat) or the
+vehicle not ready (no position estimate within --preflight-timeout); 4 the vehicle refused
+(arming, takeoff, offboard mode); 130 interrupted before flying.
 """
 
 from __future__ import annotations
@@ -67,7 +69,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--yes",
         action="store_true",
-        help="allow gcs to set ArduPilot GUID_OPTIONS bit 3 (thrust, not climb rate)",
+        help="allow gcs to set the parameters it needs: ArduPilot GUID_OPTIONS bit 3 (thrust, "
+        "not climb rate) and ATC_ANGLE_BOOST 0",
     )
     p.add_argument(
         "--connect-timeout",
@@ -76,8 +79,34 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="give up (exit 3) when no vehicle answers within S seconds (default 10; > 0)",
     )
+    _add_preflight(p)
     _add_limits(p)
     _add_emulator(p)
+
+
+def _add_preflight(p: argparse.ArgumentParser) -> None:
+    """The wait for the vehicle, the EKF origin without GPS, the link's capacity."""
+    p.add_argument(
+        "--preflight-timeout",
+        type=float,
+        default=300.0,
+        metavar="S",
+        help="wait up to S seconds for the vehicle's position estimate (default 300: a GPS "
+        "cold start; ArduCopter SITL needs ~40 s), then exit 3 naming what is missing",
+    )
+    p.add_argument(
+        "--ekf-origin",
+        metavar="LAT,LON,ALT",
+        help="a vehicle without GPS (motion capture): send SET_GPS_GLOBAL_ORIGIN (degrees, "
+        "degrees, m AMSL) until the vehicle confirms it",
+    )
+    p.add_argument(
+        "--baud",
+        type=int,
+        metavar="N",
+        help="the link is a serial radio of N baud (N/10 bytes/s each way): fit the telemetry "
+        "and setpoint rates to it (default: the baud of a serial --connect, else unlimited)",
+    )
 
 
 def _add_limits(p: argparse.ArgumentParser) -> None:
@@ -143,6 +172,30 @@ def _add_emulator(p: argparse.ArgumentParser) -> None:
     emu.add_argument(
         "--delay-ms", type=float, default=0.0, metavar="D", help="added link delay each way"
     )
+    hover = emu.add_mutually_exclusive_group()
+    hover.add_argument(
+        "--hover-nominal",
+        action="store_true",
+        help="the hover parameter is the nominal vehicle's (the default, as on a real vehicle: "
+        "a --perturb is hidden from the thrust map until the hover estimate finds it)",
+    )
+    hover.add_argument(
+        "--hover-true",
+        action="store_true",
+        help="the hover parameter is the perturbed truth's (a long-learnt ArduCopter)",
+    )
+    emu.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="start-up value of an emulator parameter (autopilot or SIM_*, repeatable)",
+    )
+    emu.add_argument(
+        "--no-hover-estimate",
+        action="store_true",
+        help="keep the thrust map on the hover parameter (no online hover estimate)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -186,15 +239,70 @@ def validate_options(args: argparse.Namespace) -> None:
         raise UserError(f"--delay-ms {args.delay_ms:g}: must be >= 0")
     if args.hover_thrust is not None and not 0.0 < args.hover_thrust < 1.0:
         raise UserError(f"--hover-thrust {args.hover_thrust:g}: must be in (0, 1)")
+    t = args.preflight_timeout
+    if not (math.isfinite(t) and t > 0):
+        raise UserError(f"--preflight-timeout {t:g}: must be a positive number")
+    if args.baud is not None and args.baud <= 0:
+        raise UserError(f"--baud {args.baud}: must be a positive integer")
+    ekf_origin(args)
+    emulator_params(args)
     if args.connect is not None:
         parse_connect_url(args.connect)
     if args.lockstep and args.connect and args.backend == "mavsdk":
         raise UserError("--lockstep needs the pymavlink backend (MAVSDK re-sends on its own)")
 
 
+def ekf_origin(args: argparse.Namespace) -> tuple[float, float, float] | None:
+    """--ekf-origin LAT,LON,ALT as numbers (UserError naming the value)."""
+    import math
+
+    from gcs.errors import UserError
+
+    if args.ekf_origin is None:
+        return None
+    parts = str(args.ekf_origin).split(",")
+    try:
+        lat, lon, alt = (float(x) for x in parts)
+    except ValueError:
+        raise UserError(f"--ekf-origin {args.ekf_origin!r}: expected LAT,LON,ALT") from None
+    if not (all(map(math.isfinite, (lat, lon, alt))) and -90 <= lat <= 90 and -180 <= lon <= 180):
+        raise UserError(f"--ekf-origin {args.ekf_origin!r}: latitude/longitude out of range")
+    return lat, lon, alt
+
+
+def emulator_params(args: argparse.Namespace) -> tuple[tuple[str, float], ...]:
+    """--param NAME=VALUE ... as (name, value) pairs (UserError naming the bad one)."""
+    from gcs.errors import UserError
+
+    out = []
+    for item in args.param:
+        name, sep, value = str(item).partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = float("nan")
+        if not sep or not name.strip() or number != number:
+            raise UserError(f"--param {item!r}: expected NAME=VALUE with a number")
+        out.append((name.strip(), number))
+    return tuple(out)
+
+
+def link_capacity_bytes_s(args: argparse.Namespace) -> float | None:
+    """--baud, else a serial --connect's baud: N / 10 bytes/s (8 data bits, start, stop)."""
+    from gcs.link.url import parse_connect_url
+
+    if args.baud is not None:
+        return float(args.baud) / 10.0
+    if args.connect is not None:
+        url = parse_connect_url(args.connect)
+        if url.scheme == "serial":
+            return url.baud / 10.0
+    return None
+
+
 def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
     from gcs.errors import UserError
-    from gcs.flight import EXIT_REFUSED
+    from gcs.flight import EXIT_LINK, EXIT_REFUSED
     from gcs.flightlog import FlightLogWriter, toml_metadata
     from gcs.link.transport import LockstepClock, SystemClock
     from gcs.mission import DEFAULT_MISSION, load_mission
@@ -245,9 +353,12 @@ def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
     result.log = str(log_path)
     _print_result(result, args.json)
     if not result.completed:
-        what = "vehicle refused" if result.exit_code == EXIT_REFUSED else "flight aborted"
         detail = f": {result.abort_detail}" if result.abort_detail else ""
-        print(f"gcs fly: error: {what}: {result.abort_reason}{detail}", file=sys.stderr)
+        if result.exit_code == EXIT_LINK:  # the preflight's wait: "vehicle not ready: ..."
+            print(f"gcs fly: error: {result.abort_reason}{detail}", file=sys.stderr)
+        else:
+            what = "vehicle refused" if result.exit_code == EXIT_REFUSED else "flight aborted"
+            print(f"gcs fly: error: {what}: {result.abort_reason}{detail}", file=sys.stderr)
     return int(result.exit_code)
 
 
@@ -300,7 +411,7 @@ def _flight_config(
         rate_hz=args.rate,
         lockstep=args.lockstep,
         autopilot=cast(AutopilotChoice, autopilot),  # argparse choices
-        allow_set_guid_options=args.yes,
+        allow_set_params=args.yes,
         allow_torque_control=args.allow_torque_control or embedded,
         max_pos_err_m=args.max_error,
         stale_after_s=args.stale_after,
@@ -308,6 +419,10 @@ def _flight_config(
         invert_thr_mdl_fac=args.invert_thr_mdl_fac,
         hover_thrust_norm=args.hover_thrust,
         status=not args.no_status and not args.json and sys.stderr.isatty(),
+        preflight_timeout_s=args.preflight_timeout,
+        ekf_origin=ekf_origin(args),
+        link_capacity_bytes_s=link_capacity_bytes_s(args),
+        estimate_hover=not args.no_hover_estimate,
     )
 
 
@@ -347,11 +462,15 @@ def _fly_mavsdk(
 
 
 def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str) -> Any:
-    """The built-in emulator on a free loopback port; returns (emulator, url to connect)."""
+    """The built-in emulator on a free loopback port; returns (emulator, url to connect).
+
+    The emulator as hard as the real autopilots (docs/emulator.md): its clock at an uptime
+    drawn from its seed, the estimator's warm-up (PX4 5 s, ArduCopter 40 s), the hover
+    parameter the nominal vehicle's (--hover-true: the truth's), --param on top."""
     from gcs.errors import UserError
 
     try:
-        from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig, EmulatorError
+        from sitl_plant.endpoint import Emulator, EmulatorConfig, EmulatorError
         from sitl_plant.link_impairment import ImpairmentConfig
     except ImportError as exc:  # pragma: no cover - emulator not installed
         raise UserError(f"the built-in emulator is not available: {exc}") from None
@@ -368,7 +487,8 @@ def _start_embedded(args: argparse.Namespace, vehicle_path: Path, autopilot: str
             noise=args.noise,
             uplink=link,
             downlink=link,
-            **LENIENT_SETTINGS,  # what today's flight core copes with (issue 12 lifts this)
+            hover_param="true" if args.hover_true else "configured",
+            params=emulator_params(args),
         )
         emulator = Emulator(cfg)
     except (EmulatorError, ValueError) as exc:

@@ -21,24 +21,27 @@ REFUSALS = frozenset(
 
 # Phases in which a stale state or a geofence breach aborts the flight.
 WATCHED_PHASES = frozenset(
-    {Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.TRACK, Phase.HOLD}
-)
+    {Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.LIFTOFF, Phase.TRACK,
+     Phase.TOUCHDOWN, Phase.HOLD}
+)  # fmt: skip
 # Phases in which the vehicle disarming by itself is an event.
 DISARM_WATCHED = WATCHED_PHASES | {Phase.LAND, Phase.DISARM}
 
 EventLevel = Literal["debug", "info", "warning", "error"]
 
 
-def pilot_took_over(phase: Phase, mode: Mode, in_phase_s: float) -> bool:
+def pilot_took_over(phase: Phase, mode: Mode, in_phase_s: float, land_holds: bool = False) -> bool:
     """A mode we did not ask for while we are in charge: the pilot (or a failsafe) took
-    over. Never fought."""
-    if phase is Phase.TRACK:
+    over. Never fought. `land_holds`: LAND is what we asked for as the hold (a vehicle without
+    GPS: ArduCopter GUIDED_NOGPS has no position hold)."""
+    if phase in (Phase.TRACK, Phase.LIFTOFF, Phase.TOUCHDOWN):
         return mode is not Mode.OFFBOARD
     if phase is Phase.PRESTREAM:
         # PX4 goes TAKEOFF -> LOITER by itself; ArduPilot stays GUIDED
         return mode not in (Mode.OFFBOARD, Mode.HOLD, Mode.TAKEOFF)
     if phase is Phase.HOLD:
-        return in_phase_s > 0.5 and mode not in (Mode.HOLD, Mode.OFFBOARD)
+        held = (Mode.HOLD, Mode.OFFBOARD, Mode.LAND) if land_holds else (Mode.HOLD, Mode.OFFBOARD)
+        return in_phase_s > 0.5 and mode not in held
     if phase is Phase.LAND:
         return in_phase_s > 0.5 and mode not in (Mode.LAND, Mode.HOLD, Mode.OFFBOARD)
     return False

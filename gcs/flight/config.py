@@ -3,7 +3,11 @@ the phase timers and the exit codes.
 
 Clocks: every timer below says which clock it runs on. "vehicle" = the vehicle's clock (its
 telemetry stamps, TIMESYNC-mapped; in lockstep the tick counter, so a slow host changes nothing);
-"wall" = the host's monotonic clock (bounds on how long a human waits).
+it is unknown until the first state or TIMESYNC answer, so nothing before that (CONNECT,
+PREFLIGHT) is timed on it. "link" = the clock that stamps the log (host monotonic; in lockstep
+the lockstep clock, which advances one period per tick sent: vehicle time without the
+vehicle's boot offset), known from the start. "wall" = the host's monotonic clock (bounds on
+how long a human waits, also in lockstep).
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ EXIT_BAD_INPUT = 2  # bad input or refused by our preflight (UserError)
 EXIT_LINK = 3  # link failure: unreachable endpoint, no heartbeat, no answers
 EXIT_REFUSED = 4  # the vehicle refused: arming, takeoff or the offboard mode
 
-# phase timers (vehicle clock unless the name says wall)
+# phase timers (vehicle clock unless the name or comment says link or wall)
 PRESTREAM_S = 1.2  # PX4 wants > 2 Hz for > 1 s before OFFBOARD
 HOLD_SETTLE_S = 1.0
 TRACK_SETTLE_S = 0.5  # hover at the end point before handing over
@@ -33,9 +37,17 @@ TAKEOFF_TIMEOUT_S = 30.0
 LAND_TIMEOUT_S = 60.0
 MODE_TIMEOUT_S = 3.0
 HANDOVER_TIMEOUT_S = 3.0  # vehicle; the handover wait is also bounded on the wall clock
-PREFLIGHT_TIMEOUT_S = 10.0  # vehicle, and the same on the wall clock (issue 12 item 1)
+# link clock, and the same on the wall clock: how long the preflight waits for the vehicle's
+# position estimate (--preflight-timeout). ArduCopter SITL needs ~40 s for its EKF origin, a
+# real GPS outdoors from a cold start up to a few minutes (a cold-start TTFF of 30-60 s, then
+# the EKF's own checks): 300 s covers a cold start and still ends a forgotten session.
+PREFLIGHT_TIMEOUT_S = 300.0
+PREFLIGHT_NOTE_EVERY_S = 10.0  # link: repeat the "waiting for ..." event this often
+EKF_ORIGIN_RESEND_S = 1.0  # link: SET_GPS_GLOBAL_ORIGIN again until the vehicle confirms it
+SYS_STATUS_WAIT_S = 3.0  # link: wait this long for a SYS_STATUS (is there a GPS?) before flying
 ARM_TIMEOUT_WALL_S = 5.0
 DISARM_HEARTBEAT_LAG_S = 0.5  # vehicle: a disarmed heartbeat this early in TAKEOFF may lag
+DISARM_RETRY_S = 1.0  # vehicle: a refused disarm is asked again this often
 MAX_EXTRAPOLATION_S = 0.2
 STATUS_PERIOD_WALL_S = 0.2
 
@@ -49,21 +61,24 @@ AutopilotChoice = Literal["auto", "px4", "ardupilot"]
 
 @dataclass(frozen=True)
 class Geofence:
-    """A cylinder around the mission origin: horizontal radius and height above home (m)."""
+    """A cylinder around the mission origin: horizontal radius and height above it (m).
+
+    The centre is where the mission is placed, in the EKF's local frame (LOCAL_POSITION_NED):
+    the placed trajectory's start, i.e. for origin "takeoff" where the vehicle stood when it
+    armed, whatever the EKF origin or home are (a second flight starts where the first ended)."""
 
     radius_m: float
     max_height_m: float
 
-    def breached(self, pos_ned_m: np.ndarray[Any, Any], origin_ned_m: np.ndarray[Any, Any],
-                 home_ned_m: np.ndarray[Any, Any]) -> str:  # fmt: skip
+    def breached(self, pos_ned_m: np.ndarray[Any, Any], centre_ned_m: np.ndarray[Any, Any]) -> str:
         """Why the fence is breached ("" when inside)."""
-        p, o = pos_ned_m.tolist(), origin_ned_m.tolist()  # plain floats: called every step
-        d = math.hypot(p[0] - o[0], p[1] - o[1])
-        h = float(home_ned_m[2]) - p[2]
+        p, c = pos_ned_m.tolist(), centre_ned_m.tolist()  # plain floats: called every step
+        d = math.hypot(p[0] - c[0], p[1] - c[1])
+        h = c[2] - p[2]
         if d > self.radius_m:
             return f"{d:.1f} m from the mission origin (fence {self.radius_m:.1f} m)"
         if h > self.max_height_m:
-            return f"{h:.1f} m above home (fence {self.max_height_m:.1f} m)"
+            return f"{h:.1f} m above the mission origin (fence {self.max_height_m:.1f} m)"
         return ""
 
 
@@ -89,7 +104,7 @@ class FlightConfig:
     rate_hz: float
     lockstep: bool = False
     autopilot: AutopilotChoice = "auto"
-    allow_set_guid_options: bool = False
+    allow_set_params: bool = False  # --yes: gcs may set GUID_OPTIONS and ATC_ANGLE_BOOST
     allow_torque_control: bool = False
     max_pos_err_m: float = 1.0
     stale_after_s: float = 0.5  # vehicle (link clock in lockstep): age of the newest state
@@ -98,6 +113,10 @@ class FlightConfig:
     invert_thr_mdl_fac: bool = False
     hover_thrust_norm: float | None = None  # --hover-thrust: only if the parameter is unreadable
     status: bool = True
+    preflight_timeout_s: float = PREFLIGHT_TIMEOUT_S  # link clock (and wall): the position wait
+    ekf_origin: tuple[float, float, float] | None = None  # --ekf-origin: lat, lon deg, alt m AMSL
+    link_capacity_bytes_s: float | None = None  # --baud N / a serial URL: N / 10 bytes/s
+    estimate_hover: bool = True  # the online hover-thrust estimate feeds the thrust map
 
     @property
     def period_s(self) -> float:

@@ -3,17 +3,21 @@
 One thread, one loop: every iteration waits for its tick (the port paces it: an absolute
 deadline at `rate_hz` in real time; in lockstep, the vehicle's answer to the previous tick),
 turns the observations into supervisor events (checks in gcs/flight/checks.py), performs the
-actions it decides through the port, computes the law on the latency-extrapolated state and
-sends the setpoint — so a stalled loop stops the setpoints and the GCS heartbeat, and the
-autopilot's own failsafes see it.
+actions it decides through the port, computes the setpoint on the latency-extrapolated state
+and sends it — so a stalled loop stops the setpoints and the GCS heartbeat, and the autopilot's
+own failsafes see it. The setpoint is the law's, except next to the ground (prestream and
+offboard before a ground start, lift-off, the end of a touchdown), where the core sends a level
+attitude on the reference heading and a thrust of its own (gcs/flight/ground.py).
 
-Times: the trajectory and every phase timer run on the vehicle's clock (`port.vehicle_now_s`),
-so a SITL slower than real time still flies the planned path; the few wall-clock bounds say so
-in their names (gcs/flight/config.py).
+Times: the trajectory and the phase timers from ARM on run on the vehicle's clock
+(`port.vehicle_now_s`), so a SITL slower than real time still flies the planned path; before the
+vehicle clock is known (CONNECT, PREFLIGHT) the timers run on the link clock, and the few
+wall-clock bounds say so in their names (gcs/flight/config.py).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import replace
@@ -21,24 +25,27 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from gcs.autopilot import AutopilotFacts, AutopilotKind, Mode, ThrustMap, guid_options_with_thrust
+from gcs.autopilot import AutopilotFacts, AutopilotKind, Mode, ThrustMap
 from gcs.errors import UserError
-from gcs.flight import checks
+from gcs.flight import checks, hover
 from gcs.flight.config import (
     ARM_TIMEOUT_WALL_S,
     DISARM_HEARTBEAT_LAG_S,
+    DISARM_RETRY_S,
+    EKF_ORIGIN_RESEND_S,
     HANDOVER_TIMEOUT_S,
-    HOLD_SETTLE_S,
     LAND_TIMEOUT_S,
-    MAX_EXTRAPOLATION_S,
     MODE_TIMEOUT_S,
-    PREFLIGHT_TIMEOUT_S,
+    PREFLIGHT_NOTE_EVERY_S,
     PRESTREAM_S,
+    SYS_STATUS_WAIT_S,
     TAKEOFF_TIMEOUT_S,
     TRACK_SETTLE_S,
     FlightConfig,
 )
-from gcs.flight.ports import CommandStatus, SetpointCommand, VehiclePort
+from gcs.flight.control import ControlMixin
+from gcs.flight.ports import CommandStatus, VehiclePort
+from gcs.flight.preflight import apply_param_changes, position_missing, waiting_text
 from gcs.flight.reference import FlightReference
 from gcs.flight.result import FlightResult, FlightStats, build_result
 from gcs.flight.status import StatusLine, status_line
@@ -61,31 +68,15 @@ from gcs.flight.supervisor import (
     TrajectoryFinished,
     transition,
 )
-from gcs.flightlog import ControllerStepRecord, FlightLogWriter
+from gcs.flightlog import FlightLogWriter
 from gcs.interrupts import InterruptCounter
 from gcs.laws.base import ControlLaw
-from gcs.link.codec import SetpointError
-from gcs.link.mavlink_ids import MAV_PARAM_TYPE_INT32
-from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
+from gcs.link.budget import LinkBudgetError, LinkPlan, plan_link
+from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
-from trajectories.rotations import quat_integrate
 
 
-def extrapolate(state: VehicleState, t_s: float) -> VehicleState:
-    """The state moved forward to `t_s` at constant velocity and body rate (latency hiding)."""
-    dt = min(max(t_s - state.t_s, 0.0), MAX_EXTRAPOLATION_S)
-    if dt <= 0.0:
-        return state
-    return VehicleState(
-        t_s=state.t_s + dt,
-        pos_ned_m=state.pos_ned_m + state.vel_ned_m_s * dt,
-        vel_ned_m_s=state.vel_ned_m_s,
-        q_ned_frd=quat_integrate(state.q_ned_frd, state.omega_frd_rad_s, dt),
-        omega_frd_rad_s=state.omega_frd_rad_s,
-    )
-
-
-class FlightCore:
+class FlightCore(ControlMixin):
     """Runs one flight through `port`, logging everything to `log`."""
 
     def __init__(self, port: VehiclePort, law: ControlLaw, model: ControllerModel,
@@ -97,26 +88,48 @@ class FlightCore:
         self.cfg = config
         self.log = log
         self.status = StatusLine(out if out is not None else sys.stderr, config.status)
-        self.sup = SupervisorState()
         self.stats = FlightStats()
         self.ref = FlightReference(config.mission)
+        self.sup = SupervisorState(ground_start=self._starts_on_ground(),
+                                   ground_end=self._ends_on_ground())  # fmt: skip
         self.facts: AutopilotFacts | None = None
         self.kind: AutopilotKind | None = None
         self.params: dict[str, float] = {}
         self.thrust_map: ThrustMap | None = None
+        self.plan: LinkPlan | None = None
         self.law_state: Any = law.initial_state()
-        self.phase_t0_s = 0.0  # vehicle clock
+        self.phase_t0_link_ns = port.link_now_ns()
+        self.phase_t0_vehicle_s: float | None = None  # None until the vehicle clock is known
         self.phase_wall0_s = time.monotonic()
         self.phase_log: list[dict[str, Any]] = []
-        self.home_ned_m: np.ndarray[Any, Any] = np.zeros(3)
-        self.last_used_t_s = -np.inf
+        self.home_ned_m: np.ndarray[Any, Any] = np.zeros(3)  # where the vehicle armed
+        self.fence_centre_ned_m: np.ndarray[Any, Any] | None = None
+        self.nogps = False
+        self.wait_note = ""  # the status line's text while the preflight waits
+        self._last_note = ("", -math.inf)
+        self._origin_sent_link_ns: int | None = None
         self.ticks = 0
-        self.last_diag: Any = None
         self._interrupts = InterruptCounter()
         self._handover_mode: Mode | None = None
         self._handover_deadline_s = 0.0  # vehicle clock
         self._mode_ok_since_s: float | None = None  # vehicle clock
         self._takeoff_mode_seen = False
+        self._disarm_tries = 1
+        self.init_control()
+
+    # ------------------------------------------------------------------ mission shape
+    def _starts_on_ground(self) -> bool:
+        """No autopilot takeoff: the trajectory itself lifts off (the paper mission)."""
+        return self.cfg.takeoff_altitude_m <= 0.0
+
+    def _ends_on_ground(self) -> bool:
+        """A ground start whose trajectory ends at its start height: a touchdown, not a hold."""
+        if not self._starts_on_ground():
+            return False
+        traj = self.cfg.mission.trajectory
+        z0 = float(traj.sample(traj.t0_s).pos_ned_m[2])
+        z1 = float(traj.sample(traj.t0_s + traj.duration_s).pos_ned_m[2])
+        return z1 - z0 > -0.05
 
     # ------------------------------------------------------------------ plumbing
     def event(self, level: checks.EventLevel, text: str) -> None:
@@ -127,16 +140,18 @@ class FlightCore:
         old = self.sup.phase
         self.sup, actions = transition(self.sup, event)
         if self.sup.phase is not old:
-            now_s = self.port.vehicle_now_s()
+            known = self.port.vehicle_clock_known
+            now_s = self.port.vehicle_now_s() if known else None
             wall = time.monotonic()
             self.phase_log.append(
                 {
                     "phase": self.sup.phase.value,
-                    "t_vehicle_s": round(now_s, 4),
+                    "t_vehicle_s": None if now_s is None else round(now_s, 4),
                     "t_wall_s": round(wall - self.stats.started_wall_s, 4),
                 }
             )
-            self.phase_t0_s, self.phase_wall0_s = now_s, wall
+            self.phase_t0_vehicle_s, self.phase_wall0_s = now_s, wall
+            self.phase_t0_link_ns = self.port.link_now_ns()
             self._mode_ok_since_s = None
             self.log.phase(self.port.link_now_ns(), self.sup.phase.value)
             if isinstance(event, Abort):
@@ -151,12 +166,9 @@ class FlightCore:
         if action is Action.COMMAND_ARM:
             port.arm()
         elif action is Action.COMMAND_TAKEOFF:
-            st = port.tel.state
-            if st is not None:
-                self.home_ned_m = st.pos_ned_m.copy()
-            if self.cfg.takeoff_altitude_m > 0.0:
+            if self.cfg.takeoff_altitude_m > 0.0 and not self.sup.ground_start:
                 port.takeoff(self.cfg.takeoff_altitude_m)
-            # altitude 0: the trajectory itself lifts off (the paper scenario)
+            # otherwise the core lifts off itself (LIFTOFF phase)
         elif action is Action.START_STREAMING:
             self.law_state = self.law.initial_state()
             st = port.tel.state
@@ -165,15 +177,20 @@ class FlightCore:
             self.log.planned_path(port.link_now_ns(), self.ref.planned_path_ned_m())
         elif action is Action.COMMAND_OFFBOARD:
             port.request_mode(Mode.OFFBOARD)
+        elif action is Action.START_LIFTOFF:
+            self.start_liftoff()
         elif action is Action.START_TRACK:
-            self.ref.start(port.vehicle_now_s())
+            self.start_track()
+        elif action is Action.START_TOUCHDOWN:
+            self.start_touchdown()
         elif action is Action.STOP_STREAMING:
             pass  # streaming is decided by self.sup.streaming on every tick
         elif action in (Action.COMMAND_HOLD, Action.COMMAND_LAND):
             mode = Mode.HOLD if action is Action.COMMAND_HOLD else Mode.LAND
             port.request_mode(mode)
             self._handover_mode = mode
-            self._handover_deadline_s = port.vehicle_now_s() + HANDOVER_TIMEOUT_S
+            now = port.vehicle_now_s() if port.vehicle_clock_known else 0.0
+            self._handover_deadline_s = now + HANDOVER_TIMEOUT_S
         elif action is Action.COMMAND_DISARM and port.tel.armed:
             port.disarm()  # never forced (a forced disarm cuts the motors in the air)
 
@@ -198,7 +215,8 @@ class FlightCore:
         self.feed(Connected(detected.value))
 
     def preflight(self) -> dict[str, str]:
-        """Identity, parameters, thrust map, streams, clock. Returns the log's autopilot record."""
+        """Identity, parameters, thrust map, link budget, streams. Returns the log's autopilot
+        record. The wait for the position estimate follows in the loop (PREFLIGHT phase)."""
         port, law = self.port, self.law
         assert self.facts is not None and self.kind is not None
         ident = port.identify()
@@ -210,39 +228,48 @@ class FlightCore:
             )
         self.params = port.read_params(self.facts.params)
         self.event("info", f"parameters: {self.params}")
-        hover = self.cfg.hover_thrust_norm
-        if self.facts.hover_param not in self.params and hover is not None:
+        hover_cfg = self.cfg.hover_thrust_norm
+        if self.facts.hover_param not in self.params and hover_cfg is not None:
             self.event(
-                "warning", f"{self.facts.hover_param} not readable: --hover-thrust {hover:g}"
+                "warning", f"{self.facts.hover_param} not readable: --hover-thrust {hover_cfg:g}"
             )
         # refuses (UserError) when the hover command is neither readable nor given
-        self.thrust_map = self.facts.thrust_map(self.params, self.model.hover_thrust_n, hover)
-        if law.output_kind == "attitude" and self.facts.thrust_is_climb_rate(self.params):
-            self._set_guid_options()
+        self.thrust_map = self.facts.thrust_map(self.params, self.model.hover_thrust_n, hover_cfg)
+        self.hover = hover.hover_seed(self.thrust_map.hover_thrust_norm)
+        apply_param_changes(
+            port, self.facts, self.params, attitude_law=law.output_kind == "attitude",
+            allowed=self.cfg.allow_set_params, event=lambda text: self.event("warning", text),
+        )  # fmt: skip
         timeout = self.facts.offboard_timeout_s(self.params)
         if timeout is not None and timeout < 5 * self.cfg.period_s:
             raise UserError(f"offboard-loss timeout {timeout} s is shorter than 5 control periods")
-        port.start_streams()
+        self.plan = self._link_plan(ident.is_emulator)
+        port.start_streams(self.plan)
         return ident.metadata
 
-    def _set_guid_options(self) -> None:
-        """ArduPilot reads SET_ATTITUDE_TARGET thrust as a climb rate: set GUID_OPTIONS bit 3
-        when allowed (--yes), else refuse."""
-        assert self.facts is not None
-        current = self.params.get("GUID_OPTIONS", 0.0)
-        if not self.cfg.allow_set_guid_options:
-            raise UserError(
-                f"ArduPilot GUID_OPTIONS={int(current)} makes SET_ATTITUDE_TARGET thrust a "
-                "climb rate; the controller sends thrust: set GUID_OPTIONS bit 3 (value "
-                f"{guid_options_with_thrust(current)}) or rerun with --yes to let gcs set it"
-            )
-        new = self.port.set_param(
-            "GUID_OPTIONS", guid_options_with_thrust(current), MAV_PARAM_TYPE_INT32
-        )
-        self.params["GUID_OPTIONS"] = new
-        self.event("warning", f"set GUID_OPTIONS {int(current)} -> {int(new)}")
-        if self.facts.thrust_is_climb_rate(self.params):
-            raise UserError(f"ArduPilot kept GUID_OPTIONS={int(new)}: bit 3 not accepted")
+    def _link_plan(self, is_emulator: bool) -> LinkPlan:
+        """The stream rates that fit the link (UserError, exit 2, when even the minimum does
+        not); a lowered plan is a warning event and a status-line note."""
+        assert self.kind is not None
+        cap = self.cfg.link_capacity_bytes_s
+        sp_msg = "SET_ACTUATOR_CONTROL_TARGET" if self.law.output_kind == "torque" else (
+            "SET_ATTITUDE_TARGET"
+        )  # fmt: skip
+        try:
+            plan = plan_link(
+                self.cfg.rate_hz, cap, setpoint_message=sp_msg,
+                odometry=self.kind is AutopilotKind.PX4, pair=self.port.backend != "mavsdk",
+                lockstep=self.cfg.lockstep, truth=is_emulator,
+            )  # fmt: skip
+        except LinkBudgetError as exc:
+            raise UserError(str(exc)) from None
+        if cap is not None:
+            level: checks.EventLevel = "warning" if plan.lowered else "info"
+            lowered = " (lowered to fit)" if plan.lowered else ""
+            self.event(level, plan.describe() + lowered)
+            if plan.lowered:
+                self.wait_note = f"link budget: {plan.setpoint_rate_hz:.0f} Hz"
+        return plan
 
     # ------------------------------------------------------------------ the loop
     def run(self, connect_timeout_s: float) -> FlightResult:
@@ -275,9 +302,7 @@ class FlightCore:
             if self._finished():
                 break
             port.before_setpoint(self.ticks)
-            if self.sup.streaming:
-                self._control_step(lateness_s)
-            else:
+            if not (self.sup.streaming and self.control_step(lateness_s)):
                 port.idle_tick()
             port.after_setpoint(self.ticks)
             self.ticks += 1
@@ -288,27 +313,43 @@ class FlightCore:
     def _finished(self) -> bool:
         return self.sup.terminal
 
+    # ------------------------------------------------------------------ clocks
+    def _in_phase_s(self) -> float:
+        """Vehicle seconds in the current phase (0 until the vehicle clock is known: the
+        phase's vehicle time starts when it becomes known)."""
+        port = self.port
+        if not port.vehicle_clock_known:
+            return 0.0
+        now = port.vehicle_now_s()
+        if self.phase_t0_vehicle_s is None:
+            self.phase_t0_vehicle_s = now
+        return now - self.phase_t0_vehicle_s
+
+    def _link_in_phase_s(self) -> float:
+        return (self.port.link_now_ns() - self.phase_t0_link_ns) / 1e9
+
+    def _wall_in_phase_s(self) -> float:
+        return time.monotonic() - self.phase_wall0_s
+
     # ------------------------------------------------------------------ observations -> events
     def _observe(self) -> None:
         """The aborts first (link, state age, geofence, disarm, pilot), then the phase's own
         progress; at most one event per tick."""
         port, phase = self.port, self.sup.phase
-        now_s = port.vehicle_now_s()
-        in_phase_s = now_s - self.phase_t0_s
+        in_phase_s = self._in_phase_s()
         st = port.tel.state
+        self.log_vehicle(st)
         hb_age = port.heartbeat_age_s()
-        if (
-            hb_age is not None
-            and hb_age > self.cfg.heartbeat_timeout_s
-            and phase is not (Phase.CONNECT)
-        ):
+        if hb_age is not None and hb_age > self.cfg.heartbeat_timeout_s and (
+            phase is not Phase.CONNECT
+        ):  # fmt: skip
             self.feed(Abort(AbortReason.STALE_TELEMETRY, f"no heartbeat for {hb_age:.1f} s"))
             return
         if st is not None and phase in checks.WATCHED_PHASES:
             age = port.state_age_s()
-            fence = self.cfg.geofence
-            breach = None if fence is None else (
-                lambda: fence.breached(st.pos_ned_m, self.ref.origin_ned_m, self.home_ned_m)
+            fence, centre = self.cfg.geofence, self.fence_centre_ned_m
+            breach = None if fence is None or centre is None else (
+                lambda: fence.breached(st.pos_ned_m, centre)
             )  # fmt: skip
             stale = age > self.cfg.stale_after_s or port.link_stalled
             abort = checks.state_abort(phase, age, stale, breach)
@@ -324,33 +365,23 @@ class FlightCore:
         ):
             self.feed(Disarmed(on_ground=self._on_ground()))
             return
-        if checks.pilot_took_over(phase, port.tel.mode, in_phase_s):
+        if checks.pilot_took_over(phase, port.tel.mode, in_phase_s, land_holds=self.nogps):
             self.feed(Abort(AbortReason.PILOT_MODE_CHANGE, f"mode {port.tel.mode_name}"))
             return
-        self._progress(phase, now_s, in_phase_s, st)
+        self._progress(phase, in_phase_s, st)
 
-    def _progress(self, phase: Phase, now_s: float, in_phase_s: float,
-                  st: VehicleState | None) -> None:  # fmt: skip
+    def _progress(self, phase: Phase, in_phase_s: float, st: VehicleState | None) -> None:
         """The event that moves the current phase on, if its condition holds."""
         tel, cmd = self.port.tel, self.port.command
         if phase is Phase.PREFLIGHT:
-            alt = self.cfg.takeoff_altitude_m
-            missing = "no local position from vehicle" if st is None else (
-                self.port.missing_for_takeoff(alt) if alt > 0.0 else ""
-            )  # fmt: skip
-            if not missing:
-                checks.require_feasible(self.cfg.feasibility, self.model.name)
-                if not self.sup.terminal:
-                    self.feed(PreflightPassed())
-            elif in_phase_s > PREFLIGHT_TIMEOUT_S or self._wall_in_phase_s() > PREFLIGHT_TIMEOUT_S:
-                self.feed(Abort(AbortReason.PREFLIGHT_FAILED, missing))
+            self._progress_preflight()
         elif phase is Phase.ARM:
             if cmd is not None and cmd.failed:
                 why = tel.statustexts[-1] if tel.statustexts else (cmd.outcome or "")
                 self.feed(Abort(AbortReason.ARM_REFUSED, why))
-            elif tel.armed:
-                if st is not None:
-                    self.home_ned_m = st.pos_ned_m.copy()
+            elif tel.armed and st is not None:
+                self.home_ned_m = st.pos_ned_m.copy()
+                self.fence_centre_ned_m = self.ref.start_point_for(st.pos_ned_m)
                 self.feed(Armed())
             elif self._wall_in_phase_s() > ARM_TIMEOUT_WALL_S:
                 self.feed(Abort(AbortReason.ARM_REFUSED, "vehicle did not arm"))
@@ -368,10 +399,11 @@ class FlightCore:
             elif in_phase_s > MODE_TIMEOUT_S:
                 self.feed(Abort(AbortReason.OFFBOARD_REJECTED, "mode not confirmed"))
         elif phase is Phase.TRACK:
-            if self.ref.finished(now_s, TRACK_SETTLE_S):
+            settle = 0.0 if self.sup.ground_end else TRACK_SETTLE_S
+            if self.ref.finished(self.port.vehicle_now_s(), settle):
                 self.feed(TrajectoryFinished())
         elif phase is Phase.HOLD:
-            self._progress_hold(now_s, in_phase_s)
+            self._progress_hold(in_phase_s)
         elif phase is Phase.LAND:
             if self._on_ground():
                 self.feed(Landed())
@@ -380,13 +412,85 @@ class FlightCore:
         elif phase is Phase.DISARM:
             if not tel.armed:
                 self.feed(Disarmed())
-            elif cmd is not None and cmd.unanswered:
-                self.port.disarm()  # the disarm (or the command before it) went unanswered
+            elif cmd is not None and (cmd.unanswered or (cmd.failed and in_phase_s >= (
+                self._disarm_tries * DISARM_RETRY_S
+            ))):  # fmt: skip
+                # unanswered, or refused ("not landed" while the land detector settles): again
+                self._disarm_tries += 1
+                self.port.disarm()
+        # LIFTOFF and TOUCHDOWN move on from the control step (ControlMixin)
+
+    def _progress_preflight(self) -> None:
+        """Wait for the position estimate (and the global position PX4's takeoff needs),
+        saying what is missing; exit 3 at --preflight-timeout (link clock, and wall)."""
+        port = self.port
+        assert self.kind is not None and self.facts is not None
+        self._send_ekf_origin()
+        view = port.estimator_view()
+        waited_s = self._link_in_phase_s()
+        needs_global = self.kind is AutopilotKind.PX4  # PX4 arms in HOLD: a global position
+        missing = position_missing(view, needs_global, self.cfg.ekf_origin is not None)
+        if not missing and self.cfg.ekf_origin is not None and not view.origin_known:
+            missing = "the EKF origin sent is not confirmed yet"
+        if not missing and view.gps_present is None and waited_s < SYS_STATUS_WAIT_S:
+            missing = "no SYS_STATUS yet (is there a GPS?)"
+        alt = self.cfg.takeoff_altitude_m
+        if not missing and alt > 0.0:
+            missing = port.missing_for_takeoff(alt)
+        if not missing:
+            self.wait_note = ""
+            self._choose_offboard_mode(view.gps_present)
+            checks.require_feasible(self.cfg.feasibility, self.model.name)
+            if not self.sup.terminal:
+                self.feed(PreflightPassed())
+            return
+        note = waiting_text(missing, waited_s)
+        self.wait_note = note
+        last_missing, last_s = self._last_note
+        if missing != last_missing or waited_s - last_s >= PREFLIGHT_NOTE_EVERY_S:
+            self._last_note = (missing, waited_s)
+            vehicle = f" (vehicle: {view.last_text})" if view.last_text else ""
+            self.event("info", note + vehicle)
+        limit = self.cfg.preflight_timeout_s
+        if waited_s > limit or self._wall_in_phase_s() > limit:
+            self.feed(Abort(AbortReason.NOT_READY,
+                            f"no position estimate after {limit:g} s: {missing}"))  # fmt: skip
+
+    def _send_ekf_origin(self) -> None:
+        """--ekf-origin: SET_GPS_GLOBAL_ORIGIN every EKF_ORIGIN_RESEND_S (link clock) until
+        the vehicle confirms an origin (its EKF ignores one before its attitude is aligned)."""
+        origin = self.cfg.ekf_origin
+        if origin is None or self.port.estimator_view().origin_known:
+            return
+        now = self.port.link_now_ns()
+        last = self._origin_sent_link_ns
+        if last is None or now - last >= EKF_ORIGIN_RESEND_S * 1e9:
+            self._origin_sent_link_ns = now
+            self.port.send_ekf_origin(*origin)
+            if last is None:
+                self.event("info", f"SET_GPS_GLOBAL_ORIGIN {origin[0]:.7f}, {origin[1]:.7f}, "
+                                   f"{origin[2]:.1f} m (--ekf-origin)")  # fmt: skip
+
+    def _choose_offboard_mode(self, gps_present: bool | None) -> None:
+        """A vehicle without GPS flies the autopilot's no-GPS offboard mode (ArduCopter
+        GUIDED_NOGPS), and, as that mode has no takeoff command, the core flies the climb."""
+        assert self.facts is not None
+        if not self.facts.flies_without_gps(gps_present):
+            return
+        self.nogps = True
+        self.facts.use_nogps()
+        self.event("warning", "no GPS receiver on the vehicle (SYS_STATUS): flying "
+                              f"{self.facts.offboard_mode_name()}, LAND as the hold")  # fmt: skip
+        if self.cfg.takeoff_altitude_m > 0.0 and not self.sup.ground_start:
+            self.sup = replace(self.sup, ground_start=True)
+            self.ref.set_climb(self.cfg.takeoff_altitude_m)
 
     def _progress_takeoff(self, in_phase_s: float, st: VehicleState | None,
                           cmd: CommandStatus | None) -> None:  # fmt: skip
         if cmd is not None and cmd.label == "takeoff" and cmd.failed:
             self.feed(Abort(AbortReason.TAKEOFF_FAILED, f"takeoff {cmd.outcome}"))
+        elif self.sup.ground_start:
+            self.feed(TakeoffReached())  # the core lifts off itself, after offboard
         elif st is not None:
             tel = self.port.tel
             if tel.mode is Mode.TAKEOFF:
@@ -405,10 +509,14 @@ class FlightCore:
             elif in_phase_s > TAKEOFF_TIMEOUT_S:
                 self.feed(Abort(AbortReason.TAKEOFF_FAILED, f"at {height:.2f} m after 30 s"))
 
-    def _progress_hold(self, now_s: float, in_phase_s: float) -> None:
+    def _progress_hold(self, in_phase_s: float) -> None:
         """HOLD confirmed by the autopilot (or down and disarmed) for HOLD_SETTLE_S."""
+        from gcs.flight.config import HOLD_SETTLE_S
+
         tel = self.port.tel
-        if tel.mode is Mode.HOLD or (self._on_ground() and not tel.armed):
+        now_s = self.port.vehicle_now_s()
+        held = tel.mode is Mode.HOLD or (self.nogps and tel.mode is Mode.LAND)
+        if held or (self._on_ground() and not tel.armed):
             if self._mode_ok_since_s is None:
                 self._mode_ok_since_s = now_s
             if now_s - self._mode_ok_since_s >= HOLD_SETTLE_S:
@@ -416,9 +524,6 @@ class FlightCore:
                 self.feed(HoldSettled())
         elif in_phase_s > MODE_TIMEOUT_S:
             self.feed(HoldSettled())  # no hold confirmation: land anyway
-
-    def _wall_in_phase_s(self) -> float:
-        return time.monotonic() - self.phase_wall0_s
 
     def _on_ground(self) -> bool:
         st = self.port.tel.state
@@ -428,65 +533,8 @@ class FlightCore:
             speed = float(np.linalg.norm(st.vel_ned_m_s))
         return checks.on_ground(self.port.tel.landed, height, speed)
 
-    # ------------------------------------------------------------------ control
-    def _control_step(self, lateness_s: float) -> None:
-        port = self.port
-        st = port.tel.state
-        if st is None:
-            return
-        wall0 = time.perf_counter()
-        now_s = max(port.vehicle_now_s(), st.t_s)
-        if now_s <= self.last_used_t_s:
-            now_s = self.last_used_t_s + 1e-6
-        self.stats.latencies_s.append(now_s - st.t_s)
-        est = replace(extrapolate(st, now_s), t_s=now_s)
-        tracking = self.sup.tracking
-        ref, t_ref, raw_ref = self.ref.at(now_s, tracking)
-        try:
-            step = self.law.step(self.law_state, est, ref)
-            encoded = port.encode_setpoint(self._command(step.setpoint, ref.yaw_rate_rad_s))
-        except (SetpointError, ValueError, FloatingPointError) as exc:
-            self.feed(Abort(AbortReason.INTERNAL_ERROR, f"{self.law.name}: {exc}"))
-            return
-        compute_s = time.perf_counter() - wall0
-        t_ns = port.link_now_ns()
-        port.send_setpoint(encoded)
-        self.last_used_t_s = now_s
-        self.law_state = step.law_state
-        self.last_diag = step.diagnostics
-        self.stats.compute_s.append(compute_s)
-        if tracking:
-            # error of the measured state against the reference at the measurement's time
-            ref_pos = self.ref.position_at_state(st.t_s, t_ref, raw_ref)
-            err = float(np.linalg.norm(st.pos_ned_m - ref_pos))
-            self.stats.pos_errs.append(err)
-            self.stats.send_wall_ns.append(time.monotonic_ns())
-            self.stats.send_vehicle_s.append(now_s)
-            if err > self.cfg.max_pos_err_m:
-                self.feed(Abort(AbortReason.TRACKING_ERROR, f"{err:.2f} m"))
-        record = ControllerStepRecord(
-            t_vehicle_s=now_s, law=self.law.name, phase=self.sup.phase.value, state=est,
-            reference=ref, raw_setpoint=step.raw_setpoint, setpoint=step.setpoint,
-            diagnostics=step.diagnostics, deadline_lateness_s=lateness_s,
-            compute_time_s=compute_s,
-        )  # fmt: skip
-        self.log.controller_step(t_ns, record)
-        self.log.vehicle_pose(t_ns, st.pos_ned_m, st.q_ned_frd)
-        self.log.reference_point(t_ns, ref.pos_ned_m)
-
-    def _command(self, sp: Any, ref_yaw_rate_rad_s: float) -> SetpointCommand:
-        """The setpoint in the autopilot's units: thrust through the thrust map, clamped to
-        [0, 1]; torques over the vehicle's maximum, clamped to [-1, 1]."""
-        tm = self.thrust_map
-        assert tm is not None
-        thrust = min(max(tm.norm_from_force(sp.thrust_n), 0.0), 1.0)
-        torque = None
-        if isinstance(sp, TorqueThrustSetpoint):
-            t = np.clip(np.asarray(sp.torque_frd_nm) / self.model.max_torque_frd_nm, -1.0, 1.0)
-            torque = t.tolist()
-        else:
-            assert isinstance(sp, AttitudeThrustSetpoint)
-        return SetpointCommand(sp, thrust, torque, float(ref_yaw_rate_rad_s))
+    def landed_event(self) -> None:
+        self.feed(Landed())
 
     # ------------------------------------------------------------------ the end
     def _handover(self) -> None:
@@ -522,18 +570,12 @@ class FlightCore:
         err = errs[-1] if errs and self.sup.tracking else float("nan")
         sliding = None if self.last_diag is None else self.last_diag.sliding_surface
         counts = port.counts()
-        self.status.write(
-            status_line(
-                self.sup.phase.value,
-                self.ref.elapsed_s(port.vehicle_now_s()),
-                err,
-                sliding,
-                checks.send_rate_hz(self.stats.send_wall_ns[-50:]),
-                port.tel.mode_name,
-                counts.messages_in,
-                counts.messages_lost,
-            )
-        )
+        t_track = self.ref.elapsed_s(port.vehicle_now_s()) if self.sup.tracking else 0.0
+        note = self.wait_note if self.sup.phase is Phase.PREFLIGHT else self.link_note()
+        rate = checks.send_rate_hz(self.stats.send_wall_ns[-50:])
+        line = status_line(self.sup.phase.value, t_track, err, sliding, rate, port.tel.mode_name,
+                           counts.messages_in, counts.messages_lost, note=note)  # fmt: skip
+        self.status.write(line)
 
     def _result(self, meta: dict[str, str]) -> FlightResult:
         self.status.close()
@@ -547,5 +589,9 @@ class FlightCore:
             law=self.law.name,
             phases=self.phase_log,
             counts=port.counts(),
-            extra={"final_mode": port.tel.mode_name, **port.result_extra()},
+            extra={
+                "final_mode": port.tel.mode_name,
+                **self.result_figures(),
+                **port.result_extra(),
+            },
         )

@@ -15,6 +15,10 @@ Limits of this path, by MAVSDK's design (documented in docs/guide_px4_sitl.md):
   PX4 to HOLD, then stops), or by itself when PX4's heartbeat leaves OFFBOARD (LAND, the pilot);
 - no TIMESYNC mapping is exposed: the vehicle clock is the newest ODOMETRY stamp plus its age
   on the wall clock, and the latency is that age;
+- what MAVSDK does not expose is read from the raw bytes the bridge passes (STATUSTEXT chunks,
+  the estimator's status for the preflight's wait, AUTOPILOT_VERSION's vendor, the emulator's
+  SIM_TRUTH), and the few messages it cannot send (SET_GPS_GLOBAL_ORIGIN, the SIM_TRUTH
+  request) go out through the same socket under the GCS's own MAVLink identity;
 - torque-level laws (smc4) are not offered (MAVSDK's actuator-control offboard is not ours).
 """
 
@@ -37,12 +41,16 @@ from gcs.flight.ports import CommandStatus, Identity, SetpointCommand
 from gcs.flight.result import LinkCounts
 from gcs.flightlog import FlightLogWriter
 from gcs.link import LinkError, PymavlinkTransport
+from gcs.link import mavlink_ids as ids
+from gcs.link.budget import LinkPlan
 from gcs.link.codec import validate_attitude_target
 from gcs.link.mavlink_ids import MAV_AUTOPILOT_PX4, MAV_TYPE_GCS
+from gcs.link.telemetry import EstimatorView, VehicleStatus
 from gcs.types import AttitudeThrustSetpoint, VehicleState
 from trajectories.rotations import euler_from_quat, quat_rotate
 
 HANDOVER_POLL_WALL_S = 0.02
+IDENTIFY_WAIT_WALL_S = 1.0
 
 # MAVSDK Telemetry.FlightMode names -> the modes the supervisor reasons about
 _MODES = {
@@ -85,13 +93,17 @@ class Bridge:
         self._in.robust_parsing = True
         self._out = mavlink2.MAVLink(None)
         self._out.robust_parsing = True
+        self.encoder = mavlink2.MAVLink(None, srcSystem=ids.GCS_SYSTEM_ID,
+                                     srcComponent=ids.GCS_COMPONENT_ID)  # fmt: skip
         self._stop = threading.Event()
         self.mavsdk: Any = None
         self.received = 0
         self.sent = 0
         self.last_heartbeat_s = -math.inf  # wall (monotonic)
-        self.statustexts: list[str] = []
+        self.status = VehicleStatus()
+        self.statustexts = self.status.statustexts
         self.failsafes: list[str] = []
+        self.vendor_id: int | None = None  # AUTOPILOT_VERSION (MAVSDK asks for it)
         self._thread = threading.Thread(target=self._read, name="mavsdk-bridge", daemon=True)
 
     def start(self, mavsdk: Any) -> None:
@@ -129,11 +141,23 @@ class Bridge:
                 self.log.mavlink("in", t, bytes(msg.get_msgbuf()), msg)
                 if kind == "HEARTBEAT" and int(msg.type) != MAV_TYPE_GCS:
                     self.last_heartbeat_s = t / 1e9
-                elif kind == "STATUSTEXT":
-                    self._text(t, str(msg.text).rstrip("\0"), int(msg.severity))
+                elif kind == "AUTOPILOT_VERSION":
+                    self.vendor_id = int(msg.vendor_id)
+                for text, severity in self.status.handle(msg):
+                    self._text(t, text, severity)
+
+    def send(self, msg: Any) -> None:
+        """A message MAVSDK cannot send, under the GCS's own identity (sysid 255), logged."""
+        raw = bytes(msg.pack(self.encoder))
+        self.encoder.seq = (self.encoder.seq + 1) % 256
+        try:
+            self.transport.write(raw)
+        except LinkError:
+            return
+        self.sent += 1
+        self.log.mavlink("out", time.monotonic_ns(), raw, msg)
 
     def _text(self, t_ns: int, text: str, severity: int) -> None:
-        self.statustexts.append(text)
         if checks.is_failsafe_text(text):
             self.failsafes.append(text)
         self.log.event(t_ns, checks.statustext_level(severity), f"vehicle: {text}")
@@ -147,7 +171,8 @@ class Bridge:
 class MavsdkTelemetry:
     """The newest MAVSDK telemetry, written by MAVSDK's callback threads, read by the loop."""
 
-    def __init__(self, statustexts: list[str]) -> None:
+    def __init__(self, status: VehicleStatus) -> None:
+        self._status = status
         self._lock = threading.Lock()
         self._odo: Any = None
         self._odo_wall_s = 0.0  # wall clock when the newest odometry arrived
@@ -157,8 +182,15 @@ class MavsdkTelemetry:
         self.mode_name = "?"
         self.armed = False
         self.landed_state = "UNKNOWN"
-        self.amsl_m: float | None = None
-        self.statustexts = statustexts
+        self.statustexts = status.statustexts
+
+    @property
+    def amsl_m(self) -> float | None:
+        return self._status.amsl_m
+
+    @property
+    def truth(self) -> VehicleState | None:
+        return self._status.truth
 
     def subscribe(self, telemetry: Any, rate_hz: float) -> None:
         telemetry.set_rate_odometry(rate_hz)
@@ -243,7 +275,7 @@ class MavsdkPort:
         self.period_s = config.period_s
         self.transport = PymavlinkTransport(mavsdk_url_ok(url))
         self.bridge = Bridge(self.transport, log)
-        self.tel = MavsdkTelemetry(self.bridge.statustexts)
+        self.tel = MavsdkTelemetry(self.bridge.status)
         self.sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         self.facts: AutopilotFacts | None = None
         self.system: Any = None
@@ -251,6 +283,7 @@ class MavsdkPort:
         self.offboard: Any = None
         self.telemetry: Any = None
         self.setpoints_sent = False
+        self.is_emulator = False
         self.deadline_misses = 0
         self._t_next_wall_s: float | None = None
         self._pending: list[Any] | None = None  # [label, result or None]
@@ -262,6 +295,10 @@ class MavsdkPort:
             self.sdk.destroy()
 
     # ------------------------------------------------------------------ clocks and health
+    @property
+    def vehicle_clock_known(self) -> bool:
+        return self.tel.state is not None
+
     def vehicle_now_s(self) -> float:
         """The vehicle clock now: the newest odometry stamp plus its age (no TIMESYNC)."""
         st = self.tel.state
@@ -304,7 +341,16 @@ class MavsdkPort:
         return self.facts
 
     def identify(self) -> Identity:
-        return Identity(False, {"kind": "px4", "backend": "mavsdk"})
+        """MAVSDK asks for AUTOPILOT_VERSION itself; the bridge reads its vendor (the emulator's
+        0xF1A7 unlocks the SIM_TRUTH request). Waits up to IDENTIFY_WAIT_WALL_S for it."""
+        deadline = time.monotonic() + IDENTIFY_WAIT_WALL_S
+        while self.bridge.vendor_id is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        vendor = self.bridge.vendor_id
+        self.is_emulator = vendor == ids.EMULATOR_VENDOR_ID
+        meta = {"kind": "px4", "backend": "mavsdk", "vendor_id": str(vendor),
+                "emulator": str(self.is_emulator)}  # fmt: skip
+        return Identity(self.is_emulator, meta)
 
     def read_params(self, names: tuple[str, ...]) -> dict[str, float]:
         from mavsdk.plugins.param import Param
@@ -327,8 +373,23 @@ class MavsdkPort:
     def missing_for_takeoff(self, altitude_m: float) -> str:
         return ""  # MAVSDK's set_takeoff_altitude is relative to home
 
-    def start_streams(self) -> None:
-        self.tel.subscribe(self.telemetry, float(self.cfg.rate_hz))
+    def estimator_view(self) -> EstimatorView:
+        return self.bridge.status.estimator_view()
+
+    def send_ekf_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        enc = self.bridge.encoder
+        self.bridge.send(enc.set_gps_global_origin_encode(
+            1, round(lat_deg * 1e7), round(lon_deg * 1e7), round(alt_m * 1e3), 0
+        ))  # fmt: skip
+
+    def start_streams(self, plan: LinkPlan) -> None:
+        self.tel.subscribe(self.telemetry, float(plan.state_rate_hz))
+        if self.is_emulator and plan.truth_rate_hz > 0.0:
+            enc = self.bridge.encoder
+            self.bridge.send(enc.command_long_encode(
+                1, 1, ids.MAV_CMD_SET_MESSAGE_INTERVAL, 0, ids.MSG_DEBUG_FLOAT_ARRAY,
+                1e6 / plan.truth_rate_hz, 0, 0, 0, 0, 0,
+            ))  # fmt: skip
 
     # ------------------------------------------------------------------ the loop
     def wait_tick(self) -> float:

@@ -7,8 +7,9 @@ exist: `PymavlinkPort` (our own MAVLink link; lockstep capable) and `MavsdkPort`
 package owns the protocol). A new backend is a new class with these members.
 
 Clocks: `vehicle_now_s()` is the vehicle clock (TIMESYNC-mapped, or the newest state stamp plus
-its age); `link_now_ns()` is the clock that stamps the log and the link's own timeouts (host
-monotonic, or the lockstep clock = vehicle time in lockstep); ages are on the link clock.
+its age), meaningful only once `vehicle_clock_known`; `link_now_ns()` is the clock that stamps
+the log and the link's own timeouts (host monotonic, or the lockstep clock, which advances one
+period per tick sent, in lockstep), known from the start; ages are on the link clock.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 if TYPE_CHECKING:
     from gcs.autopilot import AutopilotFacts, AutopilotKind, Mode
     from gcs.flight.result import LinkCounts
+    from gcs.link.budget import LinkPlan
+    from gcs.link.telemetry import EstimatorView
     from gcs.types import Setpoint, VehicleState
 
 
@@ -76,6 +79,10 @@ class Telemetry(Protocol):
     def amsl_m(self) -> float | None: ...
     @property
     def statustexts(self) -> list[str]: ...
+    @property
+    def truth(self) -> VehicleState | None:
+        """The emulator's true state (SIM_TRUTH), vehicle time; None from a real vehicle."""
+        ...
 
 
 class VehiclePort(Protocol):
@@ -91,6 +98,11 @@ class VehiclePort(Protocol):
         ...
 
     # ---------------------------------------------------------------- clocks and health
+    @property
+    def vehicle_clock_known(self) -> bool:
+        """A state or a TIMESYNC answer has arrived: `vehicle_now_s` means something."""
+        ...
+
     def vehicle_now_s(self) -> float: ...
     def link_now_ns(self) -> int: ...
     def state_age_s(self) -> float:
@@ -123,8 +135,16 @@ class VehiclePort(Protocol):
         """What the autopilot's takeoff command still lacks ("" when it can be sent)."""
         ...
 
-    def start_streams(self) -> None:
-        """Telemetry at the loop rate (and the clock mapping): the last preflight step."""
+    def estimator_view(self) -> EstimatorView:
+        """What the vehicle has said of its estimator (the preflight's wait)."""
+        ...
+
+    def send_ekf_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        """SET_GPS_GLOBAL_ORIGIN (a vehicle without GPS: --ekf-origin)."""
+        ...
+
+    def start_streams(self, plan: LinkPlan) -> None:
+        """Telemetry as `plan` says (and the clock mapping): the last preflight step."""
         ...
 
     # ---------------------------------------------------------------- the loop

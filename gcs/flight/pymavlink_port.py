@@ -9,6 +9,7 @@ gcs/link/connection.py), so a lockstep flight is deterministic.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -25,6 +26,7 @@ from gcs.flight.ports import CommandStatus, Identity, SetpointCommand
 from gcs.flight.result import LinkCounts
 from gcs.flightlog import FlightLogWriter
 from gcs.link import mavlink_ids as ids
+from gcs.link.budget import STATE_ODOMETRY, LinkPlan
 from gcs.link.codec import encode_actuator_control_target, encode_attitude_target
 from gcs.link.commands import CommandRetry
 from gcs.link.connection import MavlinkLink
@@ -33,25 +35,28 @@ from gcs.link.mavlink_ids import (
     MAV_CMD_DO_SET_MODE,
     MAV_CMD_NAV_TAKEOFF,
 )
-from gcs.link.telemetry import TelemetryTracker
-from gcs.link.transport import LockstepClock
+from gcs.link.telemetry import EstimatorView, TelemetryTracker
+from gcs.link.transport import LinkError, LockstepClock
 from gcs.types import AttitudeThrustSetpoint
 
-# Lockstep: default streams the flight never reads (PX4 sends them unasked). Each costs a
-# pack on the vehicle and a parse, a dispatch and two log records here per message, for
-# nothing, so a lockstep flight switches them off (interval -1). Real time keeps the defaults;
-# the fallback state pair (LOCAL_POSITION_NED + ATTITUDE_QUATERNION) keeps its default rates.
+# Default streams the flight never reads (PX4 sends them unasked). Each costs a pack on the
+# vehicle and a parse, a dispatch and two log records here per message, for nothing, so a
+# lockstep flight, and one over a link with a budget (a serial radio), switches them off
+# (interval -1). Real time otherwise keeps the defaults.
 UNUSED_STREAMS = {
     ids.MSG_ATTITUDE: "ATTITUDE",
     ids.MSG_HIGHRES_IMU: "HIGHRES_IMU",
     ids.MSG_ATTITUDE_TARGET: "ATTITUDE_TARGET",
-    ids.MSG_SYS_STATUS: "SYS_STATUS",
-    ids.MSG_GPS_RAW_INT: "GPS_RAW_INT",
     ids.MSG_HOME_POSITION: "HOME_POSITION",
 }
+# What the flight reads besides the state: the landed state, the heartbeat, the AMSL altitude
+# (PX4's takeoff), and what the preflight's wait reads of the estimator (the GPS fix, the
+# sensor health, the EKF origin). The link budget (gcs/link/budget.py) counts the same set.
 STATUS_STREAMS = ((ids.MSG_EXTENDED_SYS_STATE, 5.0), (ids.MSG_HEARTBEAT, 1.0),
-                  (ids.MSG_GLOBAL_POSITION_INT, 2.0))  # fmt: skip
+                  (ids.MSG_GLOBAL_POSITION_INT, 2.0), (ids.MSG_SYS_STATUS, 1.0),
+                  (ids.MSG_GPS_RAW_INT, 1.0), (ids.MSG_GPS_GLOBAL_ORIGIN, 1.0))  # fmt: skip
 LOCKSTEP_STALL_MISSES = 3  # lockstep: unanswered periods in a row that make the state stale
+RADIO_QUEUE_BYTES = 2048  # a SiK radio's transmit buffer (the emulator's queue_bytes too)
 
 
 class PymavlinkPort:
@@ -81,6 +86,7 @@ class PymavlinkPort:
         self.deadline_misses = 0
         self.lockstep_waits_missed = 0
         self._misses_in_row = 0
+        self._state_every = 1  # ticks per state sample (the link plan)
         link.observers.append(self._log_mavlink)
         self.lockstep_clock: LockstepClock | None = None
         if config.lockstep:
@@ -90,6 +96,10 @@ class PymavlinkPort:
             link.clock = clock
             link.tick = self._send_tick
             link.lockstep_period_ns = self.period_ns
+            cap = config.link_capacity_bytes_s
+            if cap is not None:
+                # a radio's queue delays the end-of-tick markers by up to its length
+                link.marker_lag_max = math.ceil((RADIO_QUEUE_BYTES / cap + 0.05) * config.rate_hz)
 
     # ------------------------------------------------------------------ plumbing
     def _log_mavlink(self, direction: str, t_ns: int, raw: bytes, msg: Any) -> None:
@@ -103,9 +113,14 @@ class PymavlinkPort:
     def _event(self, level: checks.EventLevel, text: str) -> None:
         self.log.event(self.link.now_ns(), level, text)
 
+    @property
+    def vehicle_clock_known(self) -> bool:
+        return self.link.timesync.valid or self.tel.state is not None
+
     def vehicle_now_s(self) -> float:
         """Best estimate of the vehicle clock now (TIMESYNC-mapped; in lockstep our clock is
-        the tick counter, so the mapping is exact up to the link's asymmetry)."""
+        the tick counter, so the mapping is exact up to the link's asymmetry); 0.0 before it
+        is known (`vehicle_clock_known`)."""
         link = self.link
         if link.timesync.valid:
             return link.timesync.to_vehicle_ns(link.now_ns()) / 1e9
@@ -146,6 +161,11 @@ class PymavlinkPort:
     def identify(self) -> Identity:
         assert self.kind is not None
         link = self.link
+        if self.cfg.link_capacity_bytes_s is not None:
+            # a radio: PX4's unasked default streams alone overflow 57600 baud; off first,
+            # so the preflight's own traffic gets through (start_streams sets what is needed)
+            for msg_id in (*UNUSED_STREAMS, ids.MSG_ODOMETRY, ids.MSG_ATTITUDE_QUATERNION):
+                self._optional_stream(msg_id, 0.0)
         if self.cfg.lockstep:
             # one SYSTEM_TIME per vehicle period: the end-of-burst marker every lockstep wait
             # reads up to (gcs.link.connection), which makes a lockstep flight deterministic
@@ -177,21 +197,49 @@ class PymavlinkPort:
             return "no global position from vehicle (the AMSL altitude of the takeoff)"
         return ""
 
-    def start_streams(self) -> None:
-        """The state at the loop rate (ODOMETRY, else LOCAL_POSITION_NED + ATTITUDE_QUATERNION),
-        status streams, and the TIMESYNC clock mapping."""
-        link, rate = self.link, self.cfg.rate_hz
-        odo = link.set_message_interval(ids.MSG_ODOMETRY, rate)
-        if not odo.accepted:
+    def estimator_view(self) -> EstimatorView:
+        return self.tel.status.estimator_view()
+
+    def send_ekf_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        link = self.link
+        link.send(link.mav.set_gps_global_origin_encode(
+            link.target_system, round(lat_deg * 1e7), round(lon_deg * 1e7), round(alt_m * 1e3),
+            0,
+        ))  # fmt: skip
+
+    def start_streams(self, plan: LinkPlan) -> None:
+        """The state as the link plan says (ODOMETRY, else LOCAL_POSITION_NED +
+        ATTITUDE_QUATERNION), the emulator's truth, status streams, and the TIMESYNC clock
+        mapping."""
+        link, rate = self.link, plan.state_rate_hz
+        self._state_every = plan.state_every
+        odo = None
+        if plan.state_messages == STATE_ODOMETRY:
+            odo = link.set_message_interval(ids.MSG_ODOMETRY, rate)
+        if odo is None or not odo.accepted:
             link.set_message_interval(ids.MSG_LOCAL_POSITION_NED, rate)
             link.set_message_interval(ids.MSG_ATTITUDE_QUATERNION, rate)
-        if self.cfg.lockstep:
+            if odo is None and self.kind is AutopilotKind.PX4:
+                link.set_message_interval(ids.MSG_ODOMETRY, 0.0)  # PX4 streams it unasked
+        if self.cfg.lockstep or plan.capacity_bytes_s is not None:
             for msg_id in UNUSED_STREAMS:
                 link.set_message_interval(msg_id, 0.0)  # interval -1: off
         for msg_id, hz in STATUS_STREAMS:
-            link.set_message_interval(msg_id, hz)
+            self._optional_stream(msg_id, hz)
+        if self.is_emulator and plan.truth_rate_hz > 0.0:
+            self._optional_stream(ids.MSG_DEBUG_FLOAT_ARRAY, plan.truth_rate_hz)
         if not link.sync_clock(exchanges=3 if self.cfg.lockstep else 5, timeout_s=0.3):
             self._event("warning", "no TIMESYNC answer: latency taken from telemetry stamps")
+
+    def _optional_stream(self, msg_id: int, rate_hz: float) -> None:
+        """A stream the flight reads if the vehicle has it (a refusal is only logged)."""
+        try:
+            res = self.link.set_message_interval(msg_id, rate_hz)
+        except LinkError as exc:
+            self._event("warning", f"stream {msg_id} at {rate_hz:g} Hz: {exc}")
+            return
+        if not res.accepted:
+            self._event("info", f"stream {msg_id} at {rate_hz:g} Hz: {res.name}")
 
     # ------------------------------------------------------------------ the loop
     def wait_tick(self) -> float:
@@ -242,8 +290,14 @@ class PymavlinkPort:
             out.extend(got)
 
     def _state_caught_up(self) -> bool:
+        """The newest state is of the marker's period (or, with a state every N ticks, of one
+        of the last N periods); with no state yet there is nothing to wait for (ArduCopter
+        sends none before its EKF has an origin)."""
         st = self.tel.state  # (its stamp back in integer us: float seconds would round)
-        return st is not None and round(st.t_s * 1e6) >= self.link.marker_vehicle_us
+        if st is None:
+            return True
+        slack_us = (self._state_every - 1) * self.period_ns // 1000
+        return round(st.t_s * 1e6) >= self.link.marker_vehicle_us - slack_us
 
     def before_setpoint(self, tick: int) -> None:
         if tick % self._hb_every == 0:
@@ -357,10 +411,10 @@ class PymavlinkPort:
             self.link.send_heartbeat()
 
     def counts(self) -> LinkCounts:
-        link = self.link
+        link = self.link  # (late radio markers are not missed periods: see result_extra)
         return LinkCounts(link.received, link.sent, link.lost, self.failsafes,
                           self.tel.statustexts, self.deadline_misses,
                           self.lockstep_waits_missed)  # fmt: skip
 
     def result_extra(self) -> dict[str, Any]:
-        return {"state_source": self.tel.source}
+        return {"state_source": self.tel.source, "lockstep_late_markers": self.link.late_markers}

@@ -1,6 +1,9 @@
 """The reference the law tracks: the mission's trajectory placed where the vehicle is (the
 mission's origin rule, `Mission.origin_offset_ned_m`) and started at the vehicle time tracking
-begins, held at its end point afterwards; before tracking, the start point held still.
+begins, held at its end point afterwards; before tracking, the start point held still. When
+the core flies the takeoff itself (an autopilot mode without a takeoff command: ArduCopter
+GUIDED_NOGPS), a vertical climb from the ground to the takeoff altitude comes first
+(`set_climb`): a 7th-order smooth step, zero velocity, acceleration and jerk at both ends.
 
 Pure: no I/O, no clock; every time is on the vehicle clock. Why not `Mission.placed`
 (`trajectories.Shifted`): the loop samples one instant per step through the trajectory's scalar
@@ -11,6 +14,7 @@ tracking error reuses the step's sample when the state is of the same instant.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -22,6 +26,23 @@ if TYPE_CHECKING:
     from gcs.mission import Mission
 
 PLANNED_PATH_POINTS = 200
+CLIMB_SPEED_M_S = 0.8  # the climb's peak vertical speed
+CLIMB_MIN_S = 2.0
+
+
+def smooth_step(tau: float) -> tuple[float, float, float, float, float]:
+    """s(tau) = 35 tau^4 - 84 tau^5 + 70 tau^6 - 20 tau^7 on [0, 1] and its first four
+    derivatives in tau (zero velocity, acceleration and jerk at both ends; peak s' = 35/16)."""
+    t = min(max(tau, 0.0), 1.0)
+    t2, t3 = t * t, t * t * t
+    s = t2 * t2 * (35.0 - 84.0 * t + 70.0 * t2 - 20.0 * t3)
+    d1 = t3 * (140.0 - 420.0 * t + 420.0 * t2 - 140.0 * t3)
+    d2 = t2 * (420.0 - 1680.0 * t + 2100.0 * t2 - 840.0 * t3)
+    d3 = t * (840.0 - 5040.0 * t + 8400.0 * t2 - 4200.0 * t3)
+    d4 = 840.0 - 10080.0 * t + 25200.0 * t2 - 16800.0 * t3
+    if tau <= 0.0 or tau >= 1.0:
+        return s, 0.0, 0.0, 0.0, 0.0
+    return s, d1, d2, d3, d4
 
 
 def shift_reference(ref: FlatOutput, offset_ned_m: np.ndarray[Any, Any], yaw_offset_rad: float,
@@ -45,14 +66,31 @@ class FlightReference:
         self.yaw_offset_rad = 0.0  # missions give absolute yaw; kept explicit for placement
         self.track_t0_s = 0.0  # vehicle time the trajectory starts
         self._hold: FlatOutput | None = None
+        self.climb_m = 0.0  # a climb the core flies before the trajectory (m), and its time
+        self.climb_s = 0.0
+        self._climb_from_ned_m: np.ndarray[Any, Any] = np.zeros(3)
+
+    def start_point_for(self, pos_ned_m: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+        """Where the placed trajectory starts if placed from `pos_ned_m` (the fence centre)."""
+        traj = self.trajectory
+        start = traj.sample(traj.t0_s).pos_ned_m
+        out: np.ndarray[Any, Any] = start + self.mission.origin_offset_ned_m(pos_ned_m, start)
+        return out
+
+    def set_climb(self, height_m: float) -> None:
+        """Fly a vertical climb of `height_m` from the placement point before the trajectory."""
+        self.climb_m = max(height_m, 0.0)
+        self.climb_s = max(CLIMB_MIN_S, 35.0 / 16.0 * self.climb_m / CLIMB_SPEED_M_S)
 
     def place(self, pos_ned_m: np.ndarray[Any, Any]) -> None:
         """Put the trajectory where the vehicle is now (origin "takeoff"; "absolute": as
         written) and hold its start point until tracking begins."""
         traj = self.trajectory
         start = traj.sample(traj.t0_s)
-        self.origin_ned_m = self.mission.origin_offset_ned_m(pos_ned_m, start.pos_ned_m)
-        self._hold = shift_reference(start, self.origin_ned_m, self.yaw_offset_rad, 0.0)
+        above = np.array([0.0, 0.0, -self.climb_m])
+        self._climb_from_ned_m = np.asarray(pos_ned_m, dtype=float).copy()
+        self.origin_ned_m = self.mission.origin_offset_ned_m(pos_ned_m + above, start.pos_ned_m)
+        self._hold = shift_reference(start, self.origin_ned_m - above, self.yaw_offset_rad, 0.0)
 
     def start(self, t_vehicle_s: float) -> None:
         self.track_t0_s = t_vehicle_s
@@ -61,15 +99,46 @@ class FlightReference:
         """Vehicle seconds since tracking began."""
         return t_vehicle_s - self.track_t0_s
 
+    @property
+    def duration_s(self) -> float:
+        """The climb (if any) and the trajectory."""
+        return self.climb_s + self.trajectory.duration_s
+
     def finished(self, t_vehicle_s: float, settle_s: float) -> bool:
-        return t_vehicle_s - self.track_t0_s >= self.trajectory.duration_s + settle_s
+        return t_vehicle_s - self.track_t0_s >= self.duration_s + settle_s
+
+    def end_point(self) -> FlatOutput:
+        """The placed trajectory's last point, at rest."""
+        traj = self.trajectory
+        raw = traj.sample(traj.t0_s + traj.duration_s)
+        zero = np.zeros(3)
+        end = shift_reference(raw, self.origin_ned_m, self.yaw_offset_rad, 0.0)
+        return replace(end, vel_ned_m_s=zero, acc_ned_m_s2=zero, jerk_ned_m_s3=zero,
+                       snap_ned_m_s4=zero, yaw_rate_rad_s=0.0, yaw_acc_rad_s2=0.0)  # fmt: skip
+
+    def _in_climb(self, t_vehicle_s: float) -> bool:
+        return self.climb_s > 0.0 and t_vehicle_s - self.track_t0_s < self.climb_s
+
+    def _climb_at(self, t_vehicle_s: float) -> FlatOutput:
+        assert self._hold is not None
+        T = self.climb_s
+        s, d1, d2, d3, d4 = smooth_step((t_vehicle_s - self.track_t0_s) / T)
+        h = self.climb_m
+        up = np.array([0.0, 0.0, -1.0])
+        return replace(
+            self._hold, t_s=t_vehicle_s, pos_ned_m=self._climb_from_ned_m + up * (h * s),
+            vel_ned_m_s=up * (h * d1 / T), acc_ned_m_s2=up * (h * d2 / T**2),
+            jerk_ned_m_s3=up * (h * d3 / T**3), snap_ned_m_s4=up * (h * d4 / T**4),
+        )  # fmt: skip
 
     def at(self, t_vehicle_s: float, tracking: bool) -> tuple[FlatOutput, float, FlatOutput | None]:
         """The reference at `t_vehicle_s`, with the trajectory time and the raw (unplaced)
         sample it came from (None when holding the start point)."""
+        if tracking and self._in_climb(t_vehicle_s):
+            return self._climb_at(t_vehicle_s), math.nan, None
         if tracking:
             traj = self.trajectory
-            t = traj.t0_s + min(t_vehicle_s - self.track_t0_s, traj.duration_s)
+            t = traj.t0_s + min(t_vehicle_s - self.track_t0_s - self.climb_s, traj.duration_s)
             raw = traj.sample(t)
             ref = shift_reference(raw, self.origin_ned_m, self.yaw_offset_rad, t_vehicle_s)
             return ref, t, raw
@@ -81,7 +150,10 @@ class FlightReference:
         """The reference position at a measurement's own time (for the tracking error); the
         step's raw sample is reused when it is of the same trajectory time."""
         traj = self.trajectory
-        t_meas = traj.t0_s + min(max(t_state_s - self.track_t0_s, 0.0), traj.duration_s)
+        if self._in_climb(t_state_s):
+            return self._climb_at(t_state_s).pos_ned_m
+        t_in = t_state_s - self.track_t0_s - self.climb_s
+        t_meas = traj.t0_s + min(max(t_in, 0.0), traj.duration_s)
         meas = raw if raw is not None and t_meas == t_ref else traj.sample(t_meas)
         pos: np.ndarray[Any, Any] = meas.pos_ned_m + self.origin_ned_m
         return pos

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from gcs.flight.checks import REFUSALS, percentile_or_nan, send_rate_hz
-from gcs.flight.config import EXIT_ABORTED, EXIT_OK, EXIT_REFUSED
-from gcs.flight.supervisor import SupervisorState
+from gcs.flight.config import EXIT_ABORTED, EXIT_LINK, EXIT_OK, EXIT_REFUSED
+from gcs.flight.supervisor import AbortReason, SupervisorState
 
 
 @dataclass
@@ -25,7 +25,7 @@ class FlightResult:
     autopilot: str
     law: str
     phases: list[dict[str, Any]]
-    rms_pos_err_m: float
+    rms_pos_err_m: float  # against the estimate (the vehicle's own state), the track phase
     max_pos_err_m: float
     setpoint_rate_hz: float
     wall_setpoint_rate_hz: float
@@ -58,9 +58,11 @@ class FlightResult:
 class FlightStats:
     """Figures the core collects while flying. Clocks: `send_wall_ns` wall (monotonic),
     `send_vehicle_s` vehicle; compute times are wall CPU seconds; latencies vehicle seconds
-    (state age). The port counts what its pacing and link see (LinkCounts)."""
+    (state age). `pos_errs` against the estimate, `truth_errs` against the emulator's truth.
+    The port counts what its pacing and link see (LinkCounts)."""
 
     pos_errs: list[float] = field(default_factory=list)
+    truth_errs: list[float] = field(default_factory=list)
     send_wall_ns: list[int] = field(default_factory=list)
     send_vehicle_s: list[float] = field(default_factory=list)
     compute_s: list[float] = field(default_factory=list)
@@ -108,6 +110,8 @@ def build_result(
     completed = sup.completed
     reason = sup.abort_reason
     code = EXIT_OK if completed else (EXIT_REFUSED if reason in REFUSALS else EXIT_ABORTED)
+    if reason is AbortReason.NOT_READY:
+        code = EXIT_LINK  # the preflight's wait for the vehicle timed out
     compute = stats.compute_s
     return FlightResult(
         completed=completed,
@@ -136,6 +140,7 @@ def build_result(
         lockstep=lockstep,
         wall_time_s=time.monotonic() - stats.started_wall_s,
         extra={
+            "rms_pos_err_est_m": float(np.sqrt(np.mean(errs**2))) if errs.size else float("nan"),
             **extra,
             "wall_send_jitter_p99_ms": percentile_or_nan(wall_jitter, 99),
             "lockstep_waits_missed": counts.lockstep_waits_missed,

@@ -23,8 +23,14 @@ def status_line(
     mode_name: str,
     received: int,
     lost: int,
+    note: str = "",
 ) -> str:
-    """One status line (without the leading carriage return), at most MAX_WIDTH - 1 wide."""
+    """One status line (without the leading carriage return), at most MAX_WIDTH - 1 wide.
+    `note` (what the preflight waits for, a lowered link budget) replaces the tracking figures
+    while the preflight waits, and is appended otherwise."""
+    if phase == "preflight" and note:
+        line = f"{phase:<9} {note} mode={mode_name} rx={received} lost={lost}"
+        return line[: MAX_WIDTH - 1]
     s = "-"
     if sliding_surface is not None:
         sv = np.asarray(sliding_surface)[:3]
@@ -33,6 +39,8 @@ def status_line(
         f"{phase:<9} t={t_track_s:6.2f}s err={pos_err_m:5.3f}m s=[{s}] rate={rate_hz:5.1f}Hz "
         f"mode={mode_name:<12} rx={received} lost={lost}"
     )
+    if note:
+        line += f" {note}"
     return line[: MAX_WIDTH - 1]
 
 

@@ -1,9 +1,13 @@
 """The flight state machine, as pure transitions: `transition(state, event) -> (state, actions)`.
 
 connect -> preflight -> arm -> takeoff -> prestream -> offboard -> track -> hold -> land ->
-disarm -> done, and abort from any phase. The flight loop turns actions into MAVLink and
-observations into events; this module only decides, so every transition is unit-tested without
-sockets.
+disarm -> done, and abort from any phase. A mission that starts on the ground (no autopilot
+takeoff) goes offboard -> liftoff -> track: the vehicle is brought off the ground by the core's
+thrust ramp before the trajectory clock starts; one that also ends on the ground goes track ->
+touchdown -> disarm: the core descends onto the ground and ramps the thrust to idle, so the
+autopilot's land detector declares landed (`SupervisorState.ground_start`, `ground_end`). The
+flight loop turns actions into MAVLink and observations into events; this module only decides,
+so every transition is unit-tested without sockets.
 
 Abort policy: stop streaming first, then hand the vehicle to the autopilot's own HOLD/LOITER
 (or LAND when we can no longer see it). A pilot's mode change is never fought: we stop streaming
@@ -23,7 +27,9 @@ class Phase(StrEnum):
     TAKEOFF = "takeoff"
     PRESTREAM = "prestream"
     OFFBOARD = "offboard"
+    LIFTOFF = "liftoff"
     TRACK = "track"
+    TOUCHDOWN = "touchdown"
     HOLD = "hold"
     LAND = "land"
     DISARM = "disarm"
@@ -32,7 +38,10 @@ class Phase(StrEnum):
 
 
 TERMINAL = frozenset({Phase.DONE, Phase.ABORTED})
-AIRBORNE = frozenset({Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.TRACK, Phase.HOLD})
+AIRBORNE = frozenset(
+    {Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.LIFTOFF, Phase.TRACK,
+     Phase.TOUCHDOWN, Phase.HOLD}
+)  # fmt: skip
 
 
 class AbortReason(StrEnum):
@@ -44,7 +53,9 @@ class AbortReason(StrEnum):
     OFFBOARD_REJECTED = "offboard mode rejected"
     ARM_REFUSED = "arming refused"
     TAKEOFF_FAILED = "takeoff failed"
+    LANDING_FAILED = "landing failed"
     PREFLIGHT_FAILED = "preflight failed"
+    NOT_READY = "vehicle not ready"  # the preflight wait timed out (exit 3)
     VEHICLE_DISARMED = "vehicle disarmed itself"
     INTERNAL_ERROR = "internal error"
 
@@ -54,7 +65,9 @@ class Action(StrEnum):
     COMMAND_TAKEOFF = "command_takeoff"
     START_STREAMING = "start_streaming"
     COMMAND_OFFBOARD = "command_offboard"
+    START_LIFTOFF = "start_liftoff"
     START_TRACK = "start_track"
+    START_TOUCHDOWN = "start_touchdown"
     STOP_STREAMING = "stop_streaming"
     COMMAND_HOLD = "command_hold"
     COMMAND_LAND = "command_land"
@@ -93,6 +106,11 @@ class OffboardConfirmed:
 
 
 @dataclass(frozen=True)
+class LiftedOff:
+    """The core's lift-off ramp saw the vehicle leave the ground."""
+
+
+@dataclass(frozen=True)
 class TrajectoryFinished:
     pass
 
@@ -127,6 +145,7 @@ Event = (
     | TakeoffReached
     | PrestreamElapsed
     | OffboardConfirmed
+    | LiftedOff
     | TrajectoryFinished
     | HoldSettled
     | Landed
@@ -137,7 +156,9 @@ Event = (
 
 @dataclass(frozen=True)
 class SupervisorState:
-    """Where the flight is. `streaming` says whether setpoints must go out this tick."""
+    """Where the flight is. `streaming` says whether setpoints must go out this tick;
+    `ground_start` / `ground_end`: the mission starts / ends on the ground (lift-off and
+    touchdown phases)."""
 
     phase: Phase = Phase.CONNECT
     armed: bool = False
@@ -146,6 +167,8 @@ class SupervisorState:
     abort_reason: AbortReason | None = None
     abort_detail: str = ""
     phases: tuple[Phase, ...] = (Phase.CONNECT,)
+    ground_start: bool = False
+    ground_end: bool = False
 
     @property
     def terminal(self) -> bool:
@@ -162,6 +185,9 @@ class SupervisorState:
 
 # Abort reason -> what the autopilot is asked to do once we stop streaming.
 LAND_ON_ABORT = frozenset({AbortReason.STALE_TELEMETRY})
+# Phases next to the ground: an abort there asks for LAND (the autopilot's landing ends on the
+# ground and disarms), not a hold a few centimetres up.
+LAND_PHASES = frozenset({Phase.LIFTOFF, Phase.TOUCHDOWN})
 
 
 _NEXT: dict[tuple[Phase, type], tuple[Phase, tuple[Action, ...]]] = {
@@ -171,10 +197,12 @@ _NEXT: dict[tuple[Phase, type], tuple[Phase, tuple[Action, ...]]] = {
     (Phase.TAKEOFF, TakeoffReached): (Phase.PRESTREAM, (Action.START_STREAMING,)),
     (Phase.PRESTREAM, PrestreamElapsed): (Phase.OFFBOARD, (Action.COMMAND_OFFBOARD,)),
     (Phase.OFFBOARD, OffboardConfirmed): (Phase.TRACK, (Action.START_TRACK,)),
+    (Phase.LIFTOFF, LiftedOff): (Phase.TRACK, (Action.START_TRACK,)),
     (Phase.TRACK, TrajectoryFinished): (
         Phase.HOLD,
         (Action.STOP_STREAMING, Action.COMMAND_HOLD),
     ),
+    (Phase.TOUCHDOWN, Landed): (Phase.DISARM, (Action.COMMAND_DISARM,)),
     (Phase.HOLD, HoldSettled): (Phase.LAND, (Action.COMMAND_LAND,)),
     (Phase.LAND, Landed): (Phase.DISARM, (Action.COMMAND_DISARM,)),
     (Phase.DISARM, Disarmed): (Phase.DONE, ()),
@@ -189,7 +217,7 @@ def transition(state: SupervisorState, event: Event) -> tuple[SupervisorState, t
     if isinstance(event, Abort):
         return _abort(state, event)
     if isinstance(event, Disarmed) and state.phase is not Phase.DISARM:
-        if state.phase in (Phase.HOLD, Phase.LAND) and event.on_ground:
+        if state.phase in (Phase.HOLD, Phase.LAND, Phase.TOUCHDOWN) and event.on_ground:
             # auto-disarm after touchdown (PX4 COM_DISARM_LAND, ArduPilot) ends the flight;
             # in HOLD when the trajectory itself ended on the ground (the paper mission)
             done = _enter(state, Phase.DONE, ())
@@ -201,6 +229,10 @@ def transition(state: SupervisorState, event: Event) -> tuple[SupervisorState, t
     if key not in _NEXT:
         return state, ()
     phase, actions = _NEXT[key]
+    if key == (Phase.OFFBOARD, OffboardConfirmed) and state.ground_start:
+        phase, actions = Phase.LIFTOFF, (Action.START_LIFTOFF,)
+    elif key == (Phase.TRACK, TrajectoryFinished) and state.ground_end:
+        phase, actions = Phase.TOUCHDOWN, (Action.START_TOUCHDOWN,)
     new = _enter(state, phase, actions)
     if Action.COMMAND_TAKEOFF in actions:
         new = replace(new, armed=True)
@@ -208,10 +240,12 @@ def transition(state: SupervisorState, event: Event) -> tuple[SupervisorState, t
         new = replace(new, streaming=True)
     if Action.START_TRACK in actions:
         new = replace(new, tracking=True)
+    if Action.START_TOUCHDOWN in actions:
+        new = replace(new, tracking=False)
     if Action.STOP_STREAMING in actions:
         new = replace(new, streaming=False, tracking=False)
     if phase is Phase.DONE:
-        new = replace(new, armed=False)
+        new = replace(new, armed=False, streaming=False)
     return new, actions
 
 
@@ -228,6 +262,8 @@ def _abort(state: SupervisorState, event: Abort) -> tuple[SupervisorState, tuple
         AbortReason.VEHICLE_DISARMED
     ):
         pass  # the pilot (or the autopilot) is in charge: command nothing
+    elif state.phase in LAND_PHASES:
+        actions.append(Action.COMMAND_LAND)
     elif state.phase in (Phase.TAKEOFF, Phase.PRESTREAM, Phase.OFFBOARD, Phase.TRACK):
         actions.append(
             Action.COMMAND_LAND if event.reason in LAND_ON_ABORT else Action.COMMAND_HOLD
@@ -236,6 +272,8 @@ def _abort(state: SupervisorState, event: Abort) -> tuple[SupervisorState, tuple
         actions.append(Action.COMMAND_LAND)
     elif state.phase is Phase.ARM or (state.phase is Phase.PREFLIGHT and state.armed):
         actions.append(Action.COMMAND_DISARM)
+    elif state.phase is Phase.DISARM and state.streaming:
+        actions.append(Action.COMMAND_LAND)  # after a touchdown: LAND disarms by itself
     # LAND / DISARM: the autopilot is already bringing the vehicle down; leave it to it.
     new = replace(
         state,

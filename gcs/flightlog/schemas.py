@@ -29,6 +29,9 @@ TOPIC_POSE = "/vehicle/pose"
 TOPIC_REFERENCE = "/reference/point"
 TOPIC_PATH = "/plan/path"
 TOPIC_MAVLINK_RAW = "/mavlink/raw"
+TOPIC_GROUND = "/controller/ground"  # the core's own setpoints next to the ground
+TOPIC_TRUTH = "/vehicle/truth"  # the emulator's true state (SIM_TRUTH) while tracking
+TOPIC_TRUTH_POSE = "/vehicle/truth_pose"  # the same as a foxglove.PoseInFrame (3D panel)
 MAVLINK_DECODED_PREFIX = "/mavlink/"  # + "in/<TYPE>" or "out/<TYPE>"
 
 # Frames (see docs/logging.md): Foxglove's 3D panel is z-up, so a fixed transform maps our NED
@@ -98,6 +101,42 @@ def controller_step_schema() -> Schema:
         "required": sorted(props),
     }
 
+
+_NUM3: Schema = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
+GROUND_STEP_SCHEMA: Schema = {
+    "title": "flatsmc.GroundStep",
+    "description": "A setpoint the flight core sent itself next to the ground (lift-off ramp, "
+    "touchdown spool-down, idle): level on the reference heading (SI, NED, vehicle time).",
+    "type": "object",
+    "properties": {
+        "t_vehicle_s": {"type": "number"},
+        "phase": {"type": "string"},
+        "stage": {"type": "string"},
+        "thrust_norm": {"type": "number"},
+        "yaw_rad": {"type": "number"},
+        "pos_ned_m": _NUM3,
+        "vel_ned_m_s": _NUM3,
+        "landed": {"type": ["boolean", "null"]},
+    },
+    "required": ["t_vehicle_s", "phase", "thrust_norm", "yaw_rad"],
+}
+TRUTH_SCHEMA: Schema = {
+    "title": "flatsmc.TruthState",
+    "description": "The emulator's true state (DEBUG_FLOAT_ARRAY SIM_TRUTH) and the reference "
+    "position at its time, logged while tracking (SI, NED, vehicle time).",
+    "type": "object",
+    "properties": {
+        "t_vehicle_s": {"type": "number"},
+        "phase": {"type": "string"},
+        "pos_ned_m": _NUM3,
+        "vel_ned_m_s": _NUM3,
+        "q_ned_frd": {"type": "array", "items": {"type": "number"}},
+        "omega_frd_rad_s": _NUM3,
+        "ref_pos_ned_m": _NUM3,
+        "pos_err_m": {"type": "number"},
+    },
+    "required": ["t_vehicle_s", "phase", "pos_ned_m", "ref_pos_ned_m", "pos_err_m"],
+}
 
 PHASE_SCHEMA: Schema = {
     "title": "flatsmc.Phase",

@@ -6,7 +6,12 @@ jitter come from the sent setpoint frames (SET_ATTITUDE_TARGET, SET_ACTUATOR_CON
 SET_POSITION_TARGET_LOCAL_NED) or, without MAVLink (in-process), from the controller steps;
 link loss counts gaps in the sequence numbers of received frames per (sysid, compid); a
 failsafe is any event whose text mentions "failsafe"; warnings are events at level warning or
-error and received STATUSTEXTs of severity WARNING (4) or worse.
+error and received STATUSTEXTs of severity WARNING (4) or worse. Against the truth (a flight of
+the emulator): |true position - reference| of each /vehicle/truth record of the track phase
+(`truth`; the estimate's figures stay in `tracking`). Smoothness (gcs/smoothness.py) of the
+setpoints sent during the track phase: the normalised thrust and attitude of each
+SET_ATTITUDE_TARGET (SET_ACTUATOR_CONTROL_TARGET: its thrust), timed by the frame's own
+vehicle timestamp (time_boot_ms / time_usec).
 """
 
 from __future__ import annotations
@@ -20,14 +25,19 @@ import numpy as np
 
 from gcs.flightlog import schemas as sch
 from gcs.flightlog.reader import LogReadResult
+from gcs.smoothness import smoothness
 
 SETPOINT_TYPES = frozenset(
     {"SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET", "SET_POSITION_TARGET_LOCAL_NED"}
 )
 TOPIC_STATUSTEXT = "/mavlink/in/STATUSTEXT"
+TOPIC_SENT_ATTITUDE = "/mavlink/out/SET_ATTITUDE_TARGET"
+TOPIC_SENT_ACTUATORS = "/mavlink/out/SET_ACTUATOR_CONTROL_TARGET"
 SUMMARY_TOPICS = frozenset(
-    {sch.TOPIC_STEP, sch.TOPIC_PHASE, sch.TOPIC_EVENTS, sch.TOPIC_MAVLINK_RAW, TOPIC_STATUSTEXT}
-)
+    {sch.TOPIC_STEP, sch.TOPIC_PHASE, sch.TOPIC_EVENTS, sch.TOPIC_MAVLINK_RAW, TOPIC_STATUSTEXT,
+     sch.TOPIC_TRUTH, TOPIC_SENT_ATTITUDE, TOPIC_SENT_ACTUATORS}
+)  # fmt: skip
+TRACK_PHASE = "track"
 _LEVEL_NAMES = {0: "unknown", 1: "debug", 2: "info", 3: "warning", 4: "error", 5: "fatal"}
 
 
@@ -275,9 +285,18 @@ def summarize(log: LogReadResult) -> dict[str, Any]:
         "compute_time_ms": _stats_ms(np.asarray(compute, dtype=float)),
         "deadline_lateness_ms": _stats_ms(np.asarray(late, dtype=float)),
     }
+    truth = _truth_tracking(log)
+    est_track = tracking.get(TRACK_PHASE, {})
+    truth_track = truth.get(TRACK_PHASE, {})
     return {
         "file": log.source,
         "complete": log.complete,
+        # the track phase against the estimate and against the truth (as `gcs fly` reports)
+        "rms_pos_err_est_m": est_track.get("rms_m", math.nan),
+        "rms_pos_err_truth_m": truth_track.get("rms_m", math.nan),
+        "max_pos_err_truth_m": truth_track.get("max_m", math.nan),
+        "truth": truth,
+        "smoothness": _smoothness(log, phases),
         "damaged": log.damaged,
         "read_warnings": list(log.warnings),
         "bytes": log.bytes_total,
@@ -293,6 +312,50 @@ def summarize(log: LogReadResult) -> dict[str, Any]:
         "failsafes": failsafes,
         "warnings": events,
     }
+
+
+def _truth_tracking(log: LogReadResult) -> dict[str, Any]:
+    """The track phase's error against the truth (/vehicle/truth), when the log has it."""
+    errs = [float(d["pos_err_m"]) for _, d in log.iter_json(sch.TOPIC_TRUTH)
+            if isinstance(d, dict) and d.get("phase") == TRACK_PHASE
+            and isinstance(d.get("pos_err_m"), int | float)]  # fmt: skip
+    if not errs:
+        return {}
+    e = np.asarray(errs)
+    return {TRACK_PHASE: {"samples": int(e.size), "rms_m": float(np.sqrt(np.mean(e**2))),
+                          "max_m": float(e.max())}}  # fmt: skip
+
+
+def _track_window(phases: list[tuple[int, str]]) -> tuple[int, int] | None:
+    for i, (t, ph) in enumerate(phases):
+        if ph == TRACK_PHASE:
+            end = phases[i + 1][0] if i + 1 < len(phases) else 2**63 - 1
+            return t, end
+    return None
+
+
+def _smoothness(log: LogReadResult, phases: list[tuple[int, str]]) -> dict[str, float]:
+    """gcs/smoothness.py over the setpoints sent in the track phase (see the module docstring)."""
+    window = _track_window(phases)
+    if window is None:
+        return {}
+    t0, t1 = window
+    ts: list[float] = []
+    thrust: list[float] = []
+    quats: list[list[float]] = []
+    for t_ns, d in log.iter_json(TOPIC_SENT_ATTITUDE):
+        if t0 <= t_ns < t1 and isinstance(d, dict):
+            ts.append(float(d["time_boot_ms"]) / 1e3)
+            thrust.append(float(d["thrust"]))
+            quats.append([float(v) for v in d["q"]])
+    if not ts:
+        for t_ns, d in log.iter_json(TOPIC_SENT_ACTUATORS):
+            if t0 <= t_ns < t1 and isinstance(d, dict):
+                ts.append(float(d["time_usec"]) / 1e6)
+                thrust.append(float(d["controls"][3]))
+    if len(ts) < 2:
+        return {}
+    return smoothness(ts, thrust, quats if quats else None).as_dict()
 
 
 def json_ready(obj: Any) -> Any:
@@ -322,6 +385,18 @@ def format_summary(s: dict[str, Any]) -> str:
                 f"  {p['phase']:<14} {p['start_s']:8.2f} .. {p['end_s']:8.2f} s"
                 f"  ({p['duration_s']:.2f} s)"
             )
+    if s.get("truth"):
+        t = s["truth"][TRACK_PHASE]
+        out.append(
+            f"truth    |true pos - ref| (track): rms {t['rms_m']:.4f} m, max {t['max_m']:.4f} m "
+            f"over {t['samples']} samples"
+        )
+    if s.get("smoothness"):
+        sm = s["smoothness"]
+        out.append(
+            f"smoothness (track) thrust TV {sm['thrust_tv_per_s']:.3f}/s, attitude TV "
+            f"{sm['attitude_tv_rad_per_s']:.3f} rad/s, above 10 Hz {sm['high_freq_share']:.3f}"
+        )
     if s["tracking"]:
         out.append("tracking |pos - ref|        rms [m]   max [m]   rms N/E/D [m]")
         for ph, t in s["tracking"].items():

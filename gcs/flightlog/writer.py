@@ -37,7 +37,7 @@ _COMPRESSION = {
 }
 
 # Work item tags (first element of each queued tuple).
-_STEP, _MAV, _POSE, _REF, _PATH, _EVENT, _PHASE, _META, _FLUSH = range(9)
+_STEP, _MAV, _POSE, _REF, _PATH, _EVENT, _PHASE, _META, _FLUSH, _JSON, _TRUTH_POSE = range(11)
 
 DEFAULT_MAX_QUEUE = 250_000
 """Items the loop may queue ahead of the writer thread before calls are dropped (counted)."""
@@ -160,8 +160,7 @@ class FlightLogWriter:
         # The 3D-panel channels (pose, tf, reference point) are decimated on the loop thread:
         # a display does not need the control rate, and they are a fifth of the file otherwise.
         self._display_period_ns = int(1e9 / display_rate_hz) if display_rate_hz > 0 else 0
-        self._last_pose_ns: int | None = None
-        self._last_ref_ns: int | None = None
+        self._due_ns: dict[str, int] = {}  # per decimated channel: when the next one is due
         self._queue: deque[tuple[Any, ...]] = deque()
         self._closed = False
         self._close_lock = threading.Lock()
@@ -188,6 +187,8 @@ class FlightLogWriter:
             _PHASE: self._do_phase,
             _META: self._do_metadata,
             _FLUSH: self._do_flush,
+            _JSON: self._do_json,
+            _TRUTH_POSE: self._do_truth_pose,
         }
         self._thread = threading.Thread(target=self._run, name="flightlog-writer", daemon=True)
         self._thread.start()
@@ -219,24 +220,59 @@ class FlightLogWriter:
         """One control step (frozen record; its arrays must not be modified afterwards)."""
         self._put((_STEP, t_ns, record))
 
+    def _display_due(self, channel: str, t_ns: int) -> bool:
+        """Decimation to `display_rate_hz` on a grid: a sample is kept when the next slot is
+        due, and the slot after it is one period later (not one period after the sample), so
+        jittered samples at twice the display rate still give the display rate."""
+        period = self._display_period_ns
+        if period <= 0:
+            return True
+        due = self._due_ns.get(channel)
+        if due is not None and 0 < due - t_ns <= period:
+            return False  # not yet due (a clock that jumped back restarts the grid)
+        on_grid = due is not None and 0 <= t_ns - due < period
+        self._due_ns[channel] = due + period if on_grid and due is not None else t_ns + period
+        return True
+
     def vehicle_pose(self, t_ns: int, pos_ned_m: Any, q_ned_frd: Any) -> None:
         """Vehicle pose: a /tf transform ned -> base_frd and a /vehicle/pose PoseInFrame.
 
         Decimated to `display_rate_hz` (the controller-step records keep the full-rate state).
         """
-        last = self._last_pose_ns
-        if last is not None and 0 <= t_ns - last < self._display_period_ns:
+        if not self._display_due("pose", t_ns):
             return
-        self._last_pose_ns = t_ns
         self._put((_POSE, t_ns, np.array(pos_ned_m, dtype=float), np.array(q_ned_frd, dtype=float)))
+
+    def truth_pose(self, t_ns: int, pos_ned_m: Any, q_ned_frd: Any) -> None:
+        """The emulator's true pose as a /vehicle/truth_pose PoseInFrame (decimated)."""
+        if not self._display_due("truth_pose", t_ns):
+            return
+        self._put((_TRUTH_POSE, t_ns, np.array(pos_ned_m, dtype=float),
+                   np.array(q_ned_frd, dtype=float)))  # fmt: skip
 
     def reference_point(self, t_ns: int, pos_ned_m: Any) -> None:
         """The reference position now, as a sphere in a foxglove.SceneUpdate (decimated)."""
-        last = self._last_ref_ns
-        if last is not None and 0 <= t_ns - last < self._display_period_ns:
+        if not self._display_due("reference", t_ns):
             return
-        self._last_ref_ns = t_ns
         self._put((_REF, t_ns, np.array(pos_ned_m, dtype=float)))
+
+    def ground_step(self, t_ns: int, record: Mapping[str, Any]) -> None:
+        """A setpoint of the core's own next to the ground (/controller/ground)."""
+        self._put((_JSON, sch.TOPIC_GROUND, "flatsmc.GroundStep", t_ns, dict(record)))
+
+    def truth(self, t_ns: int, state: Any, ref_pos_ned_m: Any, phase: str) -> None:
+        """The emulator's true state while tracking, with the reference position at its time
+        (/vehicle/truth: what `gcs replay` scores the truth error from)."""
+        pos = [float(v) for v in state.pos_ned_m]
+        ref = [float(v) for v in ref_pos_ned_m]
+        record = {
+            "t_vehicle_s": float(state.t_s), "phase": phase, "pos_ned_m": pos,
+            "vel_ned_m_s": [float(v) for v in state.vel_ned_m_s],
+            "q_ned_frd": [float(v) for v in state.q_ned_frd],
+            "omega_frd_rad_s": [float(v) for v in state.omega_frd_rad_s],
+            "ref_pos_ned_m": ref, "pos_err_m": math.dist(pos, ref),
+        }  # fmt: skip
+        self._put((_JSON, sch.TOPIC_TRUTH, "flatsmc.TruthState", t_ns, record))
 
     def planned_path(self, t_ns: int, points_ned_m: Any) -> None:
         """The whole planned path, as a line strip in a foxglove.SceneUpdate."""
@@ -491,6 +527,19 @@ class FlightLogWriter:
         }
         cid = self._channel(sch.TOPIC_PATH, "foxglove.SceneUpdate", lambda: sch.SCENE_UPDATE_SCHEMA)
         self._emit(cid, t_ns, self._entity(t_ns, "planned_path", lines=[line]))
+
+    def _do_json(self, topic: str, schema_name: str, t_ns: int, obj: dict[str, Any]) -> None:
+        schema = sch.GROUND_STEP_SCHEMA if topic == sch.TOPIC_GROUND else sch.TRUTH_SCHEMA
+        self._emit(self._channel(topic, schema_name, lambda: schema), t_ns, obj)
+
+    def _do_truth_pose(self, t_ns: int, pos: Any, q: Any) -> None:
+        cid = self._channel(
+            sch.TOPIC_TRUTH_POSE, "foxglove.PoseInFrame", lambda: sch.POSE_IN_FRAME_SCHEMA
+        )
+        self._emit(cid, t_ns, {
+            "timestamp": _stamp(t_ns), "frame_id": sch.FRAME_NED,
+            "pose": {"position": _xyz(pos), "orientation": _quat_xyzw(q)},
+        })  # fmt: skip
 
     def _do_event(self, t_ns: int, level: str, text: str) -> None:
         cid = self._channel(sch.TOPIC_EVENTS, "foxglove.Log", lambda: sch.LOG_SCHEMA)

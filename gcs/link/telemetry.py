@@ -1,21 +1,33 @@
 """Telemetry decoding: the vehicle's state and status from incoming MAVLink messages (ODOMETRY,
-or LOCAL_POSITION_NED + ATTITUDE_QUATERNION; HEARTBEAT; EXTENDED_SYS_STATE; STATUSTEXT;
-GLOBAL_POSITION_INT) — the receiving half of the codec, next to the link that reads them.
+or LOCAL_POSITION_NED + ATTITUDE_QUATERNION; HEARTBEAT; EXTENDED_SYS_STATE; STATUSTEXT, chunks
+reassembled; GLOBAL_POSITION_INT; what the estimator lacks: GPS_RAW_INT, SYS_STATUS,
+GPS_GLOBAL_ORIGIN, HOME_POSITION; the emulator's SIM_TRUTH) — the receiving half of the codec,
+next to the link that reads them.
 
 A state is kept only when finite, with a unit quaternion (within 1 %), and newer than the one
-held (a duplicate or a reordered message is dropped).
+held (a duplicate or a reordered message is dropped). Clocks: `state_local_ns` is on the link
+clock; every state's `t_s` is vehicle time.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gcs.autopilot import AutopilotFacts, Mode, is_armed
-from gcs.link.mavlink_ids import MAV_FRAME_BODY_FRD, MAV_FRAME_BODY_NED, MAV_LANDED_STATE_ON_GROUND
+from gcs.link.mavlink_ids import (
+    MAV_FRAME_BODY_FRD,
+    MAV_FRAME_BODY_NED,
+    MAV_LANDED_STATE_ON_GROUND,
+    MAV_SYS_STATUS_AHRS,
+    MAV_SYS_STATUS_SENSOR_GPS,
+    SIM_TRUTH_NAME,
+)
+from gcs.link.statustext import StatustextAssembler
 from gcs.types import VehicleState
 from trajectories.rotations import quat_rotate
 
@@ -26,9 +38,118 @@ STATE_SOURCE_ODOMETRY = "ODOMETRY"
 STATE_SOURCE_PAIR = "LOCAL_POSITION_NED+ATTITUDE_QUATERNION"
 
 
+def truth_from_debug_array(msg: Any) -> VehicleState | None:
+    """The emulator's SIM_TRUTH DEBUG_FLOAT_ARRAY (docs/emulator.md: data[0:13] = true pos,
+    vel, q [w, x, y, z], omega; time_usec = vehicle time) as a state; None for anything else."""
+    name = msg.name
+    if isinstance(name, bytes):
+        name = name.decode("ascii", "replace")
+    if str(name).rstrip("\0") != SIM_TRUTH_NAME:
+        return None
+    d = [float(x) for x in msg.data[:13]]
+    if len(d) < 13 or not all(map(math.isfinite, d)):
+        return None
+    q = np.array(d[6:10])
+    n = float(np.linalg.norm(q))
+    if abs(n - 1.0) > 0.01:
+        return None
+    return VehicleState(
+        t_s=msg.time_usec * 1e-6,
+        pos_ned_m=np.array(d[0:3]),
+        vel_ned_m_s=np.array(d[3:6]),
+        q_ned_frd=q / n,
+        omega_frd_rad_s=np.array(d[10:13]),
+    )
+
+
+@dataclass(frozen=True)
+class EstimatorView:
+    """What the vehicle has said about its estimator, for the preflight's wait (None: it has
+    not said). `local_position`: a LOCAL_POSITION_NED arrived (both autopilots send it only
+    once the horizontal position is valid); `origin_known`: a GPS_GLOBAL_ORIGIN or a
+    HOME_POSITION arrived (there is an EKF origin); `global_position`: a GLOBAL_POSITION_INT
+    with a location."""
+
+    local_position: bool
+    global_position: bool
+    origin_known: bool
+    gps_fix_type: int | None
+    gps_present: bool | None
+    ahrs_healthy: bool | None
+    last_text: str = ""
+
+
+class VehicleStatus:
+    """The vehicle's status messages, for any port that sees the raw messages: STATUSTEXT
+    (chunks reassembled), GLOBAL_POSITION_INT's altitude, the estimator's progress (GPS_RAW_INT,
+    SYS_STATUS, LOCAL_POSITION_NED, GPS_GLOBAL_ORIGIN, HOME_POSITION) and the emulator's
+    SIM_TRUTH. `handle` returns the whole STATUSTEXTs the message completed."""
+
+    def __init__(self) -> None:
+        self.statustexts: list[str] = []
+        self.amsl_m: float | None = None
+        self.local_position_seen = False
+        self.gps_fix_type: int | None = None
+        self.sys_status: tuple[int, int, int] | None = None  # present, enabled, healthy bits
+        self.origin_seen = False
+        self.truth: VehicleState | None = None  # the emulator's SIM_TRUTH (vehicle time)
+        self.truth_updates = 0
+        self._texts = StatustextAssembler()
+
+    def handle(self, msg: Any) -> list[tuple[str, int]]:
+        t = msg.get_type()
+        if t == "STATUSTEXT":
+            texts = self._texts.add(
+                str(msg.text), int(msg.severity), int(getattr(msg, "id", 0) or 0),
+                int(getattr(msg, "chunk_seq", 0) or 0),
+            )  # fmt: skip
+            self.statustexts.extend(text for text, _ in texts)
+            return texts
+        if t == "GLOBAL_POSITION_INT":
+            if msg.lat != 0 or msg.lon != 0 or msg.alt != 0:
+                self.amsl_m = msg.alt / 1000.0  # ArduPilot sends zeros before it has one
+        elif t == "LOCAL_POSITION_NED":
+            self.local_position_seen = True
+        elif t == "DEBUG_FLOAT_ARRAY":
+            truth = truth_from_debug_array(msg)
+            if truth is not None and (self.truth is None or truth.t_s > self.truth.t_s):
+                self.truth = truth
+                self.truth_updates += 1
+        elif t == "GPS_RAW_INT":
+            self.gps_fix_type = int(msg.fix_type)
+        elif t == "SYS_STATUS":
+            self.sys_status = (int(msg.onboard_control_sensors_present),
+                               int(msg.onboard_control_sensors_enabled),
+                               int(msg.onboard_control_sensors_health))  # fmt: skip
+        elif t in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
+            self.origin_seen = True
+        return []
+
+    @property
+    def gps_present(self) -> bool | None:
+        """SYS_STATUS lists a GPS receiver (None before any SYS_STATUS)."""
+        if self.sys_status is None:
+            return None
+        return bool(self.sys_status[0] & MAV_SYS_STATUS_SENSOR_GPS)
+
+    def estimator_view(self) -> EstimatorView:
+        ahrs: bool | None = None
+        if self.sys_status is not None and self.sys_status[0] & MAV_SYS_STATUS_AHRS:
+            ahrs = bool(self.sys_status[2] & MAV_SYS_STATUS_AHRS)
+        return EstimatorView(
+            local_position=self.local_position_seen,
+            global_position=self.amsl_m is not None,
+            origin_known=self.origin_seen,
+            gps_fix_type=self.gps_fix_type,
+            gps_present=self.gps_present,
+            ahrs_healthy=ahrs,
+            last_text=self.statustexts[-1] if self.statustexts else "",
+        )
+
+
 class TelemetryTracker:
     """Vehicle state and status from incoming messages (ODOMETRY, or LOCAL_POSITION_NED +
-    ATTITUDE_QUATERNION; HEARTBEAT; EXTENDED_SYS_STATE; STATUSTEXT)."""
+    ATTITUDE_QUATERNION; HEARTBEAT; EXTENDED_SYS_STATE; the rest through `VehicleStatus`)."""
 
     def __init__(self, link: MavlinkLink, facts: AutopilotFacts | None) -> None:
         self.link = link
@@ -43,10 +164,21 @@ class TelemetryTracker:
         self.mode_name = "?"
         self.armed = False
         self.landed_state = 0
-        self.statustexts: list[str] = []
-        self.amsl_m: float | None = None
+        self.status = VehicleStatus()
         self.on_text: Callable[[str, int], None] | None = None
         link.handlers.append(self.handle)
+
+    @property
+    def statustexts(self) -> list[str]:
+        return self.status.statustexts
+
+    @property
+    def amsl_m(self) -> float | None:
+        return self.status.amsl_m
+
+    @property
+    def truth(self) -> VehicleState | None:
+        return self.status.truth
 
     def handle(self, msg: Any) -> None:
         t = msg.get_type()
@@ -54,6 +186,7 @@ class TelemetryTracker:
             self._odometry(msg)
         elif t == "LOCAL_POSITION_NED":
             self._lpn = msg
+            self.status.handle(msg)
             if self.source != STATE_SOURCE_ODOMETRY:
                 self._combine()
         elif t == "ATTITUDE_QUATERNION":
@@ -64,13 +197,10 @@ class TelemetryTracker:
                 self.mode, self.mode_name = self.facts.decode_mode(int(msg.custom_mode))
         elif t == "EXTENDED_SYS_STATE":
             self.landed_state = int(msg.landed_state)
-        elif t == "STATUSTEXT":
-            text = str(msg.text).rstrip("\0")
-            self.statustexts.append(text)
-            if self.on_text is not None:
-                self.on_text(text, int(msg.severity))
-        elif t == "GLOBAL_POSITION_INT":
-            self.amsl_m = msg.alt / 1000.0
+        else:
+            for text, severity in self.status.handle(msg):
+                if self.on_text is not None:
+                    self.on_text(text, severity)
 
     @property
     def landed(self) -> bool | None:

@@ -16,8 +16,11 @@ from gcs.flight import FlightConfig, Geofence
 from gcs.flight.core import FlightCore
 from gcs.flight.ports import CommandStatus, Identity, SetpointCommand
 from gcs.flight.result import LinkCounts
+from gcs.flight.supervisor import Phase
 from gcs.flightlog import FlightLogWriter, read_log
 from gcs.laws import make_law
+from gcs.link.budget import LinkPlan
+from gcs.link.telemetry import EstimatorView
 from gcs.mission import DEFAULT_MISSION, load_mission
 from gcs.types import VehicleState
 
@@ -33,17 +36,25 @@ class ScriptedTelemetry:
         self.landed: bool | None = True
         self.amsl_m: float | None = None
         self.statustexts: list[str] = []
+        self.truth: VehicleState | None = None
 
 
 class ScriptedPort:
     """A vehicle that flies exactly the reference it is sent (the core's own), on a clock
-    that moves one period per tick; `script(port)` runs every tick to break something."""
+    that moves one period per tick; `script(port)` runs every tick to break something. On the
+    ground it reports landed until its thrust leaves idle (> 0.12), climbs at 0.5 m/s once
+    the core's lift-off ramp passes its hover thrust (0.5), and stops on the ground (down 0)."""
 
     backend = "scripted"
 
-    def __init__(self, script: Callable[[ScriptedPort], None] | None = None) -> None:
+    def __init__(self, script: Callable[[ScriptedPort], None] | None = None, *,
+                 uptime_s: float = 100.0, clock_after_s: float = 0.0,
+                 position_after_s: float = 0.0) -> None:  # fmt: skip
         self.tel = ScriptedTelemetry()
-        self.t_s = 100.0  # vehicle clock: up for a while already
+        self.t_s = uptime_s  # vehicle clock: up for a while already
+        self.link_s = 0.0  # link clock: from gcs's start
+        self.clock_after_s = clock_after_s  # link s before the first state / TIMESYNC
+        self.position_after_s = position_after_s  # link s before the position estimate
         self.pos = np.zeros(3)
         self.core: FlightCore | None = None
         self.script = script
@@ -53,13 +64,19 @@ class ScriptedPort:
         self.stale = False
         self.heartbeat_age: float | None = None
         self.offset = np.zeros(3)
+        self.thrust = 0.0
+        self.vel = np.zeros(3)
 
     # clocks and health
+    @property
+    def vehicle_clock_known(self) -> bool:
+        return self.link_s >= self.clock_after_s
+
     def vehicle_now_s(self) -> float:
-        return self.t_s
+        return self.t_s if self.vehicle_clock_known else 0.0  # as the real ports: 0 unknown
 
     def link_now_ns(self) -> int:
-        return round(self.t_s * 1e9)
+        return round(self.link_s * 1e9)
 
     def state_age_s(self) -> float:
         return 1.0 if self.stale else 0.0
@@ -90,26 +107,49 @@ class ScriptedPort:
     def missing_for_takeoff(self, altitude_m: float) -> str:
         return ""
 
-    def start_streams(self) -> None:
+    def estimator_view(self) -> EstimatorView:
+        ok = self.link_s >= self.position_after_s
+        return EstimatorView(ok, ok, ok, 3 if ok else 1, True, True, "EKF3 waiting for GPS")
+
+    def send_ekf_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
+        raise AssertionError("not asked for")
+
+    def start_streams(self, plan: LinkPlan) -> None:
         self._publish()
 
     # the loop
     def wait_tick(self) -> float:
         self.t_s = round(self.t_s + PERIOD_S, 6)
+        self.link_s = round(self.link_s + PERIOD_S, 6)
         core = self.core
         assert core is not None
-        if self.tel.mode is Mode.OFFBOARD and core.sup.streaming:
-            ref, _, _ = core.ref.at(self.t_s, core.sup.tracking)
+        before = self.pos.copy()
+        flying_law = core.sup.tracking or (
+            core.sup.phase is Phase.TOUCHDOWN and core.touchdown is not None
+            and core.touchdown.stage == "descend"
+        )  # fmt: skip
+        if self.tel.mode is Mode.OFFBOARD and core.sup.streaming and flying_law:
+            ref, _, _ = core._reference_now(self.t_s)
             self.pos = ref.pos_ned_m.copy()
+        elif core.sup.phase is Phase.LIFTOFF and self.thrust >= 0.5:
+            self.pos[2] -= 0.5 * PERIOD_S
+        self.pos[2] = min(self.pos[2], 0.0)
+        self.vel = (self.pos - before) / PERIOD_S
         if self.script is not None:
             self.script(self)
         self._publish()
         return 0.0
 
     def _publish(self) -> None:
-        self.tel.landed = bool(self.pos[2] > -0.05)
+        if not self.vehicle_clock_known:
+            return
+        self.tel.landed = bool(self.pos[2] > -0.02 and self.thrust <= 0.12)
         self.tel.state = VehicleState(
-            self.t_s, self.pos + self.offset, np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3)
+            self.t_s,
+            self.pos + self.offset,
+            self.vel.copy(),
+            np.array([1.0, 0, 0, 0]),
+            np.zeros(3),
         )
 
     def before_setpoint(self, tick: int) -> None:
@@ -120,6 +160,7 @@ class ScriptedPort:
 
     def send_setpoint(self, encoded: Any) -> None:
         self.sent += 1
+        self.thrust = encoded.thrust_norm
 
     def idle_tick(self) -> None:
         pass
@@ -150,6 +191,7 @@ class ScriptedPort:
     # the end
     def handover_read(self) -> None:
         self.t_s = round(self.t_s + PERIOD_S, 6)
+        self.link_s = round(self.link_s + PERIOD_S, 6)
 
     def handover_keepalive(self, n: int) -> None:
         pass
@@ -162,10 +204,11 @@ class ScriptedPort:
 
 
 def fly(tmp_path: Any, script: Callable[[ScriptedPort], None] | None = None,
-        out: io.StringIO | None = None, **cfg: Any) -> tuple[Any, ScriptedPort]:  # fmt: skip
+        out: io.StringIO | None = None, port_kw: dict[str, float] | None = None,
+        **cfg: Any) -> tuple[Any, ScriptedPort]:  # fmt: skip
     mission = load_mission(DEFAULT_MISSION)
     config = FlightConfig(mission=mission, rate_hz=1 / PERIOD_S, status=out is not None, **cfg)
-    port = ScriptedPort(script)
+    port = ScriptedPort(script, **(port_kw or {}))
     log = FlightLogWriter(tmp_path / "f.mcap")
     core = FlightCore(port, make_law("smc2", mission.vehicle_model), mission.vehicle_model,
                       config, log, out=out)  # fmt: skip
@@ -192,17 +235,18 @@ def in_track(after_s: float, action: Callable[[ScriptedPort], None]) -> Callable
 def test_a_whole_flight_with_the_status_line(tmp_path: Any) -> None:
     out = io.StringIO()
     result, port = fly(tmp_path, out=out)
-    assert port.sent > 1000  # a setpoint per period from prestream to hold
+    assert port.sent > 1000  # a setpoint per period from prestream to the touchdown
     assert result.completed and result.exit_code == 0, result
+    # the paper mission starts and ends on the ground: lift-off and touchdown phases
     assert [p["phase"] for p in result.phases] == [
-        "preflight", "arm", "takeoff", "prestream", "offboard", "track", "hold", "land",
-        "disarm", "done",
+        "preflight", "arm", "takeoff", "prestream", "offboard", "liftoff", "track",
+        "touchdown", "disarm", "done",
     ]  # fmt: skip
     assert result.max_pos_err_m < 1e-9  # the scripted vehicle is where the reference is
     # phase times are on the vehicle clock (it started at 100 s)
     track = next(p for p in result.phases if p["phase"] == "track")
-    hold = next(p for p in result.phases if p["phase"] == "hold")
-    assert hold["t_vehicle_s"] - track["t_vehicle_s"] == pytest.approx(10.5, abs=0.02)
+    touchdown = next(p for p in result.phases if p["phase"] == "touchdown")
+    assert touchdown["t_vehicle_s"] - track["t_vehicle_s"] == pytest.approx(10.0, abs=0.02)
     lines = out.getvalue().split("\r")
     assert any(line.startswith("track") and "mode=OFFBOARD" in line for line in lines)
     assert out.getvalue().endswith("\n")
@@ -240,3 +284,33 @@ def test_every_abort_of_the_core(tmp_path: Any, script: Any, cfg: dict[str, Any]
     else:
         assert last == asked
     assert result.phases[-1]["phase"] == "aborted"
+
+
+@pytest.mark.parametrize("uptime_s", [300.0, 7200.0])
+def test_preflight_waits_on_the_link_clock_for_a_vehicle_up_for_minutes_or_hours(
+    tmp_path: Any, uptime_s: float
+) -> None:
+    """Issue 12 item 1: the vehicle clock is unknown until the first state; the preflight
+    wait is timed on the link clock, so a vehicle up for hours does not abort at once."""
+    out = io.StringIO()
+    result, _port = fly(tmp_path, out=out, port_kw={"uptime_s": uptime_s, "clock_after_s": 2.0,
+                                                   "position_after_s": 15.0})  # fmt: skip
+    assert result.completed, (result.abort_reason, result.abort_detail)
+    pre = result.phases[0]
+    assert pre["phase"] == "preflight" and pre["t_vehicle_s"] is None  # no vehicle time yet
+    arm = result.phases[1]
+    assert arm["phase"] == "arm" and arm["t_vehicle_s"] == pytest.approx(uptime_s + 15.0, abs=0.05)
+    events = [str(e) for _, e in read_log(tmp_path / "f.mcap").iter_json("/events")]
+    waits = [e for e in events if "waiting for the position estimate: no EKF origin" in e]
+    assert len(waits) >= 2 and "EKF3 waiting for GPS" in waits[0]  # repeated, with the vehicle's
+    assert "waiting for the position estimate" in out.getvalue()  # on the status line too
+
+
+def test_a_position_that_never_comes_is_not_ready_after_the_timeout(tmp_path: Any) -> None:
+    result, port = fly(tmp_path, preflight_timeout_s=20.0,
+                       port_kw={"uptime_s": 3600.0, "position_after_s": 1e9})  # fmt: skip
+    assert not result.completed and result.exit_code == 3
+    assert result.abort_reason == "vehicle not ready"
+    assert result.abort_detail.startswith("no position estimate after 20 s: no EKF origin")
+    assert port.link_s == pytest.approx(20.0, abs=0.05)  # on the link clock
+    assert port.requests == []  # never armed
