@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import math
 import multiprocessing
+import os
 import random
 import selectors
 import signal
@@ -32,8 +33,10 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl_plant.ardupilot_motors import ARMING_DELAY_S
 from sitl_plant.environment import NoiseConfig, WindConfig
 from sitl_plant.estimator import Estimator, EstimatorConfig
+from sitl_plant.lifecycle import StopSignals, die_with_parent
 from sitl_plant.link_impairment import ImpairedLink, ImpairmentConfig
 from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.personality import PERSONALITIES, Personality
@@ -50,6 +53,8 @@ DEFAULT_NOISE = NoiseConfig(
     pos_std_m=0.01, vel_std_m_s=0.02, att_std_rad=0.002, gyro_std_rad_s=0.005, accel_std_m_s2=0.05
 )
 LOCKSTEP_TICKS = TICK_MESSAGES | {"SYSTEM_TIME"}
+CATCH_UP_SLICE_NS = 4_000_000  # real time: backlog caught up per slice (one control period)
+REALTIME_REBASE_S = 5.0  # wall: a longer stall holds the vehicle clock instead of catching up
 _STARTUP_PARAMS = ("SIM_MASS_PCT", "SIM_INERTIA_PCT", "SIM_NOISE", "SIM_WIND_N", "SIM_WIND_E")
 UPTIME_RANGE_S = (120.0, 7200.0)
 """Where `boot_uptime_s=None` draws the vehicle clock at start from (minutes to hours)."""
@@ -57,14 +62,18 @@ EKF_WARMUP_DEFAULT_S = {"ardupilot": 40.0, "px4": 5.0}
 """`ekf_warmup_s=None`: ArduCopter SITL ~40 s (observed, DESIGN.md §4); PX4 SIH a few seconds
 (SITL's EKF2_REQ_GPS_H = 0.5 s, see sitl_plant/estimator.py)."""
 
+ARMING_DELAY_DEFAULT_S = {"ardupilot": ARMING_DELAY_S, "px4": 0.0}
+"""`arming_delay_s=None`: ArduCopter's ARMING_DELAY_SEC (config.h, 2 s); PX4 has none."""
+
 LENIENT_SETTINGS: MappingProxyType[str, Any] = MappingProxyType(
-    {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true"}
+    {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true", "arming_delay_s": 0.0}
 )
 """The settings that reproduce the emulator before it was made as hard as the autopilots
 (issue 10): vehicle clock at 0, estimator ready at start, hover parameter = the true hover
-thrust. `EmulatorConfig(**LENIENT_SETTINGS, ...)` for clients that cannot cope yet; everything
-else hardened (ground physics, spool-up, land detectors, angle boost) is fidelity, not an
-option, and stays on."""
+thrust, ArduCopter's motors live at arming (no ARMING_DELAY_SEC).
+`EmulatorConfig(**LENIENT_SETTINGS, ...)` for clients that cannot cope yet; everything else
+hardened (ground physics, spool-up, land detectors, angle boost) is fidelity, not an option,
+and stays on."""
 
 
 class EmulatorError(ValueError):
@@ -106,6 +115,9 @@ class EmulatorConfig:
     # MPC_THR_HOVER / MOT_THST_HOVER: "configured" (nominal vehicle) or "true" (the truth's).
     hover_param: Literal["configured", "true"] = "configured"
     estimator_error: bool = False  # correlated position/velocity/heading errors (estimator.py)
+    # ArduCopter ARMING_DELAY_SEC: vehicle s after arming with the motors held off (interlock
+    # off, ArduCopter/motors.cpp); None = ARMING_DELAY_DEFAULT_S (2 s; PX4 has none: 0 only).
+    arming_delay_s: float | None = None
     battery_sag_pct_per_min: float = 0.0  # thrust per command lost per armed minute
 
     def __post_init__(self) -> None:
@@ -128,6 +140,11 @@ class EmulatorConfig:
             raise EmulatorError(f"ekf warm-up {w!r} s: need 0 <= s <= 86400")
         if self.hover_param not in ("configured", "true"):
             raise EmulatorError(f"hover param {self.hover_param!r}: expected configured or true")
+        d = self.arming_delay_s
+        if d is not None and not (math.isfinite(d) and 0.0 <= d <= 60.0):
+            raise EmulatorError(f"arming delay {d!r} s: need 0 <= s <= 60")
+        if d and self.autopilot != "ardupilot":
+            raise EmulatorError(f"arming delay {d!r} s: ArduCopter only (PX4 has none)")
         sag = self.battery_sag_pct_per_min
         if not (math.isfinite(sag) and 0.0 <= sag <= 100.0):
             raise EmulatorError(f"battery sag {sag!r} %/min: need 0 <= pct <= 100")
@@ -148,6 +165,12 @@ class EmulatorConfig:
         if self.ekf_warmup_s is not None:
             return self.ekf_warmup_s
         return EKF_WARMUP_DEFAULT_S[self.autopilot]
+
+    def motor_arming_delay_s(self) -> float:
+        """ArduCopter's arming delay (s): the configured one, else the personality's."""
+        if self.arming_delay_s is not None:
+            return self.arming_delay_s
+        return ARMING_DELAY_DEFAULT_S[self.autopilot]
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -288,6 +311,8 @@ class EndpointStats:
     handler_errors: int = 0
     sent_packets: int = 0
     lockstep_steps: int = 0
+    realtime_rebases: int = 0  # real time: stalls longer than REALTIME_REBASE_S (clock held)
+    realtime_max_behind_ns: int = 0  # real time: the largest backlog seen (vehicle ns)
 
 
 def build_truth(config: EmulatorConfig) -> tuple[PlantParams, float, float]:
@@ -381,6 +406,8 @@ class Emulator:
         self._thread: threading.Thread | None = None
         self._process: Any = None  # multiprocessing.Process when serving in a child
         self._stop: Any = threading.Event()  # a multiprocessing.Event in a child process
+        self._stop_reason: str | None = None  # set by request_stop (signal handlers)
+        self._watch_fd: int | None = None  # write end of the child's watch pipe
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._log: TruthLog | None = None  # opened by run(), in the serving process
@@ -411,10 +438,16 @@ class Emulator:
     def start_process(self) -> str:
         """Bind, then serve in a forked child process; returns the bound URL.
 
-        The child has its own interpreter lock, so a lockstep GCS in this process does not
-        contend with the physics for it (`gcs fly --lockstep` with the embedded emulator). The
-        parent's `sim`, `personality` and `stats` stay frozen at the fork: use `start()` when
-        the caller needs the truth state. Linux/macOS only (fork); falls back to `start()`.
+        The child has its own interpreter lock, so a GCS in this process does not contend
+        with the physics for it (`gcs fly` with the embedded emulator). The parent's `sim`,
+        `personality` and `stats` stay frozen at the fork: use `start()` when the caller needs
+        the truth state. Linux/macOS only (fork); falls back to `start()`.
+
+        The child dies with this process (sitl_plant/lifecycle.py: the kernel's parent-death
+        signal where there is one, and a watch pipe), however this process ends: SIGKILL,
+        SIGTERM, SIGHUP or Ctrl-C. It ignores SIGINT and SIGHUP itself (a terminal sends them to
+        the whole process group; the GCS decides how a flight ends and its vehicle keeps
+        flying meanwhile) and treats SIGTERM as `stop()`: its log is finished either way.
         """
         url = self.bind()
         try:
@@ -422,14 +455,38 @@ class Emulator:
         except ValueError:  # pragma: no cover - no fork on this platform
             return self.start()
         self._stop = ctx.Event()
-        self._process = ctx.Process(target=self._serve_child, name="sitl-plant", daemon=True)
-        self._process.start()
+        watch_r, watch_w = os.pipe()
+        parent_pid = os.getpid()
+        self._process = ctx.Process(
+            target=self._serve_child, args=(parent_pid, watch_r, watch_w), name="sitl-plant",
+            daemon=True,
+        )  # fmt: skip
+        try:
+            self._process.start()
+        finally:
+            os.close(watch_r)
+        self._watch_fd = watch_w
         return url
 
-    def _serve_child(self) -> None:
-        # Ctrl-C goes to the whole process group: the GCS decides how a flight ends, and its
-        # vehicle must keep flying meanwhile, so the child ignores SIGINT (stop() ends it).
+    @property
+    def pid(self) -> int | None:
+        """The serving child's process id (None unless started with `start_process`)."""
+        return None if self._process is None else int(self._process.pid)
+
+    def request_stop(self, reason: str = "") -> None:
+        """Ask the serving loop to end at its next poll (at most 50 ms wall), which finishes
+        the log. Safe from a signal handler or any thread (it only sets an attribute)."""
+        self._stop_reason = reason or "stop requested"
+
+    def _stopping(self) -> bool:
+        return self._stop_reason is not None or self._stop.is_set()
+
+    def _serve_child(self, parent_pid: int, watch_r: int, watch_w: int) -> None:
+        os.close(watch_w)  # only the parent may hold the write end (its exit closes it)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, lambda signum, frame: self.request_stop("SIGTERM"))
+        die_with_parent(parent_pid, watch_r, self.request_stop)
         self._serve()
         if self._error is not None:  # pragma: no cover - reported by the exit code
             raise SystemExit(1)
@@ -488,6 +545,9 @@ class Emulator:
                 proc.join(timeout_s)
             if proc.exitcode not in (0, None):
                 self._error = RuntimeError(f"emulator process exited with {proc.exitcode}")
+        if self._watch_fd is not None:
+            fd, self._watch_fd = self._watch_fd, None
+            os.close(fd)
         if self._transport is not None:
             self._transport.close()
             self._transport = None
@@ -506,7 +566,7 @@ class Emulator:
     def _run_lockstep(self) -> None:
         assert self._transport is not None
         last_activity = time.monotonic()
-        while not self._stop.is_set():
+        while not self._stopping():
             chunks = self._transport.poll(0.05)
             for chunk in chunks:
                 self._receive_chunk(chunk)
@@ -522,14 +582,30 @@ class Emulator:
                 self._flush()
 
     def _run_realtime(self) -> None:
+        """Free running: the vehicle clock follows the wall clock (times `speed`).
+
+        After a stall (the host starved this process) the backlog is caught up one control
+        period at a time, reading the link in between, so a setpoint that arrived during the
+        stall acts at the next period instead of after the whole backlog; the vehicle clock
+        keeps to the wall clock, as a real vehicle's does (a client's TIMESYNC mapping stays
+        right). Only a stall longer than REALTIME_REBASE_S (a debugger, a suspended laptop)
+        moves the clock: it resumes from where it stopped, says so in a STATUSTEXT and on
+        stderr, and `stats.realtime_rebases` counts it."""
         assert self._transport is not None
         clock = RealtimeClock(self.config.speed, self.t_ns)
-        while not self._stop.is_set():
+        while not self._stopping():
             target = clock.target_ns()
-            if target - self.t_ns > 500_000_000:  # fell far behind (debugger, overload)
-                clock.rebase(self.t_ns)
+            behind_ns = target - self.t_ns
+            self.stats.realtime_max_behind_ns = max(self.stats.realtime_max_behind_ns, behind_ns)
+            if behind_ns > REALTIME_REBASE_S * 1e9:
+                self._rebase(clock, behind_ns)
                 target = self.t_ns
-            self._advance_to(target)
+            while self.t_ns < target and not self._stopping():
+                self._advance_to(min(target, self.t_ns + CATCH_UP_SLICE_NS))
+                self._flush()
+                if self.t_ns < target:
+                    for chunk in self._transport.poll(0.0):
+                        self._receive_chunk(chunk)
             self._flush()
             nxt = self._next_event_ns()
             wait_s = (clock.wall_ns_for(nxt) - time.monotonic_ns()) * 1e-9
@@ -537,6 +613,13 @@ class Emulator:
                 self._receive_chunk(chunk)
             if self._log is not None:
                 self._log.maybe_flush()
+
+    def _rebase(self, clock: RealtimeClock, behind_ns: int) -> None:
+        self.stats.realtime_rebases += 1
+        clock.rebase(self.t_ns)
+        text = f"emulator {behind_ns / 1e9:.1f} s behind real time: clock held"
+        self.personality.statustext(mavlink.MAV_SEVERITY_WARNING, text)
+        print(text, file=sys.stderr, flush=True)
 
     def _next_event_ns(self) -> int:
         nxt = self.personality.next_event_ns()
@@ -693,6 +776,7 @@ def _startup_params(
         "SIM_HOVER_TRUE": 1.0 if config.hover_param == "true" else 0.0,
         "SIM_BAT_SAG": config.battery_sag_pct_per_min,
         "SIM_EKF_WARMUP": config.warmup_s(),
+        "SIM_MOT_ARM_DLY": config.motor_arming_delay_s(),
         "SIM_GPS": 1.0 if config.gps else 0.0,
         "SIM_EST_ERR": 1.0 if config.estimator_error else 0.0,
     }
@@ -710,15 +794,23 @@ def _shift_cuts(cfg: ImpairmentConfig, start_ns: int) -> ImpairmentConfig:
 
 
 def main_loop(config: EmulatorConfig) -> int:
-    """Run an emulator in the foreground, print the ready line, serve until interrupted."""
+    """Run an emulator in the foreground, print the ready line, serve until stopped.
+
+    SIGTERM, SIGINT (even when a shell started us with it ignored, as in `sitl-plant &`) and
+    SIGHUP (unless ignored: nohup) stop it cleanly: the loop ends and `--log` is finished with
+    its MCAP summary and index. Exit status 0."""
     emulator = Emulator(config)
     emulator.bind()
     print(emulator.ready_line(), flush=True)
-    try:
-        emulator.run()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        emulator.stop()
+    with StopSignals(emulator.request_stop) as signals:
+        try:
+            emulator.run()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            emulator.stop()
+    if signals.received is not None:
+        log = f"; log {config.log_path} closed" if config.log_path is not None else ""
+        print(f"sitl-plant: stopped by {signals.received}{log}", file=sys.stderr)
     sys.stdout.flush()
     return 0
