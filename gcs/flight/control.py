@@ -116,6 +116,10 @@ class ControlMixin:
         self.ref.start(now)
         self.release_t_s = now
         if self.sup.ground_start:
+            st = self.port.tel.state
+            if st is not None:
+                self.ref.lift_start_to(float(st.pos_ned_m[2]))
+                self.log.planned_path(self.port.link_now_ns(), self.ref.planned_path_ned_m())
             self.law_state = self.law.initial_state()
 
     def start_touchdown(self) -> None:

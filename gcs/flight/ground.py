@@ -14,13 +14,19 @@ hover) until the autopilot stops reporting landed (ArduCopter clears `land_compl
 its motors reach THROTTLE_UNLIMITED; PX4's land detector once the thrust leaves idle) and at
 least SPOOL_MIN_S; "ramp" raises the thrust from there, fast to RAMP_KNEE hover thrusts, then at
 RAMP_PER_S hover thrusts per second (up to a ceiling), until lift-off is observed: the estimate
-has risen LIFTOFF_RISE_M above where the ramp began AND climbs faster than LIFTOFF_CLIMB_M_S.
-The climb-rate condition is what makes it robust to a drifting estimate (PX4 SIH's landed drift
-is ~0.3 m over ~10 s: a few cm/s); the rise condition to velocity noise. With the thrust ramping
+climbs LIFTOFF_CLIMB_M_S faster than its drift AND has risen LIFTOFF_RISE_M more than the drift
+explains. The drift: PX4's EKF2 in ground effect drops the baro's corrections, so with the
+motors spinning on the ground the reported height climbs at 0.1-0.2 m/s while the vehicle sits
+(docs/emulator.md "Estimator"), as fast as a real lift-off's first climb. On the ground the
+estimate's climb is drift only, and a drift does not accelerate the way a lift-off does, so
+the baseline is the lowest (smoothed, DRIFT_SMOOTH_S) climb rate since the ramp began, at
+`base_t_s`, clamped at 0 (a downward drift is corrected, not a baseline), and the rise is
+counted from the estimate there minus the baseline's drift since. The rise condition makes it
+robust to velocity noise. With the thrust ramping
 at rate r past the hover thrust at time t_h, the vehicle rises h = g r tau^3 / (6 T_h) with
 climb rate v = g r tau^2 / (2 T_h), tau = t - t_h, so tau = 3 h / v whatever T_h: the thrust at
 t - tau is the lift-off (hover) thrust measured by the ramp, the seed of the hover-thrust
-estimator (gcs/flight/hover.py).
+estimator (gcs/flight/hover.py), which gates it against the parameter.
 
 Touchdown (`Touchdown`): "descend" keeps the law flying, on a reference that leaves the
 trajectory's end point downwards at DESCENT_M_S (the trajectory ends on the ground as the
@@ -55,7 +61,8 @@ CEILING_FACTOR = 1.7  # the ramp stops at this many hover thrusts (and at CEILIN
 CEILING_NORM = 0.95
 CEILING_HOLD_S = 2.0  # vehicle s at the ceiling without lift-off: give up
 LIFTOFF_RISE_M = 0.05
-LIFTOFF_CLIMB_M_S = 0.15
+LIFTOFF_CLIMB_M_S = 0.15  # above the drift baseline
+DRIFT_SMOOTH_S = 0.15  # vehicle s: time constant of the climb rate the baseline takes
 # touchdown
 DESCENT_M_S = 0.3
 CONTACT_BELOW_M = 0.1
@@ -90,6 +97,13 @@ class Liftoff:
     hover_seed_norm: float
     ground_down_m: float  # the estimate's down where the ramp began
     ceiling_since_s: float | None = None
+    # the drift baseline: the smoothed climb rate, its lowest value since the ramp began,
+    # and the estimate's time and down there
+    climb_smooth_m_s: float = math.nan
+    base_climb_m_s: float = math.inf
+    base_t_s: float = math.nan
+    base_down_m: float = math.nan
+    last_t_s: float = math.nan
 
     @property
     def spool_norm(self) -> float:
@@ -143,8 +157,10 @@ def liftoff_step(lo: Liftoff, obs: GroundObservation) -> LiftoffStep:
         else:
             return LiftoffStep(lo, lo.spool_norm)
     thrust = lo.thrust_at(t)
-    rise = lo.ground_down_m - obs.down_m
-    climb = -obs.vd_m_s
+    lo = _track_drift(lo, obs)
+    drift_m_s = max(lo.base_climb_m_s, 0.0)
+    climb = -obs.vd_m_s - drift_m_s
+    rise = lo.base_down_m - obs.down_m - drift_m_s * (t - lo.base_t_s)
     if rise >= LIFTOFF_RISE_M and climb >= LIFTOFF_CLIMB_M_S:
         tau = min(3.0 * rise / climb, t - lo.stage_t0_s)
         return LiftoffStep(lo, thrust, True, lo.thrust_at(t - tau))
@@ -156,6 +172,22 @@ def liftoff_step(lo: Liftoff, obs: GroundObservation) -> LiftoffStep:
                 f"no lift-off at thrust {thrust:.2f} ({CEILING_FACTOR:g} x the hover thrust "
                 f"{lo.hover_seed_norm:.2f}), risen {rise:.2f} m"))  # fmt: skip
     return LiftoffStep(lo, thrust)
+
+
+def _track_drift(lo: Liftoff, obs: GroundObservation) -> Liftoff:
+    """Update the drift baseline with one observation (see the module docstring)."""
+    climb = -obs.vd_m_s
+    if math.isnan(lo.climb_smooth_m_s):
+        smooth = climb
+    else:
+        dt = max(obs.t_s - lo.last_t_s, 0.0)
+        smooth = lo.climb_smooth_m_s + (1.0 - math.exp(-dt / DRIFT_SMOOTH_S)) * (
+            climb - lo.climb_smooth_m_s
+        )
+    lo = replace(lo, climb_smooth_m_s=smooth, last_t_s=obs.t_s)
+    if smooth < lo.base_climb_m_s:
+        lo = replace(lo, base_climb_m_s=smooth, base_t_s=obs.t_s, base_down_m=obs.down_m)
+    return lo
 
 
 @dataclass(frozen=True)

@@ -84,9 +84,13 @@ def hover_seed(param_norm: float) -> HoverEstimate:
 
 
 def fuse_direct(est: HoverEstimate, measured_norm: float, sd: float = LIFTOFF_SD) -> HoverEstimate:
-    """A direct measurement of the hover thrust (the lift-off thrust)."""
+    """A direct measurement of the hover thrust (the lift-off thrust), gated at GATE_SIGMA
+    (a lift-off observed late or early, e.g. on a drifting estimate, is not used)."""
     if not math.isfinite(measured_norm) or not MIN_NORM < measured_norm < MAX_NORM:
         return est
+    innov = measured_norm - est.hover_norm
+    if innov * innov > GATE_SIGMA**2 * (est.var + sd * sd):
+        return replace(est, rejected=est.rejected + 1)
     k = est.var / (est.var + sd * sd)
     h = _constrain(est, est.hover_norm + k * (measured_norm - est.hover_norm))
     return replace(est, hover_norm=h, var=(1.0 - k) * est.var, updates=est.updates + 1)

@@ -95,6 +95,23 @@ class FlightReference:
     def start(self, t_vehicle_s: float) -> None:
         self.track_t0_s = t_vehicle_s
 
+    def lift_start_to(self, down_m: float) -> None:
+        """At a lift-off's release: move the placed trajectory vertically so it starts at the
+        estimate's `down_m` (origin "takeoff" only). The vehicle is then just off the ground,
+        but the estimate may have drifted while it sat (PX4 EKF2 in ground effect climbs
+        0.1-0.3 m, docs/emulator.md): a reference left at the ground as estimated before the
+        ramp would push the vehicle back into the ground. The end point moves with it; the
+        touchdown phase finds the real ground below it."""
+        if self.mission.origin == "absolute" or self.climb_m > 0.0:
+            return
+        traj = self.trajectory
+        start_down = float(traj.sample(traj.t0_s).pos_ned_m[2] + self.origin_ned_m[2])
+        self.origin_ned_m = self.origin_ned_m + np.array([0.0, 0.0, down_m - start_down])
+        if self._hold is not None:
+            pos = self._hold.pos_ned_m.copy()
+            pos[2] = down_m
+            self._hold = replace(self._hold, pos_ned_m=pos)
+
     def elapsed_s(self, t_vehicle_s: float) -> float:
         """Vehicle seconds since tracking began."""
         return t_vehicle_s - self.track_t0_s

@@ -36,6 +36,11 @@ if TYPE_CHECKING:
 
 STATE_SOURCE_ODOMETRY = "ODOMETRY"
 STATE_SOURCE_PAIR = "LOCAL_POSITION_NED+ATTITUDE_QUATERNION"
+STATUSTEXT_KEEP = 100  # the newest STATUSTEXTs kept (the list is trimmed at twice this)
+# vehicle s: a state stamped this much before the newest is a new clock (a reboot restarts the
+# vehicle clock near 0; a stray far-future stamp would otherwise hide every later state), not
+# a reordered frame (those are late by a few link latencies)
+CLOCK_RESTART_S = 5.0
 
 
 def truth_from_debug_array(msg: Any) -> VehicleState | None:
@@ -104,6 +109,8 @@ class VehicleStatus:
                 int(getattr(msg, "chunk_seq", 0) or 0),
             )  # fmt: skip
             self.statustexts.extend(text for text, _ in texts)
+            if len(self.statustexts) > 2 * STATUSTEXT_KEEP:  # bounded, trimmed in place
+                del self.statustexts[:-STATUSTEXT_KEEP]
             return texts
         if t == "GLOBAL_POSITION_INT":
             if msg.lat != 0 or msg.lon != 0 or msg.alt != 0:
@@ -209,9 +216,15 @@ class TelemetryTracker:
             return self.landed_state == MAV_LANDED_STATE_ON_GROUND
         return None
 
+    def _is_stale(self, t_s: float) -> bool:
+        """A duplicate or reordered state (keep the newest); a stamp more than
+        CLOCK_RESTART_S before the newest is a restarted vehicle clock and is taken."""
+        newest = self.state
+        return newest is not None and newest.t_s - CLOCK_RESTART_S <= t_s <= newest.t_s
+
     def _set(self, state: VehicleState, source: str) -> None:
-        if self.state is not None and state.t_s <= self.state.t_s:
-            return  # duplicate or reordered: keep the newest
+        if self._is_stale(state.t_s):
+            return
         self.state = state
         self.state_local_ns = self.link.now_ns()
         self.source = source
@@ -240,7 +253,7 @@ class TelemetryTracker:
         if m.child_frame_id in (MAV_FRAME_BODY_FRD, MAV_FRAME_BODY_NED):
             vel = quat_rotate(q, vel)  # PX4 sends the velocity in body axes
         t_s = m.time_usec * 1e-6
-        if self.state is not None and t_s <= self.state.t_s:
+        if self._is_stale(t_s):
             return  # duplicate or reordered: keep the newest (what `_set` would decide)
         state = VehicleState(
             t_s=t_s,

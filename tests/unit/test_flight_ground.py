@@ -97,6 +97,18 @@ def test_a_drifting_height_estimate_does_not_fake_a_liftoff() -> None:
     assert not step.lifted_off and "no lift-off" in step.failure
 
 
+@pytest.mark.parametrize("drift_m_s", [0.12, 0.22])
+def test_a_ground_effect_drift_as_fast_as_a_climb_is_not_a_liftoff(drift_m_s: float) -> None:
+    """PX4 EKF2 in ground effect (docs/emulator.md "Estimator"): with the motors spinning on the
+    ground the reported height climbs at 0.12-0.22 m/s while the vehicle sits. The lift-off is
+    the real one, measured at the true hover thrust."""
+    v = GroundVehicle(hover_norm=0.5, drift_m_s=drift_m_s, landed_state=False)
+    step, _ = lift(v, seed=0.5)
+    assert step.lifted_off
+    assert -v.down_m > 0.0  # the truth has left the ground
+    assert step.liftoff_thrust_norm == pytest.approx(0.5, rel=0.08)
+
+
 def test_without_a_landed_state_the_ramp_starts_after_the_minimum_spool() -> None:
     v = GroundVehicle(landed_state=False)
     step, thrusts = lift(v, seed=0.5)

@@ -51,7 +51,7 @@ def test_genuine_odometry_after_10k_hostile_frames_updates_the_state() -> None:
     rng = random.Random(5)
     while target.frames < 10_000:
         target.one_input(rng.randbytes(1024))
-    target.side.forget_state()  # whatever hostile frames left (see the latch xfail below)
+    target.side.forget_state()  # whatever hostile frames left
     t_us = target.profile.genuine_clock_us + 5_000_000
     for _ in range(12):  # a pending partial frame may swallow the first few
         target.side.feed(_odometry(t_us, (3.0, -4.0, -5.0)))
@@ -76,26 +76,14 @@ def test_hostile_frames_from_other_systems_are_ignored() -> None:
     assert side.state() == (1.0, (1.0, 2.0, 3.0))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gcs/link/telemetry.py TelemetryTracker keeps the newest state by the message's own "
-    "time_usec: one ODOMETRY from the vehicle's ids with a far-future stamp makes it drop every "
-    "genuine one after it (a vehicle reboot, whose clock restarts near 0, does the same)",
-)
 def test_far_future_odometry_does_not_latch_the_tracker() -> None:
     side = gcs_link_adapter("px4", _heartbeat())
     side.feed(_odometry(10_000_000, (0.0, 0.0, -1.0)))
     side.feed(_odometry(2**64 - 1, (9.0, 9.0, 9.0)))  # well-formed, finite, unit quaternion
-    side.feed(_odometry(10_020_000, (0.1, 0.0, -1.0)))
-    assert side.state() == (10.02, (0.1, 0.0, -1.0))
+    side.feed(_odometry(10_020_000, (0.5, 0.0, -1.0)))  # 0.5: exact in ODOMETRY's float32
+    assert side.state() == (10.02, (0.5, 0.0, -1.0))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gcs/link/telemetry.py TelemetryTracker.statustexts is a list that grows with every "
-    "STATUSTEXT for the whole flight: a vehicle (or anyone on the link) sending them fast grows "
-    "the ground station's memory without bound",
-)
 def test_statustext_history_is_bounded() -> None:
     side = gcs_link_adapter("px4", _heartbeat())
     tracker = side.objects["tracker"]
