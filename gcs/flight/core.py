@@ -32,7 +32,6 @@ from gcs.flight.config import (
     ARM_TIMEOUT_WALL_S,
     DISARM_HEARTBEAT_LAG_S,
     DISARM_RETRY_S,
-    EKF_ORIGIN_RESEND_S,
     HANDOVER_TIMEOUT_S,
     LAND_TIMEOUT_S,
     MODE_TIMEOUT_S,
@@ -45,7 +44,12 @@ from gcs.flight.config import (
 )
 from gcs.flight.control import ControlMixin
 from gcs.flight.ports import CommandStatus, VehiclePort
-from gcs.flight.preflight import apply_param_changes, position_missing, waiting_text
+from gcs.flight.preflight import (
+    PreflightMixin,
+    apply_param_changes,
+    position_missing,
+    waiting_text,
+)
 from gcs.flight.reference import FlightReference
 from gcs.flight.result import FlightResult, FlightStats, build_result
 from gcs.flight.status import StatusLine, status_line
@@ -76,7 +80,7 @@ from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 
 
-class FlightCore(ControlMixin):
+class FlightCore(ControlMixin, PreflightMixin):
     """Runs one flight through `port`, logging everything to `log`."""
 
     def __init__(self, port: VehiclePort, law: ControlLaw, model: ControllerModel,
@@ -108,6 +112,7 @@ class FlightCore(ControlMixin):
         self.wait_note = ""  # the status line's text while the preflight waits
         self._last_note = ("", -math.inf)
         self._origin_sent_link_ns: int | None = None
+        self._hold_sent_link_ns: int | None = None
         self.ticks = 0
         self._interrupts = InterruptCounter()
         self._handover_mode: Mode | None = None
@@ -438,6 +443,8 @@ class FlightCore(ControlMixin):
         if not missing and alt > 0.0:
             missing = port.missing_for_takeoff(alt)
         if not missing:
+            missing = self._arming_mode_missing()
+        if not missing:
             self.wait_note = ""
             self._choose_offboard_mode(view.gps_present)
             checks.require_feasible(self.cfg.feasibility, self.model.name)
@@ -455,21 +462,6 @@ class FlightCore(ControlMixin):
         if waited_s > limit or self._wall_in_phase_s() > limit:
             self.feed(Abort(AbortReason.NOT_READY,
                             f"no position estimate after {limit:g} s: {missing}"))  # fmt: skip
-
-    def _send_ekf_origin(self) -> None:
-        """--ekf-origin: SET_GPS_GLOBAL_ORIGIN every EKF_ORIGIN_RESEND_S (link clock) until
-        the vehicle confirms an origin (its EKF ignores one before its attitude is aligned)."""
-        origin = self.cfg.ekf_origin
-        if origin is None or self.port.estimator_view().origin_known:
-            return
-        now = self.port.link_now_ns()
-        last = self._origin_sent_link_ns
-        if last is None or now - last >= EKF_ORIGIN_RESEND_S * 1e9:
-            self._origin_sent_link_ns = now
-            self.port.send_ekf_origin(*origin)
-            if last is None:
-                self.event("info", f"SET_GPS_GLOBAL_ORIGIN {origin[0]:.7f}, {origin[1]:.7f}, "
-                                   f"{origin[2]:.1f} m (--ekf-origin)")  # fmt: skip
 
     def _choose_offboard_mode(self, gps_present: bool | None) -> None:
         """A vehicle without GPS flies the autopilot's no-GPS offboard mode (ArduCopter

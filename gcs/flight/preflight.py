@@ -2,24 +2,33 @@
 "waiting for the position estimate: ..." status line and events), and the parameters gcs needs
 set (GUID_OPTIONS, ATC_ANGLE_BOOST: set with --yes, else one refusal naming them all).
 
-`position_missing` is pure (an `EstimatorView` in, a text out); `apply_param_changes` talks to
-the vehicle through the port.
+`position_missing` is pure (an `EstimatorView` in, a text out); `apply_param_changes` and the
+`PreflightMixin` steps of `FlightCore` (the EKF origin, the arming mode) talk to the vehicle
+through the port.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
+from gcs.autopilot import AutopilotKind, Mode
 from gcs.errors import UserError
+from gcs.flight.config import EKF_ORIGIN_RESEND_S
 from gcs.link.mavlink_ids import GPS_FIX_TYPE_3D_FIX, GPS_FIX_TYPE_NO_GPS
 from gcs.link.telemetry import EstimatorView
 
 if TYPE_CHECKING:
     from gcs.autopilot import AutopilotFacts
+    from gcs.flight.config import FlightConfig
     from gcs.flight.ports import VehiclePort
 
 WAITING_PREFIX = "waiting for the position estimate"
+# PX4 modes a vehicle cannot arm in from a GCS (`HealthAndArmingChecks/checks/modeCheck.cpp`:
+# RTL and LAND "not suitable for arming"; `offboardCheck.cpp`: OFFBOARD without a setpoint
+# stream). A previous flight leaves the vehicle in OFFBOARD (or LAND after an abort).
+PX4_NO_ARM_MODES = frozenset({Mode.OFFBOARD, Mode.LAND, Mode.RTL})
+MODE_RESEND_S = 1.0  # link clock: the HOLD request again until the vehicle is in it
 
 
 def position_missing(view: EstimatorView, needs_global: bool, origin_sent: bool) -> str:
@@ -87,3 +96,46 @@ def apply_param_changes(
     left = facts.required_changes(params, attitude_law)
     if left:
         raise UserError(f"{kind} kept {left[0].name}={left[0].current:g}: not accepted")
+
+
+class PreflightMixin:
+    """The preflight's steps that talk to the vehicle (a mixin of `FlightCore`)."""
+
+    port: VehiclePort
+    cfg: FlightConfig
+    kind: AutopilotKind | None
+    _origin_sent_link_ns: int | None
+    _hold_sent_link_ns: int | None
+
+    def event(self, level: Any, text: str) -> None: ...
+
+    def _send_ekf_origin(self) -> None:
+        """--ekf-origin: SET_GPS_GLOBAL_ORIGIN every EKF_ORIGIN_RESEND_S (link clock) until
+        the vehicle confirms an origin (its EKF ignores one before its attitude is aligned)."""
+        origin = self.cfg.ekf_origin
+        if origin is None or self.port.estimator_view().origin_known:
+            return
+        now = self.port.link_now_ns()
+        last = self._origin_sent_link_ns
+        if last is None or now - last >= EKF_ORIGIN_RESEND_S * 1e9:
+            self._origin_sent_link_ns = now
+            self.port.send_ekf_origin(*origin)
+            if last is None:
+                self.event("info", f"SET_GPS_GLOBAL_ORIGIN {origin[0]:.7f}, {origin[1]:.7f}, "
+                                   f"{origin[2]:.1f} m (--ekf-origin)")  # fmt: skip
+
+    def _arming_mode_missing(self) -> str:
+        """PX4 in a mode it refuses to arm in (PX4_NO_ARM_MODES, e.g. OFFBOARD after a previous
+        flight): request HOLD (every MODE_RESEND_S, link clock) and say so until it is in it."""
+        tel = self.port.tel
+        if self.kind is not AutopilotKind.PX4 or tel.mode not in PX4_NO_ARM_MODES:
+            return ""
+        now = self.port.link_now_ns()
+        last = self._hold_sent_link_ns
+        if last is None or now - last >= MODE_RESEND_S * 1e9:
+            self._hold_sent_link_ns = now
+            self.port.request_mode(Mode.HOLD)
+            if last is None:
+                self.event("info", f"the vehicle is in {tel.mode_name}, where PX4 does not arm: "
+                                   "requesting HOLD")  # fmt: skip
+        return f"switching from {tel.mode_name} to HOLD to arm"

@@ -2,8 +2,9 @@
 the hardened emulator in lockstep (issue 10), one test per failure of issue 12.
 
 Each test states what a user of a real vehicle needs (the flight completes, a refusal is clear)
-and is marked strict-xfail until the fix lands in the flight core (issue 12): an unexpected pass
-fails the suite, so a test is flipped exactly when its failure is fixed.
+and was marked strict-xfail until its fix landed in the flight core (issue 12); those still
+marked (items 8 and 10) fail today: an unexpected pass fails the suite, so a test is flipped
+exactly when its failure is fixed.
 
 `Flight(hardened=True, ...)` runs the emulator with its realistic defaults: vehicle clock at a
 random uptime (minutes to hours), estimator warm-up, hover parameter configured (not the truth),
@@ -58,7 +59,6 @@ def assert_completed_and_down(f: Flight, code: int, s: dict[str, Any] | None) ->
 
 
 # ------------------------------------------------------------------ 1, 2: preflight and clocks
-@issue12(1, "PREFLIGHT timed from vehicle time 0: aborts at once on a vehicle up for minutes")
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_vehicle_up_for_minutes_with_position_still_coming(
     autopilot: str, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -70,7 +70,6 @@ def test_vehicle_up_for_minutes_with_position_still_coming(
     assert_completed_and_down(f, code, s)
 
 
-@issue12(2, "preflight waits only 10 s for a position; ArduCopter's EKF needs ~40 s in SITL")
 def test_ardupilot_ekf_warm_up_of_40_s_is_waited_for(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -81,7 +80,6 @@ def test_ardupilot_ekf_warm_up_of_40_s_is_waited_for(
     assert "waiting for the position estimate" in events
 
 
-@issue12(2, "no --preflight-timeout; a vehicle that never gets a position must exit 3, named")
 def test_position_that_never_comes_exits_3_with_the_reason(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -92,7 +90,6 @@ def test_position_that_never_comes_exits_3_with_the_reason(
     assert not f.emulator.personality.armed
 
 
-@issue12(2, "motion capture, no GPS: --ekf-origin sends SET_GPS_GLOBAL_ORIGIN, GUIDED_NOGPS")
 def test_no_gps_flies_with_an_ekf_origin_in_guided_nogps(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -105,7 +102,6 @@ def test_no_gps_flies_with_an_ekf_origin_in_guided_nogps(
 
 
 # ------------------------------------------------------------------ 3: ground start, touchdown
-@issue12(3, "ground start on ArduCopter: the reference lifts away during spool-up, abort at 1 m")
 @pytest.mark.parametrize("law", ["smc2", "se3"])
 def test_ardupilot_paper_mission_from_the_ground(
     law: str, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -121,7 +117,6 @@ def test_ardupilot_paper_mission_from_the_ground(
     assert np.allclose(np.asarray(f.emulator.sim.truth.pos_ned_m)[:2], [2.0, -8.0], atol=0.2)
 
 
-@issue12(3, "ground start on PX4: a drifting estimate makes the law tilt the landed vehicle")
 @pytest.mark.parametrize("seed", range(5))
 def test_px4_paper_mission_from_the_ground_with_estimator_drift(
     seed: int, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -134,7 +129,6 @@ def test_px4_paper_mission_from_the_ground_with_estimator_drift(
 
 
 # ------------------------------------------------------------------ 4: ArduCopter angle boost
-@issue12(4, "ATC_ANGLE_BOOST=1 divides the thrust by cos(lean): not required off nor compensated")
 def test_ardupilot_angle_boost_is_refused_without_yes(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -144,7 +138,6 @@ def test_ardupilot_angle_boost_is_refused_without_yes(
     assert not f.emulator.personality.armed
 
 
-@issue12(4, "ATC_ANGLE_BOOST=1 divides the thrust by cos(lean): not required off nor compensated")
 def test_ardupilot_angle_boost_set_off_with_yes(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -156,7 +149,6 @@ def test_ardupilot_angle_boost_set_off_with_yes(
 
 
 # ------------------------------------------------------------------ 5: flights back to back
-@issue12(5, "a second flight is refused: the fence is centred on the EKF origin, not the mission")
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_three_missions_back_to_back(
     autopilot: str, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -187,7 +179,6 @@ def test_baselines_fly_the_paper_mission_from_the_ground(
 
 
 # ------------------------------------------------------------------ 9: hover thrust
-@issue12(9, "the thrust map trusts one read of the hover parameter; no online hover estimate")
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_hover_thrust_estimated_in_flight_when_the_parameter_is_nominal(
     autopilot: str, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]

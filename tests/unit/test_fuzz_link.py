@@ -9,7 +9,6 @@ from __future__ import annotations
 import random
 from pathlib import Path
 
-import pytest
 from pymavlink.dialects.v20 import ardupilotmega
 
 from fuzz.engine import Budget, run_random
