@@ -29,13 +29,15 @@ def free_udp_port() -> int:
 class Flight:
     """A lockstep emulator on a free port and a `gcs fly` run against it.
 
-    `hardened=False` (today's gcs) pins `sitl_plant.endpoint.LENIENT_SETTINGS` (vehicle clock at
-    0, estimator ready at start, hover parameter = the truth's) unless the test sets them;
-    `hardened=True` flies the emulator's defaults, as hard as the real autopilots (issue 10).
+    By default (`hardened=True`) it flies the emulator's defaults, as hard as the real
+    autopilots (issue 10): vehicle clock at a random uptime (drawn from the seed), estimator
+    warm-up, hover parameter configured (not the truth). `hardened=False` pins
+    `sitl_plant.endpoint.LENIENT_SETTINGS` (vehicle clock at 0, estimator ready at start, hover
+    parameter = the truth's) unless the test sets them: only where a test needs it, saying why.
     """
 
     def __init__(
-        self, autopilot: str = "px4", rate: float = 100.0, *, hardened: bool = False,
+        self, autopilot: str = "px4", rate: float = 100.0, *, hardened: bool = True,
         **config: Any,
     ) -> None:  # fmt: skip
         self.rate = rate

@@ -3,7 +3,7 @@ the hardened emulator in lockstep (issue 10), one test per failure of issue 12.
 
 Each test states what a user of a real vehicle needs (the flight completes, a refusal is clear)
 and was marked strict-xfail until its fix landed in the flight core (issue 12); those still
-marked (items 8 and 10) fail today: an unexpected pass fails the suite, so a test is flipped
+marked (item 10) fail today: an unexpected pass fails the suite, so a test is flipped
 exactly when its failure is fixed.
 
 `Flight(hardened=True, ...)` runs the emulator with its realistic defaults: vehicle clock at a
@@ -166,7 +166,6 @@ def test_three_missions_back_to_back(
 
 
 # ------------------------------------------------------------------ 8: baselines
-@issue12(8, "baselines not tuned by one rule: pid aborts at 1 m on PX4 SIH, se3 scatters")
 @pytest.mark.parametrize("law", ["pid", "se3"])
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_baselines_fly_the_paper_mission_from_the_ground(
