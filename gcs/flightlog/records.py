@@ -161,3 +161,30 @@ def step_from_json(d: Any) -> ControllerStepRecord:
         diagnostics=_build(LawDiagnostics, DIAGNOSTICS_FIELDS, d.get("diagnostics")),
         **scalars,
     )
+
+
+def display_slot(due_ns: int | None, t_ns: int, period_ns: int) -> tuple[bool, int]:
+    """Decimation on a grid (link-clock ns): whether a sample at `t_ns` is kept, and when the
+    next is due. The slot after a kept one is one period after the slot, not after the sample,
+    so samples jittered around twice the display rate still give the display rate; a clock
+    that jumped back restarts the grid."""
+    if period_ns <= 0:
+        return True, t_ns
+    if due_ns is not None and 0 < due_ns - t_ns <= period_ns:
+        return False, due_ns
+    on_grid = due_ns is not None and 0 <= t_ns - due_ns < period_ns
+    return True, (due_ns + period_ns if on_grid and due_ns is not None else t_ns + period_ns)
+
+
+def truth_record(state: VehicleState, ref_pos_ned_m: Any, phase: str) -> JsonDict:
+    """The /vehicle/truth record: the emulator's true state (vehicle time) and the reference
+    position at its time, with their distance."""
+    pos = [float(v) for v in state.pos_ned_m]
+    ref = [float(v) for v in ref_pos_ned_m]
+    return {
+        "t_vehicle_s": float(state.t_s), "phase": phase, "pos_ned_m": pos,
+        "vel_ned_m_s": [float(v) for v in state.vel_ned_m_s],
+        "q_ned_frd": [float(v) for v in state.q_ned_frd],
+        "omega_frd_rad_s": [float(v) for v in state.omega_frd_rad_s],
+        "ref_pos_ned_m": ref, "pos_err_m": math.dist(pos, ref),
+    }  # fmt: skip

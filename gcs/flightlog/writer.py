@@ -35,7 +35,7 @@ from mcap.writer import CompressionType, Writer
 
 from gcs import __version__
 from gcs.flightlog import schemas as sch
-from gcs.flightlog.records import ControllerStepRecord, step_to_json
+from gcs.flightlog.records import ControllerStepRecord, display_slot, step_to_json, truth_record
 from gcs.flightlog.sink import FileSink, cut_to, warning_chunk
 
 Compression = Literal["zstd", "lz4", "none"]
@@ -238,40 +238,29 @@ class FlightLogWriter:
         self._put((_STEP, t_ns, record))
 
     def _display_due(self, channel: str, t_ns: int) -> bool:
-        """Decimation to `display_rate_hz` on a grid: a sample is kept when the next slot is
-        due, and the slot after it is one period later (not one period after the sample), so
-        jittered samples at twice the display rate still give the display rate."""
-        period = self._display_period_ns
-        if period <= 0:
-            return True
-        due = self._due_ns.get(channel)
-        if due is not None and 0 < due - t_ns <= period:
-            return False  # not yet due (a clock that jumped back restarts the grid)
-        on_grid = due is not None and 0 <= t_ns - due < period
-        self._due_ns[channel] = due + period if on_grid and due is not None else t_ns + period
-        return True
+        """Decimation to `display_rate_hz` on a grid (records.display_slot)."""
+        keep, self._due_ns[channel] = display_slot(
+            self._due_ns.get(channel), t_ns, self._display_period_ns
+        )
+        return keep
 
     def vehicle_pose(self, t_ns: int, pos_ned_m: Any, q_ned_frd: Any) -> None:
-        """Vehicle pose: a /tf transform ned -> base_frd and a /vehicle/pose PoseInFrame.
-
-        Decimated to `display_rate_hz` (the controller-step records keep the full-rate state).
-        """
-        if not self._display_due("pose", t_ns):
-            return
-        self._put((_POSE, t_ns, np.array(pos_ned_m, dtype=float), np.array(q_ned_frd, dtype=float)))
+        """Vehicle pose: a /tf transform ned -> base_frd and a /vehicle/pose PoseInFrame,
+        decimated to `display_rate_hz` (the controller-step records keep the full-rate state)."""
+        if self._display_due("pose", t_ns):
+            self._put((_POSE, t_ns, np.array(pos_ned_m, dtype=float),
+                       np.array(q_ned_frd, dtype=float)))  # fmt: skip
 
     def truth_pose(self, t_ns: int, pos_ned_m: Any, q_ned_frd: Any) -> None:
         """The emulator's true pose as a /vehicle/truth_pose PoseInFrame (decimated)."""
-        if not self._display_due("truth_pose", t_ns):
-            return
-        self._put((_TRUTH_POSE, t_ns, np.array(pos_ned_m, dtype=float),
-                   np.array(q_ned_frd, dtype=float)))  # fmt: skip
+        if self._display_due("truth_pose", t_ns):
+            self._put((_TRUTH_POSE, t_ns, np.array(pos_ned_m, dtype=float),
+                       np.array(q_ned_frd, dtype=float)))  # fmt: skip
 
     def reference_point(self, t_ns: int, pos_ned_m: Any) -> None:
         """The reference position now, as a sphere in a foxglove.SceneUpdate (decimated)."""
-        if not self._display_due("reference", t_ns):
-            return
-        self._put((_REF, t_ns, np.array(pos_ned_m, dtype=float)))
+        if self._display_due("reference", t_ns):
+            self._put((_REF, t_ns, np.array(pos_ned_m, dtype=float)))
 
     def ground_step(self, t_ns: int, record: Mapping[str, Any]) -> None:
         """A setpoint of the core's own next to the ground (/controller/ground)."""
@@ -280,16 +269,8 @@ class FlightLogWriter:
     def truth(self, t_ns: int, state: Any, ref_pos_ned_m: Any, phase: str) -> None:
         """The emulator's true state while tracking, with the reference position at its time
         (/vehicle/truth: what `gcs replay` scores the truth error from)."""
-        pos = [float(v) for v in state.pos_ned_m]
-        ref = [float(v) for v in ref_pos_ned_m]
-        record = {
-            "t_vehicle_s": float(state.t_s), "phase": phase, "pos_ned_m": pos,
-            "vel_ned_m_s": [float(v) for v in state.vel_ned_m_s],
-            "q_ned_frd": [float(v) for v in state.q_ned_frd],
-            "omega_frd_rad_s": [float(v) for v in state.omega_frd_rad_s],
-            "ref_pos_ned_m": ref, "pos_err_m": math.dist(pos, ref),
-        }  # fmt: skip
-        self._put((_JSON, sch.TOPIC_TRUTH, "flatsmc.TruthState", t_ns, record))
+        rec = truth_record(state, ref_pos_ned_m, phase)
+        self._put((_JSON, sch.TOPIC_TRUTH, "flatsmc.TruthState", t_ns, rec))
 
     def planned_path(self, t_ns: int, points_ned_m: Any) -> None:
         """The whole planned path, as a line strip in a foxglove.SceneUpdate."""
@@ -577,9 +558,8 @@ class FlightLogWriter:
         self._emit(self._channel(topic, schema_name, lambda: schema), t_ns, obj)
 
     def _do_truth_pose(self, t_ns: int, pos: Any, q: Any) -> None:
-        cid = self._channel(
-            sch.TOPIC_TRUTH_POSE, "foxglove.PoseInFrame", lambda: sch.POSE_IN_FRAME_SCHEMA
-        )
+        schema = sch.POSE_IN_FRAME_SCHEMA
+        cid = self._channel(sch.TOPIC_TRUTH_POSE, "foxglove.PoseInFrame", lambda: schema)
         self._emit(cid, t_ns, {
             "timestamp": _stamp(t_ns), "frame_id": sch.FRAME_NED,
             "pose": {"position": _xyz(pos), "orientation": _quat_xyzw(q)},
