@@ -240,18 +240,13 @@ def summarize(log: LogReadResult) -> dict[str, Any]:
                     failsafes.append(item)
 
     if not phases and step_phase:  # no /phase channel: phase changes seen in the steps
-        last = None
-        for t, ph in zip(steps_t, step_phase, strict=True):
-            if ph != last:
-                phases.append((t, ph))
-                last = ph
+        phases = [(t, ph) for i, (t, ph) in enumerate(zip(steps_t, step_phase, strict=True))
+                  if i == 0 or ph != step_phase[i - 1]]  # fmt: skip
     t_end = log.t_end_ns or t0
-    phase_rows = []
-    for i, (t, ph) in enumerate(phases):
-        end = phases[i + 1][0] if i + 1 < len(phases) else t_end
-        phase_rows.append(
-            {"phase": ph, "start_s": rel(t), "end_s": rel(end), "duration_s": (end - t) * 1e-9}
-        )
+    phase_rows = [
+        {"phase": ph, "start_s": rel(t), "end_s": rel(end), "duration_s": (end - t) * 1e-9}
+        for (t, ph), end in zip(phases, [t for t, _ in phases[1:]] + [t_end], strict=False)
+    ]
 
     tracking: dict[str, Any] = {}
     if pos:
@@ -289,18 +284,10 @@ def summarize(log: LogReadResult) -> dict[str, Any]:
         "compute_time_ms": _stats_ms(np.asarray(compute, dtype=float)),
         "deadline_lateness_ms": _stats_ms(np.asarray(late, dtype=float)),
     }
-    truth = _truth_tracking(log)
-    est_track = tracking.get(TRACK_PHASE, {})
-    truth_track = truth.get(TRACK_PHASE, {})
     return {
         "file": log.source,
         "complete": log.complete,
-        # the track phase against the estimate and against the truth (as `gcs fly` reports)
-        "rms_pos_err_est_m": est_track.get("rms_m", math.nan),
-        "rms_pos_err_truth_m": truth_track.get("rms_m", math.nan),
-        "max_pos_err_truth_m": truth_track.get("max_m", math.nan),
-        "truth": truth,
-        "smoothness": _smoothness(log, phases),
+        **_truth_fields(log, tracking, phases),
         "damaged": log.damaged,
         "read_warnings": list(log.warnings),
         "bytes": log.bytes_total,
@@ -315,6 +302,22 @@ def summarize(log: LogReadResult) -> dict[str, Any]:
         "link": link,
         "failsafes": failsafes,
         "warnings": events,
+    }
+
+
+def _truth_fields(
+    log: LogReadResult, tracking: dict[str, Any], phases: list[tuple[int, str]]
+) -> dict[str, Any]:
+    """The track phase against the estimate and against the truth (as `gcs fly` reports
+    them), the truth's tracking, and the track phase's setpoint smoothness."""
+    truth = _truth_tracking(log)
+    est, tru = tracking.get(TRACK_PHASE, {}), truth.get(TRACK_PHASE, {})
+    return {
+        "rms_pos_err_est_m": est.get("rms_m", math.nan),
+        "rms_pos_err_truth_m": tru.get("rms_m", math.nan),
+        "max_pos_err_truth_m": tru.get("max_m", math.nan),
+        "truth": truth,
+        "smoothness": _smoothness(log, phases),
     }
 
 
