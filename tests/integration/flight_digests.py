@@ -66,14 +66,11 @@ STEP_WALL_FIELDS = frozenset({"compute_time_s"})
 MAVLINK_OUT_WALL_FIELDS = {"SYSTEM_TIME": frozenset({"time_unix_usec"})}
 
 _DELAY_10MS = {"delay_ns": 10_000_000}
-# The old flight core cannot cope with the hardened emulator's clock at a random uptime nor with
-# its estimator warm-up (issue 12 items 1-2): the recorded flights pin the lenient settings
-# (sitl_plant.endpoint.LENIENT_SETTINGS; ArduCopter's 2 s arming delay, added to them later, is
-# pinned off too, so the recorded digests stay valid); everything else of the hardened emulator
-# is on.
-_LENIENT = {"boot_uptime_s": 0.0, "ekf_warmup_s": 0.0, "hover_param": "true", "arming_delay_s": 0.0}
+# The flights fly the hardened emulator's defaults (vehicle clock at an uptime drawn from the
+# seed, estimator warm-up, hover parameter configured, ArduCopter's arming delay): the flight
+# core copes with them since issue 12 (the digests recorded before it pinned the lenient
+# settings, sitl_plant.endpoint.LENIENT_SETTINGS, as the old core needed).
 _ROUGH = {
-    **_LENIENT,
     "perturb_mass_pct": 20.0,
     "perturb_inertia_pct": 20.0,
     "noise": True,

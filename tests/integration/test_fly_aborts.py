@@ -29,14 +29,22 @@ def flights() -> Iterator[list[Flight]]:
 
 
 def at_vehicle_time(f: Flight, t_s: float, action: Callable[[], None]) -> None:
-    """Run `action` on the emulator's own thread once its clock passes t_s (deterministic)."""
+    """Run `action` on the emulator's own thread once the vehicle has been in OFFBOARD for t_s
+    seconds of its clock (deterministic; relative, as the hardened vehicle clock starts at a
+    random uptime)."""
     pers = f.emulator.personality
     original = pers.on_time
     done = [False]
+    since_ns: list[int | None] = [None]
 
     def on_time(t_ns: int) -> None:
         original(t_ns)
-        if not done[0] and t_ns >= t_s * 1e9 and pers.mode == "OFFBOARD":
+        if pers.mode != "OFFBOARD":
+            since_ns[0] = None
+            return
+        if since_ns[0] is None:
+            since_ns[0] = t_ns
+        if not done[0] and t_ns - since_ns[0] >= t_s * 1e9:
             done[0] = True
             action()
 
@@ -95,10 +103,15 @@ def test_ardupilot_pilot_mode_change(flights: list[Flight], tmp_path: Path,
     pers = f.emulator.personality
     original = pers.on_time
 
-    def on_time(t_ns: int) -> None:
+    armed_ns: list[int] = []
+
+    def on_time(t_ns: int) -> None:  # 5 s (vehicle clock) after arming in GUIDED
         original(t_ns)
-        if t_ns >= 5e9 and pers.mode == "GUIDED" and pers.armed:
-            pers.enter_mode("LOITER")
+        if pers.mode == "GUIDED" and pers.armed:
+            if not armed_ns:
+                armed_ns.append(t_ns)
+            if t_ns - armed_ns[0] >= 5e9:
+                pers.enter_mode("LOITER")
 
     pers.on_time = on_time  # type: ignore[method-assign]
     code, s = f.fly(tmp_path, capsys, "--yes")

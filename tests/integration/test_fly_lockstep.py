@@ -58,7 +58,8 @@ def test_smc2_paper_mission_under_model_error_noise_and_delay(
     assert s["rms_pos_err_m"] <= 0.05
     assert s["setpoint_rate_hz"] == pytest.approx(100.0, rel=1e-3)
     assert s["latency_ms"] == pytest.approx(10.0, abs=1.0)  # the delay, measured by TIMESYNC
-    assert [p["phase"] for p in s["phases"]][-4:] == ["hold", "land", "disarm", "done"]
+    # the paper mission ends on the ground: gcs's touchdown lands it (issue 12 item 3)
+    assert [p["phase"] for p in s["phases"]][-4:] == ["track", "touchdown", "disarm", "done"]
     assert_landed_and_logged(f, s)
     # the vehicle ended where the mission ends: paper (2, 8) m = NED (2, -8)
     assert np.allclose(np.asarray(f.emulator.sim.truth.pos_ned_m)[:2], [2.0, -8.0], atol=0.15)
