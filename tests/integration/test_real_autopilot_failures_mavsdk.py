@@ -3,6 +3,11 @@ the wall clock, so no lockstep here).
 
 Real PX4 SIH: smc2 on the paper mission through MAVSDK aborted at 1 m (roll at the tilt clamp
 while on the ground, yaw setpoint flipping +-180 deg) where the pymavlink backend completed.
+The cause was the ground start, shared by both backends: the law flew the landed vehicle (the
+reference lifting away during spool-up, a drifting estimate). The flight core's lift-off phase
+(gcs/flight/ground.py: level on the reference heading, thrust ramp, release on an observed
+lift-off) fixed it for both; the yaw at +-180 deg is a setpoint the autopilot takes either way
+(the same attitude), not a divergence.
 """
 
 from __future__ import annotations
@@ -21,7 +26,6 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 PAPER = str(Path(__file__).resolve().parents[2] / "missions" / "paper.toml")
 
 
-@pytest.mark.xfail(strict=True, reason="issue 12 item 6: MAVSDK backend diverges from the ground")
 def test_mavsdk_paper_mission_from_the_ground_on_hardened_px4(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
