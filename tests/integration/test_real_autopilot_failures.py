@@ -194,7 +194,13 @@ def test_hover_thrust_estimated_in_flight_when_the_parameter_is_nominal(
 
 
 # ------------------------------------------------------------------ 10: serial radio budget
-@issue12(10, "57600 baud cannot carry the default telemetry and 100 Hz setpoints: no budget")
+@issue12(
+    10,
+    "the link budget is planned (gcs/link/budget.py), but a lockstep flight over the "
+    "emulator's 5760 B/s radio crawls (~0.02x: the end-of-tick markers queue behind the "
+    "telemetry) and does not finish",
+)
+@pytest.mark.timeout(60)  # bounds the known failure's cost to the suite; drop with the xfail
 def test_serial_radio_link_budget_lowers_the_rates(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
