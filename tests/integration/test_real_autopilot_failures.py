@@ -117,7 +117,9 @@ def test_ardupilot_paper_mission_from_the_ground(
     assert np.allclose(np.asarray(f.emulator.sim.truth.pos_ned_m)[:2], [2.0, -8.0], atol=0.2)
 
 
-@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize(  # seed 0 in every run, the rest with the slow tests (suite time)
+    "seed", [0, *(pytest.param(s, marks=pytest.mark.slow) for s in range(1, 5))]
+)
 def test_px4_paper_mission_from_the_ground_with_estimator_drift(
     seed: int, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -149,6 +151,7 @@ def test_ardupilot_angle_boost_set_off_with_yes(
 
 
 # ------------------------------------------------------------------ 5: flights back to back
+@pytest.mark.slow  # three flights in one test (40-60 s on a loaded 2-core machine)
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_three_missions_back_to_back(
     autopilot: str, flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -166,6 +169,7 @@ def test_three_missions_back_to_back(
 
 
 # ------------------------------------------------------------------ 8: baselines
+@pytest.mark.slow  # four flights beside the smc2/se3 ground starts above
 @pytest.mark.parametrize("law", ["pid", "se3"])
 @pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
 def test_baselines_fly_the_paper_mission_from_the_ground(
