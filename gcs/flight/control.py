@@ -141,11 +141,12 @@ class ControlMixin:
         self.stats.latencies_s.append(now_s - st.t_s)
         obs = ground.GroundObservation(st.t_s, float(st.pos_ned_m[2]), float(st.vel_ned_m_s[2]),
                                        port.tel.landed)  # fmt: skip
+        phase = self.sup.phase  # the phase whose logic decides this setpoint (it may end now)
         thrust = self._ground_thrust(obs)
         if self.sup.terminal:
             return False
         if thrust is not None:
-            self._ground_setpoint(st, now_s, thrust)
+            self._ground_setpoint(st, now_s, thrust, phase)
         else:
             self._law_step(st, now_s, lateness_s)
         self.last_used_t_s = now_s
@@ -213,7 +214,9 @@ class ControlMixin:
                            vel_ned_m_s=np.array([0.0, 0.0, vd])), math.nan, None  # fmt: skip
         return self.ref.at(now_s, self.sup.tracking)
 
-    def _ground_setpoint(self, st: VehicleState, now_s: float, thrust_norm: float) -> None:
+    def _ground_setpoint(
+        self, st: VehicleState, now_s: float, thrust_norm: float, phase: Phase
+    ) -> None:
         """Level on the reference heading at `thrust_norm` (torque laws: a level-attitude
         torque hold), logged on /controller/ground."""
         port, tm = self.port, self.thrust_map
@@ -240,12 +243,12 @@ class ControlMixin:
         port.send_setpoint(encoded)
         self.last_thrust_norm = thrust_norm
         stage = ""
-        if self.sup.phase is Phase.LIFTOFF and self.liftoff is not None:
+        if phase is Phase.LIFTOFF and self.liftoff is not None:
             stage = self.liftoff.stage
-        elif self.sup.phase is Phase.TOUCHDOWN and self.touchdown is not None:
+        elif phase is Phase.TOUCHDOWN and self.touchdown is not None:
             stage = self.touchdown.stage
         self.log.ground_step(t_ns, {
-            "t_vehicle_s": now_s, "phase": self.sup.phase.value, "stage": stage,
+            "t_vehicle_s": now_s, "phase": phase.value, "stage": stage,
             "thrust_norm": thrust_norm, "yaw_rad": yaw,
             "pos_ned_m": st.pos_ned_m.tolist(), "vel_ned_m_s": st.vel_ned_m_s.tolist(),
             "landed": port.tel.landed,

@@ -42,6 +42,7 @@ DISPLAY_RATE_HZ = 50.0  # the writer's default decimation of /tf, /vehicle/pose,
 STEP = "/controller/step"
 RAW = "/mavlink/raw"
 SAT = "/mavlink/out/SET_ATTITUDE_TARGET"
+GROUND = "/controller/ground"  # the core's own setpoints next to the ground (lift-off, touchdown)
 
 REQUIRED_TOPICS = {
     STEP: "flatsmc.ControllerStep",
@@ -166,7 +167,9 @@ def test_fly_reports_a_completed_flight_with_the_issue_5_keys(flown: FlownLog) -
         assert isinstance(s[key], float), key
     assert s["log"] == str(flown.path) and s["lockstep"] is True
     names = [p["phase"] for p in s["phases"]]
-    assert {"prestream", "offboard", "track", "hold"} <= set(names) and names[-1] == "done"
+    # the paper mission starts and ends on the ground: gcs's lift-off and touchdown (issue 12)
+    assert {"prestream", "offboard", "liftoff", "track", "touchdown"} <= set(names)
+    assert names[-1] == "done"
 
 
 def test_the_mcap_library_reads_a_complete_indexed_file(log: McapContent) -> None:
@@ -210,13 +213,17 @@ def test_one_controller_step_per_setpoint_sent_and_tracking_steps_match(
     log: McapContent, flown: FlownLog
 ) -> None:
     steps = [m.json() for m in log.on(STEP)]
+    ground = [m.json() for m in log.on(GROUND)]
     raw_out = Counter(d["type"] for d in (m.json() for m in log.on(RAW)) if d["direction"] == "out")
-    # every law.step is logged and sends exactly one SET_ATTITUDE_TARGET (prestream included)
-    assert len(steps) == len(log.on(SAT)) == raw_out["SET_ATTITUDE_TARGET"] > 0
+    # every law.step is logged on /controller/step, every setpoint of the core's own next to the
+    # ground on /controller/ground, and each sends exactly one SET_ATTITUDE_TARGET
+    assert len(steps) + len(ground) == len(log.on(SAT)) == raw_out["SET_ATTITUDE_TARGET"] > 0
     by_phase = Counter(d["phase"] for d in steps)
     assert by_phase["track"] == flown.fly["track_steps"] > 0
-    assert set(by_phase) <= {"prestream", "offboard", "track", "hold"}
-    assert by_phase["prestream"] >= RATE_HZ  # PX4 needs > 1 s of setpoints before OFFBOARD
+    assert set(by_phase) <= {"track", "touchdown"}  # the law flies from release to contact
+    on_ground = Counter(d["phase"] for d in ground)
+    assert set(on_ground) <= {"prestream", "offboard", "liftoff", "touchdown", "disarm"}
+    assert on_ground["prestream"] >= RATE_HZ  # PX4 needs > 1 s of setpoints before OFFBOARD
     assert {d["law"] for d in steps} == {"smc2"}
 
 
@@ -286,11 +293,14 @@ def same_field(wire: Any, logged: Any) -> bool:
 
 def test_display_channels_are_decimated_and_sequences_are_gapless(log: McapContent) -> None:
     counts = log.counts()
-    steps = counts[STEP]
-    expect = steps * DISPLAY_RATE_HZ / RATE_HZ
-    assert abs(counts["/vehicle/pose"] - expect) <= 1
-    assert counts["/reference/point"] == counts["/vehicle/pose"]
-    assert counts["/plan/path"] == 1
+    # the pose of every new state in every phase (ODOMETRY at the loop rate in lockstep),
+    # thinned to the display rate; the reference point while the law flies
+    expect = counts["/mavlink/in/ODOMETRY"] * DISPLAY_RATE_HZ / RATE_HZ
+    assert abs(counts["/vehicle/pose"] - expect) <= 0.02 * expect
+    assert abs(counts["/reference/point"] - counts[STEP] * DISPLAY_RATE_HZ / RATE_HZ) <= 1
+    # placed at the prestream, again at the lift-off and at its release (the same entity id:
+    # Foxglove shows the last)
+    assert 1 <= counts["/plan/path"] <= 3
     span_s = (log.messages[-1].log_time - log.messages[0].log_time) * 1e-9
     static_tf = counts["/tf"] - counts["/vehicle/pose"]  # the fixed map -> ned, once a second
     assert 1 <= static_tf <= span_s + 2
@@ -319,22 +329,30 @@ def test_phases_are_logged_in_the_order_the_flight_went_through_them(
     assert logged == [p["phase"] for p in flown.fly["phases"]]
 
 
-def test_sent_setpoints_are_the_logged_ones(log: McapContent) -> None:
+def test_sent_setpoints_are_the_logged_ones(log: McapContent, flown: FlownLog) -> None:
     """SET_ATTITUDE_TARGET i carries step i's validated setpoint: same time, same quaternion,
-    thrust normalised by PX4's hover thrust (linear in thrust: PX4's mixer inverts THR_MDL_FAC),
-    and the reference yaw rate as PX4's world-z yaw feed-forward."""
+    thrust normalised by the hover thrust (linear in thrust: PX4's mixer inverts THR_MDL_FAC) —
+    MPC_THR_HOVER's seed, refined by the online hover estimate (gcs/flight/hover.py), never
+    more than its range away, and the final estimate on the touchdown's steps — and the
+    reference yaw rate as PX4's world-z yaw feed-forward."""
     md = log.metadata
     vehicle = tomllib.loads(md["vehicle"]["toml"])["vehicle"]
     hover_n = vehicle["mass_kg"] * vehicle["gravity_m_s2"]
     hover_norm = float(md["autopilot_params"]["MPC_THR_HOVER"])
     assert float(md["autopilot_params"]["THR_MDL_FAC"]) == 0.0
-    for step_msg, sat_msg in zip(log.on(STEP), log.on(SAT), strict=True):
+    ground_times = {m.log_time for m in log.on(GROUND)}
+    law_sent = [m for m in log.on(SAT) if m.log_time not in ground_times]
+    for step_msg, sat_msg in zip(log.on(STEP), law_sent, strict=True):
         assert step_msg.log_time == sat_msg.log_time
         sp, sent = step_msg.json()["setpoint"], sat_msg.json()
         assert sp["kind"] == "attitude"
         assert np.allclose(sent["q"], sp["q_ned_frd"], rtol=0, atol=1e-7)
-        want = min(max(sp["thrust_n"] * hover_norm / hover_n, 0.0), 1.0)
-        assert sent["thrust"] == pytest.approx(want, abs=1e-12)
+        if 0.0 < sent["thrust"] < 1.0:
+            used_hover = sent["thrust"] * hover_n / sp["thrust_n"]
+            assert abs(used_hover - hover_norm) <= 0.25 + 1e-9
+            if step_msg.json()["phase"] == "touchdown":
+                final = flown.fly["hover_thrust_norm_estimated"]
+                assert used_hover == pytest.approx(final, rel=1e-6)
         # PX4 reads body_yaw_rate (with an attitude) as a world-z yaw rate: the reference psi'
         ref = step_msg.json()["reference"]
         assert sent["body_yaw_rate"] == pytest.approx(ref["yaw_rate_rad_s"], abs=1e-12)
