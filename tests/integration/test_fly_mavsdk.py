@@ -89,10 +89,11 @@ def test_mavsdk_backend_completes_against_px4(
 ) -> None:
     code, s, _ = fly(emulator, tmp_path, capsys)
     assert code == 0 and s["completed"], s
-    # the supervisor's phases, HOLD and LAND each confirmed before the next one
+    # the supervisor's phases: the hop starts and ends on the ground (gcs's lift-off and
+    # touchdown, issue 12 item 3)
     phases = [p["phase"] for p in s["phases"]]
-    assert phases == ["preflight", "arm", "takeoff", "prestream", "offboard", "track", "hold",
-                      "land", "disarm", "done"]  # fmt: skip
+    assert phases == ["preflight", "arm", "takeoff", "prestream", "offboard", "liftoff", "track",
+                      "touchdown", "disarm", "done"]  # fmt: skip
     assert s["rms_pos_err_m"] < 0.1
     assert s["setpoint_rate_hz"] > 50
     assert not emulator.personality.armed and emulator.sim.landed
@@ -108,8 +109,8 @@ def test_mavsdk_geofence_breach_holds(
     assert_aborted(emulator, tmp_path, code, s, err, "geofence breached", "HOLD")
 
 
-def after_offboard(emulator: Emulator, action: Callable[[], None]) -> None:
-    """Run `action` once on the emulator's own thread, 1 s of vehicle time into OFFBOARD."""
+def after_offboard(emulator: Emulator, action: Callable[[], None], after_s: float = 1.0) -> None:
+    """Run `action` once on the emulator's own thread, `after_s` of vehicle time into OFFBOARD."""
     pers = emulator.personality
     original = pers.on_time
     since_ns: list[int] = []
@@ -120,7 +121,7 @@ def after_offboard(emulator: Emulator, action: Callable[[], None]) -> None:
             return
         if not since_ns:
             since_ns.append(t_ns)
-        elif t_ns - since_ns[0] >= 1_000_000_000:
+        elif t_ns - since_ns[0] >= after_s * 1e9:
             since_ns.append(t_ns)  # done: once only
             action()
 
@@ -130,7 +131,10 @@ def after_offboard(emulator: Emulator, action: Callable[[], None]) -> None:
 def test_mavsdk_ctrl_c_holds(
     emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    after_offboard(emulator, lambda: os.kill(os.getpid(), signal.SIGINT))
+    # 5 s into OFFBOARD: tracking the 4 s hop, past gcs's lift-off (~3.5 s after OFFBOARD here:
+    # the confirmation, PX4's land detector, the ramp; an abort next to the ground asks for
+    # LAND instead, gcs/flight/supervisor.py LAND_PHASES)
+    after_offboard(emulator, lambda: os.kill(os.getpid(), signal.SIGINT), after_s=5.0)
     code, s, err = fly(emulator, tmp_path, capsys)
     assert_aborted(emulator, tmp_path, code, s, err, "user interrupt", "HOLD")
 
