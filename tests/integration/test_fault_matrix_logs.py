@@ -61,8 +61,10 @@ def test_full_disk_while_flying(tmp_path: Path) -> None:
     assert path.stat().st_size <= LIMIT_BYTES
     log = read_log(path)
     assert log.readable and log.bytes_good == log.bytes_total and not log.complete
-    steps = [m for m in log.messages if m.topic == "/controller/step"]
-    assert 0 < len(steps) < read_log(tmp_path / "free.mcap").message_counts["/controller/step"]
+    # the setpoint records of the flight's start: the core's own next to the ground come first
+    # (prestream, lift-off: issue 12), the law's steps after them
+    steps = [m for m in log.messages if m.topic == "/controller/ground"]
+    assert 0 < len(steps) < read_log(tmp_path / "free.mcap").message_counts["/controller/ground"]
     assert [m.sequence for m in steps] == list(range(len(steps)))
     assert {"mission", "vehicle", "gains", "law"} <= set(log.metadata)
     last_event = list(log.iter_json("/events"))[-1][1]

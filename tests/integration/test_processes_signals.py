@@ -180,7 +180,9 @@ def test_lockstep_emulator_child_dies_with_gcs_fly(
     assert result["abort_reason"] == "user interrupt" and result["abort_detail"] == name, result
     assert f"user interrupt: {name}" in err
     _, counts = indexed_read(log)
-    assert counts["/controller/step"] > 0 and counts["/events"] > 0
+    # the setpoint records: the law's steps and, next to the ground, the core's (issue 12)
+    setpoints = counts.get("/controller/step", 0) + counts.get("/controller/ground", 0)
+    assert setpoints > 0 and counts["/events"] > 0
     events = [d["message"] for _, d in read_log(log).iter_json("/events")]
     assert f"abort: user interrupt {name}" in events
 
@@ -203,7 +205,9 @@ def test_realtime_gcs_fly_sigterm_hands_over_and_finishes_its_log(
     assert phases[phases.index("track") + 1] == "aborted"
     assert result["final_mode"] == "AUTO.LOITER"  # handed to the autopilot's HOLD
     _, counts = indexed_read(log)
-    assert counts["/controller/step"] > 100
+    # the law's steps and the core's own setpoints before them (prestream, lift-off: issue 12)
+    assert counts["/controller/step"] > 0
+    assert counts["/controller/step"] + counts["/controller/ground"] > 100
 
 
 def test_gcs_paper_pool_workers_die_with_it(
