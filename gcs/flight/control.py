@@ -349,7 +349,8 @@ class ControlMixin:
             self.log.vehicle_pose(self.port.link_now_ns(), st.pos_ned_m, st.q_ned_frd)
             truth = self.port.tel.truth
             if truth is not None:
-                self.log.truth_pose(self.port.link_now_ns(), truth.pos_ned_m, truth.q_ned_frd)
+                self.log.vehicle_pose(self.port.link_now_ns(), truth.pos_ned_m, truth.q_ned_frd,
+                                      truth=True)  # fmt: skip
 
     def link_note(self) -> str:
         plan = self.plan

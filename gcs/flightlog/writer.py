@@ -244,17 +244,12 @@ class FlightLogWriter:
         )
         return keep
 
-    def vehicle_pose(self, t_ns: int, pos_ned_m: Any, q_ned_frd: Any) -> None:
-        """Vehicle pose: a /tf transform ned -> base_frd and a /vehicle/pose PoseInFrame,
-        decimated to `display_rate_hz` (the controller-step records keep the full-rate state)."""
-        if self._display_due("pose", t_ns):
-            self._put((_POSE, t_ns, np.array(pos_ned_m, dtype=float),
-                       np.array(q_ned_frd, dtype=float)))  # fmt: skip
-
-    def truth_pose(self, t_ns: int, pos_ned_m: Any, q_ned_frd: Any) -> None:
-        """The emulator's true pose as a /vehicle/truth_pose PoseInFrame (decimated)."""
-        if self._display_due("truth_pose", t_ns):
-            self._put((_TRUTH_POSE, t_ns, np.array(pos_ned_m, dtype=float),
+    def vehicle_pose(self, t_ns: int, pos_ned_m: Any, q_ned_frd: Any, truth: bool = False) -> None:
+        """Vehicle pose: a /tf transform ned -> base_frd and a /vehicle/pose PoseInFrame (truth:
+        the emulator's true pose, /vehicle/truth_pose only), decimated to `display_rate_hz` (the
+        controller-step records keep the full-rate state)."""
+        if self._display_due("truth_pose" if truth else "pose", t_ns):
+            self._put((_TRUTH_POSE if truth else _POSE, t_ns, np.array(pos_ned_m, dtype=float),
                        np.array(q_ned_frd, dtype=float)))  # fmt: skip
 
     def reference_point(self, t_ns: int, pos_ned_m: Any) -> None:
@@ -267,10 +262,9 @@ class FlightLogWriter:
         self._put((_JSON, sch.TOPIC_GROUND, "flatsmc.GroundStep", t_ns, dict(record)))
 
     def truth(self, t_ns: int, state: Any, ref_pos_ned_m: Any, phase: str) -> None:
-        """The emulator's true state while tracking, with the reference position at its time
-        (/vehicle/truth: what `gcs replay` scores the truth error from)."""
-        rec = truth_record(state, ref_pos_ned_m, phase)
-        self._put((_JSON, sch.TOPIC_TRUTH, "flatsmc.TruthState", t_ns, rec))
+        """/vehicle/truth: the emulator's true state and the reference at its time (replay)."""
+        self._put((_JSON, sch.TOPIC_TRUTH, "flatsmc.TruthState", t_ns,
+                   truth_record(state, ref_pos_ned_m, phase)))  # fmt: skip
 
     def planned_path(self, t_ns: int, points_ned_m: Any) -> None:
         """The whole planned path, as a line strip in a foxglove.SceneUpdate."""
@@ -321,7 +315,9 @@ class FlightLogWriter:
         try:
             while True:
                 stopping = self._closed
-                self._drain()
+                # a queue refilled as fast as it drains must not hold the flush off (a SIGKILL
+                # then lost everything since the start): drain until the flush is due
+                self._drain(math.inf if stopping else last_flush + self._flush_interval_s)
                 now = time.monotonic()
                 if now - last_flush >= self._flush_interval_s:
                     self._do_flush()
@@ -376,7 +372,9 @@ class FlightLogWriter:
         with contextlib.suppress(Exception):
             self._on_error(text)
 
-    def _drain(self) -> None:
+    def _drain(self, until_s: float = math.inf) -> None:
+        """Write queued items until the queue is empty or the monotonic clock passes
+        `until_s` (checked every _YIELD_EVERY items)."""
         q = self._queue
         handlers = self._handlers
         n = 0
@@ -392,6 +390,8 @@ class FlightLogWriter:
             n += 1
             if n % _YIELD_EVERY == 0:
                 time.sleep(0)  # let a waiting control loop take the GIL
+                if time.monotonic() >= until_s:
+                    return
 
     def _channel(self, topic: str, schema_name: str, schema: Callable[[], sch.Schema]) -> int:
         cid = self._channels.get(topic)

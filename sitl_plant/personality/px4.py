@@ -27,6 +27,15 @@ from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
 from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
 from sitl_plant.params_store import ParamSpec
 from sitl_plant.personality.base import HOME_ALT_AMSL_M, InnerSetpoint, Personality
+from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
+from sitl_plant.personality.px4_modes import (
+    BY_CODE,
+    DISPLAY,
+    DLL_ACTIONS,
+    MAIN_POSCTL,
+    OBL_ACTIONS,
+    PX4_MODES,
+)
 from sitl_plant.position_control import PositionTarget
 from sitl_plant.px4_land_detector import (
     FailureDetector,
@@ -35,36 +44,6 @@ from sitl_plant.px4_land_detector import (
     LandDetectorParams,
 )
 from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler
-
-MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO = 1, 2, 3, 4
-MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 5, 6, 7
-SUB_READY, SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 1, 2, 3, 4, 5, 6
-
-# Internal mode name -> (main, sub)
-PX4_MODES: dict[str, tuple[int, int]] = {
-    "POSCTL": (MAIN_POSCTL, 0),
-    "OFFBOARD": (MAIN_OFFBOARD, 0),
-    "TAKEOFF": (MAIN_AUTO, SUB_TAKEOFF),
-    "HOLD": (MAIN_AUTO, SUB_LOITER),
-    "RTL": (MAIN_AUTO, SUB_RTL),
-    "LAND": (MAIN_AUTO, SUB_LAND),
-}
-_BY_CODE = {code: name for name, code in PX4_MODES.items()}
-_DISPLAY = {
-    "POSCTL": "Position",
-    "OFFBOARD": "Offboard",
-    "TAKEOFF": "Takeoff",
-    "HOLD": "Hold",
-    "RTL": "Return",
-    "LAND": "Land",
-}
-
-# COM_OBL_RC_ACT: 0 Position, 1 Altitude, 2 Manual, 3 Return, 4 Land, 5 Hold, 6 Terminate,
-# 7 Disarm. Without RC the emulator flies Position/Altitude as position hold (sticks centred)
-# and Manual as Hold.
-OBL_ACTIONS = {0: "POSCTL", 1: "POSCTL", 2: "HOLD", 3: "RTL", 4: "LAND", 5: "HOLD"}
-# NAV_DLL_ACT: 0 disabled, 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm.
-DLL_ACTIONS = {1: "HOLD", 2: "RTL", 3: "LAND"}
 
 TYPEMASK_ROLL_RATE_IGNORE = 1
 TYPEMASK_PITCH_RATE_IGNORE = 2
@@ -125,17 +104,17 @@ class Px4Personality(Personality):
     def boot_mode(self) -> str:
         return "HOLD"
 
-    def nav_mode_for(self, mode: str) -> str | None:
+    def nav_mode_for(self, mode: str) -> Navigator | None:
         return {
-            "POSCTL": "hold",
-            "HOLD": "hold",
-            "TAKEOFF": "takeoff",
-            "LAND": "land",
-            "RTL": "rtl",
+            "POSCTL": Navigator.HOLD,
+            "HOLD": Navigator.HOLD,
+            "TAKEOFF": Navigator.TAKEOFF,
+            "LAND": Navigator.LAND,
+            "RTL": Navigator.RTL,
         }.get(mode)
 
     def mode_name(self) -> str:
-        return _DISPLAY.get(self.mode, self.mode)
+        return DISPLAY.get(self.mode, self.mode)
 
     def default_streams(self) -> dict[int, float]:
         # Roughly PX4's "onboard" MAVLink mode defaults.
@@ -167,14 +146,42 @@ class Px4Personality(Personality):
             flags |= mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED
         return int(flags)
 
+    def sensor_bits(self) -> tuple[int, int, int]:
+        """SYS_STATUS as `src/modules/mavlink/streams/SYS_STATUS.hpp` fills it from commander's
+        health_report: per component present if detected, healthy unless it has an error or
+        warning (so an absent component with no error is "healthy"), enabled if present or
+        unhealthy; PREARM_CHECK only in health, when the current mode could arm. GEOFENCE is
+        not a health component: PX4 never sets its bits (present, enabled or healthy)."""
+        est = self.est
+        gps_ok = est.gps_fix_3d if est.gps_detected else not self.estimator.config.gps
+        components = [  # (bit, present, healthy)
+            (mav.MAV_SYS_STATUS_SENSOR_BATTERY, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_3D_MAG, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_GPS, est.gps_detected, gps_ok),
+            (mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION, True, est.attitude),
+            (mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL, True, est.local_position),
+            (mav.MAV_SYS_STATUS_AHRS, True, est.attitude),
+            (mav.MAV_SYS_STATUS_LOGGING, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE, True, True),
+            (mav.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE, False, True),
+        ]
+        present = enabled = health = 0
+        for bit, is_present, healthy in components:
+            present |= int(bit) if is_present else 0
+            health |= int(bit) if healthy else 0
+            enabled |= int(bit) if is_present or not healthy else 0
+        if self.arming_check() is None:
+            health |= int(mav.MAV_SYS_STATUS_PREARM_CHECK)
+        return present, enabled, health
+
     def flight_sw_version(self) -> int:
         return (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0 official
 
     def capabilities(self) -> int:
-        return super().capabilities() | int(
-            mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-            | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-        )
+        return super().capabilities() | int(mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 
     def land_speed_m_s(self) -> float:
         return self.params.get("MPC_LAND_SPEED")
@@ -247,14 +254,39 @@ class Px4Personality(Personality):
             # mode; only the HEARTBEAT tells.
             return int(mav.MAV_RESULT_ACCEPTED)
         if mode == "TAKEOFF":
-            self._takeoff_alt_rel_m = self.params.get("MIS_TAKEOFF_ALT")
+            self._takeoff_alt_amsl_m = math.nan  # no takeoff command: MIS_TAKEOFF_ALT
         self.failsafe = False
         self.enter_mode(mode)
         if mode == "TAKEOFF" and self.armed:
-            self.start_takeoff(self._takeoff_alt_rel_m)
+            self.start_px4_takeoff()
         return int(mav.MAV_RESULT_ACCEPTED)
 
-    _takeoff_alt_rel_m = 2.5
+    _takeoff_alt_amsl_m = math.nan
+    """The requested takeoff altitude, m AMSL (MAV_CMD_NAV_TAKEOFF param 7); NaN = none."""
+
+    def altitude_amsl_m(self) -> float:
+        """The estimated altitude above mean sea level (the EKF origin's altitude - down)."""
+        origin = self.origin_lla()
+        origin_alt = origin[2] if origin is not None else HOME_ALT_AMSL_M
+        return origin_alt - float(self.measurement.pos_ned_m[2])
+
+    def start_px4_takeoff(self) -> None:
+        """navigator/takeoff.cpp `Takeoff::set_takeoff_position`: a finite requested AMSL
+        altitude is taken as is; none (NaN) means the current altitude + MIS_TAKEOFF_ALT
+        ("Using default takeoff altitude"); a target below the current altitude is raised to
+        it ("Already higher than takeoff altitude": no descent, and a landed vehicle stays)."""
+        current = self.altitude_amsl_m()
+        target = self._takeoff_alt_amsl_m
+        if not math.isfinite(target):
+            default = self.params.get("MIS_TAKEOFF_ALT")
+            target = current + default
+            text = f"Using default takeoff altitude: {default:.1f} m"
+            self.statustext(mav.MAV_SEVERITY_INFO, text)
+        if target < current:
+            target = current
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Already higher than takeoff altitude")
+        home_amsl = current + float(self.measurement.pos_ned_m[2] - self.home_ned_m[2])
+        self.start_takeoff(target - home_amsl)
 
     def handle_set_mode(self, base_mode: int, custom: float, sub: float) -> int:
         if not base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
@@ -264,7 +296,7 @@ class Px4Personality(Personality):
         main_mode, sub_mode = round(custom), round(sub)
         if main_mode == MAIN_POSCTL:
             sub_mode = 0
-        mode = _BY_CODE.get((main_mode, sub_mode))
+        mode = BY_CODE.get((main_mode, sub_mode))
         if mode is None:
             self.statustext(
                 mav.MAV_SEVERITY_CRITICAL, f"Mode {main_mode}/{sub_mode} not available (no RC)"
@@ -275,7 +307,7 @@ class Px4Personality(Personality):
     def on_armed(self) -> None:
         self._lockdown = False
         if self.mode == "TAKEOFF":
-            self.start_takeoff(self._takeoff_alt_rel_m)
+            self.start_px4_takeoff()
         elif self.mode in ("HOLD", "POSCTL"):
             self.enter_mode(self.mode, announce=False)
 
@@ -288,28 +320,24 @@ class Px4Personality(Personality):
         # loiters at the current position *setpoint*, i.e. the takeoff target (x, y of the
         # takeoff start, takeoff altitude), not where the vehicle happens to be.
         nav = self._nav
-        if nav is None or nav.kind != "takeoff":
+        if nav is None or nav.kind != NavKind.TAKEOFF:
             self.enter_mode("HOLD")
             return
         t = nav.target
         self.enter_mode("HOLD", hold_at=PositionTarget.hold(t.pos_ned_m, t.yaw_rad))
 
     def handle_takeoff(self, p: Any) -> int:
-        alt_amsl = p[6]
-        if math.isfinite(alt_amsl):
-            rel = alt_amsl - (HOME_ALT_AMSL_M - float(self.home_ned_m[2]))
-        else:
-            rel = self.params.get("MIS_TAKEOFF_ALT")
-        if rel < 0.5:
-            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Takeoff altitude below home: denied")
-            return int(mav.MAV_RESULT_DENIED)
+        """MAV_CMD_NAV_TAKEOFF: param 7 is an AMSL altitude, NaN = MIS_TAKEOFF_ALT above the
+        current altitude; never refused for being low (navigator/takeoff.cpp, see
+        `start_px4_takeoff`). Commander switches to AUTO.TAKEOFF; refused while landing/
+        returning in the air (emulator reading of commander's mode transition rules)."""
         if self.mode in ("RTL", "LAND") and not self.landed:
             return int(mav.MAV_RESULT_TEMPORARILY_REJECTED)
-        self._takeoff_alt_rel_m = rel
+        self._takeoff_alt_amsl_m = float(p[6])
         self.failsafe = False
         self.enter_mode("TAKEOFF")
         if self.armed:
-            self.start_takeoff(rel)
+            self.start_px4_takeoff()
         return int(mav.MAV_RESULT_ACCEPTED)
 
     # ---------------------------------------------------------------- setpoints & failsafes
@@ -343,7 +371,7 @@ class Px4Personality(Personality):
             if not np.all(np.isfinite(omega)):
                 self.reject_setpoint("Rate target not finite: ignored")
                 return None
-            return InnerSetpoint("rates", omega_frd_rad_s=omega, thrust_norm=thrust)
+            return InnerSetpoint(SetpointKind.RATES, omega_frd_rad_s=omega, thrust_norm=thrust)
         q = np.array([float(v) for v in msg.q])
         n = float(np.linalg.norm(q)) if np.all(np.isfinite(q)) else math.nan
         if not math.isfinite(n) or n < 1e-6:
@@ -356,7 +384,8 @@ class Px4Personality(Personality):
         # yaw_sp_move_rate (mavlink_receiver.cpp), a feed-forward about the WORLD z axis
         # (AttitudeControl.cpp: rate_sp += q.inversed().dcm_z() * yawspeed).
         return InnerSetpoint(
-            "attitude", q_ned_frd=q / n, thrust_norm=thrust, yaw_rate_world_rad_s=yaw_rate,
+            SetpointKind.ATTITUDE, q_ned_frd=q / n, thrust_norm=thrust,
+            yaw_rate_world_rad_s=yaw_rate,
         )  # fmt: skip
 
     def setpoint_loss_check(self) -> None:
