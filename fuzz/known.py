@@ -23,8 +23,10 @@ KNOWN_FINDINGS: tuple[KnownFinding, ...] = (
     KnownFinding(
         id="odometry-future-timestamp-latch",
         where="gcs/link/telemetry.py TelemetryTracker._odometry/_set",
-        what="one ODOMETRY from the vehicle's ids with a far-future time_usec makes the tracker "
-        "drop every later genuine ODOMETRY (it keeps the newest by the message's own stamp)",
+        what="one ODOMETRY from the vehicle's ids stamped up to CLOCK_RESTART_S (5 s) ahead makes "
+        "the tracker drop genuine ODOMETRY until the vehicle's clock passes that stamp (it keeps "
+        "the newest by the message's own stamp; further ahead it is taken as a clock restart "
+        "since issue 12, so the old latch for good is gone); on an unsigned link only",
         markers=("odometry-future-timestamp-latch",),
         test="tests/unit/test_fuzz_link.py::test_far_future_odometry_does_not_latch_the_tracker",
     ),
