@@ -1,6 +1,6 @@
 """SIGKILL at random moments of a logged real-time 250 Hz flight (issue 14): the children,
 the kills and the checks, shared by tests/integration/test_replay_sigkill.py (5 kills) and
-tests/slow/test_replay_sigkill.py (20). Not a test module (tests/ is on sys.path).
+tests/slow/test_replay_sigkill_long.py (20). Not a test module (tests/ is on sys.path).
 
 One child at a time, at a raised priority where permitted: the figure is the writer's, not the
 neighbours' load. The lost tail is the log time of the last step the child handed to its writer

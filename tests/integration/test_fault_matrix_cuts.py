@@ -17,7 +17,7 @@ emulator's `cuts_ns`) while a scripted GCS streams setpoints over loopback UDP:
 
 Each within 0.1 s of vehicle time (the emulator checks every 4 ms). The gcs side, whole loop in
 real time (a lockstep GCS cannot see a cut end: its vehicle's clock stops with the answers):
-tests/slow/test_fault_matrix_cuts.py, with the strict xfails of what is missing.
+tests/slow/test_fault_matrix_cuts_long.py, with the strict xfails of what is missing.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ busy processes aborted on the tracking error) and left setpoints that arrived du
 waiting until the whole backlog was integrated. Now only a stall longer than REALTIME_REBASE_S
 (a debugger, a suspended laptop) holds the clock, and it says so in a STATUSTEXT.
 
-The whole flight beside 2, 4 and 8 busy processes: tests/slow/test_fault_matrix_starvation.py.
+The whole flight beside 2, 4 and 8 busy processes: tests/slow/test_fault_matrix_starvation_long.py.
 """
 
 from __future__ import annotations

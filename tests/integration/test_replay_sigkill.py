@@ -1,6 +1,6 @@
 """A process logging a real-time 250 Hz flight is killed with SIGKILL at random moments
 (issue 14): every log replays, the reader recovers every step up to at most one second before
-the kill, with no gaps. Five kills here; twenty in tests/slow/test_replay_sigkill.py, with the
+the kill, with no gaps. Five kills here; twenty in tests/slow/test_replay_sigkill_long.py, with the
 figures in docs/reliability.md ("Logs under faults")."""
 
 from __future__ import annotations

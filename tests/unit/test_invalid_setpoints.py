@@ -9,7 +9,7 @@ thrust through the autopilot's thrust map, clamped to [0, 1]), and the pymavlink
 (`PymavlinkPort.encode_setpoint` -> `gcs/link/codec.py`), for PX4 and ArduPilot. What reaches the
 wire is the packed frame, decoded again by pymavlink as the vehicle would.
 
-Hypothesis draws seeds (1,000 in tests/slow/test_invalid_setpoints.py, 100 here), each making a
+Hypothesis draws seeds (1,000 in tests/slow/test_invalid_setpoints_long.py, 100 here), each making a
 batch of 100 raw outputs (one draw per
 example, not eight per setpoint: hypothesis's own overhead for 800,000 draws took minutes), so
 the 100,000 attitude setpoints (and 10,000 torque ones) run in seconds. Each raw output breaks
