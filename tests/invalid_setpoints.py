@@ -1,5 +1,6 @@
 """Hostile law outputs and the checks of what reaches the wire (issue 14), shared by
-tests/unit/test_invalid_setpoints.py (10,000) and tests/slow/test_invalid_setpoints_long.py (100,000).
+tests/unit/test_invalid_setpoints.py (10,000) and tests/slow/test_invalid_setpoints_long.py
+(100,000).
 Not a test module (tests/ is on sys.path).
 """
 

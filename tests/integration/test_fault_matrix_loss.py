@@ -1,7 +1,8 @@
 """Packet loss, the CI slice of the matrix (issue 14): 20 % of the uplink (setpoints, commands)
 lost, i.i.d. and in Gilbert-Elliott bursts of mean 10 packets, lockstep (exact, deterministic):
 the paper mission completes with smc2, RMS within 2 cm (measured 0.19 cm for both; a clean
-flight 0.19 cm). The whole matrix, both directions and 1-20 %: tests/slow/test_fault_matrix_loss_long.py.
+flight 0.19 cm). The whole matrix, both directions and 1-20 %:
+tests/slow/test_fault_matrix_loss_long.py.
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ import pytest
 from fault_matrix_helpers import FlightRun, FlightSpec, fly_all
 from pymavlink.dialects.v20 import common as mav
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.long]  # real time, minutes: python -m pytest -m long
 
 CUT_AT_S = 12.0  # vehicle s since the emulator started (--uptime 0)
 CUTS_S = (0.3, 0.9, 1.5, 3.5, 6.0)

@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 from fault_matrix_helpers import FlightRun, FlightSpec, fly_all
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.long]  # real time, minutes: python -m pytest -m long
 
 ROWS_MS = ((20.0, 4.0), (50.0, 10.0), (200.0, 40.0))  # (mean one-way delay, +- jitter)
 TARGET_RMS_M = 0.01  # issue 14: 50 ms costs <= 1 cm RMS once the delay is compensated

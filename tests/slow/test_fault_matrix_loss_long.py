@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 from fault_matrix_helpers import FlightRun, check_loss_row, fly_all, loss_spec
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.long]  # real time, minutes: python -m pytest -m long
 
 LEVELS = (0.01, 0.05, 0.10, 0.20)
 

@@ -19,7 +19,7 @@ import pytest
 
 from gcs.flightlog import read_log
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.long]  # real time, minutes: python -m pytest -m long
 
 GCS = str(Path(sys.executable).parent / "gcs")
 LEVELS = (2, 4, 8)

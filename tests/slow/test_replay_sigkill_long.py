@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from sigkill_helpers import sigkill_trials
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.long]  # real time, minutes: python -m pytest -m long
 
 
 def test_sigkill_at_20_random_moments_loses_at_most_the_last_second(
