@@ -61,11 +61,14 @@ def test_full_disk_while_flying(tmp_path: Path) -> None:
     assert path.stat().st_size <= LIMIT_BYTES
     log = read_log(path)
     assert log.readable and log.bytes_good == log.bytes_total and not log.complete
-    # the setpoint records of the flight's start: the core's own next to the ground come first
-    # (prestream, lift-off: issue 12), the law's steps after them
-    steps = [m for m in log.messages if m.topic == "/controller/ground"]
-    assert 0 < len(steps) < read_log(tmp_path / "free.mcap").message_counts["/controller/ground"]
-    assert [m.sequence for m in steps] == list(range(len(steps)))
+    # a prefix of the flight: fewer records than the whole flight's, none missing in between
+    # (on the hardened emulator the first 300 kB may all be preflight telemetry, before the
+    # core's first ground setpoint)
+    free = read_log(tmp_path / "free.mcap")
+    assert 0 < len(log.messages) < sum(free.message_counts.values())
+    for topic in ("/controller/ground", "/controller/step"):
+        records = [m for m in log.messages if m.topic == topic]
+        assert [m.sequence for m in records] == list(range(len(records)))
     assert {"mission", "vehicle", "gains", "law"} <= set(log.metadata)
     last_event = list(log.iter_json("/events"))[-1][1]
     assert "write failed" in last_event["message"] and last_event["level"] == 3

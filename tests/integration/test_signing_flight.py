@@ -154,8 +154,9 @@ def test_a_signed_flight_completes_and_an_unsigned_injector_changes_nothing(
     assert truth[last + 1]["landed"] if last + 1 < len(truth) else truth[last]["landed"]
     modes = [d["mode"] for d in truth[first : last + 1]]
     blocks = [m for i, m in enumerate(modes) if i == 0 or modes[i - 1] != m]
-    # one offboard block, left only by the GCS's own hand-over (HOLD, then LAND)
-    assert blocks.count("Offboard") == 1 and blocks[-3:] == ["Offboard", "Hold", "Land"], blocks
+    # one offboard block; otherwise only the GCS's own modes: HOLD before arming (gcs/flight/
+    # preflight.py), and after OFFBOARD its touchdown disarms (or a hand-over to HOLD, LAND)
+    assert blocks.count("Offboard") == 1 and set(blocks) <= {"Hold", "Offboard", "Land"}, blocks
     refused = plant_err.split("signing refused ")[1].split()[0]
     assert int(refused) >= injector.sent // 2, plant_err  # the vehicle saw them and said so
 

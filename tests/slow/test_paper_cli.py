@@ -162,5 +162,6 @@ def test_an_error_in_a_worker_is_one_line_and_stops_the_sweep(
     out, err = capsys.readouterr()
     assert out == ""  # no partial table or JSON
     assert err.strip().splitlines()[-1] == (
-        f"gcs paper: error: {gains}: smc2.switching = 'nope': expected one of sgn, boundary, tanh"
+        f"gcs paper: error: {gains}: smc2.switching = 'nope': "
+        "expected one of sgn, boundary, tanh, super_twisting"
     )
