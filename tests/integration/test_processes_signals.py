@@ -42,6 +42,7 @@ BIN = Path(sys.executable).parent
 GCS = str(BIN / "gcs")
 SITL_PLANT = str(BIN / "sitl-plant")
 CHILD_GONE_S = 5.0  # wall: how long a child may take to notice and end
+STREAMING = {"prestream", "offboard", "liftoff", "track"}  # phases that send setpoints
 
 
 # ----------------------------------------------------------------------------- /proc helpers
@@ -165,7 +166,8 @@ def test_lockstep_emulator_child_dies_with_gcs_fly(
     child = wait_until("the forked emulator", lambda: children(p.pid), 20.0)[0]
     ports = udp_ports(child)
     assert ports, "the emulator child holds no UDP socket"
-    wait_until("the flight to arm", lambda: "arm" in phases_logged(log), 20.0)
+    # setpoints stream from prestream on: a signal while arming would leave none to check
+    wait_until("the setpoint stream", lambda: STREAMING & set(phases_logged(log)), 30.0)
     send(p, signum)
     out, err = p.communicate(timeout=60)
     wait_until("the emulator child to end", lambda: not alive(child), CHILD_GONE_S)
