@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
 import sys
 import time
@@ -372,9 +373,19 @@ def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
 
 def default_log_path(runs_dir: Path) -> Path:
-    """runs/YYYYmmdd-HHMMSS.mcap (local time)."""
+    """runs/YYYYmmdd-HHMMSS.mcap (local time), or -2, -3, ... after it when a flight started in
+    the same second already has that name: the file is created here (O_EXCL), so two flights at
+    once never write over each other's log."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    return runs_dir / f"{stamp}.mcap"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    for n in range(1, 1000):
+        path = runs_dir / (f"{stamp}.mcap" if n == 1 else f"{stamp}-{n}.mcap")
+        try:
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+        except FileExistsError:
+            continue
+        return path
+    return runs_dir / f"{stamp}-{os.getpid()}.mcap"
 
 
 def _vehicle_path(mission: Mission) -> Path:

@@ -13,14 +13,15 @@ from flight_digests import compare, load, record_one
 pytestmark = pytest.mark.integration
 
 FLIGHTS: list[dict[str, Any]] = load()["flights"]
-# two flights (one per personality and mission) in every run; the rest with the slow tests
+# two flights (one per personality and mission) in every run; the rest in the long-run harness
+# (python -m pytest -m long -n 0) and in `flight_digests.py --check`, run before a refactor lands
 QUICK = {"figure8-smc2-px4", "paper_airborne-se3-ardupilot"}
 
 
 @pytest.mark.parametrize(
     "spec",
     [
-        pytest.param(s, id=s["name"], marks=() if s["name"] in QUICK else pytest.mark.slow)
+        pytest.param(s, id=s["name"], marks=() if s["name"] in QUICK else pytest.mark.long)
         for s in FLIGHTS
     ],
 )

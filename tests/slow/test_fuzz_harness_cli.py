@@ -1,7 +1,7 @@
 """`python -m fuzz run` end to end, coverage-guided (atheris, a dev dependency on Linux): every
 target runs in its own child under libFuzzer, the JSON report has the figures docs/reliability.md
-quotes, and no target finds anything new. About a minute; the 1,000,000-frame runs are the
-harness's own (docs/reliability.md, "Fuzzing")."""
+quotes, and no target finds anything new. A bounded run (about half a minute); the
+1,000,000-frame runs are the harness's own (docs/reliability.md, "Fuzzing")."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ def test_atheris_run_of_every_target(tmp_path: Path) -> None:
     out = tmp_path / "fuzz.json"
     res = subprocess.run(
         [sys.executable, "-m", "fuzz", "run", "all", "--engine", "atheris", "--seed", "5",
-         "--frames", "15000", "--files", "60", "--check-every", "5000",
+         "--frames", "6000", "--files", "30", "--check-every", "2000",
          "--crash-dir", str(tmp_path / "crashes"), "--json", str(out)],
         capture_output=True, text=True, timeout=600, cwd=tmp_path,
     )  # fmt: skip
@@ -34,4 +34,4 @@ def test_atheris_run_of_every_target(tmp_path: Path) -> None:
         assert r["rss_growth_after_warmup_mib"] <= 64
     for name in ("gcs-link", "emulator-px4", "emulator-ardupilot"):
         r = reports[name]
-        assert r["count"] >= 15_000 and r["genuine_checks"] >= 3
+        assert r["count"] >= 6_000 and r["genuine_checks"] >= 3

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from invalid_setpoints import BATCH, attitude_batch, torque_batch
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.long]  # the default run: tests/unit's 10,000 slice
 
 SEEDS = settings(max_examples=100_000 // BATCH, deadline=None, derandomize=True, database=None,
                  suppress_health_check=list(HealthCheck))  # fmt: skip
