@@ -10,8 +10,7 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-from gcs.errors import UserError
-from gcs.link.mavlink_ids import (
+from flightdefs.mavlink_ids import (
     MAV_AUTOPILOT_ARDUPILOTMEGA,
     MAV_AUTOPILOT_PX4,
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
@@ -19,6 +18,7 @@ from gcs.link.mavlink_ids import (
     MAV_PARAM_TYPE_INT8,
     MAV_PARAM_TYPE_INT32,
 )
+from gcs.errors import UserError
 
 GUID_OPTIONS_THRUST_BIT = 8  # ArduPilot: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
 

@@ -25,8 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flightdefs.rotations import Mat33, Quat, quat_from_rotmat_f
 from gcs.types import FloatArray
-from trajectories.rotations import Mat33, Quat, quat_from_rotmat_f
 
 Vec3 = tuple[float, float, float]
 _MIN_SPECIFIC_THRUST = 1e-6

@@ -50,8 +50,8 @@ from typing import Any, Literal, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from flightdefs.paths import BUNDLED_VEHICLES_DIR, bundled_data_dir, resolve_vehicle_path
 from gcs.errors import UserError
-from gcs.paths import bundled_data_dir
 from gcs.toml_files import (
     as_float,
     has_control_chars,
@@ -59,12 +59,7 @@ from gcs.toml_files import (
     load_toml_text,
     short_repr,
 )
-from gcs.vehicle_model import (
-    BUNDLED_VEHICLES_DIR,
-    ControllerModel,
-    load_controller_model,
-    resolve_vehicle_path,
-)
+from gcs.vehicle_model import ControllerModel, load_controller_model
 from trajectories import (
     COST_ORDERS,
     Bezier,

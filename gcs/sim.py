@@ -19,12 +19,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from flightdefs.rotations import euler_from_quat
 from gcs.laws.base import ControlLaw
 from gcs.smoothness import Smoothness, smoothness
 from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput, Trajectory
-from trajectories.rotations import euler_from_quat
 
 
 class _Measurement(Protocol):

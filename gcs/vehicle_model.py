@@ -13,12 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from flightdefs.paths import resolve_vehicle_path
 from gcs.errors import UserError
-from gcs.paths import bundled_data_dir
 from gcs.toml_files import as_float, has_control_chars, load_toml, short_repr
 from gcs.types import FloatArray
-
-BUNDLED_VEHICLES_DIR = bundled_data_dir("vehicles")
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,19 +61,6 @@ _VECTOR_KEYS = {"inertia_kg_m2", "max_torque_frd_nm"}
 # micro drone's inertia is ~1e-5 kg m^2); past it the model's products and quotients overflow.
 MIN_VALUE = 1e-6
 MAX_VALUE = 1e6
-
-
-def resolve_vehicle_path(name_or_path: str | Path, base_dir: Path = Path()) -> Path:
-    """Where a vehicle argument points.
-
-    A bare name (no directory part, no suffix) that is not an existing file under `base_dir` is
-    a bundled vehicle, `vehicles/NAME.toml` ("ardrone", "x500"); anything else is a path to a
-    TOML file, taken relative to `base_dir` (the working directory by default).
-    """
-    path = Path(name_or_path)
-    if len(path.parts) == 1 and not path.suffix and not (base_dir / path).is_file():
-        return BUNDLED_VEHICLES_DIR / f"{path}.toml"
-    return base_dir / path
 
 
 def load_controller_model(name_or_path: str | Path) -> ControllerModel:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from trajectories.rotations import FloatArray
+from flightdefs.rotations import FloatArray
 
 Vec3 = tuple[float, float, float]
 

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from flightdefs.rotations import FloatArray
 from sitl_plant.attitude_control import d_filter_alpha
 from sitl_plant.batch_contact import BatchContactCoeffs, ground_contact_many
 from sitl_plant.environment import NoiseConfig, WindConfig
@@ -34,7 +35,6 @@ from sitl_plant.physics import (
     physics_coeffs,
     state_to_floats,
 )
-from trajectories.rotations import FloatArray
 
 _SZ = np.array([1.0, 1.0, -1.0, -1.0])
 

@@ -48,7 +48,7 @@ from sitl_plant.simulator import Simulator
 from sitl_plant.vehicle_clock import RealtimeClock
 
 if TYPE_CHECKING:
-    from mavlink_signing import SigningKey
+    from flightdefs.mavlink_signing import SigningKey
     from sitl_plant.truth_log import TruthLog
 
 DEFAULT_LISTEN = "udpin:127.0.0.1:14550"
@@ -874,7 +874,7 @@ def _startup_params(
 def _link_signing(config: EmulatorConfig, key: SigningKey | None) -> EmulatorSigning:
     """The link's signing state: `key`, else the configured key file, else none (yet)."""
     if key is None and config.signing_key_file is not None:
-        from mavlink_signing import SigningKeyError, load_key_file
+        from flightdefs.mavlink_signing import SigningKeyError, load_key_file
 
         try:
             key = load_key_file(config.signing_key_file)

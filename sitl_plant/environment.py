@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from trajectories.rotations import FloatArray
+from flightdefs.rotations import FloatArray
 
 _BLOCK = 1024
 

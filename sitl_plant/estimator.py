@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from trajectories.rotations import FloatArray, quat_multiply
+from flightdefs.rotations import FloatArray, quat_multiply
 
 ATTITUDE_ALIGN_S = 1.0
 """Seconds after start before the attitude estimate is usable (tilt and yaw alignment)."""

@@ -1,7 +1,7 @@
 """MAVLink 2 signing on the emulator's link, as each autopilot does it.
 
 Both autopilots run the MAVLink C library's check (`mavlink_signature_check`), which
-`mavlink_signing.Verifier` implements; what differs is what they accept without a valid
+`flightdefs.mavlink_signing.Verifier` implements; what differs is what they accept without a valid
 signature and how a key arrives. Read in the autopilots' sources:
 
 - PX4, `src/modules/mavlink/mavlink_sign_control.cpp` (the version with a CRC'd key record):
@@ -37,8 +37,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from mavlink_signing import Signer, SigningKey, Verifier
-from mavlink_signing.signing import MAX_TIMESTAMP, NEW_STREAM_LIMIT_TICKS
+from flightdefs.mavlink_signing import (
+    MAX_TIMESTAMP,
+    NEW_STREAM_LIMIT_TICKS,
+    Signer,
+    SigningKey,
+    Verifier,
+)
 
 HEARTBEAT = 0
 RADIO_STATUS = 109

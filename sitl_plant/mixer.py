@@ -22,8 +22,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flightdefs.rotations import FloatArray
 from sitl_plant.params import PlantParams
-from trajectories.rotations import FloatArray
 
 _SX = (-1.0, 1.0, 1.0, -1.0)
 _SY = (1.0, -1.0, 1.0, -1.0)

@@ -28,6 +28,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+from flightdefs.rotations import (
+    omega_frd_to_euler_rates,
+)
 from sitl_plant.params import PlantParams
 
 State12 = list[float]
@@ -184,44 +187,6 @@ def paper_accel_ned(
 
 
 # ----------------------------------------------------------------------------- conversions
-
-
-def euler_rates_to_omega_frd(
-    roll: float, pitch: float, droll: float, dpitch: float, dyaw: float
-) -> tuple[float, float, float]:
-    """FRD body rates from aerospace ZYX Euler angles and their rates."""
-    sr, cr = math.sin(roll), math.cos(roll)
-    sp, cp = math.sin(pitch), math.cos(pitch)
-    return (
-        droll - dyaw * sp,
-        dpitch * cr + dyaw * sr * cp,
-        -dpitch * sr + dyaw * cr * cp,
-    )
-
-
-def omega_frd_to_euler_rates(
-    roll: float, pitch: float, p: float, q: float, r: float
-) -> tuple[float, float, float]:
-    """ZYX Euler-angle rates from FRD body rates (singular at pitch = +-90 deg)."""
-    sr, cr = math.sin(roll), math.cos(roll)
-    cp = math.cos(pitch)
-    tp = math.tan(pitch)
-    return (
-        p + (q * sr + r * cr) * tp,
-        q * cr - r * sr,
-        (q * sr + r * cr) / cp,
-    )
-
-
-def quat_from_euler_f(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    w = cr * cp * cy + sr * sp * sy
-    x = sr * cp * cy - cr * sp * sy
-    y = cr * sp * cy + sr * cp * sy
-    z = cr * cp * sy - sr * sp * cy
-    return (w, x, y, z) if w >= 0.0 else (-w, -x, -y, -z)
 
 
 def ned_from_paper_f(s: State12) -> list[float]:

@@ -19,7 +19,6 @@ import math
 import os
 import reprlib
 import stat
-import sys
 import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -27,18 +26,9 @@ from typing import Any
 
 import numpy as np
 
+from flightdefs.paths import resolve_vehicle_path
+from flightdefs.rotations import FloatArray
 from sitl_plant.attitude_control import AttitudeControlGains
-from trajectories.rotations import FloatArray
-
-
-def _bundled_vehicles_dir() -> Path:
-    """The repository's `vehicles/` in a source checkout, else `<prefix>/share/flatsmc/vehicles`
-    where a regular install puts them (pyproject's data-files)."""
-    in_source = Path(__file__).resolve().parents[1] / "vehicles"
-    return in_source if in_source.is_dir() else Path(sys.prefix) / "share" / "flatsmc" / "vehicles"
-
-
-BUNDLED_VEHICLES_DIR = _bundled_vehicles_dir()
 
 FRAMES = ("quad_x",)
 """Supported frame layouts. `quad_x`: PX4 motor order 1 front-right (CCW), 2 rear-left (CCW),
@@ -257,19 +247,6 @@ class _Reader:
                     f"{self.where(shown)}: unknown key "
                     f"(expected one of {', '.join(sorted(allowed))})"
                 )
-
-
-def resolve_vehicle_path(name_or_path: str | Path, base_dir: Path = Path()) -> Path:
-    """Where a vehicle argument points.
-
-    A bare name (no directory part, no suffix) that is not an existing file under `base_dir` is
-    a bundled vehicle, `vehicles/NAME.toml` ("ardrone", "x500"); anything else is a path to a
-    TOML file, taken relative to `base_dir` (the working directory by default).
-    """
-    path = Path(name_or_path)
-    if len(path.parts) == 1 and not path.suffix and not (base_dir / path).is_file():
-        return BUNDLED_VEHICLES_DIR / f"{path}.toml"
-    return base_dir / path
 
 
 def load_plant_params(name_or_path: str | Path) -> PlantParams:

@@ -13,11 +13,9 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Literal
 
-MAV_PARAM_TYPE_UINT8 = 1
-MAV_PARAM_TYPE_INT8 = 2
-MAV_PARAM_TYPE_INT16 = 4
-MAV_PARAM_TYPE_INT32 = 6
-MAV_PARAM_TYPE_REAL32 = 9
+from flightdefs.mavlink_ids import (
+    MAV_PARAM_TYPE_REAL32,
+)
 
 ParamEncoding = Literal["px4", "ardupilot"]
 

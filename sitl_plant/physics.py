@@ -28,8 +28,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from flightdefs.rotations import FloatArray
 from sitl_plant.params import PlantParams
-from trajectories.rotations import FloatArray
 
 State13 = list[float]
 """[pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, p, q, r] as plain floats."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from trajectories.rotations import FloatArray, quat_from_rotmat
+from flightdefs.rotations import FloatArray, quat_from_rotmat
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from typing import Literal
 
 import numpy as np
 
+from flightdefs.rotations import FloatArray, quat_from_axis_angle, quat_multiply
 from sitl_plant.attitude_control import attitude_rate_setpoint_f, d_filter_alpha, rate_pid_f
 from sitl_plant.environment import NoiseConfig, WindConfig, WindField
 from sitl_plant.mixer import mix_f, mixer_coeffs
@@ -48,7 +49,6 @@ from sitl_plant.physics import (
     state_from_floats,
     state_to_floats,
 )
-from trajectories.rotations import FloatArray, quat_from_axis_angle, quat_multiply
 
 Model = Literal["full", "paper"]
 

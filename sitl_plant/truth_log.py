@@ -33,19 +33,24 @@ from typing import IO, Any
 from mcap.writer import CompressionType, Writer
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_plant.params import resolve_vehicle_path
+from flightdefs.mcap_schemas import (
+    FRAME_BODY,
+    FRAME_MAP,
+    FRAME_NED,
+    FRAME_TRANSFORM_SCHEMA,
+    MAP_FROM_NED_XYZW,
+    MAVLINK_RAW_SCHEMA,
+    POSE_IN_FRAME_SCHEMA,
+    TOPIC_MAVLINK_RAW,
+    TOPIC_POSE,
+    TOPIC_TF,
+    frame_header,
+    stamp,
+)
+from flightdefs.paths import resolve_vehicle_path
 from sitl_plant.physics import RigidBodyState
 
-TOPIC_RAW = "/mavlink/raw"
 TOPIC_TRUTH = "/truth/state"
-TOPIC_TF = "/tf"
-TOPIC_POSE = "/vehicle/pose"
-FRAME_MAP = "map"
-FRAME_NED = "ned"
-FRAME_BODY = "base_frd"
-_HALF_SQRT2 = math.sqrt(0.5)
-# NED in the ENU "map" frame: 180 deg about (1, 1, 0)/sqrt(2) (as in the GCS log).
-_MAP_FROM_NED = {"x": _HALF_SQRT2, "y": _HALF_SQRT2, "z": 0.0, "w": 0.0}
 _STATIC_TF_PERIOD_NS = 1_000_000_000
 _SAFETY_CHUNK_BYTES = 1 << 20
 _COMPRESSION = {
@@ -60,22 +65,6 @@ _NUM: dict[str, Any] = {"type": ["number", "null"]}
 def _vec(n: int) -> dict[str, Any]:
     return {"type": "array", "items": _NUM, "minItems": n, "maxItems": n}
 
-
-MAVLINK_RAW_SCHEMA: dict[str, Any] = {
-    "title": "flatsmc.MavlinkRaw",
-    "description": "One MAVLink frame exactly as sent or received (base64), with its header.",
-    "type": "object",
-    "properties": {
-        "direction": {"enum": ["in", "out"]},
-        "type": {"type": "string"},
-        "sysid": {"type": "integer"},
-        "compid": {"type": "integer"},
-        "seq": {"type": "integer"},
-        "msgid": {"type": "integer"},
-        "frame_b64": {"type": "string", "contentEncoding": "base64"},
-    },
-    "required": ["direction", "type", "sysid", "compid", "seq", "msgid", "frame_b64"],
-}
 
 TRUTH_STATE_SCHEMA: dict[str, Any] = {
     "title": "flatsmc.TruthState",
@@ -97,61 +86,10 @@ TRUTH_STATE_SCHEMA: dict[str, Any] = {
 }
 TRUTH_STATE_SCHEMA["required"] = list(TRUTH_STATE_SCHEMA["properties"])
 
-_TIME = {
-    "type": "object",
-    "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer"}},
-    "required": ["sec", "nsec"],
-}
-_VEC3 = {"type": "object", "properties": {a: {"type": "number"} for a in "xyz"}}
-_QUAT = {"type": "object", "properties": {a: {"type": "number"} for a in "xyzw"}}
-FRAME_TRANSFORM_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.FrameTransform",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "parent_frame_id": {"type": "string"},
-        "child_frame_id": {"type": "string"},
-        "translation": {**_VEC3, "required": list("xyz")},
-        "rotation": {**_QUAT, "required": list("xyzw")},
-    },
-    "required": ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
-}
-POSE_IN_FRAME_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.PoseInFrame",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "frame_id": {"type": "string"},
-        "pose": {
-            "type": "object",
-            "properties": {
-                "position": {**_VEC3, "required": list("xyz")},
-                "orientation": {**_QUAT, "required": list("xyzw")},
-            },
-            "required": ["position", "orientation"],
-        },
-    },
-    "required": ["timestamp", "frame_id", "pose"],
-}
-
-
-def frame_header(raw: bytes) -> tuple[int, int, int, int]:
-    """(seq, sysid, compid, msgid) of a MAVLink 1 or 2 frame; -1s if it is neither."""
-    if len(raw) >= 10 and raw[0] == 0xFD:
-        return raw[4], raw[5], raw[6], raw[7] | (raw[8] << 8) | (raw[9] << 16)
-    if len(raw) >= 6 and raw[0] == 0xFE:
-        return raw[2], raw[3], raw[4], raw[5]
-    return -1, -1, -1, -1
-
 
 def _floats(values: Any) -> list[float | None]:
     """Strict JSON: non-finite values become null (as in the GCS log)."""
     return [v if math.isfinite(v) else None for v in (float(x) for x in values)]
-
-
-def _stamp(t_ns: int) -> dict[str, int]:
-    sec, nsec = divmod(max(t_ns, 0), 1_000_000_000)
-    return {"sec": sec, "nsec": nsec}
 
 
 class TruthLog:
@@ -241,7 +179,7 @@ class TruthLog:
             f'{{"direction":"{direction}","type":"{mtype}","sysid":{sysid},"compid":{compid},'
             f'"seq":{seq},"msgid":{msgid},"frame_b64":"{b64}"}}'
         )
-        self._emit_text(self._channel(TOPIC_RAW, MAVLINK_RAW_SCHEMA), t_ns, text.encode())
+        self._emit_text(self._channel(TOPIC_MAVLINK_RAW, MAVLINK_RAW_SCHEMA), t_ns, text.encode())
 
     def truth_due(self, t_ns: int) -> bool:
         """True when the truth sample of the grid point at or before `t_ns` is still owed."""
@@ -284,24 +222,24 @@ class TruthLog:
 
     def _pose(self, t_ns: int, pos: list[Any], q: list[Any]) -> None:
         tf = self._channel(TOPIC_TF, FRAME_TRANSFORM_SCHEMA)
-        stamp = _stamp(t_ns)
+        time_stamp = stamp(t_ns)
         last = self._last_static_tf_ns
         if last is None or not 0 <= t_ns - last < _STATIC_TF_PERIOD_NS:
             self._last_static_tf_ns = t_ns
             zero = {"x": 0.0, "y": 0.0, "z": 0.0}
-            self._emit(tf, t_ns, {"timestamp": stamp, "parent_frame_id": FRAME_MAP,
+            self._emit(tf, t_ns, {"timestamp": time_stamp, "parent_frame_id": FRAME_MAP,
                                   "child_frame_id": FRAME_NED, "translation": zero,
-                                  "rotation": _MAP_FROM_NED})  # fmt: skip
+                                  "rotation": MAP_FROM_NED_XYZW})  # fmt: skip
         position = {"x": pos[0], "y": pos[1], "z": pos[2]}
         orientation = {"x": q[1], "y": q[2], "z": q[3], "w": q[0]}
-        self._emit(tf, t_ns, {"timestamp": stamp, "parent_frame_id": FRAME_NED,
+        self._emit(tf, t_ns, {"timestamp": time_stamp, "parent_frame_id": FRAME_NED,
                               "child_frame_id": FRAME_BODY, "translation": position,
                               "rotation": orientation})  # fmt: skip
         self._emit(
             self._channel(TOPIC_POSE, POSE_IN_FRAME_SCHEMA),
             t_ns,
             {
-                "timestamp": stamp,
+                "timestamp": time_stamp,
                 "frame_id": FRAME_NED,
                 "pose": {"position": position, "orientation": orientation},
             },

@@ -378,7 +378,7 @@ def default_log_path(runs_dir: Path) -> Path:
 
 
 def _vehicle_path(mission: Mission) -> Path:
-    from gcs.vehicle_model import resolve_vehicle_path
+    from flightdefs.paths import resolve_vehicle_path
 
     return resolve_vehicle_path(mission.vehicle, Path(mission.path).parent)
 

@@ -400,7 +400,7 @@ def _save(fig: Any, out: Path, name: str) -> Path:
 
 
 def _paper_xyz(pos_ned_m: Any) -> Any:
-    """NED positions (n, 3) in the paper's north-west-up frame (gcs.frames.ned_to_paper)."""
+    """NED positions (n, 3) in the paper's north-west-up frame (flightdefs.frames.ned_to_paper)."""
     import numpy as np
 
     return np.asarray(pos_ned_m) * np.array([1.0, -1.0, -1.0])

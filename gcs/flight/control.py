@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from flightdefs.rotations import quat_integrate
 from gcs.flight import ground, hover
 from gcs.flight.config import MAX_EXTRAPOLATION_S
 from gcs.flight.ports import SetpointCommand
@@ -25,7 +26,6 @@ from gcs.link.codec import SetpointError
 from gcs.smoothness import smoothness
 from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
 from trajectories import FlatOutput
-from trajectories.rotations import quat_integrate
 
 if TYPE_CHECKING:
     from gcs.autopilot import ThrustMap

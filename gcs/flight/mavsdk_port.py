@@ -33,6 +33,9 @@ from typing import Any
 
 import numpy as np
 
+from flightdefs import mavlink_ids as ids
+from flightdefs.mavlink_ids import MAV_AUTOPILOT_PX4, MAV_TYPE_GCS
+from flightdefs.rotations import euler_from_quat, quat_rotate
 from gcs.autopilot import AutopilotFacts, AutopilotKind, Mode, Px4Facts
 from gcs.errors import UserError
 from gcs.flight import checks
@@ -41,13 +44,10 @@ from gcs.flight.ports import CommandStatus, Identity, SetpointCommand
 from gcs.flight.result import LinkCounts
 from gcs.flightlog import FlightLogWriter
 from gcs.link import LinkError, PymavlinkTransport
-from gcs.link import mavlink_ids as ids
 from gcs.link.budget import LinkPlan
 from gcs.link.codec import validate_attitude_target
-from gcs.link.mavlink_ids import MAV_AUTOPILOT_PX4, MAV_TYPE_GCS
 from gcs.link.telemetry import EstimatorView, VehicleStatus
 from gcs.types import AttitudeThrustSetpoint, VehicleState
-from trajectories.rotations import euler_from_quat, quat_rotate
 
 HANDOVER_POLL_WALL_S = 0.02
 IDENTIFY_WAIT_WALL_S = 1.0

@@ -12,10 +12,10 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+from flightdefs.mavlink_ids import GPS_FIX_TYPE_3D_FIX, GPS_FIX_TYPE_NO_GPS
 from gcs.autopilot import AutopilotKind, Mode
 from gcs.errors import UserError
 from gcs.flight.config import EKF_ORIGIN_RESEND_S
-from gcs.link.mavlink_ids import GPS_FIX_TYPE_3D_FIX, GPS_FIX_TYPE_NO_GPS
 from gcs.link.telemetry import EstimatorView
 
 if TYPE_CHECKING:

@@ -13,6 +13,12 @@ import math
 import time
 from typing import Any
 
+from flightdefs import mavlink_ids as ids
+from flightdefs.mavlink_ids import (
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_NAV_TAKEOFF,
+)
 from gcs.autopilot import (
     AutopilotFacts,
     AutopilotKind,
@@ -25,16 +31,10 @@ from gcs.flight.config import FlightConfig
 from gcs.flight.ports import CommandStatus, Identity, SetpointCommand
 from gcs.flight.result import LinkCounts
 from gcs.flightlog import FlightLogWriter
-from gcs.link import mavlink_ids as ids
 from gcs.link.budget import STATE_ODOMETRY, LinkPlan
 from gcs.link.codec import encode_actuator_control_target, encode_attitude_target
 from gcs.link.commands import CommandRetry
 from gcs.link.connection import MavlinkLink
-from gcs.link.mavlink_ids import (
-    MAV_CMD_COMPONENT_ARM_DISARM,
-    MAV_CMD_DO_SET_MODE,
-    MAV_CMD_NAV_TAKEOFF,
-)
 from gcs.link.telemetry import EstimatorView, TelemetryTracker
 from gcs.link.transport import LinkError, LockstepClock
 from gcs.types import AttitudeThrustSetpoint

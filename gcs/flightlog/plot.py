@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from flightdefs.rotations import euler_from_quat
 from gcs.errors import UserError
 from gcs.flightlog import schemas as sch
 from gcs.flightlog.reader import LogReadResult
-from trajectories.rotations import euler_from_quat
 
 _MARGINS = {
     "left": 0.07,

@@ -13,32 +13,37 @@ import json
 from dataclasses import fields
 from typing import Any
 
+# the channels both logs write (re-exported: the gcs side reads them as schemas.*)
+from flightdefs.mcap_schemas import FRAME_BODY as FRAME_BODY
+from flightdefs.mcap_schemas import FRAME_MAP as FRAME_MAP
+from flightdefs.mcap_schemas import FRAME_NED as FRAME_NED
+from flightdefs.mcap_schemas import FRAME_TRANSFORM_SCHEMA as FRAME_TRANSFORM_SCHEMA
+from flightdefs.mcap_schemas import MAVLINK_RAW_SCHEMA as MAVLINK_RAW_SCHEMA
+from flightdefs.mcap_schemas import POSE as POSE
+from flightdefs.mcap_schemas import POSE_IN_FRAME_SCHEMA as POSE_IN_FRAME_SCHEMA
+from flightdefs.mcap_schemas import QUAT as QUAT
+from flightdefs.mcap_schemas import TIME as TIME
+from flightdefs.mcap_schemas import TOPIC_MAVLINK_RAW as TOPIC_MAVLINK_RAW
+from flightdefs.mcap_schemas import TOPIC_POSE as TOPIC_POSE
+from flightdefs.mcap_schemas import TOPIC_TF as TOPIC_TF
+from flightdefs.mcap_schemas import VEC3 as VEC3
+from flightdefs.mcap_schemas import Schema as Schema
 from gcs.flightlog.records import SETPOINT_KINDS, ControllerStepRecord
 from gcs.laws.base import LawDiagnostics
 from gcs.types import VehicleState
 from trajectories import FlatOutput
 
-Schema = dict[str, Any]
-
 # Topics ------------------------------------------------------------------------------------
 TOPIC_STEP = "/controller/step"
 TOPIC_PHASE = "/phase"
 TOPIC_EVENTS = "/events"
-TOPIC_TF = "/tf"
-TOPIC_POSE = "/vehicle/pose"
 TOPIC_REFERENCE = "/reference/point"
 TOPIC_PATH = "/plan/path"
-TOPIC_MAVLINK_RAW = "/mavlink/raw"
 TOPIC_GROUND = "/controller/ground"  # the core's own setpoints next to the ground
 TOPIC_TRUTH = "/vehicle/truth"  # the emulator's true state (SIM_TRUTH) while tracking
 TOPIC_TRUTH_POSE = "/vehicle/truth_pose"  # the same as a foxglove.PoseInFrame (3D panel)
 MAVLINK_DECODED_PREFIX = "/mavlink/"  # + "in/<TYPE>" or "out/<TYPE>"
 
-# Frames (see docs/logging.md): Foxglove's 3D panel is z-up, so a fixed transform maps our NED
-# world frame into an ENU frame "map"; everything else is published in NED.
-FRAME_MAP = "map"
-FRAME_NED = "ned"
-FRAME_BODY = "base_frd"
 
 NULLABLE_NUMBER: Schema = {"type": ["number", "null"]}
 NUMBER_ARRAY: Schema = {"type": "array", "items": NULLABLE_NUMBER}
@@ -145,82 +150,26 @@ PHASE_SCHEMA: Schema = {
     "required": ["phase"],
 }
 
-MAVLINK_RAW_SCHEMA: Schema = {
-    "title": "flatsmc.MavlinkRaw",
-    "description": "One MAVLink frame exactly as sent or received (base64), with its header.",
-    "type": "object",
-    "properties": {
-        "direction": {"enum": ["in", "out"]},
-        "type": {"type": "string"},
-        "sysid": {"type": "integer"},
-        "compid": {"type": "integer"},
-        "seq": {"type": "integer"},
-        "msgid": {"type": "integer"},
-        "frame_b64": {"type": "string", "contentEncoding": "base64"},
-    },
-    "required": ["direction", "type", "sysid", "compid", "seq", "msgid", "frame_b64"],
-}
-
-# Foxglove well-known schemas (JSON encoding) -------------------------------------------------
-_TIME: Schema = {
-    "type": "object",
-    "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer"}},
-    "required": ["sec", "nsec"],
-}
-_VEC3: Schema = {
-    "type": "object",
-    "properties": {a: {"type": "number"} for a in "xyz"},
-    "required": list("xyz"),
-}
-_QUAT: Schema = {
-    "type": "object",
-    "properties": {a: {"type": "number"} for a in "xyzw"},
-    "required": list("xyzw"),
-}
-_POSE: Schema = {
-    "type": "object",
-    "properties": {"position": _VEC3, "orientation": _QUAT},
-    "required": ["position", "orientation"],
-}
+# Foxglove well-known schemas (JSON encoding; the shared ones in flightdefs.mcap_schemas) ------
 _COLOR: Schema = {
     "type": "object",
     "properties": {c: {"type": "number"} for c in "rgba"},
     "required": list("rgba"),
 }
 
-FRAME_TRANSFORM_SCHEMA: Schema = {
-    "title": "foxglove.FrameTransform",
-    "type": "object",
-    "properties": {
-        "timestamp": _TIME,
-        "parent_frame_id": {"type": "string"},
-        "child_frame_id": {"type": "string"},
-        "translation": _VEC3,
-        "rotation": _QUAT,
-    },
-    "required": ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
-}
-
-POSE_IN_FRAME_SCHEMA: Schema = {
-    "title": "foxglove.PoseInFrame",
-    "type": "object",
-    "properties": {"timestamp": _TIME, "frame_id": {"type": "string"}, "pose": _POSE},
-    "required": ["timestamp", "frame_id", "pose"],
-}
-
 _SPHERE: Schema = {
     "type": "object",
-    "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR},
+    "properties": {"pose": POSE, "size": VEC3, "color": _COLOR},
     "required": ["pose", "size", "color"],
 }
 _LINE: Schema = {
     "type": "object",
     "properties": {
         "type": {"type": "integer", "description": "0 LINE_STRIP, 1 LINE_LOOP, 2 LINE_LIST"},
-        "pose": _POSE,
+        "pose": POSE,
         "thickness": {"type": "number"},
         "scale_invariant": {"type": "boolean"},
-        "points": {"type": "array", "items": _VEC3},
+        "points": {"type": "array", "items": VEC3},
         "color": _COLOR,
         "colors": {"type": "array", "items": _COLOR},
         "indices": {"type": "array", "items": {"type": "integer"}},
@@ -231,10 +180,10 @@ _EMPTY_ARRAY: Schema = {"type": "array"}
 _ENTITY: Schema = {
     "type": "object",
     "properties": {
-        "timestamp": _TIME,
+        "timestamp": TIME,
         "frame_id": {"type": "string"},
         "id": {"type": "string"},
-        "lifetime": _TIME,
+        "lifetime": TIME,
         "frame_locked": {"type": "boolean"},
         "metadata": {
             "type": "array",
@@ -271,7 +220,7 @@ LOG_SCHEMA: Schema = {
     "title": "foxglove.Log",
     "type": "object",
     "properties": {
-        "timestamp": _TIME,
+        "timestamp": TIME,
         "level": {"type": "integer", "minimum": 0, "maximum": 5},
         "message": {"type": "string"},
         "name": {"type": "string"},

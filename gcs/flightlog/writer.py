@@ -33,6 +33,7 @@ from typing import IO, Any, Literal
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from flightdefs.mcap_schemas import MAP_FROM_NED_XYZW, frame_header
 from gcs import __version__
 from gcs.flightlog import schemas as sch
 from gcs.flightlog.records import ControllerStepRecord, display_slot, step_to_json, truth_record
@@ -80,10 +81,6 @@ _IDENTITY_POSE = {
     "position": {"x": 0.0, "y": 0.0, "z": 0.0},
     "orientation": _quat_xyzw([1, 0, 0, 0]),
 }
-_HALF_SQRT2 = math.sqrt(0.5)
-# Orientation of the NED frame in the ENU "map" frame: 180 deg about (1, 1, 0)/sqrt(2), i.e.
-# x_enu = y_ned, y_enu = x_ned, z_enu = -z_ned.
-MAP_FROM_NED_XYZW = {"x": _HALF_SQRT2, "y": _HALF_SQRT2, "z": 0.0, "w": 0.0}
 
 
 def _json_safe(v: Any) -> Any:
@@ -117,15 +114,6 @@ def _fields_json(fields: Mapping[str, Any]) -> dict[str, Any]:
         else:
             out[k] = _json_safe(v)
     return out
-
-
-def frame_header(raw: bytes) -> tuple[int, int, int, int]:
-    """(seq, sysid, compid, msgid) from a MAVLink v1 or v2 frame; -1s if not a frame."""
-    if len(raw) >= 10 and raw[0] == 0xFD:
-        return raw[4], raw[5], raw[6], raw[7] | (raw[8] << 8) | (raw[9] << 16)
-    if len(raw) >= 6 and raw[0] == 0xFE:
-        return raw[2], raw[3], raw[4], raw[5]
-    return -1, -1, -1, -1
 
 
 def _default_on_error(text: str) -> None:

@@ -14,6 +14,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike
 
+from flightdefs.rotations import QuatLike
 from gcs.errors import UserError
 from gcs.laws.base import LawDiagnostics, LawStep
 from gcs.laws.gains import GainsDoc
@@ -21,7 +22,6 @@ from gcs.laws.validation import Limits, ThrustIntent, validate_attitude_f, valid
 from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
-from trajectories.rotations import QuatLike
 
 T = TypeVar("T")
 _new = object.__new__

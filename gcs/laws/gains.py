@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from flightdefs.paths import bundled_data_dir
 from gcs.errors import UserError
-from gcs.paths import bundled_data_dir
 from gcs.toml_files import as_float, key_text, load_toml, short_repr
 from gcs.types import FloatArray
 

@@ -16,6 +16,7 @@ from functools import cached_property
 
 import numpy as np
 
+from flightdefs.rotations import quat_from_rotmat_f
 from gcs.flatness import attitude_from_thrust_axis_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import (
@@ -31,7 +32,6 @@ from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
-from trajectories.rotations import quat_from_rotmat_f
 
 
 @dataclass(frozen=True, eq=False)

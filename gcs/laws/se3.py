@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from flightdefs.rotations import quat_from_rotmat_f
 from gcs.flatness import attitude_projected_heading_f, flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import build, errors_of, finish_attitude, law_inputs, limits_from_gains
@@ -22,7 +23,6 @@ from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
-from trajectories.rotations import quat_from_rotmat_f
 
 
 @dataclass(frozen=True)

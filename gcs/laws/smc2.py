@@ -25,6 +25,7 @@ from functools import cached_property
 
 import numpy as np
 
+from flightdefs.rotations import Quat
 from gcs.errors import UserError
 from gcs.flatness import Vec3, flat_attitude_f
 from gcs.laws.base import LawStep, OutputKind
@@ -41,7 +42,6 @@ from gcs.laws.validation import Limits, ThrustIntent
 from gcs.types import FloatArray, VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
-from trajectories.rotations import Quat
 
 SMC2_SWITCHING_NAMES = (*SWITCHING_NAMES, "super_twisting")
 BOUNDARY_NAMES = ("fixed", "adaptive")

@@ -1,7 +1,7 @@
 """smc4: the paper's flatness-based sliding-mode law at torque level (thrust + three torques).
 
-Written in the paper's frame (north-west-up world, FLU body; conversions in gcs.frames) on the
-small-angle model x'' = theta G, y'' = -phi G, z'' = u1/M - g, theta'' = l u2/Iy,
+Written in the paper's frame (north-west-up world, FLU body; conversions in flightdefs.frames) on
+the small-angle model x'' = theta G, y'' = -phi G, z'' = u1/M - g, theta'' = l u2/Iy,
 phi'' = l u3/Ix (eqs. 7-11), with G = g + z''. Sliding surfaces (30-32), reaching law (36),
 corrected flat-output derivatives v1..v3 (48-50) fed to the flatness inversion (16, 28, 29).
 The paper leaves yaw uncontrolled; we add psi'' = l u4/Iz (eq. 6 without coupling) with the
@@ -24,7 +24,7 @@ from functools import cached_property, partial
 
 import numpy as np
 
-from gcs.frames import paper_euler_f, paper_torque_to_frd_f, wrap_angle
+from flightdefs.frames import paper_euler_f, paper_torque_to_frd_f, wrap_angle
 from gcs.laws.base import LawStep, OutputKind
 from gcs.laws.common import (
     build,

@@ -25,16 +25,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from gcs.flatness import Vec3, attitude_from_thrust_axis_f, attitude_projected_heading_f
-from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint
-from gcs.vehicle_model import ControllerModel
-from trajectories.rotations import (
+from flightdefs.rotations import (
     Quat,
     QuatLike,
     euler_from_quat,
     quat_from_rotmat_f,
     tilt_angle_rad,
 )
+from gcs.flatness import Vec3, attitude_from_thrust_axis_f, attitude_projected_heading_f
+from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint
+from gcs.vehicle_model import ControllerModel
 
 
 @dataclass(frozen=True)

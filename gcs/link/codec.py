@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from gcs.link.mavlink_ids import IGNORE_PITCH_RATE, IGNORE_ROLL_RATE, IGNORE_YAW_RATE
+from flightdefs.mavlink_ids import IGNORE_PITCH_RATE, IGNORE_ROLL_RATE, IGNORE_YAW_RATE
 
 QUAT_UNIT_TOLERANCE = 1e-3  # ArduPilot's acceptance bound on |q| - 1
 MAX_BODY_RATE_RAD_S = 35.0  # well above any quadrotor rate limit; rejects garbage

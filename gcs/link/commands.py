@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from gcs.link.mavlink_ids import MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS, MAV_RESULT_NAMES
+from flightdefs.mavlink_ids import MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS, MAV_RESULT_NAMES
 
 COMMAND_TIMEOUT_S = 0.5  # per try (MAVSDK's default too)
 COMMAND_RETRIES = 3  # after the first try

@@ -22,14 +22,7 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any
 
-from gcs.link.commands import (
-    COMMAND_RETRIES,
-    COMMAND_TIMEOUT_S,
-    IN_PROGRESS_TIMEOUT_S,
-    CommandResult,
-    CommandRetry,
-)
-from gcs.link.mavlink_ids import (
+from flightdefs.mavlink_ids import (
     GCS_COMPONENT_ID,
     GCS_SYSTEM_ID,
     MAV_AUTOPILOT_INVALID,
@@ -37,6 +30,13 @@ from gcs.link.mavlink_ids import (
     MAV_CMD_REQUEST_MESSAGE,
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_TYPE_GCS,
+)
+from gcs.link.commands import (
+    COMMAND_RETRIES,
+    COMMAND_TIMEOUT_S,
+    IN_PROGRESS_TIMEOUT_S,
+    CommandResult,
+    CommandRetry,
 )
 from gcs.link.timesync import TimesyncEstimator
 from gcs.link.transport import Clock, LinkError, SystemClock, Transport

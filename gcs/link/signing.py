@@ -1,8 +1,9 @@
 """MAVLink 2 signing on the ground station's link (`gcs fly --signing-key FILE`).
 
-`SigningTransport` wraps any `Transport`: every frame written is signed (`mavlink_signing.Signer`,
-link id 0), every frame read is checked by `mavlink_signing.Verifier` before the link's parser
-sees it; what fails is dropped and counted by reason. The link above (gcs/link/connection.py)
+`SigningTransport` wraps any `Transport`: every frame written is signed
+(`flightdefs.mavlink_signing.Signer`, link id 0), every frame read is checked by
+`flightdefs.mavlink_signing.Verifier` before the link's parser sees it; what fails is dropped and
+counted by reason. The link above (gcs/link/connection.py)
 is unchanged: it packs unsigned frames, and its observers (the flight log's raw channel) see
 outgoing frames as packed, before the 13-byte signature block is added on the wire; incoming
 frames are logged as received, signature included.
@@ -30,10 +31,8 @@ from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any
 
-from gcs.errors import UserError
-from gcs.link.mavlink_ids import MAV_TYPE_GCS
-from gcs.link.transport import LinkError, Transport
-from mavlink_signing import (
+from flightdefs.mavlink_ids import MAV_TYPE_GCS
+from flightdefs.mavlink_signing import (
     DEFAULT_ALLOW_UNSIGNED,
     Signer,
     SigningKey,
@@ -41,6 +40,8 @@ from mavlink_signing import (
     Verifier,
     load_key_file,
 )
+from gcs.errors import UserError
+from gcs.link.transport import LinkError, Transport
 
 REJECTED_HEARTBEATS_LIMIT = 3
 """Vehicle heartbeats refused before the first accepted frame that make `read` give up (the
@@ -187,8 +188,8 @@ def explain(exc: UserError, transport: Transport, last_heartbeat: Any = None) ->
 
 
 def load_signing_key(path: str | Path) -> SigningKey:
-    """`--signing-key FILE` (format and 0600 rule: mavlink_signing.load_key_file); UserError
-    (exit 2) with one line naming the file, never the key, when it cannot be used."""
+    """`--signing-key FILE` (format and 0600 rule: flightdefs.mavlink_signing.load_key_file);
+    UserError (exit 2) with one line naming the file, never the key, when it cannot be used."""
     try:
         return load_key_file(path)
     except SigningKeyError as exc:

@@ -18,8 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gcs.autopilot import AutopilotFacts, Mode, is_armed
-from gcs.link.mavlink_ids import (
+from flightdefs.mavlink_ids import (
     MAV_FRAME_BODY_FRD,
     MAV_FRAME_BODY_NED,
     MAV_LANDED_STATE_ON_GROUND,
@@ -27,9 +26,10 @@ from gcs.link.mavlink_ids import (
     MAV_SYS_STATUS_SENSOR_GPS,
     SIM_TRUTH_NAME,
 )
+from flightdefs.rotations import quat_rotate
+from gcs.autopilot import AutopilotFacts, Mode, is_armed
 from gcs.link.statustext import StatustextAssembler
 from gcs.types import VehicleState
-from trajectories.rotations import quat_rotate
 
 if TYPE_CHECKING:
     from gcs.link.connection import MavlinkLink

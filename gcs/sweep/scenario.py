@@ -32,6 +32,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from flightdefs.rotations import FloatArray
 from gcs.errors import UserError
 from gcs.laws import LAW_NAMES, make_law
 from gcs.laws.base import ControlLaw
@@ -43,7 +44,6 @@ from sitl_plant.environment import NoiseConfig, WindConfig
 from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.physics import RigidBodyState
 from trajectories import FlatOutput, FlatOutputBatch, Trajectory
-from trajectories.rotations import FloatArray
 
 Plant = Literal["full", "paper"]
 PLANTS: tuple[str, ...] = ("full", "paper")

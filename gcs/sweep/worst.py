@@ -66,9 +66,9 @@ def _toml_value(v: Any) -> str:
 
 def write_log(cfg: CampaignConfig, flight: SingleFlight, path: Path) -> Path:
     """The flight as an MCAP log that `gcs replay --verify` reproduces."""
+    from flightdefs.paths import resolve_vehicle_path
     from gcs.flightlog import ControllerStepRecord, FlightLogWriter, toml_metadata
     from gcs.laws.gains import load_gains
-    from gcs.vehicle_model import resolve_vehicle_path
 
     setup = flight.setup
     mission = mission_of(cfg)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs.rotations import FloatArray, euler_from_quat, quat_from_euler, rotmat_from_quat
 from sitl_plant.ardupilot_motors import (
     GROUND_IDLE,
     THROTTLE_UNLIMITED,
@@ -27,7 +28,6 @@ from sitl_plant.ardupilot_motors import (
 )
 from sitl_plant.personality.base import InnerSetpoint, Personality
 from sitl_plant.personality.kinds import NavKind, SetpointKind
-from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler, rotmat_from_quat
 
 COPTER_MODES = {
     0: "STABILIZE",

@@ -23,11 +23,13 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs.mavlink_ids import MAV_PARAM_TYPE_INT8 as I8
+from flightdefs.mavlink_ids import MAV_PARAM_TYPE_INT16 as I16
+from flightdefs.mavlink_ids import MAV_PARAM_TYPE_INT32 as I32
+from flightdefs.mavlink_ids import MAV_PARAM_TYPE_REAL32 as F32
+from flightdefs.mavlink_ids import MSG_DEBUG_FLOAT_ARRAY
+from flightdefs.rotations import FloatArray, euler_from_quat, quat_from_euler
 from sitl_plant.mission_protocol import ARDUPILOT_MISSION_PROFILE
-from sitl_plant.params_store import MAV_PARAM_TYPE_INT8 as I8
-from sitl_plant.params_store import MAV_PARAM_TYPE_INT16 as I16
-from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
-from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
 from sitl_plant.params_store import ParamSpec
 from sitl_plant.personality.arducopter_output import (
     ARMABLE_MODES,
@@ -44,9 +46,7 @@ from sitl_plant.personality.arducopter_output import (
 )
 from sitl_plant.personality.base import InnerSetpoint, NavState
 from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
-from sitl_plant.personality.telemetry import MSG_ID_DEBUG_FLOAT_ARRAY
 from sitl_plant.position_control import PositionTarget
-from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler
 
 
 class ArduPilotPersonality(ArduCopterOutput):
@@ -223,7 +223,7 @@ class ArduPilotPersonality(ArduCopterOutput):
         DEBUG_FLOAT_ARRAY is the emulator's opt-in truth stream (an extension)."""
         if msg_id == mav.MAVLINK_MSG_ID_ODOMETRY:
             return False
-        return msg_id in self.MESSAGE_BUILDERS or msg_id == MSG_ID_DEBUG_FLOAT_ARRAY
+        return msg_id in self.MESSAGE_BUILDERS or msg_id == MSG_DEBUG_FLOAT_ARRAY
 
     def refuse_message_interval(self, msg_id: int) -> int:
         """GCS_MAVLINK::set_mavlink_message_id_interval (SITL builds) + MAV_RESULT_DENIED."""

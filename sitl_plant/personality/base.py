@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs.rotations import FloatArray
 from sitl_plant.estimator import (
     Estimator,
     EstimatorConfig,
@@ -33,7 +34,6 @@ from sitl_plant.personality.sim_params import emulator_param_specs
 from sitl_plant.personality.telemetry import (
     GPS_FIELD_LLA,
     HOME_ALT_AMSL_M,
-    MSG_ID_DEBUG_FLOAT_ARRAY,
     lat_lon_alt,
 )
 from sitl_plant.personality.types import (
@@ -46,11 +46,9 @@ from sitl_plant.personality.types import (
     Stream,
 )
 from sitl_plant.position_control import PositionControlConfig, PositionController
-from trajectories.rotations import FloatArray
 
 __all__ = [
     "HOME_ALT_AMSL_M",
-    "MSG_ID_DEBUG_FLOAT_ARRAY",
     "TICK_MESSAGES",
     "InnerSetpoint",
     "NavState",

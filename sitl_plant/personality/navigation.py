@@ -13,12 +13,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs.rotations import FloatArray, quat_from_euler, rotmat_from_quat
 from sitl_plant.params import PlantParams
 from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
 from sitl_plant.personality.types import InnerSetpoint, NavState
 from sitl_plant.personality.wire import WireProtocol
 from sitl_plant.position_control import PositionController, PositionTarget
-from trajectories.rotations import FloatArray, quat_from_euler, rotmat_from_quat
 
 
 class Navigation(WireProtocol):

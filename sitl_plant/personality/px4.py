@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from sitl_plant.params_store import MAV_PARAM_TYPE_INT32 as I32
-from sitl_plant.params_store import MAV_PARAM_TYPE_REAL32 as F32
+from flightdefs.mavlink_ids import MAV_PARAM_TYPE_INT32 as I32
+from flightdefs.mavlink_ids import MAV_PARAM_TYPE_REAL32 as F32
+from flightdefs.rotations import FloatArray, euler_from_quat, quat_from_euler
 from sitl_plant.params_store import ParamSpec
 from sitl_plant.personality.base import HOME_ALT_AMSL_M, InnerSetpoint, Personality
 from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
@@ -43,7 +44,6 @@ from sitl_plant.px4_land_detector import (
     LandDetectorInput,
     LandDetectorParams,
 )
-from trajectories.rotations import FloatArray, euler_from_quat, quat_from_euler
 
 TYPEMASK_ROLL_RATE_IGNORE = 1
 TYPEMASK_PITCH_RATE_IGNORE = 2

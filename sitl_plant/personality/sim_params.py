@@ -3,7 +3,8 @@ beside each personality's autopilot parameters."""
 
 from __future__ import annotations
 
-from sitl_plant.params_store import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32, ParamSpec
+from flightdefs.mavlink_ids import MAV_PARAM_TYPE_INT32, MAV_PARAM_TYPE_REAL32
+from sitl_plant.params_store import ParamSpec
 
 
 def emulator_param_specs() -> list[ParamSpec]:

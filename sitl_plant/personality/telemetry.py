@@ -18,8 +18,10 @@ from typing import Any, ClassVar
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs import mavlink_ids
+from flightdefs.mavlink_ids import EMULATOR_VENDOR_ID, MSG_DEBUG_FLOAT_ARRAY
+from flightdefs.rotations import FloatArray, euler_from_quat, rotmat_from_quat
 from sitl_plant.estimator import EstimatorStatus
-from trajectories.rotations import FloatArray, euler_from_quat, rotmat_from_quat
 
 HOME_LAT_DEG = 47.397742
 HOME_LON_DEG = 8.545594
@@ -28,9 +30,7 @@ GPS_FIELD_LLA = (HOME_LAT_DEG, HOME_LON_DEG, HOME_ALT_AMSL_M)
 """Where the GPS puts the emulator's world origin: PX4 SITL's default field near Zurich."""
 EARTH_RADIUS_M = 6_378_137.0
 UNIX_EPOCH_AT_BOOT_US = 1_704_067_200_000_000  # 2024-01-01T00:00:00Z: deterministic wall time
-EMULATOR_VENDOR_ID = 0xF1A7  # AUTOPILOT_VERSION.vendor_id: the agreed "this is sitl-plant" marker
-MSG_ID_DEBUG_FLOAT_ARRAY = 350
-SIM_TRUTH_NAME = b"SIM_TRUTH"
+SIM_TRUTH_NAME = mavlink_ids.SIM_TRUTH_NAME.encode()
 """DEBUG_FLOAT_ARRAY name of the emulator's ground-truth stream (opt-in, see docs/emulator.md):
 array = pos_ned_m(3), vel_ned_m_s(3), q_ned_frd(4), omega_frd_rad_s(3), the rest 0."""
 
@@ -77,7 +77,7 @@ class Telemetry:
         mav.MAVLINK_MSG_ID_ATTITUDE_TARGET: "msg_attitude_target",
         mav.MAVLINK_MSG_ID_GPS_RAW_INT: "msg_gps_raw_int",
         mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: "msg_gps_global_origin",
-        MSG_ID_DEBUG_FLOAT_ARRAY: "msg_debug_float_array",
+        MSG_DEBUG_FLOAT_ARRAY: "msg_debug_float_array",
     }
 
     # ------------------------------------------------------------------ hooks

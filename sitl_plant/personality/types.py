@@ -9,10 +9,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from flightdefs.rotations import FloatArray
 from sitl_plant.personality.kinds import NavKind, SetpointKind
 from sitl_plant.position_control import PositionTarget
 from sitl_plant.simulator import Measurement
-from trajectories.rotations import FloatArray
 
 CONTROL_PERIOD_NS = 4_000_000  # autopilot navigation/failsafe loop: 250 Hz
 MIN_MESSAGE_INTERVAL_US = 1000  # SET_MESSAGE_INTERVAL honoured up to 1 kHz

@@ -197,9 +197,9 @@ def test_smc4_refused_against_a_real_autopilot(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:  # fmt: skip
-    import gcs.link.mavlink_ids
+    import flightdefs.mavlink_ids
 
-    monkeypatch.setattr(gcs.link.mavlink_ids, "EMULATOR_VENDOR_ID", -1)  # not the emulator
+    monkeypatch.setattr(flightdefs.mavlink_ids, "EMULATOR_VENDOR_ID", -1)  # not the emulator
     f = Flight()
     flights.append(f)
     code, _ = f.fly(tmp_path, capsys, "--law", "smc4")

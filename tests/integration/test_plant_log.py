@@ -28,8 +28,6 @@ from pymavlink.dialects.v20 import common as mav
 
 from gcs.cli import main as gcs_main
 from gcs.flightlog import read_log
-from gcs.flightlog import schemas as gcs_schemas
-from sitl_plant import truth_log
 from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig
 from sitl_plant.testing import PlantClient, px4_mode
 
@@ -161,26 +159,6 @@ def test_lockstep_log_has_every_frame_and_the_truth(tmp_path: Path, serve: str) 
     from gcs.flightlog.replay import vehicle_frames
 
     assert [frame for _, frame in vehicle_frames(read_log(path))] == frames_out
-
-
-def test_shared_channels_use_the_gcs_logs_schemas_and_frames() -> None:
-    """sitl_plant cannot import gcs, so it keeps copies: they must not drift apart."""
-    assert truth_log.MAVLINK_RAW_SCHEMA == gcs_schemas.MAVLINK_RAW_SCHEMA
-    for ours, theirs in (
-        (truth_log.FRAME_TRANSFORM_SCHEMA, gcs_schemas.FRAME_TRANSFORM_SCHEMA),
-        (truth_log.POSE_IN_FRAME_SCHEMA, gcs_schemas.POSE_IN_FRAME_SCHEMA),
-    ):
-        assert ours["title"] == theirs["title"] and ours["required"] == theirs["required"]
-    assert (truth_log.TOPIC_RAW, truth_log.TOPIC_TF, truth_log.TOPIC_POSE) == (
-        gcs_schemas.TOPIC_MAVLINK_RAW,
-        gcs_schemas.TOPIC_TF,
-        gcs_schemas.TOPIC_POSE,
-    )
-    assert (truth_log.FRAME_MAP, truth_log.FRAME_NED, truth_log.FRAME_BODY) == (
-        gcs_schemas.FRAME_MAP,
-        gcs_schemas.FRAME_NED,
-        gcs_schemas.FRAME_BODY,
-    )
 
 
 def test_sigkill_of_a_realtime_plant_loses_at_most_the_last_second(tmp_path: Path) -> None:

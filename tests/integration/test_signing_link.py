@@ -20,9 +20,9 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from flightdefs.mavlink_signing import Signer, SigningKey, timestamp_from_unix
 from gcs.link import LinkError, MavlinkLink, UdpTransport
 from gcs.link.signing import SigningTransport
-from mavlink_signing import Signer, SigningKey, timestamp_from_unix
 from sitl_plant.endpoint import LENIENT_SETTINGS, Emulator, EmulatorConfig
 
 KEY = SigningKey(bytes.fromhex("5a" * 32))
@@ -167,7 +167,7 @@ def test_a_far_future_forgery_blocks_pymavlink_but_not_the_emulator() -> None:
     """One frame with a valid-looking header, a far-future timestamp and a bad signature on the
     GCS's stream, between two genuine commands. pymavlink (`MAVLink.check_signature` stores the
     stream's timestamp before comparing signatures) then refuses the second genuine command;
-    the emulator (mavlink_signing.Verifier) acts on it."""
+    the emulator (flightdefs.mavlink_signing.Verifier) acts on it."""
     now = time.time()
     signer = Signer(KEY)
     genuine_1 = _signed_request(signer, 0, now)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from flightdefs.mavlink_signing import SigningKey, Verifier
 from gcs.flightlog import read_log
-from mavlink_signing import SigningKey, Verifier
 
 pytestmark = pytest.mark.slow
 BIN = Path(sys.executable).parent

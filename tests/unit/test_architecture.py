@@ -1,6 +1,6 @@
 """The shape of the code, read from the source with `ast` (nothing is imported): the package
-direction trajectories <- sitl_plant <- gcs <- benchmarks, no import cycle among gcs modules,
-and the size limits of gcs (docs/architecture.md says why)."""
+direction flightdefs <- trajectories <- sitl_plant <- gcs <- benchmarks, no import cycle among
+gcs modules, and the size limits of gcs (docs/architecture.md says why)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("trajectories", "sitl_plant", "gcs", "benchmarks")
+PACKAGES = ("flightdefs", "trajectories", "sitl_plant", "gcs", "benchmarks")
 MAX_MODULE_LINES = 600
 MAX_FUNCTION_LINES = 80
 # functions over the limit that predate it, outside the flight core's area, with their length
@@ -102,7 +102,8 @@ def top(module: str) -> str:
 
 
 def test_package_direction() -> None:
-    """trajectories <- sitl_plant <- gcs <- benchmarks: nothing imports a package above it;
+    """flightdefs <- trajectories <- sitl_plant <- gcs <- benchmarks: nothing imports a package
+    above it (flightdefs, the shared definitions, imports nothing of ours);
     gcs reaches sitl_plant and benchmarks only lazily, from the modules that need them."""
     rank = {pkg: i for i, pkg in enumerate(PACKAGES)}
     wrong = []

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from flightdefs.rotations import euler_from_quat, quat_from_euler
 from sitl_plant.attitude_control import (
     RateControllerState,
     attitude_rate_setpoint,
@@ -13,7 +14,6 @@ from sitl_plant.attitude_control import (
 from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.physics import RigidBodyState
 from sitl_plant.simulator import Simulator
-from trajectories.rotations import euler_from_quat, quat_from_euler
 
 MS = 1_000_000
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])

@@ -18,6 +18,12 @@ import math
 import numpy as np
 import pytest
 
+from flightdefs.rotations import (
+    euler_from_quat,
+    quat_from_euler,
+    rotmat_from_quat,
+    tilt_angle_rad,
+)
 from gcs.laws import make_law
 from gcs.laws.validation import Limits, bound_thrust_vector_f
 from gcs.sim import run_closed_loop
@@ -27,12 +33,6 @@ from sitl_plant.params import load_plant_params
 from sitl_plant.physics import RigidBodyState
 from sitl_plant.simulator import Simulator
 from trajectories import FlatOutput
-from trajectories.rotations import (
-    euler_from_quat,
-    quat_from_euler,
-    rotmat_from_quat,
-    tilt_angle_rad,
-)
 
 YAW_RAD = 0.7
 ATTITUDE_LAWS = ("smc2", "se3", "ff", "pid")

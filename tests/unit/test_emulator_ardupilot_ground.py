@@ -29,9 +29,9 @@ from personality_helpers import (
 )
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs.rotations import quat_from_euler, rotmat_from_quat
 from sitl_plant.ardupilot_motors import SHUT_DOWN, THROTTLE_UNLIMITED, angle_boost
 from sitl_plant.endpoint import Emulator
-from trajectories.rotations import quat_from_euler, rotmat_from_quat
 
 LEVEL = (1.0, 0.0, 0.0, 0.0)
 GUIDED_THRUST = (("GUID_OPTIONS", 8.0),)

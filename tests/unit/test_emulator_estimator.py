@@ -27,10 +27,10 @@ from personality_helpers import (
 )
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs.rotations import euler_from_quat
 from sitl_plant.endpoint import Emulator
 from sitl_plant.estimator import GND_EFFECT_TIMEOUT_NS, Estimator, EstimatorConfig, EstimatorFlags
 from sitl_plant.simulator import Measurement
-from trajectories.rotations import euler_from_quat
 
 ARM = mav.MAV_CMD_COMPONENT_ARM_DISARM
 MODE = mav.MAV_CMD_DO_SET_MODE

@@ -19,8 +19,8 @@ import pytest
 from personality_helpers import attitude_target, command_result, make_emulator, run_for, texts
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs.rotations import quat_from_euler, rotmat_from_quat
 from sitl_plant.endpoint import Emulator
-from trajectories.rotations import quat_from_euler, rotmat_from_quat
 
 LEVEL = (1.0, 0.0, 0.0, 0.0)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from mavlink_signing import Signer, SigningKey, Verifier, timestamp_from_unix
+from flightdefs.mavlink_signing import Signer, SigningKey, Verifier, timestamp_from_unix
 from sitl_plant.link_signing import EmulatorSigning
 
 KEY = SigningKey(bytes(range(32)))

@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from flightdefs.rotations import rotmat_from_quat
 from gcs.laws import make_law
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel, load_controller_model
 from trajectories import FlatOutput
-from trajectories.rotations import rotmat_from_quat
 
 E7561B0 = Path(__file__).resolve().parents[1] / "data" / "gains_e7561b0.toml"
 AXES = ((0, "x"), (1, "y"), (2, "z"))

@@ -14,16 +14,23 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from flightdefs.rotations import (
+    euler_from_quat,
+    euler_rates_to_omega_frd,
+    quat_from_euler_f,
+    quat_from_rotmat,
+    quat_from_rotmat_f,
+    rotmat_from_quat,
+    rotmat_from_quat_f,
+)
 from gcs.flatness import flat_attitude_f, flat_state
 from gcs.laws.validation import limit_tilt
 from gcs.mission import BUNDLED_MISSIONS_DIR, load_mission
 from gcs.types import FloatArray
 from sitl_plant.paper_model import (
     PaperCoeffs,
-    euler_rates_to_omega_frd,
     ned_from_paper_f,
     paper_coeffs,
-    quat_from_euler_f,
     rk4_step_paper_f,
 )
 from sitl_plant.paper_model import _deriv as paper_deriv
@@ -39,13 +46,6 @@ from trajectories import (
 )
 from trajectories.bezier import Bezier
 from trajectories.polynomial import PiecewisePolynomial
-from trajectories.rotations import (
-    euler_from_quat,
-    quat_from_rotmat,
-    quat_from_rotmat_f,
-    rotmat_from_quat,
-    rotmat_from_quat_f,
-)
 
 TOL = 1e-12
 E3 = np.array([0.0, 0.0, 1.0])

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from flightdefs.rotations import euler_from_quat
 from gcs.flatness import FlatState, flat_state
 from gcs.types import FloatArray
-from trajectories.rotations import euler_from_quat
 
 M, G = 0.5, 9.81
 J = np.array([0.002, 0.003, 0.004])

@@ -124,7 +124,8 @@ def _real_law_log(tmp_path: Path, alter_at: int | None) -> Path:
     make_law = getattr(laws, "make_law", None)
     if make_law is None:
         pytest.skip("gcs.laws.make_law is not there yet")
-    from gcs.vehicle_model import BUNDLED_VEHICLES_DIR, load_controller_model
+    from flightdefs.paths import BUNDLED_VEHICLES_DIR
+    from gcs.vehicle_model import load_controller_model
 
     vehicle_toml = BUNDLED_VEHICLES_DIR / "ardrone.toml"
     law = make_law("smc2", load_controller_model(vehicle_toml), None)

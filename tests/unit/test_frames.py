@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gcs.frames import (
+from flightdefs.frames import (
     euler_rates_from_body_rates,
     flu_to_frd,
     frd_to_flu,
@@ -20,16 +20,16 @@ from gcs.frames import (
     reflect_c,
     reflect_c_f,
 )
-from gcs.laws import make_law
-from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
-from gcs.vehicle_model import ControllerModel, load_controller_model
-from trajectories import FlatOutput
-from trajectories.rotations import (
+from flightdefs.rotations import (
     euler_from_quat,
     quat_from_euler,
     quat_integrate,
     rotmat_from_quat,
 )
+from gcs.laws import make_law
+from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
+from gcs.vehicle_model import ControllerModel, load_controller_model
+from trajectories import FlatOutput
 
 
 @pytest.fixture(scope="module")

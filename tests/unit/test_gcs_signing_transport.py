@@ -8,9 +8,9 @@ from collections import deque
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from flightdefs.mavlink_signing import Signer, SigningKey, Verifier
 from gcs.link import LinkError, MavlinkLink
 from gcs.link.signing import REJECTED_HEARTBEATS_LIMIT, SigningTransport
-from mavlink_signing import Signer, SigningKey, Verifier
 
 KEY = SigningKey(bytes(range(32)))
 NOW_S = 1_760_000_000.0

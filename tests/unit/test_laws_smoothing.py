@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from flightdefs.rotations import rotmat_from_quat
 from gcs.errors import UserError
 from gcs.laws import make_law
 from gcs.laws.smc2 import Smc2SmoothState, Smc2State
@@ -19,7 +20,6 @@ from gcs.smoothness import total_variation_per_s
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel, load_controller_model
 from trajectories import FlatOutput
-from trajectories.rotations import rotmat_from_quat
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 Z3 = np.zeros(3)

@@ -13,8 +13,9 @@ from personality_helpers import make_emulator
 from personality_helpers import sent as _sent
 from pymavlink.dialects.v20 import common as mav
 
+from flightdefs.mavlink_ids import MAV_PARAM_TYPE_INT32
 from sitl_plant.endpoint import Emulator
-from sitl_plant.params_store import MAV_PARAM_TYPE_INT32, float_bits_from_int
+from sitl_plant.params_store import float_bits_from_int
 
 
 def _emulator(**kw: object) -> Emulator:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flightdefs.rotations import quat_from_euler, rotmat_from_quat
 from sitl_plant.mixer import mix
 from sitl_plant.paper_model import ned_from_paper_f, paper_from_ned_f
 from sitl_plant.params import (
@@ -26,7 +27,6 @@ from sitl_plant.physics import (
     rk4_step,
 )
 from sitl_plant.simulator import Simulator
-from trajectories.rotations import quat_from_euler, rotmat_from_quat
 
 MS = 1_000_000
 S = 1_000_000_000

@@ -1,5 +1,5 @@
-"""MAVLink 2 signing (mavlink_signing): interoperable with pymavlink, our acceptance rule (the C
-library's: signature first, then the stream's timestamp, recorded only after both), replay
+"""MAVLink 2 signing (flightdefs.mavlink_signing): interoperable with pymavlink, our acceptance rule
+(the C library's: signature first, then the stream's timestamp, recorded only after both), replay
 protection, key files. The far-future forgery test shows pymavlink's rule next to ours."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common
 
-from mavlink_signing import (
+from flightdefs.mavlink_signing import (
     NEW_STREAM_LIMIT_TICKS,
     Signer,
     SigningKey,

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from flightdefs.rotations import quat_from_euler
 from sitl_plant.environment import NoiseConfig, WindConfig, WindField
 from sitl_plant.params import PlantParams, load_plant_params
 from sitl_plant.physics import RigidBodyState
 from sitl_plant.simulator import Simulator
-from trajectories.rotations import quat_from_euler
 
 MS = 1_000_000
 S = 1_000_000_000
@@ -206,9 +206,9 @@ def test_rate_integrators_do_not_wind_up_while_landed() -> None:
     level: the rate integrators are frozen while landed (as PX4 does)."""
     import numpy as np
 
+    from flightdefs.rotations import quat_from_euler, tilt_angle_rad
     from sitl_plant.params import load_plant_params
     from sitl_plant.simulator import Simulator
-    from trajectories.rotations import quat_from_euler, tilt_angle_rad
 
     params = load_plant_params("ardrone")
     sim = Simulator(params)
@@ -233,9 +233,9 @@ def test_the_autopilot_decides_when_the_rate_integrators_freeze() -> None:
     them wind up against the ground: the same lift-off as above then tips the vehicle."""
     import numpy as np
 
+    from flightdefs.rotations import quat_from_euler, tilt_angle_rad
     from sitl_plant.params import load_plant_params
     from sitl_plant.simulator import Simulator
-    from trajectories.rotations import quat_from_euler, tilt_angle_rad
 
     params = load_plant_params("ardrone")
     sim = Simulator(params)

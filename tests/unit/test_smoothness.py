@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from flightdefs.rotations import quat_from_euler
 from gcs.smoothness import (
     attitude_tv_rad_per_s,
     high_frequency_share,
     smoothness,
     total_variation_per_s,
 )
-from trajectories.rotations import quat_from_euler
 
 FS_HZ = 250.0
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from flightdefs.paths import bundled_data_dir
 from gcs.laws import make_law
-from gcs.paths import bundled_data_dir
 from gcs.vehicle_model import load_controller_model
 
 W = 3.0

@@ -10,13 +10,13 @@ from typing import Any
 
 import pytest
 
+from flightdefs.paths import bundled_data_dir
 from fuzz.engine import Budget, run_random
 from fuzz.file_targets import MAX_ERROR_CHARS
 from gcs.cli import main as gcs_main
 from gcs.errors import UserError
 from gcs.laws.gains import load_gains
 from gcs.mission import MAX_BEZIER_ORDER, MAX_WAYPOINTS, load_mission
-from gcs.paths import bundled_data_dir
 from gcs.toml_files import MAX_TOML_BYTES
 from gcs.vehicle_model import load_controller_model
 from sitl_plant.params import PlantConfigError, load_plant_params

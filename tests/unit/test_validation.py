@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from flightdefs.rotations import euler_from_quat, quat_from_euler, tilt_angle_rad
 from gcs.laws import make_law
 from gcs.laws.validation import Limits, validate_attitude, validate_torque
 from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import ControllerModel, load_controller_model
 from trajectories import FlatOutput
-from trajectories.rotations import euler_from_quat, quat_from_euler, tilt_angle_rad
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 

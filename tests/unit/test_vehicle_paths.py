@@ -1,5 +1,5 @@
-"""Both packages read a vehicle argument the same way: a bare name without suffix that is not
-an existing file is a bundled vehicle; anything else is a path."""
+"""Both packages read a vehicle argument the same way (one resolver, flightdefs.paths): a bare
+name without suffix that is not an existing file is a bundled vehicle; anything else is a path."""
 
 from __future__ import annotations
 
@@ -8,16 +8,13 @@ from pathlib import Path
 
 import pytest
 
-import gcs.vehicle_model as gvm
-import sitl_plant.params as spp
+import flightdefs.paths as paths
 from gcs.errors import UserError
 from gcs.vehicle_model import load_controller_model
+from sitl_plant.params import load_plant_params
 
 Resolver = Callable[..., Path]
-RESOLVERS = [
-    pytest.param(gvm.resolve_vehicle_path, gvm.BUNDLED_VEHICLES_DIR, id="gcs"),
-    pytest.param(spp.resolve_vehicle_path, spp.BUNDLED_VEHICLES_DIR, id="sitl_plant"),
-]
+RESOLVERS = [pytest.param(paths.resolve_vehicle_path, paths.BUNDLED_VEHICLES_DIR, id="shared")]
 
 
 @pytest.mark.parametrize(("resolve", "bundled"), RESOLVERS)
@@ -62,7 +59,8 @@ def test_directory_named_like_a_vehicle_is_not_a_file(tmp_path: Path) -> None:
     """A directory is not a vehicle file: the bundled vehicle still wins."""
     (tmp_path / "ardrone").mkdir()
     assert (
-        gvm.resolve_vehicle_path("ardrone", tmp_path) == gvm.BUNDLED_VEHICLES_DIR / "ardrone.toml"
+        paths.resolve_vehicle_path("ardrone", tmp_path)
+        == paths.BUNDLED_VEHICLES_DIR / "ardrone.toml"
     )
 
 
@@ -70,3 +68,10 @@ def test_unreadable_vehicle_path_is_a_one_line_error(tmp_path: Path) -> None:
     (tmp_path / "v.toml").mkdir()
     with pytest.raises(UserError, match=r"v\.toml: cannot read vehicle file"):
         load_controller_model(tmp_path / "v.toml")
+
+
+def test_both_packages_load_the_same_bundled_vehicle_by_name() -> None:
+    """The controller's model and the emulator's truth come from the same file for a name."""
+    model = load_controller_model("ardrone")
+    plant = load_plant_params("ardrone")
+    assert model.mass_kg == plant.mass_kg

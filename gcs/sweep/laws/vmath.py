@@ -1,4 +1,4 @@
-"""The scalar laws' float maths (`gcs.flatness`, `gcs.laws.validation`, `trajectories.rotations`)
+"""The scalar laws' float maths (`gcs.flatness`, `gcs.laws.validation`, `flightdefs.rotations`)
 written on (N,) numpy arrays, one array per scalar, operation for operation in the same order,
 so that each vehicle's numbers match the scalar code's (to the last bit where numpy's and
 math's elementary functions agree, within a few ulps where they do not).

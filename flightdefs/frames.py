@@ -19,8 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from gcs.types import FloatArray
-from trajectories.rotations import euler_from_quat
+from flightdefs.rotations import FloatArray, euler_from_quat, euler_rates_from_body_rates
 
 _C = np.array([1.0, -1.0, -1.0])
 
@@ -48,18 +47,6 @@ flu_to_frd = reflect_c
 def reflect_c_f(x: float, y: float, z: float) -> tuple[float, float, float]:
     """`reflect_c` on plain floats (the control laws' fast path)."""
     return (x, -y, -z)
-
-
-def euler_rates_from_body_rates(
-    roll_rad: float, pitch_rad: float, omega_body_rad_s: FloatArray
-) -> FloatArray:
-    """ZYX Euler angle rates (roll', pitch', yaw') from body rates (exact, pitch != +-90 deg)."""
-    p, q, r = (float(c) for c in omega_body_rad_s)
-    sr, cr = math.sin(roll_rad), math.cos(roll_rad)
-    cp, tp = math.cos(pitch_rad), math.tan(pitch_rad)
-    return np.array(
-        [p + (q * sr + r * cr) * tp, q * cr - r * sr, (q * sr + r * cr) / cp],
-    )
 
 
 def paper_euler(

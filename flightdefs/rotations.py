@@ -173,3 +173,51 @@ def tilt_angle_rad(q: QuatLike) -> float:
     x, y = q[1], q[2]
     cos_tilt = 1.0 - 2.0 * (x * x + y * y)
     return math.acos(max(-1.0, min(1.0, cos_tilt)))
+
+
+# ----------------------------------------------------------------- ZYX Euler kinematics
+def euler_rates_to_omega_frd(
+    roll: float, pitch: float, droll: float, dpitch: float, dyaw: float
+) -> tuple[float, float, float]:
+    """FRD body rates from aerospace ZYX Euler angles and their rates."""
+    sr, cr = math.sin(roll), math.cos(roll)
+    sp, cp = math.sin(pitch), math.cos(pitch)
+    return (
+        droll - dyaw * sp,
+        dpitch * cr + dyaw * sr * cp,
+        -dpitch * sr + dyaw * cr * cp,
+    )
+
+
+def omega_frd_to_euler_rates(
+    roll: float, pitch: float, p: float, q: float, r: float
+) -> tuple[float, float, float]:
+    """ZYX Euler-angle rates from FRD body rates (singular at pitch = +-90 deg)."""
+    sr, cr = math.sin(roll), math.cos(roll)
+    cp = math.cos(pitch)
+    tp = math.tan(pitch)
+    return (
+        p + (q * sr + r * cr) * tp,
+        q * cr - r * sr,
+        (q * sr + r * cr) / cp,
+    )
+
+
+def quat_from_euler_f(roll: float, pitch: float, yaw: float) -> Quat:
+    """`quat_from_euler` on plain floats (scalar part kept >= 0)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    w = cr * cp * cy + sr * sp * sy
+    x = sr * cp * cy - cr * sp * sy
+    y = cr * sp * cy + sr * cp * sy
+    z = cr * cp * sy - sr * sp * cy
+    return (w, x, y, z) if w >= 0.0 else (-w, -x, -y, -z)
+
+
+def euler_rates_from_body_rates(
+    roll_rad: float, pitch_rad: float, omega_body_rad_s: FloatArray
+) -> FloatArray:
+    """`omega_frd_to_euler_rates` on a body-rate vector (exact, pitch != +-90 deg)."""
+    p, q, r = (float(c) for c in omega_body_rad_s)
+    return np.array(omega_frd_to_euler_rates(roll_rad, pitch_rad, p, q, r))

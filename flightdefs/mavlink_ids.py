@@ -1,5 +1,5 @@
-"""The MAVLink numbers the ground station uses, in one place (values from the MAVLink common
-and ardupilotmega message definitions; names as there).
+"""The MAVLink numbers the ground station and the emulator share, in one place (values from the
+MAVLink common and ardupilotmega message definitions; names as there).
 
 Pure constants: no pymavlink import, so modules that only need a number stay cheap to import.
 """
@@ -62,8 +62,11 @@ MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_LANDED_STATE_ON_GROUND = 1
 MAV_FRAME_BODY_NED = 8
 MAV_FRAME_BODY_FRD = 12
+MAV_PARAM_TYPE_UINT8 = 1
 MAV_PARAM_TYPE_INT8 = 2
+MAV_PARAM_TYPE_INT16 = 4
 MAV_PARAM_TYPE_INT32 = 6
+MAV_PARAM_TYPE_REAL32 = 9
 # SYS_STATUS onboard_control_sensors_* bits (MAV_SYS_STATUS_SENSOR)
 MAV_SYS_STATUS_SENSOR_GPS = 32
 MAV_SYS_STATUS_AHRS = 0x200000
