@@ -22,7 +22,12 @@ SUBCOMMANDS: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line; with `only` (a subcommand name), only that subcommand's module
+    is imported and gets its options: the others are listed with their help line alone.
+
+    `gcs fly` must not pay for importing `gcs bench`'s harness or `gcs paper`'s figures (issue
+    18: start-up); `gcs --help` lists every subcommand from SUBCOMMANDS without importing any."""
     parser = argparse.ArgumentParser(
         prog="gcs",
         description="flatsmc ground station: flatness-based sliding-mode offboard control.",
@@ -31,7 +36,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"flatsmc {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    names = {name for name, _, _ in SUBCOMMANDS}
     for name, module_name, help_text in SUBCOMMANDS:
+        if only in names and name != only:
+            sub.add_parser(name, help=help_text, description=help_text)
+            continue
         module = importlib.import_module(f"gcs.commands.{module_name}")
         p = sub.add_parser(
             name,
@@ -44,9 +53,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def chosen_subcommand(argv: Sequence[str]) -> str | None:
+    """The subcommand named on a command line (the first word that is not an option; `gcs`
+    itself has options without values only), None when there is none."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(only=chosen_subcommand(words))
+    args = parser.parse_args(words)
     try:
         # SIGTERM / SIGHUP end a command like Ctrl-C: cleanups run, logs are finished
         with terminations_raise():

@@ -318,34 +318,39 @@ def _run(args: argparse.Namespace, state: dict[str, Any]) -> int:
 
     validate_options(args)
     mission = load_mission(args.mission if args.mission is not None else DEFAULT_MISSION)
+    vehicle_path = _vehicle_path(mission)
+    url = args.connect
+    autopilot = args.autopilot
+    if url is None and args.backend == "mavsdk" and args.lockstep:
+        raise UserError("--backend mavsdk runs in real time; drop --lockstep")
     log_path = args.log if args.log is not None else default_log_path(DEFAULT_RUNS_DIR)
-    log_path.parent.mkdir(parents=True, exist_ok=True)
+    emulator: Any = None
+    if url is None:
+        # started first (issue 18, start-up): the child serves while this process imports the
+        # flight's modules and opens the log; it is stopped below however the command ends
+        autopilot = "px4" if autopilot == "auto" else autopilot
+        emulator, url = _start_embedded(args, vehicle_path, autopilot)
     try:
+        log_path.parent.mkdir(parents=True, exist_ok=True)
         log = FlightLogWriter(log_path)
     except OSError as exc:
+        if emulator is not None:
+            emulator.stop()
         raise UserError(f"{log_path}: cannot write the log: {exc}") from None
     state["log"] = log_path
     # One clock stamps the whole log: the link's (vehicle ticks in lockstep, else monotonic).
     clock: Clock = LockstepClock() if args.lockstep else SystemClock()
-    emulator: Any = None
     result: FlightResult | None = None
     try:
         log.metadata("command_line", {"argv": shlex.join(sys.argv)})
         log.metadata("mission", toml_metadata(mission.path))
-        vehicle_path = _vehicle_path(mission)
         log.metadata("vehicle", toml_metadata(vehicle_path))
         log.metadata("software", _software())
+        if emulator is not None:
+            log.event(clock.monotonic_ns(), "info", f"built-in emulator ({autopilot}) on {url}")
         law, gains_meta = _make_law(args, mission)
         log.metadata("law", {"name": law.name})
         log.metadata("gains", gains_meta)
-        url = args.connect
-        autopilot = args.autopilot
-        if url is None:
-            if args.backend == "mavsdk" and args.lockstep:
-                raise UserError("--backend mavsdk runs in real time; drop --lockstep")
-            autopilot = "px4" if autopilot == "auto" else autopilot
-            emulator, url = _start_embedded(args, vehicle_path, autopilot)
-            log.event(clock.monotonic_ns(), "info", f"built-in emulator ({autopilot}) on {url}")
         config = _flight_config(args, mission, autopilot, embedded=emulator is not None)
         if args.backend == "mavsdk":
             result = _fly_mavsdk(url, law, config, args, log)
