@@ -59,6 +59,11 @@ LOCKSTEP_TICKS = TICK_MESSAGES | {"SYSTEM_TIME"}
 CATCH_UP_SLICE_NS = 4_000_000  # real time: backlog caught up per slice (one control period)
 REALTIME_REBASE_S = 5.0  # wall: a longer stall holds the vehicle clock instead of catching up
 _STARTUP_PARAMS = ("SIM_MASS_PCT", "SIM_INERTIA_PCT", "SIM_NOISE", "SIM_WIND_N", "SIM_WIND_E")
+DATAGRAM_MAX_BYTES = 1472
+"""A burst's frames share UDP datagrams of whole frames up to this size (Ethernet's MTU minus
+the IP and UDP headers), as ArduPilot SITL's UDP ports do (`libraries/AP_HAL_SITL/
+UARTDriver.cpp`: `mavlink_packetise`, "keep as a single UDP packet"): one send per burst
+instead of one per frame (issue 18). Receivers parse byte streams, so frames are unchanged."""
 UPTIME_RANGE_S = (120.0, 7200.0)
 """Where `boot_uptime_s=None` draws the vehicle clock at start from (minutes to hours)."""
 EKF_WARMUP_DEFAULT_S = {"ardupilot": 40.0, "px4": 5.0}
@@ -203,6 +208,7 @@ class _Transport:
         self._peer: tuple[str, int] | None = None
         self._peers = PeerTable()  # udpin: every ground station that has sent us something
         self._client: socket.socket | None = None
+        self._queued: list[tuple[tuple[tuple[str, int], ...], bytearray]] = []
         self.sel = selectors.DefaultSelector()
         try:
             if self.scheme == "tcpin":
@@ -289,23 +295,45 @@ class _Transport:
             chunks.append((data, addr))
 
     def send(self, data: bytes) -> None:
-        try:
-            if self.scheme == "tcpin":
-                if self._client is not None:
-                    self._client.sendall(data)
-            elif self.scheme == "udpin":
-                # Several ground stations: routed as ArduPilot does (sitl_plant/routing.py).
-                for addr in self._peers.destinations(data, time.monotonic()):
-                    self._sendto(data, addr)
-            elif self._peer is not None:
-                self.sock.sendto(data, self._peer)
-        except (BlockingIOError, InterruptedError):
-            pass  # a full socket buffer drops the packet, like a radio would
-        except OSError:
-            if self.scheme == "tcpin":
+        """Queue one frame for its peers (decided now: the routing of this moment); it goes out
+        with the rest of the burst at `flush`."""
+        if self.scheme == "udpin":
+            # Several ground stations: routed as ArduPilot does (sitl_plant/routing.py).
+            dests = tuple(self._peers.destinations(data, time.monotonic()))
+        elif self.scheme == "udpout":
+            dests = () if self._peer is None else (self._peer,)
+        else:
+            dests = ()  # tcpin: the one client at flush
+        queued = self._queued
+        if (
+            queued
+            and queued[-1][0] == dests
+            and len(queued[-1][1]) + len(data)
+            <= (DATAGRAM_MAX_BYTES if self.scheme != "tcpin" else 1 << 16)
+        ):
+            queued[-1][1].extend(data)
+        else:
+            queued.append((dests, bytearray(data)))
+
+    def flush(self) -> None:
+        """Write the queued frames: consecutive frames for the same peers share a datagram
+        (whole frames, at most DATAGRAM_MAX_BYTES); a full socket buffer or a vanished peer
+        drops that datagram only, like a radio would."""
+        queued, self._queued = self._queued, []
+        for dests, data in queued:
+            try:
+                if self.scheme == "tcpin":
+                    if self._client is not None:
+                        self._client.sendall(data)
+                else:
+                    for addr in dests:
+                        self._sendto(data, addr)
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError:
                 self._close_client()
 
-    def _sendto(self, data: bytes, addr: tuple[str, int]) -> None:
+    def _sendto(self, data: bytes | bytearray, addr: tuple[str, int]) -> None:
         """One datagram to one peer; a full buffer or a vanished peer drops only this one."""
         with contextlib.suppress(BlockingIOError, InterruptedError, OSError):
             self.sock.sendto(data, addr)
@@ -607,6 +635,7 @@ class Emulator:
         last_activity = time.monotonic()
         while not self._stopping():
             accepted = self._receive_all(self._transport.poll(0.05))
+            self._transport.flush()  # the answer to what was read: one burst
             if self._log is not None:
                 self._log.maybe_flush(self.stats.lockstep_steps)
             now = time.monotonic()
@@ -617,6 +646,7 @@ class Emulator:
                 last_activity = now
                 self.personality.send(self.personality.msg_heartbeat())
                 self._flush()
+                self._transport.flush()
 
     def _run_realtime(self) -> None:
         """Free running: the vehicle clock follows the wall clock (times `speed`).
@@ -640,12 +670,15 @@ class Emulator:
             while self.t_ns < target and not self._stopping():
                 self._advance_to(min(target, self.t_ns + CATCH_UP_SLICE_NS))
                 self._flush()
+                self._transport.flush()
                 if self.t_ns < target:
                     self._receive_all(self._transport.poll(0.0))
             self._flush()
+            self._transport.flush()
             nxt = self._next_event_ns()
             wait_s = (clock.wall_ns_for(nxt) - time.monotonic_ns()) * 1e-9
             self._receive_all(self._transport.poll(min(max(wait_s, 0.0), 0.02)))
+            self._transport.flush()
             if self._log is not None:
                 self._log.maybe_flush()
 
@@ -681,12 +714,16 @@ class Emulator:
         """Advance one lockstep period (for in-process use without a socket tick)."""
         self._advance_to(self.t_ns + self.config.lockstep_period_ns)
         self._flush()
+        if self._transport is not None:
+            self._transport.flush()
 
     def inject(self, msg: Any) -> None:
         """In-process use: handle `msg` as if the GCS (sysid 255) had sent it on the link
         (unsigned: with a signing key set, only what the autopilot accepts unsigned acts)."""
         self._receive_chunk(msg.pack(self._gcs_packer))
         self._gcs_packer.seq = (self._gcs_packer.seq + 1) % 256
+        if self._transport is not None:
+            self._transport.flush()
 
     # ---------------------------------------------------------------- receive path
     def _receive_all(self, chunks: list[tuple[bytes, tuple[str, int] | None]]) -> int:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import struct
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -131,6 +132,7 @@ class MavlinkLink:
         self.sent = 0
         self.bad_frames = 0
         self._last_seq: int | None = None
+        self._rx_pending: deque[tuple[Any, int]] = deque()  # (frame, read time): see poll
 
     # ---------------------------------------------------------------- raw I/O
     def now_ns(self) -> int:
@@ -150,27 +152,46 @@ class MavlinkLink:
             obs("out", t_ns, raw, msg)
 
     def poll(self, timeout_s: float = 0.0) -> list[Any]:
-        """Read what arrives within `timeout_s` (one transport read), dispatch and return it."""
-        data = self.transport.read(timeout_s)
-        if not data:
-            for hook in self.idle_hooks:
-                hook()
-            return []
-        t_ns = self.now_ns()
-        msgs = self.mav.parse_buffer(data) or []
+        """Dispatch and return the frames of one transport read within `timeout_s` (or, first,
+        those a lockstep read parsed and has not handed out yet: see `_poll_frame`)."""
+        return self._poll(timeout_s, one_frame=False)
+
+    def _poll_frame(self, timeout_s: float) -> list[Any]:
+        """Lockstep reads: one frame per call, whatever the datagrams carry. A vehicle may pack
+        a burst into one datagram (ArduPilot SITL and sitl-plant do); the lockstep waits check
+        their condition (the end-of-burst marker, a command's ACK) after each frame, as when
+        each frame came alone, so what is handled before the next tick, hence a lockstep flight,
+        does not depend on how the frames were packed."""
+        return self._poll(timeout_s, one_frame=True)
+
+    def _poll(self, timeout_s: float, one_frame: bool) -> list[Any]:
+        """A frame is stamped with the time its datagram was read (lockstep: the tick clock
+        when it is handed out, as if it had come alone: that clock only moves when we tick)."""
+        pending = self._rx_pending
+        if not pending:
+            data = self.transport.read(timeout_s)
+            if not data:
+                for hook in self.idle_hooks:
+                    hook()
+                return []
+            read_ns = self.now_ns()
+            pending.extend((m, read_ns) for m in self.mav.parse_buffer(data) or ())
         out: list[Any] = []
-        for msg in msgs:
+        while pending:
+            msg, read_ns = pending.popleft()
             if msg.get_type() == "BAD_DATA":
                 self.bad_frames += 1
                 continue
+            t_ns = read_ns if self.tick is None else self.now_ns()
             raw = bytes(msg.get_msgbuf())
             for obs in self.observers:
                 obs("in", t_ns, raw, msg)
-            if self.target_system and msg.get_srcSystem() != self.target_system:
-                continue
-            self._account(msg)
-            self._dispatch(msg, t_ns)
-            out.append(msg)
+            if not self.target_system or msg.get_srcSystem() == self.target_system:
+                self._account(msg)
+                self._dispatch(msg, t_ns)
+                out.append(msg)
+            if one_frame:
+                break
         for hook in self.idle_hooks:
             hook()
         return out
@@ -265,7 +286,7 @@ class MavlinkLink:
                 self.marker_lag = min(self.marker_lag + 1, self.marker_lag_max)
                 return [], True
             return [], False
-        got = self.poll(min(left, 0.05))
+        got = self._poll_frame(min(left, 0.05))
         if got:
             self._quiet_since_wall_s = time.monotonic()
         return got, True
