@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import resource
 import socket
 import struct
 import subprocess
@@ -46,6 +48,9 @@ SO_TIMESTAMPNS: int = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux; kernel rec
 
 LOCKSTEP_WALL = "lockstep.paper_mission_wall"
 LOCKSTEP_RTF = "lockstep.paper_mission_realtime_factor"
+LOCKSTEP_CPU = "lockstep.paper_mission_cpu"
+LOCKSTEP_OUTSIDE = "lockstep.startup_and_teardown"
+LOCKSTEP_FIRST_SETPOINT = "lockstep.first_setpoint_wall"
 
 
 def row(rate: int, what: str) -> str:
@@ -343,38 +348,101 @@ def _loop_rows(rate: int) -> tuple[RowSpec, ...]:
 
 
 def bench_lockstep(ctx: Context) -> Mapping[str, Measurement | str]:
+    """Whole `gcs fly --lockstep --json` commands: wall, CPU (both processes), start-up."""
     require("gcs.commands.fly", "run")
     argv = script("gcs")
     runs = ctx.pick(3, 1)
     walls: list[float] = []
     rtfs: list[float] = []
+    cpus: list[float] = []
+    outside: list[float] = []
+    first_sp: list[float] = []
     summary: dict[str, Any] = {}
+    flight_s: float | None = None
     with tempfile.TemporaryDirectory(prefix="flatsmc-bench-") as tmp:
         for i in range(runs):
-            cmd = [*argv, "fly", "--lockstep", "--json", "--log", str(Path(tmp) / f"f{i}.mcap")]
+            log = Path(tmp) / f"f{i}.mcap"
+            cmd = [*argv, "fly", "--lockstep", "--json", "--log", str(log)]
+            usage0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False,
+                                  env=_bytecode_env())  # fmt: skip
             wall = time.perf_counter() - t0
+            usage1 = resource.getrusage(resource.RUSAGE_CHILDREN)
             if proc.returncode != 0:
                 tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:]
                 raise Skip(f"`gcs fly --lockstep` exited {proc.returncode}: {' '.join(tail)}")
             summary = _last_json(proc.stdout)
-            flight_s = _flight_seconds(summary)
+            flight_s = _lockstep_vehicle_seconds(log, summary)
             if flight_s is None:
-                raise Skip("`gcs fly --json` summary has no flight duration to compare with")
+                raise Skip("`gcs fly --json` summary has no setpoint rate to count ticks with")
             walls.append(wall)
             rtfs.append(flight_s / wall)
+            cpus.append(usage1.ru_utime - usage0.ru_utime + usage1.ru_stime - usage0.ru_stime)
+            core_s = float(summary.get("wall_time_s", 0.0))
+            outside.append(wall - core_s)
+            first_sp.append(wall - core_s + _phase_wall_s(summary, "prestream"))
     extra = {
-        "flight_s": _flight_seconds(summary),
+        "vehicle_s": flight_s,
         "completed": summary.get("completed"),
         "rate_hz": summary.get("setpoint_rate_hz"),
         "flight_wall_s": summary.get("wall_time_s"),
-        "note": "wall = the whole `gcs fly` command, process start included",
+        "note": "wall = the whole `gcs fly` command, process start included; vehicle_s = "
+        "lockstep ticks sent (setpoints + SYSTEM_TIME, one period each) / rate, the "
+        "estimator warm-up included",
     }
     return {
         LOCKSTEP_WALL: Measurement(walls, extra),
         LOCKSTEP_RTF: Measurement(rtfs, extra),
+        LOCKSTEP_CPU: Measurement(cpus, {"note": "user + system CPU of gcs and its emulator"}),
+        LOCKSTEP_OUTSIDE: Measurement(
+            outside,
+            {
+                "note": "whole-command wall minus the flight core's wall_time_s: "
+                "interpreter start, imports, log open, emulator start; log close, "
+                "emulator stop"
+            },
+        ),
+        LOCKSTEP_FIRST_SETPOINT: Measurement(
+            first_sp,
+            {
+                "note": "start-up (with teardown: an upper bound) + the core's wall "
+                "to its prestream phase (the first setpoint), the 5 s of vehicle "
+                "time of PX4's estimator warm-up included"
+            },
+        ),
     }
+
+
+def _bytecode_env() -> dict[str, str]:
+    """The environment with bytecode caching on (as after `pip install`, which compiles):
+    PYTHONDONTWRITEBYTECODE would make every start-up compile the modules from source."""
+    return {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def _lockstep_vehicle_seconds(log: Path, summary: Mapping[str, Any]) -> float | None:
+    """Vehicle seconds a lockstep flight advanced: its ticks (every SET_ATTITUDE_TARGET,
+    SET_ACTUATOR_CONTROL_TARGET and SYSTEM_TIME it sent moved the vehicle one period) / rate.
+    (The phases' t_vehicle_s are the vehicle clock since boot, which starts at minutes to
+    hours of uptime on the hardened emulator: not a duration.)"""
+    from gcs.flightlog import read_log
+
+    rate = summary.get("setpoint_rate_hz")
+    if not isinstance(rate, int | float) or rate <= 0:
+        return None
+    ticks = sum(1 for m in read_log(log).iter_prefix("/mavlink/out/")
+                if m.topic.rsplit("/", 1)[1] in _TICK_TOPICS)  # fmt: skip
+    return ticks / round(float(rate))
+
+
+_TICK_TOPICS = frozenset({"SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET", "SYSTEM_TIME"})
+
+
+def _phase_wall_s(summary: Mapping[str, Any], phase: str) -> float:
+    for p in summary.get("phases", []):
+        if isinstance(p, dict) and p.get("phase") == phase:
+            return float(p.get("t_wall_s", 0.0))
+    raise Skip(f"`gcs fly --json` summary has no {phase} phase")
 
 
 def _last_json(text: str) -> dict[str, Any]:
@@ -484,7 +552,15 @@ BENCHES = [
                 LOCKSTEP_RTF,
                 "x",
                 target=Target(">=", 20.0),
-                description="simulated flight seconds per wall second (whole command)",
+                description="vehicle seconds (ticks / rate) per wall second (whole command)",
+            ),
+            RowSpec(LOCKSTEP_CPU, "s", description="CPU of the whole command, both processes"),
+            RowSpec(LOCKSTEP_OUTSIDE, "s", description="whole command minus the flight core"),
+            RowSpec(
+                LOCKSTEP_FIRST_SETPOINT,
+                "s",
+                target=Target("<=", 0.3),
+                description="command start -> first setpoint (upper bound)",
             ),
         ),
         bench_lockstep,

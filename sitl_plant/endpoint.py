@@ -46,6 +46,7 @@ from sitl_plant.personality.telemetry import GPS_FIELD_LLA
 from sitl_plant.routing import PeerTable
 from sitl_plant.simulator import Simulator
 from sitl_plant.vehicle_clock import RealtimeClock
+from sitl_plant.wire_pack import FramePacker
 
 if TYPE_CHECKING:
     from mavlink_signing import SigningKey
@@ -460,6 +461,7 @@ class Emulator:
         self._out = mavlink.MAVLink(
             self._collector, srcSystem=config.sysid, srcComponent=config.compid
         )
+        self._packer = FramePacker(self._out)  # frames with `_out`'s sequence numbers
         self._in = mavlink.MAVLink(None, srcSystem=config.sysid, srcComponent=config.compid)
         self._in.robust_parsing = True
         self._gcs_packer = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
@@ -826,17 +828,16 @@ class Emulator:
         outbox = self.personality.outbox
         if not outbox:
             return
-        for msg in outbox:
-            self._out.send(msg)
-        if self.outgoing is not None:
-            self.outgoing.extend(outbox)
-        outbox.clear()
+        pack = self._packer.pack  # pymavlink's bytes, framed faster (sitl_plant/wire_pack.py)
         signing = self.signing.active
-        for packet in self._collector.packets:
+        for msg in outbox:
+            packet = pack(msg)
             if signing:
                 packet = self.signing.sign(packet, _crc_extra(packet))
             self.downlink.submit(packet, self.t_ns, len(packet))
-        self._collector.packets.clear()
+        if self.outgoing is not None:
+            self.outgoing.extend(outbox)
+        outbox.clear()
 
     def _flush(self) -> None:
         self._drain_outbox()
