@@ -56,6 +56,7 @@ DEFAULT_NOISE = NoiseConfig(
     pos_std_m=0.01, vel_std_m_s=0.02, att_std_rad=0.002, gyro_std_rad_s=0.005, accel_std_m_s2=0.05
 )
 LOCKSTEP_TICKS = TICK_MESSAGES | {"SYSTEM_TIME"}
+MSG_ID_SYSTEM_TIME = mavlink.MAVLINK_MSG_ID_SYSTEM_TIME  # also a lockstep GCS's end-of-tick marker
 CATCH_UP_SLICE_NS = 4_000_000  # real time: backlog caught up per slice (one control period)
 REALTIME_REBASE_S = 5.0  # wall: a longer stall holds the vehicle clock instead of catching up
 _STARTUP_PARAMS = ("SIM_MASS_PCT", "SIM_INERTIA_PCT", "SIM_NOISE", "SIM_WIND_N", "SIM_WIND_E")
@@ -795,10 +796,14 @@ class Emulator:
             self.outgoing.extend(outbox)
         outbox.clear()
         signing = self.signing.active
+        lockstep = self.config.lockstep
         for packet in self._collector.packets:
+            # lockstep: the end-of-tick marker jumps the radio's queue, its bytes charged
+            # (sitl_plant/link_impairment.py)
+            marker = lockstep and int.from_bytes(packet[7:10], "little") == MSG_ID_SYSTEM_TIME
             if signing:
                 packet = self.signing.sign(packet, _crc_extra(packet))
-            self.downlink.submit(packet, self.t_ns, len(packet))
+            self.downlink.submit(packet, self.t_ns, len(packet), express=marker)
         self._collector.packets.clear()
 
     def _flush(self) -> None:

@@ -10,6 +10,19 @@ serial line): packets leave one after another at that rate, each taking size / b
 packet that would have to wait behind more than `queue_bytes` of earlier ones is dropped, like
 a SiK radio's full transmit buffer. Delay and jitter come on top of the serialisation.
 
+Lockstep markers (`submit(..., express=True)`): in lockstep the vehicle clock stands still
+between the GCS's ticks, so a frame that has to wait in the radio's queue past the end of its
+tick is only delivered once the GCS sends the next tick; when that frame is the end-of-tick
+marker (the SYSTEM_TIME the GCS waits for before ticking), the GCS cannot tell a queued
+marker from a lost one and the lockstep stalls. An express frame therefore leaves at once
+(it jumps the queue), but its bytes are still charged to the radio: the transmitter stays busy
+for its size / bandwidth after the frames already queued, so every frame behind it is delayed
+exactly as if it had gone through, and it counts towards the queue's fill. It is never dropped
+at the full queue (the marker stands for the emulator's tick handshake, not telemetry a radio
+would carry; dropping it would lose the tick, not a sample). Loss, cuts, bursts, duplication,
+delay and jitter apply to it as to any frame. The bandwidth the telemetry gets is thus exactly
+what it would get with the marker queued; only the marker's own queueing wait is skipped.
+
 Bursty loss (`BurstLoss`) is the two-state Gilbert-Elliott channel: a Markov chain over the
 packets of one direction, in a Good or a Bad state; each packet is lost with `loss_good` in Good
 and `loss_bad` in Bad, then the chain moves Good -> Bad with `p_good_to_bad` and Bad -> Good with
@@ -177,9 +190,10 @@ class ImpairedLink(Generic[T]):
         extra = self._rng.randint(0, jitter) if jitter > 0 else 0
         return self.config.delay_ns + extra
 
-    def submit(self, packet: T, now_ns: int, size_bytes: int = 0) -> None:
+    def submit(self, packet: T, now_ns: int, size_bytes: int = 0, express: bool = False) -> None:
         """Offer a packet of `size_bytes` sent at `now_ns`; it may be dropped (cut, loss, full
-        transmit queue), serialised, delayed or doubled."""
+        transmit queue), serialised, delayed or doubled. `express`: a lockstep marker, which
+        jumps the bandwidth queue with its bytes charged (see the module docstring)."""
         self._submitted += 1
         cfg = self.config
         burst_lost = cfg.burst is not None and self._burst_step(cfg.burst)
@@ -191,7 +205,7 @@ class ImpairedLink(Generic[T]):
             copies = 2
             self._duplicated += 1
         for _ in range(copies):
-            sent_ns = self._serialise(now_ns, size_bytes)
+            sent_ns = self._serialise(now_ns, size_bytes, express)
             if sent_ns is None:
                 self._overflowed += 1
                 continue
@@ -214,17 +228,18 @@ class ImpairedLink(Generic[T]):
             self._burst_bad = not self._burst_bad
         return lost
 
-    def _serialise(self, now_ns: int, size_bytes: int) -> int | None:
-        """When the packet has left the radio (None: dropped at the full queue)."""
+    def _serialise(self, now_ns: int, size_bytes: int, express: bool = False) -> int | None:
+        """When the packet has left the radio (None: dropped at the full queue). An express
+        packet leaves now; its air time still extends the transmitter's busy time."""
         bw = self.config.bandwidth_bytes_s
         if bw is None:
             return now_ns
         backlog_bytes = max(0, self._busy_until_ns - now_ns) * bw * 1e-9
-        if backlog_bytes > self.config.queue_bytes + 1e-3:  # (whole-ns rounding of the ends)
+        if not express and backlog_bytes > self.config.queue_bytes + 1e-3:  # (ns rounding)
             return None
         start = max(now_ns, self._busy_until_ns)
         self._busy_until_ns = start + math.ceil(size_bytes * 1e9 / bw)
-        return self._busy_until_ns
+        return now_ns if express else self._busy_until_ns
 
     def pop_due(self, now_ns: int) -> list[T]:
         """Packets whose delivery time has come, in delivery order."""

@@ -9,7 +9,6 @@ gcs/link/connection.py), so a lockstep flight is deterministic.
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -56,7 +55,6 @@ STATUS_STREAMS = ((ids.MSG_EXTENDED_SYS_STATE, 5.0), (ids.MSG_HEARTBEAT, 1.0),
                   (ids.MSG_GLOBAL_POSITION_INT, 2.0), (ids.MSG_SYS_STATUS, 1.0),
                   (ids.MSG_GPS_RAW_INT, 1.0), (ids.MSG_GPS_GLOBAL_ORIGIN, 1.0))  # fmt: skip
 LOCKSTEP_STALL_MISSES = 3  # lockstep: unanswered periods in a row that make the state stale
-RADIO_QUEUE_BYTES = 2048  # a SiK radio's transmit buffer (the emulator's queue_bytes too)
 
 
 class PymavlinkPort:
@@ -96,10 +94,6 @@ class PymavlinkPort:
             link.clock = clock
             link.tick = self._send_tick
             link.lockstep_period_ns = self.period_ns
-            cap = config.link_capacity_bytes_s
-            if cap is not None:
-                # a radio's queue delays the end-of-tick markers by up to its length
-                link.marker_lag_max = math.ceil((RADIO_QUEUE_BYTES / cap + 0.05) * config.rate_hz)
 
     # ------------------------------------------------------------------ plumbing
     def _log_mavlink(self, direction: str, t_ns: int, raw: bytes, msg: Any) -> None:
@@ -161,15 +155,17 @@ class PymavlinkPort:
     def identify(self) -> Identity:
         assert self.kind is not None
         link = self.link
+        if self.cfg.lockstep:
+            # one SYSTEM_TIME per vehicle period: the end-of-burst marker every lockstep wait
+            # reads up to (gcs.link.connection), which makes a lockstep flight deterministic.
+            # First: until markers flow every tick waits out LOCKSTEP_BOOT_SILENCE_S, and
+            # behind a radio's full queue each ACK is tens of ticks away
+            link.set_message_interval(ids.MSG_SYSTEM_TIME, self.cfg.rate_hz)
         if self.cfg.link_capacity_bytes_s is not None:
             # a radio: PX4's unasked default streams alone overflow 57600 baud; off first,
             # so the preflight's own traffic gets through (start_streams sets what is needed)
             for msg_id in (*UNUSED_STREAMS, ids.MSG_ODOMETRY, ids.MSG_ATTITUDE_QUATERNION):
                 self._optional_stream(msg_id, 0.0)
-        if self.cfg.lockstep:
-            # one SYSTEM_TIME per vehicle period: the end-of-burst marker every lockstep wait
-            # reads up to (gcs.link.connection), which makes a lockstep flight deterministic
-            link.set_message_interval(ids.MSG_SYSTEM_TIME, self.cfg.rate_hz)
         version = link.request_message(ids.MSG_AUTOPILOT_VERSION, timeout_s=0.3, retries=1)
         vendor = int(version.vendor_id) if version is not None else -1
         if vendor == ids.EMULATOR_VENDOR_ID:
@@ -221,6 +217,9 @@ class PymavlinkPort:
             link.set_message_interval(ids.MSG_ATTITUDE_QUATERNION, rate)
             if odo is None and self.kind is AutopilotKind.PX4:
                 link.set_message_interval(ids.MSG_ODOMETRY, 0.0)  # PX4 streams it unasked
+            # the pair from now on: an ODOMETRY read before its stream was switched off (its
+            # ACK came after the last one: one FIFO radio queue) must not keep the tracker on it
+            self.tel.source = ""
         if self.cfg.lockstep or plan.capacity_bytes_s is not None:
             for msg_id in UNUSED_STREAMS:
                 link.set_message_interval(msg_id, 0.0)  # interval -1: off
@@ -249,8 +248,12 @@ class PymavlinkPort:
         self._waits += 1
         if self.cfg.lockstep:
             # the tick's burst up to its end marker, and the state of that period (the newest
-            # state stamped no earlier than the marker), whatever their order
-            msgs, answered = self.link.settle(None if first else self._state_caught_up)
+            # state stamped no earlier than the marker), whatever their order; over a radio
+            # the marker alone: the state waits in the vehicle's radio queue and comes ticks
+            # later (its age is the radio's latency), while the marker jumps the queue
+            # (sitl_plant/link_impairment.py), so waiting for the state would stall the clock
+            radio = self.cfg.link_capacity_bytes_s is not None
+            msgs, answered = self.link.settle(None if first or radio else self._state_caught_up)
             if answered:
                 self._misses_in_row = 0
             else:
@@ -411,10 +414,10 @@ class PymavlinkPort:
             self.link.send_heartbeat()
 
     def counts(self) -> LinkCounts:
-        link = self.link  # (late radio markers are not missed periods: see result_extra)
+        link = self.link
         return LinkCounts(link.received, link.sent, link.lost, self.failsafes,
                           self.tel.statustexts, self.deadline_misses,
                           self.lockstep_waits_missed)  # fmt: skip
 
     def result_extra(self) -> dict[str, Any]:
-        return {"state_source": self.tel.source, "lockstep_late_markers": self.link.late_markers}
+        return {"state_source": self.tel.source}

@@ -51,11 +51,9 @@ LOCKSTEP_TICK_TYPES = frozenset(
 LOCKSTEP_MARKER = "SYSTEM_TIME"
 LOCKSTEP_SILENCE_S = 2.0  # wall: a tick unanswered this long is a miss (a vehicle gone)
 LOCKSTEP_BOOT_SILENCE_S = 0.3  # wall: before any marker, a silent tick counts as answered
-# wall: over a bandwidth-limited downlink (`marker_lag_max` > 0) a marker waits in the
-# vehicle's radio queue for as many periods as the queue is long, and is only delivered once the
-# vehicle's clock moves on: a tick whose marker is this late is given up as late (not missed),
-# and the pacing lets the ground station run one more tick ahead of the markers from then on.
-LOCKSTEP_LATE_SILENCE_S = 0.05
+# Over a bandwidth-limited downlink (a serial radio) the emulator's marker jumps the radio's
+# queue with its bytes charged (sitl_plant/link_impairment.py): it still ends its own tick, while
+# the telemetry queued ahead of it arrives ticks later, stamped with its vehicle time.
 
 # PARAM_VALUE param_type for integers (MAV_PARAM_TYPE_*) -> struct code of the same width
 _INT_PARAM_STRUCT = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
@@ -118,9 +116,6 @@ class MavlinkLink:
         self._marker_tick: int | None = None  # the tick the newest marker answered
         self.lockstep_period_ns = 0  # set with `tick`: the vehicle period one tick advances
         self.marker_vehicle_us = -1  # vehicle time of the newest marker (SYSTEM_TIME), integer us
-        self.marker_lag_max = 0  # periods the markers may trail the ticks (a radio's queue)
-        self.marker_lag = 0
-        self.late_markers = 0
         self._quiet_since_wall_s = 0.0
         self.timesync = TimesyncEstimator()
         self._pending_timesync: set[int] = set()
@@ -131,6 +126,7 @@ class MavlinkLink:
         self.sent = 0
         self.bad_frames = 0
         self._last_seq: int | None = None
+        self._missing_seqs: dict[int, None] = {}  # seqs counted lost, oldest first (< 128 back)
 
     # ---------------------------------------------------------------- raw I/O
     def now_ns(self) -> int:
@@ -180,11 +176,23 @@ class MavlinkLink:
         if msg.get_srcComponent() != self.target_component and self.target_component:
             return
         seq = msg.get_seq()
-        if self._last_seq is not None:
-            gap = (seq - self._last_seq - 1) % 256
-            if gap < 128:
+        last = self._last_seq
+        if last is None:
+            self._last_seq = seq
+            return
+        gap = (seq - last - 1) % 256
+        missing = self._missing_seqs
+        if gap < 128:  # ahead of the newest: the `gap` frames in between are lost (so far)
+            self._last_seq = seq
+            if gap:
                 self.lost += gap
-        self._last_seq = seq
+                for k in range(1, gap + 1):
+                    missing[(last + k) % 256] = None
+            while missing and (seq - next(iter(missing))) % 256 >= 128:
+                del missing[next(iter(missing))]  # too old to tell from the next lap's
+        elif seq in missing:  # behind: a frame reordered (jitter; a marker that jumped the
+            del missing[seq]  # radio's queue), counted lost when its successor came first
+            self.lost -= 1
 
     def _dispatch(self, msg: Any, t_ns: int) -> None:
         mtype = msg.get_type()
@@ -246,24 +254,16 @@ class MavlinkLink:
 
     @property
     def awaiting_tick(self) -> bool:
-        """Lockstep: a tick was sent whose burst (up to its marker) is not all read yet (with
-        a radio's queue: more than `marker_lag` ticks ago)."""
-        return self._ticks_answered < self._ticks_sent - self.marker_lag
+        """Lockstep: a tick was sent whose burst (up to its marker) is not all read yet."""
+        return self._ticks_answered < self._ticks_sent
 
     def _lockstep_read(self) -> tuple[list[Any], bool]:
         """One read of the outstanding tick's burst. (messages, False) when the vehicle has
         been silent too long (wall clock): the tick is then given up as answered."""
-        late = self.marker_lag_max > 0 and self.markers_seen > 0
         window = LOCKSTEP_SILENCE_S if self.markers_seen else LOCKSTEP_BOOT_SILENCE_S
-        if late:
-            window = LOCKSTEP_LATE_SILENCE_S
         left = window - (time.monotonic() - self._quiet_since_wall_s)
         if left <= 0:
             self._ticks_answered = self._ticks_sent
-            if late:  # queued in the radio, not lost: trail the ticks by one more period
-                self.late_markers += 1
-                self.marker_lag = min(self.marker_lag + 1, self.marker_lag_max)
-                return [], True
             return [], False
         got = self.poll(min(left, 0.05))
         if got:
@@ -281,9 +281,6 @@ class MavlinkLink:
             msgs.extend(got)
             if not answered:
                 return msgs, self.markers_seen == 0
-        if self.marker_lag_max > 0:
-            while got := self.poll(0.0):  # a radio: what already arrived, not only its tick's
-                msgs.extend(got)
         return msgs, True
 
     # ---------------------------------------------------------------- connect

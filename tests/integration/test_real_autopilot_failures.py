@@ -2,9 +2,8 @@
 the hardened emulator in lockstep (issue 10), one test per failure of issue 12.
 
 Each test states what a user of a real vehicle needs (the flight completes, a refusal is clear)
-and was marked strict-xfail until its fix landed in the flight core (issue 12); those still
-marked (item 10) fail today: an unexpected pass fails the suite, so a test is flipped
-exactly when its failure is fixed.
+and was marked strict-xfail until its fix landed in the flight core (issue 12); all of them
+pass now (item 10, the serial radio, was the last).
 
 `Flight(hardened=True, ...)` runs the emulator with its realistic defaults: vehicle clock at a
 random uptime (minutes to hours), estimator warm-up, hover parameter configured (not the truth),
@@ -29,10 +28,6 @@ pytestmark = pytest.mark.integration
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 PAPER = str(MISSIONS / "paper.toml")
 FIGURE8 = str(MISSIONS / "figure8.toml")
-
-
-def issue12(item: int, what: str) -> pytest.MarkDecorator:
-    return pytest.mark.xfail(strict=True, reason=f"issue 12 item {item}: {what}")
 
 
 @pytest.fixture
@@ -198,20 +193,25 @@ def test_hover_thrust_estimated_in_flight_when_the_parameter_is_nominal(
 
 
 # ------------------------------------------------------------------ 10: serial radio budget
-@issue12(
-    10,
-    "the link budget is planned (gcs/link/budget.py), but a lockstep flight over the "
-    "emulator's 5760 B/s radio crawls (~0.02x: the end-of-tick markers queue behind the "
-    "telemetry) and does not finish",
-)
-@pytest.mark.timeout(60)  # bounds the known failure's cost to the suite; drop with the xfail
 def test_serial_radio_link_budget_lowers_the_rates(
     flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """A 57600 baud radio (5760 B/s each way, a 2 kB SiK-like queue) in lockstep: the preflight
+    plans rates that fit (the pair at 20 Hz, setpoints at 20 Hz), the figure-8 completes at the
+    lowered rates, the budget is a warning event, and the downlink only overflowed while PX4's
+    unasked default streams (~9 kB/s) were still on (before the preflight switched them off).
+    The end-of-tick markers jump the radio's queue (sitl_plant/link_impairment.py), so the
+    flight runs at lockstep speed instead of crawling behind them."""
     radio = ImpairmentConfig(bandwidth_bytes_s=5760.0)
     f = start(flights, autopilot="px4", uplink=radio, downlink=radio)
     code, s = f.fly(tmp_path, capsys, FIGURE8, "--baud", "57600")
     assert_completed_and_down(f, code, s)
-    assert s is not None and s["setpoint_rate_hz"] < 100.0
-    events = " ".join(str(e) for _, e in read_log(f.log).iter_json("/events"))
-    assert "link budget" in events
+    assert s is not None and s["setpoint_rate_hz"] == pytest.approx(20.0, rel=0.1)
+    assert s["state_source"] == "LOCAL_POSITION_NED+ATTITUDE_QUATERNION"
+    assert s["rms_pos_err_m"] < 0.1 and s["lockstep_waits_missed"] == 0
+    down = f.emulator.downlink.stats
+    assert s["messages_lost"] == down.overflowed + down.lost  # reordered markers are not lost
+    assert down.overflowed < 0.05 * down.submitted
+    events = [e for _, e in read_log(f.log).iter_json("/events")]
+    budget = [e for e in events if str(e["message"]).startswith("link budget")]
+    assert budget and "lowered to fit" in budget[0]["message"]

@@ -90,3 +90,66 @@ def test_battery_sag_takes_thrust_per_command_over_armed_time_uncompensated() ->
     status = sent(em, "SYS_STATUS")[-1]
     assert status.battery_remaining == round(100 * (1.0 - 0.05 * minutes))  # type: ignore[attr-defined]
     assert status.voltage_battery < 16200  # type: ignore[attr-defined]
+
+
+def test_an_express_marker_jumps_the_radio_queue_with_its_bytes_charged() -> None:
+    """Lockstep markers (sitl_plant/link_impairment.py): an express frame behind a full queue
+    leaves at once and is not dropped, but the transmitter is busy for its air time after the
+    frames already queued, so the frames behind it are delayed exactly as if it had queued."""
+    per_100_ns = math.ceil(100 * 1e9 / 5760.0)
+    link: ImpairedLink[str] = ImpairedLink(
+        ImpairmentConfig(bandwidth_bytes_s=5760.0, queue_bytes=200), seed=0
+    )
+    for i in range(3):
+        link.submit(f"t{i}", 0, 100)  # one on the air, two queued: the queue is full
+    link.submit("marker", 0, 100, express=True)
+    link.submit("t3", 0, 100)  # behind a full queue: dropped
+    assert link.pop_due(0) == ["marker"]
+    assert link.stats.overflowed == 1
+    link.submit("t4", 4 * per_100_ns, 100)  # the marker's air time came after t2's
+    assert link.next_due_ns() == per_100_ns
+    order = []
+    while (due := link.next_due_ns()) is not None:
+        order.extend((p, due) for p in link.pop_due(due))
+    assert order == [("t0", per_100_ns), ("t1", 2 * per_100_ns), ("t2", 3 * per_100_ns),
+                     ("t4", 5 * per_100_ns)]  # fmt: skip
+    lossy: ImpairedLink[str] = ImpairedLink(
+        ImpairmentConfig(bandwidth_bytes_s=5760.0, cut=True), seed=0
+    )
+    lossy.submit("marker", 0, 100, express=True)
+    assert lossy.pop_due(10**12) == [] and lossy.stats.lost == 1  # a cut still loses it
+
+
+def test_lockstep_over_a_full_radio_every_tick_ends_with_its_marker() -> None:
+    """PX4's unasked streams keep a 57600 baud radio full, yet the SYSTEM_TIME a lockstep GCS
+    streams at the tick rate leaves at the end of its own tick, every tick (it is what the GCS
+    waits for before the next tick), while the telemetry still gets no more than the radio's
+    bandwidth. Without the express path the marker would wait ~0.35 s behind the queue."""
+    radio = ImpairmentConfig(bandwidth_bytes_s=5760.0)
+    em = make_emulator("px4", downlink=radio)
+    period_ns = em.config.lockstep_period_ns
+    assert command_result(em, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 2, period_ns / 1000) == 0
+    run_for(em, 1.0)  # the queue fills
+    delivered: list[tuple[int, bytes]] = []
+    pop_due = em.downlink.pop_due
+
+    def spy(now_ns: int) -> list[bytes]:
+        out = pop_due(now_ns)
+        delivered.extend((now_ns, p) for p in out)
+        return out
+
+    em.downlink.pop_due = spy  # type: ignore[method-assign]
+    parser = mav.MAVLink(None)
+    bytes_before = em.downlink.stats.delivered_bytes
+    ticks = 200
+    for _ in range(ticks):
+        em.step()
+        markers = [(t, m) for t, p in delivered for m in parser.parse_buffer(p) or []
+                   if m.get_type() == "SYSTEM_TIME"]  # fmt: skip
+        delivered.clear()
+        assert len(markers) == 1
+        t_ns, marker = markers[0]
+        assert t_ns == em.t_ns and marker.time_boot_ms == em.t_ns // 1_000_000
+    sent_bytes = em.downlink.stats.delivered_bytes - bytes_before
+    assert sent_bytes <= ticks * period_ns * 1e-9 * 5760.0 + radio.queue_bytes
+    assert em.downlink.stats.overflowed > 100  # still over budget: the radio drops

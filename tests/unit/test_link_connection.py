@@ -156,6 +156,23 @@ def test_sequence_gaps_count_as_lost() -> None:
     assert link.lost == 1 and link.received == 4
 
 
+def test_reordered_frames_are_not_counted_lost() -> None:
+    """A frame overtaken by a later one (jitter; a lockstep marker that jumps a radio's queue)
+    is counted lost when its successor arrives and taken back when it comes; a duplicate and a
+    frame really lost stay as they are."""
+    link, transport, _ = make(lambda m: [])
+    link.target_system = link.target_component = 1
+    raws = []
+    for _ in range(8):
+        raws.append(bytes(px4_heartbeat().pack(V)))
+        V.seq = (V.seq + 1) % 256
+    for i in (0, 3, 1, 2, 2, 4, 6, 7):  # 3 jumps ahead of 1 and 2; 2 twice; 5 never comes
+        transport.push_bytes(raws[i])
+    for _ in range(8):
+        link.poll(0)
+    assert link.received == 8 and link.lost == 1
+
+
 # ------------------------------------------------------------------ lockstep pacing
 def lockstep_link(bursts: dict[int, list[int]]) -> MavlinkLink:
     """A link in lockstep against a vehicle that answers tick n (1, 2, ...) with SYSTEM_TIME
