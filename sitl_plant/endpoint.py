@@ -614,9 +614,11 @@ class Emulator:
             if accepted:  # refused frames (signing) are not a live client
                 last_activity = now
             elif now - last_activity >= 1.0:
-                # Idle: vehicle time stands still, so keep the link alive on the wall clock.
+                # Idle: vehicle time stands still, so keep the link alive on the wall clock
+                # (and repeat a mission upload's request, whose retry is on vehicle time).
                 last_activity = now
                 self.personality.send(self.personality.msg_heartbeat())
+                self.personality.on_lockstep_idle()
                 self._flush()
 
     def _run_realtime(self) -> None:

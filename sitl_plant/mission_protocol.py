@@ -12,13 +12,24 @@ Per autopilot (`MissionProfile`):
   MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT (250 ms); after MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT
   (5 s) without an item the transfer is dropped with the STATUSTEXT "Operation timeout", no ACK.
 - ArduPilot `libraries/GCS_MAVLink/MissionItemProtocol.cpp`: re-requests after 1 s, gives up
-  after `upload_timeout_ms` (8 s) with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED; a list
-  request, item request or upload from another GCS during an upload is DENIED, an item out of
-  sequence gets MAV_MISSION_INVALID_SEQUENCE, a clear-all during an upload MAV_MISSION_ERROR.
+  after `upload_timeout_ms` (8 s) with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED; during an
+  upload (`receiving`) every MISSION_REQUEST_LIST and MISSION_REQUEST_INT is DENIED, the
+  uploader's own included, and another GCS's MISSION_COUNT too (the uploader may restart); the
+  legacy MISSION_REQUEST is answered all the same (`handle_mission_request` has no `receiving`
+  check: it converts to MISSION_REQUEST_INT, `get_item`, MISSION_ITEM) and the first one since
+  boot gets the STATUSTEXT "got MISSION_REQUEST; use MISSION_REQUEST_INT!" (WARNING); an item
+  out of sequence gets MAV_MISSION_INVALID_SEQUENCE, a clear-all during an upload
+  MAV_MISSION_ERROR.
   ArduPilot's mission list holds home as item 0 (`AP_Mission::write_home_to_storage` when home
   is set; `read_cmd_from_storage` reads command 0 as the current home whatever was uploaded
   there): once home is set an empty mission downloads as one item; MISSION_CLEAR_ALL
   (`AP_Mission::clear`, total 0) empties it until home is set again (at the next arming).
+
+Lockstep: the retry and give-up timers run on the vehicle clock, which stands still while the
+ground station does not tick it; a ground station that uploads without ticking (QGroundControl,
+MAVProxy on a lockstep emulator) would then wait forever for a lost request. `repeat_request`
+gives the outstanding request again for the emulator's idle path (a wall-clock second without
+any message, the same path that sends its idle HEARTBEAT), without touching the timers.
 
 Pure state machine: no clock, no socket. Every call gets the vehicle time (`t_vehicle_ns`,
 ns since boot); the replies are returned, addressed to the ground station that asked
@@ -80,6 +91,13 @@ class MissionProfile:
     """Capacity per mission type; a larger MISSION_COUNT gets MAV_MISSION_NO_SPACE."""
     home_is_item_0: bool = False
     """ArduPilot: mission item 0 is home once home is set."""
+    reads_denied_during_upload: bool = False
+    """ArduPilot: MISSION_REQUEST_LIST / MISSION_REQUEST_INT during any upload are DENIED (the
+    uploader's too); False: only another GCS's (PX4's one-transfer-at-a-time, as before)."""
+    legacy_request_during_upload: bool = False
+    """ArduPilot: the legacy MISSION_REQUEST is answered even during an upload."""
+    legacy_request_warning: str = ""
+    """STATUSTEXT (WARNING) for the first legacy MISSION_REQUEST since boot ("" = none)."""
 
 
 PX4_MISSION_PROFILE = MissionProfile(
@@ -97,6 +115,9 @@ ARDUPILOT_MISSION_PROFILE = MissionProfile(
     # Storage dependent on a real board; SITL's order of magnitude (an emulator choice).
     max_items={MISSION: 700, FENCE: 84, RALLY: 10},
     home_is_item_0=True,
+    reads_denied_during_upload=True,
+    legacy_request_during_upload=True,
+    legacy_request_warning="got MISSION_REQUEST; use MISSION_REQUEST_INT!",
 )
 
 
@@ -151,6 +172,7 @@ class MissionStore:
         self.lists: dict[int, list[MissionItem]] = {t: [] for t in MISSION_TYPES}
         self.upload: _Upload | None = None
         self._home: MissionItem | None = None  # ArduPilot: what item 0 reads back as
+        self._legacy_warned: set[int] = set()  # mission types warned about MISSION_REQUEST
         self.texts: list[tuple[int, str]] = []
         """STATUSTEXTs (severity, text) to send; the caller drains it."""
 
@@ -212,9 +234,21 @@ class MissionStore:
             return [self._request(up)]
         return []
 
+    def repeat_request(self) -> list[Any]:
+        """The outstanding item request of an upload, again (lockstep idle: see the module
+        docstring); nothing without an upload. The vehicle-clock timers are left as they are."""
+        return [] if self.upload is None else [self._request(self.upload)]
+
     # ---------------------------------------------------------------- protocol steps
+    def _busy_for(self, partner: tuple[int, int]) -> bool:
+        """A read (list or MISSION_REQUEST_INT) from `partner` is refused: an upload runs."""
+        up = self.upload
+        if up is None:
+            return False
+        return self.profile.reads_denied_during_upload or up.partner != partner
+
     def _request_list(self, partner: tuple[int, int], mtype: int) -> list[Any]:
-        if self.upload is not None and self.upload.partner != partner:
+        if self._busy_for(partner):
             return [self._ack(partner, mav.MAV_MISSION_DENIED, mtype)]
         count = len(self.lists[mtype])
         return [mav.MAVLink_mission_count_message(partner[0], partner[1], count, mtype)]
@@ -223,11 +257,16 @@ class MissionStore:
         self, partner: tuple[int, int], mtype: int, seq: int, legacy: bool
     ) -> list[Any]:
         items = self.items(mtype)
-        if self.upload is not None and self.upload.partner != partner:
+        profile = self.profile
+        if self._busy_for(partner) and not (legacy and profile.legacy_request_during_upload):
             return [self._ack(partner, mav.MAV_MISSION_DENIED, mtype)]
         if not 0 <= seq < len(items):
             return [self._ack(partner, mav.MAV_MISSION_INVALID_SEQUENCE, mtype)]
         it = items[seq]
+        warn = profile.legacy_request_warning
+        if legacy and warn and mtype not in self._legacy_warned:
+            self._legacy_warned.add(mtype)  # one flag per protocol object (mission type)
+            self.texts.append((int(mav.MAV_SEVERITY_WARNING), warn))
         if legacy:
             scale = 1e-7 if it.frame in _GLOBAL_FRAMES else 1e-4
             return [

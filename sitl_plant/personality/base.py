@@ -401,6 +401,12 @@ class Personality(Navigation):
             self._send_mission_replies(self.missions.on_time(t_ns))
         self._emit_due(t_ns)
 
+    def on_lockstep_idle(self) -> None:
+        """Lockstep, no message for a wall-clock second (vehicle time stands still): repeat an
+        upload's outstanding item request, which the vehicle-clock retry cannot do for a ground
+        station that does not tick (sitl_plant/mission_protocol.py)."""
+        self._send_mission_replies(self.missions.repeat_request())
+
     def _refresh_measurement(self) -> None:
         """Sense once per simulator time: control and telemetry at one instant agree. What the
         autopilot senses is its estimator's output (`Estimator.apply`), never the bare truth."""

@@ -143,6 +143,64 @@ def test_second_gcs_is_denied_during_an_upload_and_out_of_sequence_items_refused
     assert store.handle(_from(_GCS, _item(0, FENCE)), 0)[0].type == mav.MAV_MISSION_ACCEPTED
 
 
+def test_ardupilot_denies_reads_during_an_upload_but_answers_the_legacy_request() -> None:
+    """ArduPilot `libraries/GCS_MAVLink/MissionItemProtocol.cpp`: while `receiving`,
+    `handle_mission_request_list` and `handle_mission_request_int` send MAV_MISSION_DENIED to
+    whoever asks, the uploader included; `handle_mission_request` (legacy MISSION_REQUEST, the
+    dispatch in `GCS_Common.cpp` `handle_mission_request`) has no such check: it converts to
+    MISSION_REQUEST_INT, reads the stored item with `get_item` and answers MISSION_ITEM, and the
+    first one sends "got MISSION_REQUEST; use MISSION_REQUEST_INT!" (WARNING), once."""
+    store = MissionStore(ARDUPILOT_MISSION_PROFILE)
+    _upload(store, RALLY, 1)
+    store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 2, RALLY)), 0)
+    for msg in (
+        mav.MAVLink_mission_request_list_message(1, 1, RALLY),
+        mav.MAVLink_mission_request_int_message(1, 1, 0, RALLY),
+    ):
+        ack = store.handle(_from(_GCS, msg), 0)[0]
+        assert ack.get_type() == "MISSION_ACK" and ack.type == mav.MAV_MISSION_DENIED
+    legacy = mav.MAVLink_mission_request_message(1, 1, 0, RALLY)
+    for _ in range(2):
+        item = store.handle(_from(_GCS, legacy), 0)[0]
+        assert item.get_type() == "MISSION_ITEM" and item.target_system == 255
+        assert item.x == pytest.approx(47.397742, abs=1e-6)  # the stored point, not the upload
+    warning = "got MISSION_REQUEST; use MISSION_REQUEST_INT!"
+    assert store.texts == [(mav.MAV_SEVERITY_WARNING, warning)]
+    assert store.upload is not None  # the upload goes on
+    bad = store.handle(_from(_GCS, mav.MAVLink_mission_request_message(1, 1, 5, RALLY)), 0)[0]
+    assert bad.get_type() == "MISSION_ACK" and bad.type == mav.MAV_MISSION_INVALID_SEQUENCE
+
+
+def test_ardupilot_personality_sends_the_legacy_request_warning_as_statustext() -> None:
+    """The same through the emulator: MISSION_ITEM to the asker, the WARNING once on the link;
+    PX4 answers MISSION_REQUEST with MISSION_ITEM and no text."""
+    em = make_emulator("ardupilot")
+    for _ in range(2):
+        em.inject(mav.MAVLink_mission_request_message(1, 1, 0, MISSION))  # home, item 0
+    assert len(sent(em, "MISSION_ITEM")) == 2
+    texts = [m.text for m in sent(em, "STATUSTEXT")]  # type: ignore[attr-defined]
+    assert texts.count("got MISSION_REQUEST; use MISSION_REQUEST_INT!") == 1
+    px4 = make_emulator("px4")
+    _upload(px4.personality.missions, MISSION, 1)
+    px4.inject(mav.MAVLink_mission_request_message(1, 1, 0, MISSION))
+    assert sent(px4, "MISSION_ITEM") and not px4.personality.missions.texts
+    assert not [m for m in sent(px4, "STATUSTEXT") if "MISSION_REQUEST" in m.text]  # type: ignore[attr-defined]
+
+
+def test_the_outstanding_request_is_repeated_on_demand_without_moving_the_timers() -> None:
+    """`MissionStore.repeat_request` (the emulator's lockstep idle path): the current request
+    again, nothing without an upload; the vehicle-clock retry and give-up are unchanged."""
+    store = MissionStore(PX4_MISSION_PROFILE)
+    assert store.repeat_request() == []
+    store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 2, MISSION)), 0)
+    store.handle(_from(_GCS, _item(0, MISSION)), 0)
+    again = store.repeat_request()
+    assert [(m.get_type(), m.seq, m.target_system) for m in again] == [
+        ("MISSION_REQUEST_INT", 1, 255)
+    ]
+    assert store.on_time(251_000_000)[0].seq == 1  # the retry still falls due on time
+
+
 def test_too_many_items_get_no_space() -> None:
     """`MissionItemProtocol::handle_mission_count`: count > max_items -> MAV_MISSION_NO_SPACE."""
     store = MissionStore(PX4_MISSION_PROFILE)
