@@ -125,3 +125,31 @@ def test_mission_upload_from_one_station_is_acknowledged_to_it_only(
     a.drain()
     assert _targets(a, "MISSION_ACK") == {255}
     assert not [m for m in a.received if m.get_type() == "MISSION_COUNT"]
+
+
+def test_timesync_and_param_replies_go_where_the_autopilots_send_them(
+    two_gcs: tuple[Emulator, PlantClient, PlantClient],
+) -> None:
+    """Untargeted replies (sitl_plant/routing.py): B's TIMESYNC answer and B's PARAM_VALUE
+    for a read reach B only (ArduPilot `GCS_Common.cpp` `handle_timesync` and `GCS_Param.cpp`
+    answer on the asking channel; PX4 `mavlink_timesync.cpp`, `mavlink_parameters.cpp` on the
+    receiving instance); the PARAM_VALUE after A's PARAM_SET reaches both (ArduPilot
+    `GCS::send_parameter_value` to all active channels; PX4 `send_untransmitted` on every
+    instance)."""
+    em, a, b = two_gcs
+    name = "MPC_THR_HOVER" if em.config.autopilot == "px4" else "MOT_THST_HOVER"
+    b.tick()  # vehicle time past 0 (the lenient clock starts there): an answer has tc1 > 0
+    b.mav.timesync_send(0, 123456789)
+    assert b.recv("TIMESYNC", condition=lambda m: m.ts1 == 123456789 and m.tc1 != 0)
+    b.mav.param_request_read_send(1, 1, name.encode(), -1)
+    assert b.recv("PARAM_VALUE") is not None
+    b.heartbeat()  # a datagram of B's after the read: its answer went out before
+    assert b.recv("HEARTBEAT") is not None
+    a.drain()
+    assert not [m for m in a.received if m.get_type() == "PARAM_VALUE"]
+    assert not [m for m in a.received if m.get_type() == "TIMESYNC" and m.ts1 == 123456789]
+    value = 0.45
+    a.mav.param_set_send(1, 1, name.encode(), value, mav.MAV_PARAM_TYPE_REAL32)
+    for gcs in (a, b):
+        echo = gcs.recv("PARAM_VALUE", condition=lambda m: abs(m.param_value - value) < 1e-6)
+        assert echo is not None

@@ -47,3 +47,52 @@ def test_a_silent_peer_is_dropped_but_the_latest_one_always_kept() -> None:
     assert peers.destinations(hb, 1.0 + PEER_IDLE_WALL_S) == [B]  # A silent too long
     peers.heard(A, _from(255), 100.0)  # A is back (and B, silent, is forgotten)
     assert peers.peers == [A]
+
+
+def _gcs_packet(sysid: int, msg: object) -> bytes:
+    link = mav.MAVLink(None, srcSystem=sysid, srcComponent=190)
+    return bytes(msg.pack(link))  # type: ignore[attr-defined]
+
+
+def _param_value(name: str, index: int, count: int = 3) -> bytes:
+    return _packet(mav.MAVLink_param_value_message(name.encode(), 1.0, 9, count, index))
+
+
+def test_a_timesync_answer_goes_to_the_station_that_asked() -> None:
+    """ArduPilot `libraries/GCS_MAVLink/GCS_Common.cpp` `handle_timesync` answers on the
+    channel the request came in on (`mavlink_msg_timesync_send(chan, ...)`), PX4
+    `mavlink_timesync.cpp` on the receiving instance; the vehicle's own request (tc1 = 0) goes
+    out on every channel, and an answer nobody asked for to all."""
+    peers = PeerTable()
+    peers.heard(A, _from(255), 0.0)
+    peers.heard(B, _from(254), 0.0)
+    peers.heard(B, _gcs_packet(254, mav.MAVLink_timesync_message(0, 777)), 0.1)
+    assert peers.destinations(_packet(mav.MAVLink_timesync_message(5, 777)), 0.1) == [B]
+    assert peers.destinations(_packet(mav.MAVLink_timesync_message(5, 777)), 0.2) == [A, B]
+    assert peers.destinations(_packet(mav.MAVLink_timesync_message(0, 778)), 0.2) == [A, B]
+
+
+def test_param_reads_and_lists_go_to_the_asker_and_a_set_echo_to_all() -> None:
+    """ArduPilot `libraries/GCS_MAVLink/GCS_Param.cpp` (a read's reply queued with its channel;
+    a list streamed on the requesting channel; after PARAM_SET `GCS::send_parameter_value`
+    to all active channels) and PX4 `src/modules/mavlink/mavlink_parameters.cpp` (`send_param`
+    on the receiving instance; a set's value also from every instance's `send_untransmitted`):
+    B's read and B's download reach B only, A's set reaches both."""
+    peers = PeerTable()
+    peers.heard(A, _from(255), 0.0)
+    peers.heard(B, _from(254), 0.0)
+    read = mav.MAVLink_param_request_read_message(1, 1, b"MPC_THR_HOVER", -1)
+    peers.heard(B, _gcs_packet(254, read), 0.1)
+    assert peers.destinations(_param_value("MPC_THR_HOVER", 1), 0.1) == [B]
+    by_index = mav.MAVLink_param_request_read_message(1, 1, b"", 2)
+    peers.heard(B, _gcs_packet(254, by_index), 0.1)
+    assert peers.destinations(_param_value("COM_OF_LOSS_T", 2), 0.1) == [B]
+    peers.heard(B, _gcs_packet(254, mav.MAVLink_param_request_list_message(1, 1)), 0.2)
+    assert [peers.destinations(_param_value(n, i), 0.2) for i, n in enumerate("XYZ")] == [[B]] * 3
+    assert peers.destinations(_param_value("X", 0), 0.3) == [A, B]  # the download is over
+    set_msg = mav.MAVLink_param_set_message(1, 1, b"MPC_THR_HOVER", 0.4, 9)
+    peers.heard(A, _gcs_packet(255, set_msg), 0.4)
+    assert peers.destinations(_param_value("MPC_THR_HOVER", 1), 0.4) == [A, B]
+    late = mav.MAVLink_param_request_read_message(1, 1, b"SIM_MASS_PCT", -1)
+    peers.heard(B, _gcs_packet(254, late), 0.5)
+    assert peers.destinations(_param_value("SIM_MASS_PCT", 0), 10.0) == [A, B]  # too late
