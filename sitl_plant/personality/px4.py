@@ -398,22 +398,29 @@ class Px4Personality(Personality):
         if silence is None or silence > limit:
             action = self.params.get_int("COM_OBL_RC_ACT")
             self.failsafe = True
+            self._failsafe_text()
             if action in (6, 7):
-                self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: offboard lost, disarming")
                 self.enter_mode("HOLD", announce=False)
                 self.disarm("Disarmed by failsafe")
                 return
-            target = OBL_ACTIONS.get(action, "HOLD")
-            self.enter_mode(target, reason="Failsafe: offboard lost")
+            self.enter_mode(OBL_ACTIONS.get(action, "HOLD"))
 
     def gcs_loss_action(self) -> None:
         action = self.params.get_int("NAV_DLL_ACT")
         self.failsafe = True
+        self._failsafe_text()
         if action in (5, 6):
-            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: no datalink, disarming")
             self.disarm("Disarmed by failsafe")
             return
-        self.enter_mode(DLL_ACTIONS.get(action, "HOLD"), reason="Failsafe: no datalink")
+        self.enter_mode(DLL_ACTIONS.get(action, "HOLD"))
+
+    def _failsafe_text(self) -> None:
+        """PX4's STATUSTEXT when a failsafe acts (`commander/failsafe/framework.cpp`
+        `notifyUser`: `mavlink_log_critical("Failsafe activated\t")`; the cause and the action
+        travel only in the events protocol, "{cause}: switching to {action}"). The delayed form
+        ("Failsafe activated: entering Hold for N seconds", COM_FAIL_ACT_T) is not emulated:
+        offboard loss cannot be deferred or delayed (`failsafe.cpp`)."""
+        self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe activated")
 
     # ---------------------------------------------------------------- ground handling
     _lockdown = False

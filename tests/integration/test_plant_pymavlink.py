@@ -129,8 +129,11 @@ def test_px4_offboard_loss_failsafe_after_one_vehicle_second(
     # ... and the failsafe (COM_OBL_RC_ACT = 0: position hold) right after it.
     _steps(client, 10, thrust=None)
     assert em.personality.mode == "POSCTL"
+    # PX4 `commander/failsafe/framework.cpp` `notifyUser`: "Failsafe activated", CRITICAL (the
+    # cause and the action only in the events protocol)
     text = client.seen("STATUSTEXT", lambda m: "Failsafe" in m.text)
-    assert text is not None and text.severity <= mav.MAV_SEVERITY_INFO
+    assert text is not None and text.text == "Failsafe activated"
+    assert text.severity == mav.MAV_SEVERITY_CRITICAL
 
 
 def test_px4_param_read_write_uses_bytewise_int_encoding(px4: tuple[Emulator, PlantClient]) -> None:
