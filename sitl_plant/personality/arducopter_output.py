@@ -292,21 +292,14 @@ class ArduCopterOutput(Personality):
         """ArduCopter motors.cpp auto_disarm_check: DISARM_DELAY s of land_complete (the pilot's
         throttle is at zero: no RC); LAND disarms once landed and spooled down to ground idle."""
         spool, _ = self.motors()
-        if not self.land_detected():
-            self._flew_since_arm = True
-            self._landed_since_ns = None
-            return
+        landed = self.land_detected()
         landing = self.mode in LANDING_MODES or (
             self._nav is not None and self._nav.kind == NavKind.RTL_LAND
         )
-        if landing and self._flew_since_arm and spool.state == GROUND_IDLE:
+        if landed and landing and self._flew_since_arm and spool.state == GROUND_IDLE:
             self.disarm("Disarmed: landed")
             return
-        if self._landed_since_ns is None:
-            self._landed_since_ns = self.t_ns
-        delay = self.disarm_delay_ns()
-        if delay is not None and self.t_ns - self._landed_since_ns >= delay:
-            self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
+        self._disarm_after_landed_delay(landed)
 
     def motor_interlock(self) -> bool:
         """`Copter::motors_output`: the interlock is off while `ap.in_arming_delay`, i.e. for

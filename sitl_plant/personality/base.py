@@ -456,18 +456,24 @@ class Personality(Navigation):
 
     def auto_disarm_check(self) -> None:
         """Disarm after `disarm_delay_ns` landed (the land detector), unless asked to climb."""
-        if not self.landed:
+        self._disarm_after_landed_delay(self.landed, hold=self._wants_climb)
+
+    def _disarm_after_landed_delay(
+        self, landed: bool, hold: Callable[[], bool] | None = None
+    ) -> None:
+        """The auto-disarm timer every personality shares: an airborne tick resets it (and
+        marks a flight since arming); `disarm_delay_ns` of `landed` in a row disarms, unless
+        `hold()` (asked at that moment) says not yet."""
+        if not landed:
             self._flew_since_arm = True
             self._landed_since_ns = None
             return
         if self._landed_since_ns is None:
             self._landed_since_ns = self.t_ns
         delay = self.disarm_delay_ns()
-        if (
-            delay is not None
-            and self.t_ns - self._landed_since_ns >= delay
-            and not self._wants_climb()
-        ):
+        if delay is None or self.t_ns - self._landed_since_ns < delay:
+            return
+        if hold is None or not hold():
             self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
 
     def _wants_climb(self) -> bool:

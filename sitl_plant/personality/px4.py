@@ -517,15 +517,7 @@ class Px4Personality(Personality):
     def auto_disarm_check(self) -> None:
         """Commander auto-disarm: COM_DISARM_PRFLT after arming without a take-off, then
         COM_DISARM_LAND after landing, both on the land detector's `landed`."""
-        if not self.land_detected():
-            self._flew_since_arm = True
-            self._landed_since_ns = None
-            return
-        if self._landed_since_ns is None:
-            self._landed_since_ns = self.t_ns
-        delay = self.disarm_delay_ns()
-        if delay is not None and self.t_ns - self._landed_since_ns >= delay:
-            self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
+        self._disarm_after_landed_delay(self.land_detected())
 
     def after_actuate(self, dt_s: float) -> None:
         ld = self.land_detector()
