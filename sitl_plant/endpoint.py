@@ -57,6 +57,7 @@ DEFAULT_NOISE = NoiseConfig(
     pos_std_m=0.01, vel_std_m_s=0.02, att_std_rad=0.002, gyro_std_rad_s=0.005, accel_std_m_s2=0.05
 )
 LOCKSTEP_TICKS = TICK_MESSAGES | {"SYSTEM_TIME"}
+MSG_ID_SYSTEM_TIME = mavlink.MAVLINK_MSG_ID_SYSTEM_TIME  # also a lockstep GCS's end-of-tick marker
 CATCH_UP_SLICE_NS = 4_000_000  # real time: backlog caught up per slice (one control period)
 REALTIME_REBASE_S = 5.0  # wall: a longer stall holds the vehicle clock instead of catching up
 _STARTUP_PARAMS = ("SIM_MASS_PCT", "SIM_INERTIA_PCT", "SIM_NOISE", "SIM_WIND_N", "SIM_WIND_E")
@@ -644,9 +645,11 @@ class Emulator:
             if accepted:  # refused frames (signing) are not a live client
                 last_activity = now
             elif now - last_activity >= 1.0:
-                # Idle: vehicle time stands still, so keep the link alive on the wall clock.
+                # Idle: vehicle time stands still, so keep the link alive on the wall clock
+                # (and repeat a mission upload's request, whose retry is on vehicle time).
                 last_activity = now
                 self.personality.send(self.personality.msg_heartbeat())
+                self.personality.on_lockstep_idle()
                 self._flush()
                 self._transport.flush()
 
@@ -830,11 +833,15 @@ class Emulator:
             return
         pack = self._packer.pack  # pymavlink's bytes, framed faster (sitl_plant/wire_pack.py)
         signing = self.signing.active
+        lockstep = self.config.lockstep
         for msg in outbox:
             packet = pack(msg)
+            # lockstep: the end-of-tick marker jumps the radio's queue, its bytes charged
+            # (sitl_plant/link_impairment.py)
+            marker = lockstep and int.from_bytes(packet[7:10], "little") == MSG_ID_SYSTEM_TIME
             if signing:
                 packet = self.signing.sign(packet, _crc_extra(packet))
-            self.downlink.submit(packet, self.t_ns, len(packet))
+            self.downlink.submit(packet, self.t_ns, len(packet), express=marker)
         if self.outgoing is not None:
             self.outgoing.extend(outbox)
         outbox.clear()

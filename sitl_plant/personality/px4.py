@@ -398,22 +398,29 @@ class Px4Personality(Personality):
         if silence is None or silence > limit:
             action = self.params.get_int("COM_OBL_RC_ACT")
             self.failsafe = True
+            self._failsafe_text()
             if action in (6, 7):
-                self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: offboard lost, disarming")
                 self.enter_mode("HOLD", announce=False)
                 self.disarm("Disarmed by failsafe")
                 return
-            target = OBL_ACTIONS.get(action, "HOLD")
-            self.enter_mode(target, reason="Failsafe: offboard lost")
+            self.enter_mode(OBL_ACTIONS.get(action, "HOLD"))
 
     def gcs_loss_action(self) -> None:
         action = self.params.get_int("NAV_DLL_ACT")
         self.failsafe = True
+        self._failsafe_text()
         if action in (5, 6):
-            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe: no datalink, disarming")
             self.disarm("Disarmed by failsafe")
             return
-        self.enter_mode(DLL_ACTIONS.get(action, "HOLD"), reason="Failsafe: no datalink")
+        self.enter_mode(DLL_ACTIONS.get(action, "HOLD"))
+
+    def _failsafe_text(self) -> None:
+        """PX4's STATUSTEXT when a failsafe acts (`commander/failsafe/framework.cpp`
+        `notifyUser`: `mavlink_log_critical("Failsafe activated\t")`; the cause and the action
+        travel only in the events protocol, "{cause}: switching to {action}"). The delayed form
+        ("Failsafe activated: entering Hold for N seconds", COM_FAIL_ACT_T) is not emulated:
+        offboard loss cannot be deferred or delayed (`failsafe.cpp`)."""
+        self.statustext(mav.MAV_SEVERITY_CRITICAL, "Failsafe activated")
 
     # ---------------------------------------------------------------- ground handling
     _lockdown = False
@@ -510,15 +517,7 @@ class Px4Personality(Personality):
     def auto_disarm_check(self) -> None:
         """Commander auto-disarm: COM_DISARM_PRFLT after arming without a take-off, then
         COM_DISARM_LAND after landing, both on the land detector's `landed`."""
-        if not self.land_detected():
-            self._flew_since_arm = True
-            self._landed_since_ns = None
-            return
-        if self._landed_since_ns is None:
-            self._landed_since_ns = self.t_ns
-        delay = self.disarm_delay_ns()
-        if delay is not None and self.t_ns - self._landed_since_ns >= delay:
-            self.disarm("Disarmed: landed" if self._flew_since_arm else "Disarmed: no takeoff")
+        self._disarm_after_landed_delay(self.land_detected())
 
     def after_actuate(self, dt_s: float) -> None:
         ld = self.land_detector()
