@@ -61,11 +61,10 @@ class Chunk:
 def run_chunk(chunk: Chunk) -> list[Row]:
     """Fly every sample of the chunk; one row per flight, in sample order.
 
-    The batched engine flies what it has a batched form for (`gcs.sweep.laws.batchable`); an
-    attitude-law flight it reports with clamped steps is flown again one by one, because the
-    batched validation lacks the scalar one's rebuild of a setpoint outside the tilt/thrust
-    bounds (docs/theory.md Part III section 6): within the bounds the two are the same
-    flight, beyond them only the one-by-one path is the law that flies over MAVLink."""
+    The batched engine flies what it has a batched form for (`gcs.sweep.laws.batchable`),
+    validation included: a setpoint outside the tilt/thrust bounds is rebuilt from the law's
+    thrust vector exactly as the scalar law does (docs/theory.md Part III section 6), so a
+    clamped flight is the same flight on both paths (tests/slow/test_sweep_equivalence.py)."""
     from gcs.sweep.laws import batchable
     from gcs.sweep.scenario import build_setup
 
@@ -78,13 +77,7 @@ def run_chunk(chunk: Chunk) -> list[Row]:
     t0 = time.perf_counter()
     metrics = fly_setups(chunk.cfg, setups)
     wall = (time.perf_counter() - t0) / len(chunk.samples)
-    rows = [_row(chunk.law, s, m, wall) for s, m in zip(chunk.samples, metrics, strict=True)]
-    if setups[0].law.output_kind == "attitude":
-        rows = [
-            _fly_one(chunk, s) if r["clamped_steps"] > 0 else r
-            for s, r in zip(chunk.samples, rows, strict=True)
-        ]
-    return rows
+    return [_row(chunk.law, s, m, wall) for s, m in zip(chunk.samples, metrics, strict=True)]
 
 
 def _fly_one(chunk: Chunk, s: Sample) -> Row:

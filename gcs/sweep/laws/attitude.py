@@ -13,6 +13,7 @@ from gcs.sweep.laws.base import BatchOut, BatchRef, BatchState, stack, switch, t
 from gcs.sweep.laws.vmath import (
     V3,
     A,
+    BatchIntent,
     BatchLimits,
     Q,
     attitude_from_thrust_axis,
@@ -22,8 +23,10 @@ from gcs.sweep.laws.vmath import (
 )
 
 
-def _out(q: Q, omega: V3, thrust: A, lim: BatchLimits, state: BatchState) -> BatchOut:
-    qv, wv, tv, clamped = validate_attitude(q, omega, thrust, lim, state.q)
+def _out(
+    q: Q, omega: V3, thrust: A, lim: BatchLimits, state: BatchState, intent: BatchIntent
+) -> BatchOut:
+    qv, wv, tv, clamped = validate_attitude(q, omega, thrust, lim, state.q, intent)
     return BatchOut(tv, thrust, clamped, qv, wv)
 
 
@@ -87,22 +90,25 @@ class BatchSmc2:
         out: A = np.where(f > 0.0, p + (1.0 - np.exp(-2.0 * math.pi * f * dt)) * (s - p), s)
         return out
 
-    def _map(self, acc: V3, ref: BatchRef) -> tuple[A, Q, V3]:
+    def _map(self, acc: V3, ref: BatchRef) -> tuple[A, Q, V3, V3]:
         """The flatness map of `Smc2.step`: exact, or with `gravity_term = "reference"` the
         axis from (a_x, a_y, a_z,ref) and T = M (g - a_z) |f| / f_z (`_map_reference_gravity`)
-        where g - a_z,ref > 0.1 g."""
+        where g - a_z,ref > 0.1 g; last, the thrust vector validation falls back on (the
+        scalar law's `ThrustIntent`)."""
         m, g = self.mass, self.g
         exact = flat_attitude(acc, ref.jerk, ref.yaw, ref.yaw_rate, m, g)
+        vec: V3 = (-m * acc[0], -m * acc[1], m * (g - acc[2]))
         if not self.reference_gravity:
-            return exact
+            return (*exact, vec)
         raz = ref.acc[2]
         use = g - raz > 0.1 * g
         if not np.any(use):
-            return exact
+            return (*exact, vec)
         _, q, omega = flat_attitude((acc[0], acc[1], raz), ref.jerk, ref.yaw, ref.yaw_rate, m, g)
         fx, fy, fz = -acc[0], -acc[1], g - raz
         norm = np.sqrt(fx * fx + fy * fy + fz * fz)
         thrust = m * (g - acc[2]) * norm / np.where(use, fz, 1.0)
+        t = np.maximum(thrust, self.limits.min_thrust_n) / norm
         t0, q0, w0 = exact
         return (
             np.where(use, thrust, t0),
@@ -116,6 +122,11 @@ class BatchSmc2:
                 np.where(use, omega[0], w0[0]),
                 np.where(use, omega[1], w0[1]),
                 np.where(use, omega[2], w0[2]),
+            ),
+            (
+                np.where(use, t * fx, vec[0]),
+                np.where(use, t * fy, vec[1]),
+                np.where(use, t * fz, vec[2]),
             ),
         )
 
@@ -138,9 +149,10 @@ class BatchSmc2:
             ints.append(i)
             acc.append(a)
             used.append(s)
-        thrust, q, omega = self._map((acc[0], acc[1], acc[2]), ref)
+        thrust, q, omega, vec = self._map((acc[0], acc[1], acc[2]), ref)
         filtered = (used[0], used[1], used[2]) if self.filtered else None
-        return _out(q, omega, thrust, self.limits, st), Smc2State(
+        intent = BatchIntent(vec, ref.yaw, ref.yaw_rate)
+        return _out(q, omega, thrust, self.limits, st, intent), Smc2State(
             st.t_s, (ints[0], ints[1], ints[2]), filtered
         )
 
@@ -190,7 +202,8 @@ class BatchSe3:
             + Az * (1.0 - 2.0 * (x * x + y * y))
         )
         _, _, omega = flat_attitude(ra, ref.jerk, ref.yaw, ref.yaw_rate, m, g)
-        return _out(q, omega, thrust, self.limits, st), None
+        intent = BatchIntent((-Ax, -Ay, -Az), ref.yaw, ref.yaw_rate, lee=True)
+        return _out(q, omega, thrust, self.limits, st, intent), None
 
 
 @dataclass(frozen=True, eq=False)
@@ -239,7 +252,9 @@ class BatchPid:
         thrust = self.mass * (g - acc[2]) / zz
         q = quat_from_rotmat(*attitude_from_thrust_axis(zx, zy, zz, ref.yaw))
         z = np.zeros(self.n)
-        out = _out(q, (z, z, ref.yaw_rate), thrust, self.limits, st)
+        t = np.maximum(thrust, self.limits.min_thrust_n)
+        intent = BatchIntent((t * zx, t * zy, t * zz), ref.yaw, ref.yaw_rate)
+        out = _out(q, (z, z, ref.yaw_rate), thrust, self.limits, st, intent)
         return out, PidState(st.t_s, (integral[0], integral[1], integral[2]), st.vel)
 
 
@@ -258,7 +273,7 @@ class BatchFf:
         return None
 
     def step(self, ls: Any, st: BatchState, ref: BatchRef) -> tuple[BatchOut, None]:
-        thrust, q, omega = flat_attitude(
-            ref.acc, ref.jerk, ref.yaw, ref.yaw_rate, self.mass, self.g
-        )
-        return _out(q, omega, thrust, self.limits, st), None
+        m, g, ra = self.mass, self.g, ref.acc
+        thrust, q, omega = flat_attitude(ra, ref.jerk, ref.yaw, ref.yaw_rate, m, g)
+        intent = BatchIntent((-m * ra[0], -m * ra[1], m * (g - ra[2])), ref.yaw, ref.yaw_rate)
+        return _out(q, omega, thrust, self.limits, st, intent), None

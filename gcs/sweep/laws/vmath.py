@@ -9,6 +9,7 @@ the engine does, since the side not taken may divide by zero or take the root of
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -134,6 +135,9 @@ class BatchLimits:
     max_tilt_rad: A
     max_body_rate_rad_s: A
     max_torque_frd_nm: tuple[A, A, A]
+    horizontal_margin_n: A
+    tan_tilt: A  # math.tan / math.cos of max_tilt_rad per vehicle, as the scalar code takes them
+    cos_tilt: A
 
     @staticmethod
     def stack(limits: list[Any]) -> BatchLimits:
@@ -148,6 +152,9 @@ class BatchLimits:
             col("max_tilt_rad"),
             col("max_body_rate_rad_s"),
             (tq[:, 0], tq[:, 1], tq[:, 2]),
+            col("horizontal_margin_n"),
+            np.array([math.tan(lim.max_tilt_rad) for lim in limits], dtype=float),
+            np.array([math.cos(lim.max_tilt_rad) for lim in limits], dtype=float),
         )
 
 
@@ -157,26 +164,68 @@ def _level(mq: Q) -> Q:
     return quat_from_rotmat(*attitude_from_thrust_axis(z, z, z + 1.0, yaw))
 
 
-def limit_tilt(w: A, x: A, y: A, z: A, max_tilt: A) -> Q:
-    """`limit_tilt_f` for the vehicles beyond the limit (the others unchanged)."""
-    zx, zy = 2.0 * (x * z + w * y), 2.0 * (y * z - w * x)
-    zz = 1.0 - 2.0 * (x * x + y * y)
-    tilt = np.arccos(np.clip(zz, -1.0, 1.0))
-    over = tilt > max_tilt
-    if not np.any(over):
-        return (w, x, y, z)
-    n = np.sqrt(zx * zx + zy * zy)
-    small = n > 1e-9
-    dx, dy = np.where(small, zx / n, 1.0), np.where(small, zy / n, 0.0)
-    st, ct = np.sin(max_tilt), np.cos(max_tilt)
-    yaw = yaw_of(w, x, y, z)
-    lw, lx, ly, lz = quat_from_rotmat(*attitude_from_thrust_axis(st * dx, st * dy, ct, yaw))
-    return (
-        np.where(over, lw, w),
-        np.where(over, lx, x),
-        np.where(over, ly, y),
-        np.where(over, lz, z),
-    )
+@dataclass(frozen=True, eq=False)
+class BatchIntent:
+    """`gcs.laws.validation.ThrustIntent` of N vehicles: the thrust vector T z_b (NED, N) the
+    law asked for, the reference heading and its rate; `lee` (one per law) selects se3's
+    heading projection and measured-axis thrust."""
+
+    thrust_vec_ned_n: V3
+    yaw_rad: A
+    yaw_rate_rad_s: A
+    lee: bool = False
+
+
+def bound_thrust_vector(tx: A, ty: A, tz: A, lim: BatchLimits) -> V3:
+    """`bound_thrust_vector_f`: vertical first, then tilt, minimum and maximum thrust."""
+    t_min, t_max = lim.min_thrust_n, lim.max_thrust_n
+    h = np.sqrt(tx * tx + ty * ty)
+    vz = np.maximum(tz, t_min * lim.cos_tilt)
+    hh = np.minimum(h, vz * lim.tan_tilt)
+    n = np.sqrt(vz * vz + hh * hh)
+    low = n < t_min
+    vz = np.where(low, vz * (t_min / n), vz)
+    hh = np.where(low, hh * (t_min / n), hh)
+    margin = np.minimum(hh, lim.horizontal_margin_n)
+    vz = np.minimum(vz, np.sqrt(np.maximum(t_max * t_max - margin * margin, 0.0)))
+    hh = np.minimum(hh, np.sqrt(np.maximum(t_max * t_max - vz * vz, 0.0)))
+    same = hh == h
+    k = hh / h
+    return np.where(same, tx, tx * k), np.where(same, ty, ty * k), vz
+
+
+def attitude_projected_heading(b3x: A, b3y: A, b3z: A, yaw: A) -> M9:
+    """`attitude_projected_heading_f`: Lee et al.'s heading construction, row by row."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
+    nb = np.maximum(np.sqrt(b2x * b2x + b2y * b2y + b2z * b2z), 1e-9)
+    b2x, b2y, b2z = b2x / nb, b2y / nb, b2z / nb
+    b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+    return (b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)
+
+
+def bounded_attitude(intent: BatchIntent, lim: BatchLimits, mq: Q) -> tuple[Q, V3, A]:
+    """`bounded_attitude_f`: (q, omega_ff, thrust) of the bounded thrust vector on the
+    reference heading, the rate feed-forward the yaw rate about the world vertical."""
+    bx, by, bz = bound_thrust_vector(*intent.thrust_vec_ned_n, lim)
+    thrust = np.sqrt(bx * bx + by * by + bz * bz)
+    pos = thrust > 0.0
+    zx = np.where(pos, bx / thrust, 0.0)
+    zy = np.where(pos, by / thrust, 0.0)
+    zz = np.where(pos, bz / thrust, 1.0)
+    if intent.lee:
+        R = attitude_projected_heading(zx, zy, zz, intent.yaw_rad)
+        w, x, y, z = mq
+        thrust = (
+            bx * (2.0 * (x * z + w * y))
+            + by * (2.0 * (y * z - w * x))
+            + bz * (1.0 - 2.0 * (x * x + y * y))
+        )
+    else:
+        R = attitude_from_thrust_axis(zx, zy, zz, intent.yaw_rad)
+    thrust = np.minimum(np.maximum(thrust, lim.min_thrust_n), lim.max_thrust_n)
+    r = intent.yaw_rate_rad_s
+    return quat_from_rotmat(*R), (R[6] * r, R[7] * r, R[8] * r), thrust
 
 
 def _clamp_thrust(t: A, lim: BatchLimits) -> tuple[A, B]:
@@ -185,8 +234,11 @@ def _clamp_thrust(t: A, lim: BatchLimits) -> tuple[A, B]:
     return out, hi | lo
 
 
-def validate_attitude(q: Q, omega: V3, thrust: A, lim: BatchLimits, mq: Q) -> tuple[Q, V3, A, B]:
-    """`validate_attitude_f`: (q, omega_ff, thrust, clamped)."""
+def validate_attitude(
+    q: Q, omega: V3, thrust: A, lim: BatchLimits, mq: Q, intent: BatchIntent
+) -> tuple[Q, V3, A, B]:
+    """`validate_attitude_f`: (q, omega_ff, thrust, clamped); a setpoint outside the tilt or
+    thrust bounds is rebuilt from the law's `intent` (`bounded_attitude`), as the scalar one."""
     w, x, y, z = q
     p, r, yr = omega
     finite = (
@@ -205,17 +257,24 @@ def validate_attitude(q: Q, omega: V3, thrust: A, lim: BatchLimits, mq: Q) -> tu
     norm = np.where(w < 0.0, -norm, norm)
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
     tilt = tilt_angle(x, y)
-    over = tilt > lim.max_tilt_rad + 1e-9
-    clamped |= over
-    if np.any(over):
-        w, x, y, z = limit_tilt(w, x, y, z, np.where(over, lim.max_tilt_rad, np.inf))
+    out = (tilt > lim.max_tilt_rad + 1e-9) | (thrust > lim.max_thrust_n)
+    out = (out | (thrust < lim.min_thrust_n)) & ~bad
+    clamped |= out
+    if np.any(out):
+        (bw, bx, by, bz), (bp, br, byr), bt = bounded_attitude(intent, lim, mq)
+        w, x, y, z = (
+            np.where(out, bw, w),
+            np.where(out, bx, x),
+            np.where(out, by, y),
+            np.where(out, bz, z),
+        )
+        p, r, yr = np.where(out, bp, p), np.where(out, br, r), np.where(out, byr, yr)
+        thrust = np.where(out, bt, thrust)
     rate = np.sqrt(p * p + r * r + yr * yr)
     fast = rate > lim.max_body_rate_rad_s
     clamped |= fast
     k = np.where(fast, lim.max_body_rate_rad_s / rate, 1.0)
     p, r, yr = np.where(fast, p * k, p), np.where(fast, r * k, r), np.where(fast, yr * k, yr)
-    thrust, hit = _clamp_thrust(thrust, lim)
-    clamped |= hit & ~bad
     if np.any(bad):
         lw, lx, ly, lz = _level(mq)
         zero = np.zeros_like(w)
