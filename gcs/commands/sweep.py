@@ -130,7 +130,7 @@ def _validate_flights(cfg: Any, space: Any, samples: list[Any]) -> None:
 def run(args: argparse.Namespace) -> int:
     from gcs.mission import DEFAULT_MISSION
     from gcs.sweep import executors as ex
-    from gcs.sweep.results import ERRORS_NOTE, ProgressBar, format_table, summarize, write_csv
+    from gcs.sweep.results import ERRORS_NOTE, ProgressBar, ResultJournal, format_table, summarize
     from gcs.sweep.scenario import CampaignConfig
     from gcs.sweep.space import parse_space, sample_space
 
@@ -153,15 +153,25 @@ def run(args: argparse.Namespace) -> int:
     chunk = args.chunk or _auto_chunk(len(samples), workers, args.engine)
     chunks = ex.make_chunks(cfg, samples, args.engine, chunk)
     total = len(samples) * len(laws)
-    progress = None if args.no_progress else ProgressBar(total, laws)
-    t0 = time.monotonic()
-    if kind == "dask":
-        rows = ex.run_dask(chunks, address, workers, progress)
-    else:
-        rows = ex.run_local(chunks, workers, progress)
-    wall = time.monotonic() - t0
+    bar = None if args.no_progress else ProgressBar(total, laws)
     args.out.mkdir(parents=True, exist_ok=True)
-    write_csv(rows, space.names, args.out / "results.csv")
+    journal = ResultJournal(args.out / "results.csv", space.names)
+
+    def progress(c: Any, chunk_rows: list[dict[str, Any]]) -> None:
+        journal.add(chunk_rows)
+        if bar is not None:
+            bar(c, chunk_rows)
+
+    t0 = time.monotonic()
+    try:
+        if kind == "dask":
+            ex.run_dask(chunks, address, workers, progress)
+        else:
+            ex.run_local(chunks, workers, progress)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM/SIGHUP as gcs.interrupts.Terminated
+        return _interrupted(args, journal, laws, total, time.monotonic() - t0, exc)
+    wall = time.monotonic() - t0
+    rows = journal.finish(laws)
     summary = summarize(rows, laws)
     files: dict[str, Any] = {"results": str(args.out / "results.csv")}
     files.update(_outputs(args, cfg, space, samples, rows))
@@ -181,6 +191,30 @@ def run(args: argparse.Namespace) -> int:
             f"wrote {args.out}/results.csv, summary.json"
         )
     return 0
+
+
+def _interrupted(
+    args: argparse.Namespace,
+    journal: Any,
+    laws: tuple[str, ...],
+    total: int,
+    wall_s: float,
+    exc: KeyboardInterrupt,
+) -> int:
+    """The campaign was stopped (workers already stopped by the executor): keep the finished
+    flights in results.csv, in order, say so on one line, exit 128 + the signal (130 for
+    Ctrl-C) as a shell reports it. No summary, figures or worst-case logs: the sample is
+    incomplete and its percentiles would not be the campaign's."""
+    from gcs.interrupts import Terminated
+
+    rows = journal.finish(laws)
+    what, code = (str(exc), exc.exit_code) if isinstance(exc, Terminated) else ("Ctrl-C", 130)
+    print(
+        f"gcs sweep: stopped by {what} after {wall_s:.1f} s: {len(rows)} of {total} flights "
+        f"finished, kept in {args.out}/results.csv (no summary)",
+        file=sys.stderr,
+    )
+    return code
 
 
 def _auto_chunk(n: int, workers: int, engine: str) -> int:

@@ -15,8 +15,10 @@ runs it, whenever, the rows are the same, so
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -123,11 +125,18 @@ def run_inline(chunks: Sequence[Chunk], progress: Progress | None = None) -> lis
 
 
 def run_local(chunks: Sequence[Chunk], workers: int, progress: Progress | None = None) -> list[Row]:
-    """Chunks over a pool of `workers` processes (spawned: no fork of a threaded parent)."""
+    """Chunks over a pool of `workers` processes (spawned: no fork of a threaded parent).
+
+    An exception here (Ctrl-C, SIGTERM as `gcs.interrupts.Terminated`, an error) stops the
+    pool at once: pending chunks are cancelled and the workers terminated (`_stop_pool`),
+    not waited for; what `progress` was given is all that finished."""
     if workers <= 1 or len(chunks) == 1:
         return run_inline(chunks, progress)
     done: dict[str, list[Row]] = {}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=get_context("spawn"), initializer=_worker_init
+    )
+    try:
         pending = {pool.submit(run_chunk, c): c for c in chunks}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -136,7 +145,39 @@ def run_local(chunks: Sequence[Chunk], workers: int, progress: Progress | None =
                 done[c.key] = fut.result()
                 if progress is not None:
                     progress(c, done[c.key])
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
     return _ordered(chunks, done)
+
+
+def _worker_init() -> None:
+    """In a pool worker: ignore SIGINT. A Ctrl-C reaches the whole process group; the parent
+    decides (it terminates the workers), so a worker prints no traceback of its own."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+STOP_GRACE_S = 2.0
+"""Wall-clock seconds a terminated worker gets to exit before it is killed."""
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started, SIGTERM every worker, SIGKILL any still alive after
+    `STOP_GRACE_S` (wall clock), then let the executor's threads go."""
+    # the executor's own table of worker processes (no public accessor; a copy, it shrinks)
+    procs = list(dict(getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(OSError, ValueError):
+            proc.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for proc in procs:
+        with contextlib.suppress(OSError, ValueError):
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.kill()
+                proc.join(1.0)
 
 
 def default_workers() -> int:
@@ -203,13 +244,19 @@ def _gather(
     by_key = {c.key: c for c in chunks}
     futures = [client.submit(run_chunk, c, key=c.key, pure=False, retries=2) for c in chunks]
     done: dict[str, list[Row]] = {}
-    for fut, rows in _as_completed(distributed, futures):
-        c = by_key[fut.key]
-        if c.key in done:  # pragma: no cover - a key's result arrives once
-            continue
-        done[c.key] = rows
-        if progress is not None:
-            progress(c, rows)
+    try:
+        for fut, rows in _as_completed(distributed, futures):
+            c = by_key[fut.key]
+            if c.key in done:  # pragma: no cover - a key's result arrives once
+                continue
+            done[c.key] = rows
+            if progress is not None:
+                progress(c, rows)
+    except BaseException:
+        # Ctrl-C / SIGTERM: what is queued or running on the cluster is not ours any more
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        raise
     return _ordered(chunks, done)
 
 

@@ -48,6 +48,42 @@ def write_csv(rows: Sequence[Row], param_names: Sequence[str], path: Path) -> No
             w.writerow([_cell(r.get(c, "")) for c in cols])
 
 
+class ResultJournal:
+    """`results.csv` written while the campaign runs: each chunk's rows appended (and flushed)
+    as the chunk finishes, in completion order, then the whole file rewritten in (law,
+    sample) order by `finish` (a temporary file renamed over it). An interrupted or killed
+    campaign keeps every finished flight in a readable CSV, never a duplicate row."""
+
+    def __init__(self, path: Path, param_names: Sequence[str]) -> None:
+        self.path = path
+        self.param_names = list(param_names)
+        self.cols = csv_columns(param_names)
+        self._fh: TextIO | None = path.open("w", newline="", encoding="utf-8")
+        self._w = csv.writer(self._fh)
+        self._w.writerow(self.cols)
+        self._fh.flush()
+        self.rows: list[Row] = []
+
+    def add(self, rows: Sequence[Row]) -> None:
+        assert self._fh is not None, "journal finished"
+        for r in rows:
+            self._w.writerow([_cell(r.get(c, "")) for c in self.cols])
+        self._fh.flush()
+        self.rows.extend(rows)
+
+    def finish(self, laws: Sequence[str]) -> list[Row]:
+        """Close, rewrite in (law, sample) order; the rows in that order."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+        order = {law: i for i, law in enumerate(laws)}
+        rows = sorted(self.rows, key=lambda r: (order.get(r["law"], len(order)), r["sample"]))
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        write_csv(rows, self.param_names, tmp)
+        tmp.replace(self.path)
+        return rows
+
+
 def _cell(v: Any) -> str:
     if isinstance(v, float):
         return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else repr(v))
