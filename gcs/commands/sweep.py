@@ -52,7 +52,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gains", type=Path, default=None, metavar="FILE", help="gains TOML overlay")
     p.add_argument("--executor", default="local", help="local (default), dask or dask://HOST:PORT")
     p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
-    p.add_argument("--engine", default="batched", help="batched (default) or single (one by one)")
+    p.add_argument(
+        "--engine",
+        default="batched",
+        help="batched (default), single (one by one, in process) or wire (as --wire)",
+    )
+    p.add_argument(
+        "--wire",
+        action="store_true",
+        help="fly every sample over real MAVLink: a lockstep sitl-plant and gcs fly per flight "
+        "(slow; a spot check of the in-process figures, see docs/robustness.md)",
+    )
     p.add_argument("--chunk", type=int, default=None, help="samples per chunk (default: auto)")
     p.add_argument("--rate", type=float, default=250.0, help="control rate, Hz (default 250)")
     p.add_argument(
@@ -128,6 +138,7 @@ def _validate_flights(cfg: Any, space: Any, samples: list[Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs.errors import UserError
     from gcs.mission import DEFAULT_MISSION
     from gcs.sweep import executors as ex
     from gcs.sweep.results import ERRORS_NOTE, ProgressBar, ResultJournal, format_table, summarize
@@ -135,9 +146,17 @@ def run(args: argparse.Namespace) -> int:
     from gcs.sweep.space import parse_space, sample_space
 
     _check(args)
+    if args.wire:
+        if args.engine not in ("batched", "wire"):
+            raise UserError(f"--wire with --engine {args.engine}: choose one")
+        args.engine = "wire"
     laws = tuple(x.strip() for x in args.laws.split(",") if x.strip())
     vary = args.vary if args.vary is not None else (None if args.grid else DEFAULT_VARY)
     space = parse_space(vary, args.grid)
+    if args.engine == "wire":
+        from gcs.sweep.wire import check_wire_space
+
+        check_wire_space(space)
     kind, address = ex.parse_executor(args.executor)
     cfg = CampaignConfig(
         mission_path=args.mission if args.mission is not None else DEFAULT_MISSION,
@@ -220,6 +239,8 @@ def _interrupted(
 def _auto_chunk(n: int, workers: int, engine: str) -> int:
     """Batched chunks large enough to amortise numpy's per-call cost, small enough to spread
     over the workers (and to lose little when a cluster worker dies)."""
+    if engine == "wire":
+        return 1  # one flight per chunk: two processes each, tens of seconds
     if engine == "single":
         return max(1, min(8, n // (4 * workers) or 1))
     return max(1, min(1024, -(-n // workers)))
@@ -268,7 +289,7 @@ def _outputs(
         from gcs.sweep.figures import write_figures
 
         files["figures"] = [str(p) for p in write_figures(rows, cfg, space, args.out)]
-    if args.worst > 0:
+    if args.worst > 0 and args.engine != "wire":  # the worst flights re-fly in process
         from gcs.sweep.worst import write_worst
 
         files["worst"] = [str(p) for p in write_worst(rows, cfg, samples, args.worst, args.out)]

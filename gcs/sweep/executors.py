@@ -30,8 +30,8 @@ from gcs.errors import UserError
 from gcs.sweep.scenario import CampaignConfig
 from gcs.sweep.space import Sample
 
-Engine = Literal["batched", "single"]
-ENGINES: tuple[str, ...] = ("batched", "single")
+Engine = Literal["batched", "single", "wire"]
+ENGINES: tuple[str, ...] = ("batched", "single", "wire")
 Row = dict[str, Any]
 Progress = Callable[["Chunk", list[Row]], None]
 
@@ -70,6 +70,8 @@ def run_chunk(chunk: Chunk) -> list[Row]:
     from gcs.sweep.laws import batchable
     from gcs.sweep.scenario import build_setup
 
+    if chunk.engine == "wire":
+        return [_fly_wire(chunk, s) for s in chunk.samples]
     setups = [build_setup(chunk.cfg, chunk.law, s) for s in chunk.samples]
     if chunk.engine == "single" or not all(batchable(s.law) for s in setups):
         # the reference path; also any law (or law option) that has no batched form yet
@@ -89,6 +91,15 @@ def _fly_one(chunk: Chunk, s: Sample) -> Row:
 
     flight = fly_single(chunk.cfg, build_setup(chunk.cfg, chunk.law, s))
     return _row(chunk.law, s, single_metrics(chunk.cfg, flight), flight.wall_s)
+
+
+def _fly_wire(chunk: Chunk, s: Sample) -> Row:
+    """One flight over real MAVLink against a lockstep `sitl-plant` (`gcs.sweep.wire`)."""
+    from gcs.sweep.wire import fly_wire, wire_metrics
+
+    t0 = time.perf_counter()
+    summary = fly_wire(chunk.cfg, chunk.law, s)
+    return _row(chunk.law, s, wire_metrics(summary), time.perf_counter() - t0)
 
 
 def _row(law: str, s: Sample, metrics: dict[str, float], wall_s: float) -> Row:
