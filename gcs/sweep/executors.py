@@ -19,6 +19,7 @@ import contextlib
 import hashlib
 import os
 import signal
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -164,9 +165,18 @@ def run_local(chunks: Sequence[Chunk], workers: int, progress: Progress | None =
 
 
 def _worker_init() -> None:
-    """In a pool worker: ignore SIGINT. A Ctrl-C reaches the whole process group; the parent
-    decides (it terminates the workers), so a worker prints no traceback of its own."""
+    """In a pool worker: ignore SIGINT (a Ctrl-C reaches the whole process group; the parent
+    decides, it terminates the workers) and on SIGTERM kill the worker's own child processes
+    (`--wire`: the emulator and `gcs fly`) and exit at once, without a traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _worker_terminated)
+
+
+def _worker_terminated(signum: int, frame: Any) -> None:
+    wire = sys.modules.get("gcs.sweep.wire")
+    if wire is not None:
+        wire.kill_live()
+    os._exit(128 + signum)
 
 
 STOP_GRACE_S = 2.0

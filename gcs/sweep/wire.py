@@ -30,6 +30,7 @@ emulator's; noise and turbulence are other draws.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -128,19 +129,32 @@ def fly_argv(cfg: CampaignConfig, law: str, url: str, log: Path) -> list[str]:
     return argv
 
 
-def _start_plant(argv: Sequence[str]) -> tuple[subprocess.Popen[str], str]:
-    """Start the emulator, read its ready line; (process, bound udpin URL)."""
-    proc = subprocess.Popen(list(argv), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert proc.stdout is not None
-    line = proc.stdout.readline()
-    if not line.startswith("sitl-plant: listening on "):
-        _, err = proc.communicate(timeout=30)
-        raise RuntimeError(f"sitl-plant did not start: {(line + err).strip()[-300:]}")
-    url = line[len("sitl-plant: listening on ") :].split(" ", 1)[0]
-    return proc, url
+_LIVE: set[subprocess.Popen[str]] = set()
+"""This process's emulator and fly processes still running (`kill_live`)."""
 
 
-def _stop(proc: subprocess.Popen[str]) -> None:
+def kill_live() -> None:
+    """SIGKILL every emulator and fly process this process started and has not reaped: a pool
+    worker's SIGTERM handler calls it (`gcs.sweep.executors._worker_init`), so a stopped
+    campaign leaves no process behind."""
+    for proc in list(_LIVE):
+        with contextlib.suppress(OSError):
+            proc.kill()
+
+
+def _spawn(argv: Sequence[str]) -> subprocess.Popen[str]:
+    proc = subprocess.Popen(
+        list(argv),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    _LIVE.add(proc)
+    return proc
+
+
+def _reap(proc: subprocess.Popen[str]) -> None:
     if proc.poll() is None:
         proc.terminate()
         try:
@@ -148,25 +162,46 @@ def _stop(proc: subprocess.Popen[str]) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+    _LIVE.discard(proc)
+
+
+def _start_plant(argv: Sequence[str]) -> tuple[subprocess.Popen[str], str]:
+    """Start the emulator, read its ready line; (process, bound udpin URL)."""
+    proc = _spawn(argv)
+    assert proc.stdout is not None
+    line = proc.stdout.readline()
+    if not line.startswith("sitl-plant: listening on "):
+        _reap(proc)
+        err = proc.stderr.read() if proc.stderr is not None else ""
+        last = (line + err).strip().splitlines()[-1:] or ["no output"]
+        raise UserError(f"--wire: sitl-plant did not start: {last[0]}")
+    url = line[len("sitl-plant: listening on ") :].split(" ", 1)[0]
+    return proc, url
 
 
 def fly_wire(cfg: CampaignConfig, law: str, sample: Sample) -> dict[str, Any]:
-    """One flight over the wire; the fly summary (`gcs fly --json`) with its wall time."""
+    """One flight over the wire; the fly summary (`gcs fly --json`) with its exit code."""
     with tempfile.TemporaryDirectory(prefix="flatsmc-wire-") as tmp:
         plant, url = _start_plant(plant_argv(cfg, sample))
+        fly = None
         try:
-            fly = subprocess.run(
-                fly_argv(cfg, law, url, Path(tmp) / "flight.mcap"),
-                capture_output=True,
-                text=True,
-                timeout=FLY_TIMEOUT_S,
-                env={**os.environ, "PYTHONUNBUFFERED": "1"},
-            )
+            fly = _spawn(fly_argv(cfg, law, url, Path(tmp) / "flight.mcap"))
+            out, err = fly.communicate(timeout=FLY_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise UserError(
+                f"--wire: gcs fly ({law}, sample {sample.index}) took over {FLY_TIMEOUT_S:g} s"
+            ) from None
+        except BaseException:
+            kill_live()  # stopped (Ctrl-C, SIGTERM): a simulated vehicle needs no hand-over
+            raise
         finally:
-            _stop(plant)
-    lines = fly.stdout.strip().splitlines()
+            if fly is not None:
+                _reap(fly)
+            _reap(plant)
+    lines = out.strip().splitlines()
     if not lines:
-        raise RuntimeError(f"gcs fly (wire) printed nothing: {fly.stderr.strip()[-300:]}")
+        last = err.strip().splitlines()[-1:] or ["no output"]
+        raise UserError(f"--wire: gcs fly printed no summary (exit {fly.returncode}): {last[0]}")
     summary: dict[str, Any] = json.loads(lines[-1])
     summary["exit_code"] = fly.returncode
     return summary

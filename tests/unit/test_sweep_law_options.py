@@ -1,8 +1,8 @@
 """`gcs sweep` flies the law a gains file selects, whatever the engine: options without a
 batched form (smc2's adaptive boundary and super-twisting, smc4's super-twisting) fly one by
-one, and an attitude-law flight that leaves the tilt/thrust bounds (where only the scalar
-validation rebuilds the setpoint from the law's thrust intent, docs/theory.md Part III 6) is
-flown again one by one. Either way a batched campaign's rows are the one-by-one rows."""
+one, and an attitude-law flight that leaves the tilt/thrust bounds is batched too (the batched
+validation rebuilds the setpoint from the law's thrust intent as the scalar one does,
+docs/theory.md Part III 6). Either way a batched campaign's rows are the one-by-one rows."""
 
 from __future__ import annotations
 
@@ -106,7 +106,7 @@ def test_flights_beyond_the_bounds_are_the_scalar_laws(tmp_path: Path, law: str)
 
 @pytest.mark.parametrize("law", ["se3", "pid"])
 def test_batched_baselines_fly_their_bundled_gains(tmp_path: Path, law: str) -> None:
-    """Within the bounds the batched form itself flies (a flight not re-flown): se3 with its
+    """Within the bounds the batched form flies as well: se3 with its
     diagonal gains (vertical kx_z, kv_z of the equal-bandwidth rule), pid with its own."""
     batched, single = _rows(tmp_path, law, "", "mass=-20%..+20%,noise=on")
     assert any(r["clamped_steps"] == 0 for r in batched)
