@@ -71,7 +71,7 @@ WIRE_COLUMNS: dict[str, str] = {
 
 FLY_TIMEOUT_S = 600.0
 """Wall-clock seconds one wire flight may take before it is stopped (a lockstep flight of the
-paper mission takes about 30 s on an idle 2-core machine)."""
+paper mission took 20-30 s on the shared 2-core VM)."""
 
 
 def check_wire_space(space: Space) -> None:
@@ -82,9 +82,10 @@ def check_wire_space(space: Space) -> None:
                 f"--wire: --vary {t.name} has no sitl-plant counterpart "
                 f"(the wire flies {', '.join(WIRE_PARAMS)})"
             )
-        if t.name == "noise" and not {t.lo, t.hi} <= {0.0, 1.0}:
+        if t.name == "noise" and not (t.fixed and t.lo in (0.0, 1.0)):
             raise UserError(
-                f"--wire: --vary noise={t.lo}..{t.hi}: the emulator's noise is on or off"
+                f"--wire: --vary noise={t.lo}..{t.hi}: the emulator's noise is on or off "
+                "(noise=on or noise=off)"
             )
 
 

@@ -116,7 +116,7 @@ def test_campaign_is_reproducible_and_writes_everything(mission: Path, tmp_path:
         (["--plant", "paper", "--vary", "wind=1..2"], "the paper plant has no aerodynamics"),
         (["--vary", "gains.smc2.xy.k=-1"], "smc2.xy.k = -1.0: must be >= 0"),
         (["--wire", "--vary", "thrust_k=-10%..+10%"], "--wire: --vary thrust_k has no sitl-plant"),
-        (["--wire", "--vary", "noise=0..2"], "the emulator's noise is on or off"),
+        (["--wire", "--vary", "noise=0..1"], "the emulator's noise is on or off"),
         (["--wire", "--engine", "single"], "--wire with --engine single"),
     ],
 )
