@@ -52,7 +52,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gains", type=Path, default=None, metavar="FILE", help="gains TOML overlay")
     p.add_argument("--executor", default="local", help="local (default), dask or dask://HOST:PORT")
     p.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
-    p.add_argument("--engine", default="batched", help="batched (default) or single (one by one)")
+    p.add_argument(
+        "--engine",
+        default="batched",
+        help="batched (default), single (one by one, in process) or wire (as --wire)",
+    )
+    p.add_argument(
+        "--wire",
+        action="store_true",
+        help="fly every sample over real MAVLink: a lockstep sitl-plant and gcs fly per flight "
+        "(slow; a spot check of the in-process figures, see docs/robustness.md)",
+    )
     p.add_argument("--chunk", type=int, default=None, help="samples per chunk (default: auto)")
     p.add_argument("--rate", type=float, default=250.0, help="control rate, Hz (default 250)")
     p.add_argument(
@@ -128,16 +138,25 @@ def _validate_flights(cfg: Any, space: Any, samples: list[Any]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs.errors import UserError
     from gcs.mission import DEFAULT_MISSION
     from gcs.sweep import executors as ex
-    from gcs.sweep.results import ERRORS_NOTE, ProgressBar, format_table, summarize, write_csv
+    from gcs.sweep.results import ERRORS_NOTE, ProgressBar, ResultJournal, format_table, summarize
     from gcs.sweep.scenario import CampaignConfig
     from gcs.sweep.space import parse_space, sample_space
 
     _check(args)
+    if args.wire:
+        if args.engine not in ("batched", "wire"):
+            raise UserError(f"--wire with --engine {args.engine}: choose one")
+        args.engine = "wire"
     laws = tuple(x.strip() for x in args.laws.split(",") if x.strip())
     vary = args.vary if args.vary is not None else (None if args.grid else DEFAULT_VARY)
     space = parse_space(vary, args.grid)
+    if args.engine == "wire":
+        from gcs.sweep.wire import check_wire_space
+
+        check_wire_space(space)
     kind, address = ex.parse_executor(args.executor)
     cfg = CampaignConfig(
         mission_path=args.mission if args.mission is not None else DEFAULT_MISSION,
@@ -153,15 +172,25 @@ def run(args: argparse.Namespace) -> int:
     chunk = args.chunk or _auto_chunk(len(samples), workers, args.engine)
     chunks = ex.make_chunks(cfg, samples, args.engine, chunk)
     total = len(samples) * len(laws)
-    progress = None if args.no_progress else ProgressBar(total, laws)
-    t0 = time.monotonic()
-    if kind == "dask":
-        rows = ex.run_dask(chunks, address, workers, progress)
-    else:
-        rows = ex.run_local(chunks, workers, progress)
-    wall = time.monotonic() - t0
+    bar = None if args.no_progress else ProgressBar(total, laws)
     args.out.mkdir(parents=True, exist_ok=True)
-    write_csv(rows, space.names, args.out / "results.csv")
+    journal = ResultJournal(args.out / "results.csv", space.names)
+
+    def progress(c: Any, chunk_rows: list[dict[str, Any]]) -> None:
+        journal.add(chunk_rows)
+        if bar is not None:
+            bar(c, chunk_rows)
+
+    t0 = time.monotonic()
+    try:
+        if kind == "dask":
+            ex.run_dask(chunks, address, workers, progress)
+        else:
+            ex.run_local(chunks, workers, progress)
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM/SIGHUP as gcs.interrupts.Terminated
+        return _interrupted(args, journal, laws, total, time.monotonic() - t0, exc)
+    wall = time.monotonic() - t0
+    rows = journal.finish(laws)
     summary = summarize(rows, laws)
     files: dict[str, Any] = {"results": str(args.out / "results.csv")}
     files.update(_outputs(args, cfg, space, samples, rows))
@@ -183,9 +212,35 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _interrupted(
+    args: argparse.Namespace,
+    journal: Any,
+    laws: tuple[str, ...],
+    total: int,
+    wall_s: float,
+    exc: KeyboardInterrupt,
+) -> int:
+    """The campaign was stopped (workers already stopped by the executor): keep the finished
+    flights in results.csv, in order, say so on one line, exit 128 + the signal (130 for
+    Ctrl-C) as a shell reports it. No summary, figures or worst-case logs: the sample is
+    incomplete and its percentiles would not be the campaign's."""
+    from gcs.interrupts import Terminated
+
+    rows = journal.finish(laws)
+    what, code = (str(exc), exc.exit_code) if isinstance(exc, Terminated) else ("Ctrl-C", 130)
+    print(
+        f"gcs sweep: stopped by {what} after {wall_s:.1f} s: {len(rows)} of {total} flights "
+        f"finished, kept in {args.out}/results.csv (no summary)",
+        file=sys.stderr,
+    )
+    return code
+
+
 def _auto_chunk(n: int, workers: int, engine: str) -> int:
     """Batched chunks large enough to amortise numpy's per-call cost, small enough to spread
     over the workers (and to lose little when a cluster worker dies)."""
+    if engine == "wire":
+        return 1  # one flight per chunk: two processes each, tens of seconds
     if engine == "single":
         return max(1, min(8, n // (4 * workers) or 1))
     return max(1, min(1024, -(-n // workers)))
@@ -234,7 +289,7 @@ def _outputs(
         from gcs.sweep.figures import write_figures
 
         files["figures"] = [str(p) for p in write_figures(rows, cfg, space, args.out)]
-    if args.worst > 0:
+    if args.worst > 0 and args.engine != "wire":  # the worst flights re-fly in process
         from gcs.sweep.worst import write_worst
 
         files["worst"] = [str(p) for p in write_worst(rows, cfg, samples, args.worst, args.out)]

@@ -15,8 +15,11 @@ runs it, whenever, the rows are the same, so
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import signal
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -28,8 +31,8 @@ from gcs.errors import UserError
 from gcs.sweep.scenario import CampaignConfig
 from gcs.sweep.space import Sample
 
-Engine = Literal["batched", "single"]
-ENGINES: tuple[str, ...] = ("batched", "single")
+Engine = Literal["batched", "single", "wire"]
+ENGINES: tuple[str, ...] = ("batched", "single", "wire")
 Row = dict[str, Any]
 Progress = Callable[["Chunk", list[Row]], None]
 
@@ -61,14 +64,15 @@ class Chunk:
 def run_chunk(chunk: Chunk) -> list[Row]:
     """Fly every sample of the chunk; one row per flight, in sample order.
 
-    The batched engine flies what it has a batched form for (`gcs.sweep.laws.batchable`); an
-    attitude-law flight it reports with clamped steps is flown again one by one, because the
-    batched validation lacks the scalar one's rebuild of a setpoint outside the tilt/thrust
-    bounds (docs/theory.md Part III section 6): within the bounds the two are the same
-    flight, beyond them only the one-by-one path is the law that flies over MAVLink."""
+    The batched engine flies what it has a batched form for (`gcs.sweep.laws.batchable`),
+    validation included: a setpoint outside the tilt/thrust bounds is rebuilt from the law's
+    thrust vector exactly as the scalar law does (docs/theory.md Part III section 6), so a
+    clamped flight is the same flight on both paths (tests/slow/test_sweep_equivalence.py)."""
     from gcs.sweep.laws import batchable
     from gcs.sweep.scenario import build_setup
 
+    if chunk.engine == "wire":
+        return [_fly_wire(chunk, s) for s in chunk.samples]
     setups = [build_setup(chunk.cfg, chunk.law, s) for s in chunk.samples]
     if chunk.engine == "single" or not all(batchable(s.law) for s in setups):
         # the reference path; also any law (or law option) that has no batched form yet
@@ -78,13 +82,7 @@ def run_chunk(chunk: Chunk) -> list[Row]:
     t0 = time.perf_counter()
     metrics = fly_setups(chunk.cfg, setups)
     wall = (time.perf_counter() - t0) / len(chunk.samples)
-    rows = [_row(chunk.law, s, m, wall) for s, m in zip(chunk.samples, metrics, strict=True)]
-    if setups[0].law.output_kind == "attitude":
-        rows = [
-            _fly_one(chunk, s) if r["clamped_steps"] > 0 else r
-            for s, r in zip(chunk.samples, rows, strict=True)
-        ]
-    return rows
+    return [_row(chunk.law, s, m, wall) for s, m in zip(chunk.samples, metrics, strict=True)]
 
 
 def _fly_one(chunk: Chunk, s: Sample) -> Row:
@@ -94,6 +92,15 @@ def _fly_one(chunk: Chunk, s: Sample) -> Row:
 
     flight = fly_single(chunk.cfg, build_setup(chunk.cfg, chunk.law, s))
     return _row(chunk.law, s, single_metrics(chunk.cfg, flight), flight.wall_s)
+
+
+def _fly_wire(chunk: Chunk, s: Sample) -> Row:
+    """One flight over real MAVLink against a lockstep `sitl-plant` (`gcs.sweep.wire`)."""
+    from gcs.sweep.wire import fly_wire, wire_metrics
+
+    t0 = time.perf_counter()
+    summary = fly_wire(chunk.cfg, chunk.law, s)
+    return _row(chunk.law, s, wire_metrics(summary), time.perf_counter() - t0)
 
 
 def _row(law: str, s: Sample, metrics: dict[str, float], wall_s: float) -> Row:
@@ -130,11 +137,18 @@ def run_inline(chunks: Sequence[Chunk], progress: Progress | None = None) -> lis
 
 
 def run_local(chunks: Sequence[Chunk], workers: int, progress: Progress | None = None) -> list[Row]:
-    """Chunks over a pool of `workers` processes (spawned: no fork of a threaded parent)."""
+    """Chunks over a pool of `workers` processes (spawned: no fork of a threaded parent).
+
+    An exception here (Ctrl-C, SIGTERM as `gcs.interrupts.Terminated`, an error) stops the
+    pool at once: pending chunks are cancelled and the workers terminated (`_stop_pool`),
+    not waited for; what `progress` was given is all that finished."""
     if workers <= 1 or len(chunks) == 1:
         return run_inline(chunks, progress)
     done: dict[str, list[Row]] = {}
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(
+        max_workers=workers, mp_context=get_context("spawn"), initializer=_worker_init
+    )
+    try:
         pending = {pool.submit(run_chunk, c): c for c in chunks}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -143,7 +157,48 @@ def run_local(chunks: Sequence[Chunk], workers: int, progress: Progress | None =
                 done[c.key] = fut.result()
                 if progress is not None:
                     progress(c, done[c.key])
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
     return _ordered(chunks, done)
+
+
+def _worker_init() -> None:
+    """In a pool worker: ignore SIGINT (a Ctrl-C reaches the whole process group; the parent
+    decides, it terminates the workers) and on SIGTERM kill the worker's own child processes
+    (`--wire`: the emulator and `gcs fly`) and exit at once, without a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _worker_terminated)
+
+
+def _worker_terminated(signum: int, frame: Any) -> None:
+    wire = sys.modules.get("gcs.sweep.wire")
+    if wire is not None:
+        wire.kill_live()
+    os._exit(128 + signum)
+
+
+STOP_GRACE_S = 2.0
+"""Wall-clock seconds a terminated worker gets to exit before it is killed."""
+
+
+def _stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started, SIGTERM every worker, SIGKILL any still alive after
+    `STOP_GRACE_S` (wall clock), then let the executor's threads go."""
+    # the executor's own table of worker processes (no public accessor; a copy, it shrinks)
+    procs = list(dict(getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(OSError, ValueError):
+            proc.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for proc in procs:
+        with contextlib.suppress(OSError, ValueError):
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.kill()
+                proc.join(1.0)
 
 
 def default_workers() -> int:
@@ -210,13 +265,19 @@ def _gather(
     by_key = {c.key: c for c in chunks}
     futures = [client.submit(run_chunk, c, key=c.key, pure=False, retries=2) for c in chunks]
     done: dict[str, list[Row]] = {}
-    for fut, rows in _as_completed(distributed, futures):
-        c = by_key[fut.key]
-        if c.key in done:  # pragma: no cover - a key's result arrives once
-            continue
-        done[c.key] = rows
-        if progress is not None:
-            progress(c, rows)
+    try:
+        for fut, rows in _as_completed(distributed, futures):
+            c = by_key[fut.key]
+            if c.key in done:  # pragma: no cover - a key's result arrives once
+                continue
+            done[c.key] = rows
+            if progress is not None:
+                progress(c, rows)
+    except BaseException:
+        # Ctrl-C / SIGTERM: what is queued or running on the cluster is not ours any more
+        with contextlib.suppress(Exception):
+            client.cancel(futures)
+        raise
     return _ordered(chunks, done)
 
 
