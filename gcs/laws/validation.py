@@ -212,6 +212,11 @@ def validate_attitude_f(
         fin(w) and fin(x) and fin(y) and fin(z) and fin(p) and fin(r) and fin(yr) and fin(thrust_n)
     )
     norm = math.sqrt(w * w + x * x + y * y + z * z) if finite else 0.0
+    if norm == math.inf:
+        # a finite component above ~1.3e154 overflows when squared: scale by the largest
+        # first (only then, so every ordinary setpoint keeps its bits)
+        big = max(abs(w), abs(x), abs(y), abs(z))
+        norm = big * math.sqrt((w / big) ** 2 + (x / big) ** 2 + (y / big) ** 2 + (z / big) ** 2)
     if norm < 1e-9:
         yaw = euler_from_quat(measured_q_ned_frd)[2]
         level = quat_from_rotmat_f(*attitude_from_thrust_axis_f(0.0, 0.0, 1.0, yaw))

@@ -77,11 +77,6 @@ def test_hypothesis_floats_anywhere_are_made_safe(vec: list[float]) -> None:
         _check_attitude_frame(_on_the_wire(port, PymavlinkPort.encode_setpoint(port, cmd), True))
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14: validate_attitude_f (gcs/laws/validation.py) "
-                   "squares the quaternion's components: |q| of a component above ~1.3e154 "
-                   "overflows to inf, the normalised quaternion is 0, and the codec refuses it "
-                   "(the flight aborts as an internal error instead of flying the clamp)",
-)  # fmt: skip
 def test_a_huge_finite_quaternion_is_normalised() -> None:
     q = [0.0, 0.0, 0.0, 1.3407807929942597e154]
     intent = hostile_intent(q, MODEL.hover_thrust_n, 0.0)
