@@ -412,9 +412,11 @@ class PymavlinkPort:
 
     def counts(self) -> LinkCounts:
         link = self.link  # (late radio markers are not missed periods: see result_extra)
+        seqs = link.seq_account
         return LinkCounts(link.received, link.sent, link.lost, self.failsafes,
                           self.tel.statustexts, self.deadline_misses,
-                          self.lockstep_waits_missed)  # fmt: skip
+                          self.lockstep_waits_missed, seqs.reordered,
+                          seqs.duplicated)  # fmt: skip
 
     def result_extra(self) -> dict[str, Any]:
         return {"state_source": self.tel.source, "lockstep_late_markers": self.link.late_markers}

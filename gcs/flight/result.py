@@ -81,6 +81,8 @@ class LinkCounts:
     statustexts: list[str]
     deadline_misses: int = 0  # real time: ticks late by more than a period (skipped)
     lockstep_waits_missed: int = 0  # lockstep: ticks the vehicle did not answer in time
+    messages_reordered: int = 0  # arrived after a newer one (not lost: gcs/link/sequence.py)
+    messages_duplicated: int = 0
 
 
 def build_result(
@@ -144,5 +146,7 @@ def build_result(
             **extra,
             "wall_send_jitter_p99_ms": percentile_or_nan(wall_jitter, 99),
             "lockstep_waits_missed": counts.lockstep_waits_missed,
+            "messages_reordered": counts.messages_reordered,
+            "messages_duplicated": counts.messages_duplicated,
         },
     )

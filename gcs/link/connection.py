@@ -38,6 +38,7 @@ from gcs.link.mavlink_ids import (
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_TYPE_GCS,
 )
+from gcs.link.sequence import SequenceAccount
 from gcs.link.timesync import TimesyncEstimator
 from gcs.link.transport import Clock, LinkError, SystemClock, Transport
 
@@ -130,7 +131,7 @@ class MavlinkLink:
         self.lost = 0
         self.sent = 0
         self.bad_frames = 0
-        self._last_seq: int | None = None
+        self.seq_account = SequenceAccount()
 
     # ---------------------------------------------------------------- raw I/O
     def now_ns(self) -> int:
@@ -179,12 +180,9 @@ class MavlinkLink:
         self.received += 1
         if msg.get_srcComponent() != self.target_component and self.target_component:
             return
-        seq = msg.get_seq()
-        if self._last_seq is not None:
-            gap = (seq - self._last_seq - 1) % 256
-            if gap < 128:
-                self.lost += gap
-        self._last_seq = seq
+        seq_account = self.seq_account  # lost / reordered / duplicated (gcs/link/sequence.py)
+        seq_account.add(msg.get_seq())
+        self.lost = seq_account.lost
 
     def _dispatch(self, msg: Any, t_ns: int) -> None:
         mtype = msg.get_type()
