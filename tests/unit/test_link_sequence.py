@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import itertools
 import random
 from typing import Any
 
@@ -56,7 +57,7 @@ def test_jitter_without_loss_counts_no_loss_and_loss_is_counted_exactly() -> Non
             link.submit(i, i * 4_000_000)
         arrived = link.pop_due(10**12)
         acc = fed(arrived)
-        order_changes = sum(1 for a, b in zip(arrived, arrived[1:], strict=False) if b < a)
+        order_changes = sum(1 for a, b in itertools.pairwise(arrived) if b < a)
         assert order_changes > 100  # the jitter did reorder
         got = set(arrived)
         lost = sum(1 for i in range(max(arrived)) if i not in got)  # a lost tail is unseen
