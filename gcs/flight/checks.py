@@ -4,6 +4,7 @@ summary numbers, with no I/O and no clock, so every vehicle port aborts for the 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -47,17 +48,36 @@ def pilot_took_over(phase: Phase, mode: Mode, in_phase_s: float, land_holds: boo
     return False
 
 
+NOT_RE_ENGAGING = (
+    "gcs will not re-engage offboard by itself (the autopilot's failsafe or the pilot has the "
+    "vehicle; fly again with a new gcs fly)"
+)
+
+
+def comm_lost_abort(silent_s: float, what: str) -> Abort:
+    """The link is silent (nothing at all from the vehicle for `silent_s`, link clock):
+    comm lost, said as such, with the promise the core keeps (ABORTED is terminal)."""
+    detail = f"nothing from the vehicle for {silent_s:.2f} s ({what}); {NOT_RE_ENGAGING}"
+    return Abort(AbortReason.COMM_LOST, detail)
+
+
 def state_abort(
     phase: Phase,
     state_age_s: float,
     stale: bool,
     geofence_breach: Callable[[], str] | None,
+    silent_s: float = 0.0,
+    silent_after_s: float = math.inf,
 ) -> Abort | None:
     """The telemetry-age and geofence checks of the watched phases, in that order. `stale`:
     the state is too old (or the lockstep vehicle stopped answering); `geofence_breach`
-    returns why the fence is breached ("" when inside)."""
+    returns why the fence is breached ("" when inside). A stale state while nothing at all
+    has arrived for `silent_after_s` or more (`silent_s`, link clock) is a lost link
+    (`comm_lost_abort`); with other messages still arriving it is stale telemetry."""
     if phase not in WATCHED_PHASES:
         return None
+    if stale and silent_s >= silent_after_s:
+        return comm_lost_abort(silent_s, f"last state {state_age_s:.2f} s old")
     if stale:
         return Abort(AbortReason.STALE_TELEMETRY, f"last state {state_age_s:.2f} s old")
     if geofence_breach is not None:

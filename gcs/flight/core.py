@@ -79,6 +79,8 @@ from gcs.link.budget import LinkBudgetError, LinkPlan, plan_link
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 
+SILENT_FRACTION = 0.8  # of --stale-after: a stale state with a link this silent is comm lost
+
 
 class FlightCore(ControlMixin, PreflightMixin):
     """Runs one flight through `port`, logging everything to `log`."""
@@ -120,6 +122,8 @@ class FlightCore(ControlMixin, PreflightMixin):
         self._mode_ok_since_s: float | None = None  # vehicle clock
         self._takeoff_mode_seen = False
         self._disarm_tries = 1
+        self._rx_count = -1  # the port's received count at `_rx_link_ns` (link clock)
+        self._rx_link_ns = self.phase_t0_link_ns
         self.init_control()
 
     # ------------------------------------------------------------------ mission shape
@@ -336,6 +340,15 @@ class FlightCore(ControlMixin, PreflightMixin):
     def _wall_in_phase_s(self) -> float:
         return time.monotonic() - self.phase_wall0_s
 
+    def _silent_s(self) -> float:
+        """Link seconds since anything at all last arrived from the vehicle (the port's
+        received count moved), as seen at this tick."""
+        received = self.port.counts().messages_in
+        now_ns = self.port.link_now_ns()
+        if received != self._rx_count:
+            self._rx_count, self._rx_link_ns = received, now_ns
+        return (now_ns - self._rx_link_ns) / 1e9
+
     # ------------------------------------------------------------------ observations -> events
     def _observe(self) -> None:
         """The aborts first (link, state age, geofence, disarm, pilot), then the phase's own
@@ -344,11 +357,14 @@ class FlightCore(ControlMixin, PreflightMixin):
         in_phase_s = self._in_phase_s()
         st = port.tel.state
         self.log_vehicle(st)
+        silent_s = self._silent_s()
         hb_age = port.heartbeat_age_s()
         if hb_age is not None and hb_age > self.cfg.heartbeat_timeout_s and (
             phase is not Phase.CONNECT
         ):  # fmt: skip
-            self.feed(Abort(AbortReason.STALE_TELEMETRY, f"no heartbeat for {hb_age:.1f} s"))
+            what = f"no heartbeat for {hb_age:.1f} s"
+            self.feed(checks.comm_lost_abort(silent_s, what) if silent_s >= hb_age * 0.9 else
+                      Abort(AbortReason.STALE_TELEMETRY, what))  # fmt: skip
             return
         if st is not None and phase in checks.WATCHED_PHASES:
             age = port.state_age_s()
@@ -357,7 +373,10 @@ class FlightCore(ControlMixin, PreflightMixin):
                 lambda: fence.breached(st.pos_ned_m, centre)
             )  # fmt: skip
             stale = age > self.cfg.stale_after_s or port.link_stalled
-            abort = checks.state_abort(phase, age, stale, breach)
+            # nothing for most of the stale window (the silence is seen once per tick, the
+            # state's age to the message): the link is gone, not only the state stream
+            silent_after_s = 0.0 if port.link_stalled else SILENT_FRACTION * self.cfg.stale_after_s
+            abort = checks.state_abort(phase, age, stale, breach, silent_s, silent_after_s)
             if abort is not None:
                 self.feed(abort)
                 return

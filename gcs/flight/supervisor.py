@@ -47,7 +47,9 @@ AIRBORNE = frozenset(
 class AbortReason(StrEnum):
     USER_INTERRUPT = "user interrupt"
     TRACKING_ERROR = "tracking error above bound"
-    STALE_TELEMETRY = "telemetry stale"
+    STALE_TELEMETRY = "telemetry stale"  # the state is old while other messages arrive
+    COMM_LOST = "comm lost"  # nothing at all arrives from the vehicle
+    DELAY_ABOVE_BOUND = "link delay above bound"  # measured state age over --max-delay
     GEOFENCE = "geofence breached"
     PILOT_MODE_CHANGE = "mode changed by pilot"
     OFFBOARD_REJECTED = "offboard mode rejected"
@@ -184,7 +186,7 @@ class SupervisorState:
 
 
 # Abort reason -> what the autopilot is asked to do once we stop streaming.
-LAND_ON_ABORT = frozenset({AbortReason.STALE_TELEMETRY})
+LAND_ON_ABORT = frozenset({AbortReason.STALE_TELEMETRY, AbortReason.COMM_LOST})
 # Phases next to the ground: an abort there asks for LAND (the autopilot's landing ends on the
 # ground and disarms), not a hold a few centimetres up.
 LAND_PHASES = frozenset({Phase.LIFTOFF, Phase.TOUCHDOWN})

@@ -118,14 +118,16 @@ def test_ardupilot_pilot_mode_change(flights: list[Flight], tmp_path: Path,
     assert_aborted(f, code, s, "mode changed by pilot", {"LOITER"})
 
 
-def test_stale_telemetry_lands(flights: list[Flight], tmp_path: Path,
-                               capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+def test_a_lost_downlink_is_comm_lost_and_lands(
+    flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     cut = ImpairmentConfig(cuts_ns=((6_000_000_000, 600_000_000_000),))
     f = Flight(downlink=cut)
     flights.append(f)
     code, s = f.fly(tmp_path, capsys)
     # we command LAND; PX4's own offboard-loss failsafe (hold) may win the race
-    assert_aborted(f, code, s, "telemetry stale", {"LAND", "HOLD"})
+    assert_aborted(f, code, s, "comm lost", {"LAND", "HOLD"})
+    assert "will not re-engage offboard" in s["abort_detail"]
 
 
 # ------------------------------------------------------------------------------ bad input

@@ -157,7 +157,7 @@ def test_mavsdk_tracking_error_holds(
     assert s["track_steps"] >= 1
 
 
-def test_mavsdk_stale_telemetry_lands(
+def test_mavsdk_lost_downlink_is_comm_lost_and_lands(
     emulator: Emulator, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     import dataclasses
@@ -169,7 +169,7 @@ def test_mavsdk_stale_telemetry_lands(
     code, s, err = fly(emulator, tmp_path, capsys)
     # we command LAND (MAVSDK still reaches the vehicle); PX4's own offboard-loss failsafe
     # (MAVSDK keeps re-sending the last setpoint, so it should not trigger) would be HOLD
-    assert code == 1 and s["abort_reason"] == "telemetry stale", s
-    assert "last state" in s["abort_detail"]
+    assert code == 1 and s["abort_reason"] == "comm lost", s
+    assert "last state" in s["abort_detail"] and "will not re-engage" in s["abort_detail"]
     assert emulator.personality.mode in ("LAND", "HOLD")
-    assert "flight aborted: telemetry stale" in err
+    assert "flight aborted: comm lost" in err

@@ -3,13 +3,12 @@ against `sitl-plant --cut 12:S` (both directions lost from vehicle second 12, mi
 vehicle side (failsafes at COM_OF_LOSS_T / GUID_TIMEOUT, lockstep):
 tests/integration/test_fault_matrix_cuts.py.
 
-What the gcs does today, pinned: silence longer than --stale-after (0.5 s) is "telemetry stale";
-it aborts (exit 1), stops streaming and commands LAND (lost in the cut, retried; a 6 s cut
-outlasts the retries and the vehicle's own failsafe takes over), says why on stderr, and never
-asks for OFFBOARD again (the vehicle's log of what it received holds one
-OFFBOARD request only, before the cut). A cut shorter than --stale-after is flown through.
-Missing (strict xfail, for the flight core's owner): the gcs does not name the event as a lost
-link ("comm lost") nor tell the operator it will not re-engage offboard.
+What the gcs does, pinned: silence longer than --stale-after (0.5 s) is "comm lost" (a stale
+state while nothing at all arrives: gcs/flight/checks.py `comm_lost_abort`); it aborts (exit 1),
+stops streaming and commands LAND (lost in the cut, retried; a 6 s cut outlasts the retries and
+the vehicle's own failsafe takes over), says on stderr that it will not re-engage offboard by
+itself, and keeps that promise (the vehicle's log of what it received holds one OFFBOARD
+request only, before the cut). A cut shorter than --stale-after is flown through.
 """
 
 from __future__ import annotations
@@ -74,8 +73,8 @@ def test_what_the_gcs_does_when_the_link_goes(
     if cut_s < STALE_AFTER_S:
         assert r.code == 0 and r.summary["completed"], r.row()
         return
-    assert r.code == 1 and r.summary["abort_reason"] == "telemetry stale", r.row()
-    assert "flight aborted: telemetry stale" in r.stderr
+    assert r.code == 1 and r.summary["abort_reason"] == "comm lost", r.row()
+    assert "flight aborted: comm lost" in r.stderr
     # handed over: by the gcs's HOLD/LAND when it gets through, else by the vehicle's own
     # failsafe (a 6 s cut outlasts the command's retries: the gcs then exits saying "autopilot
     # did not confirm land: now OFFBOARD", its last news); either way not left in OFFBOARD
@@ -87,9 +86,6 @@ def test_what_the_gcs_does_when_the_link_goes(
     assert mav.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET not in after
 
 
-@pytest.mark.xfail(strict=True, reason="issue 14: the gcs calls a lost link 'telemetry stale' and "
-                   "does not say that it will not re-engage offboard (comm-lost reporting in "
-                   "the flight core)")  # fmt: skip
 def test_the_gcs_declares_comm_lost_and_says_it_will_not_re_engage(
     tmp_path_factory: pytest.TempPathFactory,
 ) -> None:

@@ -62,6 +62,9 @@ class ScriptedPort:
         self.requests: list[str] = []
         self.sent = 0
         self.stale = False
+        self.cut = False  # the link is gone: nothing arrives, the state ages
+        self.received = 0
+        self._state_link_s = 0.0
         self.heartbeat_age: float | None = None
         self.offset = np.zeros(3)
         self.thrust = 0.0
@@ -79,7 +82,7 @@ class ScriptedPort:
         return round(self.link_s * 1e9)
 
     def state_age_s(self) -> float:
-        return 1.0 if self.stale else 0.0
+        return 1.0 if self.stale else round(self.link_s - self._state_link_s, 6)
 
     def heartbeat_age_s(self) -> float | None:
         return self.heartbeat_age
@@ -137,12 +140,15 @@ class ScriptedPort:
         self.vel = (self.pos - before) / PERIOD_S
         if self.script is not None:
             self.script(self)
-        self._publish()
+        if not self.cut:
+            self.received += 1
+            self._publish()
         return 0.0
 
     def _publish(self) -> None:
         if not self.vehicle_clock_known:
             return
+        self._state_link_s = self.link_s
         self.tel.landed = bool(self.pos[2] > -0.02 and self.thrust <= 0.12)
         self.tel.state = VehicleState(
             self.t_s,
@@ -197,7 +203,7 @@ class ScriptedPort:
         pass
 
     def counts(self) -> LinkCounts:
-        return LinkCounts(self.sent, self.sent, 0, [], self.tel.statustexts)
+        return LinkCounts(self.received, self.sent, 0, [], self.tel.statustexts)
 
     def result_extra(self) -> dict[str, Any]:
         return {}
@@ -264,6 +270,7 @@ def test_a_whole_flight_with_the_status_line(tmp_path: Any) -> None:
          "mode land"),
         (in_track(2.0, lambda p: setattr(p, "heartbeat_age", 5.0)), {}, "telemetry stale",
          "mode land"),
+        (in_track(2.0, lambda p: setattr(p, "cut", True)), {}, "comm lost", "mode land"),
         (in_track(2.0, lambda p: p.core._interrupts.__setattr__("count", 1)), {},  # type: ignore[union-attr]
          "user interrupt", "mode hold"),
         (in_track(2.0, lambda p: setattr(p.tel, "mode", Mode.MANUAL)), {},
@@ -271,7 +278,7 @@ def test_a_whole_flight_with_the_status_line(tmp_path: Any) -> None:
         (in_track(2.0, lambda p: setattr(p.tel, "armed", False)), {},
          "vehicle disarmed itself", None),
     ],
-    ids=["tracking", "geofence", "stale", "heartbeat", "ctrl-c", "pilot", "disarmed"],
+    ids=["tracking", "geofence", "stale", "heartbeat", "cut", "ctrl-c", "pilot", "disarmed"],
 )  # fmt: skip
 def test_every_abort_of_the_core(tmp_path: Any, script: Any, cfg: dict[str, Any],
                                  reason: str, asked: str | None) -> None:  # fmt: skip
@@ -284,6 +291,25 @@ def test_every_abort_of_the_core(tmp_path: Any, script: Any, cfg: dict[str, Any]
     else:
         assert last == asked
     assert result.phases[-1]["phase"] == "aborted"
+
+
+def test_a_lost_link_is_declared_comm_lost_and_offboard_is_never_asked_again(tmp_path: Any) -> None:
+    """Issue 14: silence is comm lost (not "telemetry stale"), said with the promise not to
+    re-engage, and kept: the link coming back changes nothing."""
+
+    def cut_then_back(port: ScriptedPort) -> None:
+        core = port.core
+        assert core is not None
+        if core.sup.tracking and core.ref.elapsed_s(port.t_s) >= 2.0:
+            port.cut = True
+        elif core.sup.terminal:
+            port.cut = False
+
+    result, port = fly(tmp_path, cut_then_back)
+    assert result.abort_reason == "comm lost" and result.exit_code == 1
+    assert "nothing from the vehicle for 0.5" in result.abort_detail, result.abort_detail
+    assert "will not re-engage offboard" in result.abort_detail
+    assert port.requests.count("mode offboard") == 1 and port.requests[-1] == "mode land"
 
 
 @pytest.mark.parametrize("uptime_s", [300.0, 7200.0])
