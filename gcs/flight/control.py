@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gcs.flight import ground, hover
+from gcs.flight import ground, hover, predictor
 from gcs.flight.config import MAX_EXTRAPOLATION_S
 from gcs.flight.ports import SetpointCommand
 from gcs.flight.supervisor import Abort, AbortReason, LiftedOff, Phase
@@ -99,6 +99,12 @@ class ControlMixin:
         self._pose_t_s = -math.inf
         self._truth_t_s = -math.inf
         self._smooth: list[tuple[float, float, Any]] = []  # track: (t, thrust sent, q sent)
+        self.predictor_state = predictor.PredictorState()
+        self.predictor_params = predictor.PredictorParams(
+            self.model.mass_kg, self.model.gravity_m_s2, self.cfg.attitude_lag_s,
+            self.cfg.max_loop_delay_s,
+        )  # fmt: skip
+        self.loop_delay_s = 0.0  # vehicle s: the newest control step's state age + uplink
 
     # ------------------------------------------------------------------ phase starts
     def start_liftoff(self) -> None:
@@ -118,6 +124,9 @@ class ControlMixin:
         if self.sup.ground_start:
             st = self.port.tel.state
             if st is not None:
+                # where the vehicle will be when the first law setpoint reaches it (it is
+                # climbing: under delay the newest state is a loop delay behind)
+                st = self._predicted(st, now + (self.port.uplink_delay_s() or 0.0))
                 self.ref.lift_start_to(float(st.pos_ned_m[2]))
                 self.log.planned_path(self.port.link_now_ns(), self.ref.planned_path_ned_m())
             self.law_state = self.law.initial_state()
@@ -139,6 +148,8 @@ class ControlMixin:
         if now_s <= self.last_used_t_s:
             now_s = self.last_used_t_s + 1e-6
         self.stats.latencies_s.append(now_s - st.t_s)
+        uplink_s = port.uplink_delay_s() or 0.0
+        self.loop_delay_s = now_s - st.t_s + uplink_s
         obs = ground.GroundObservation(st.t_s, float(st.pos_ned_m[2]), float(st.vel_ned_m_s[2]),
                                        port.tel.landed)  # fmt: skip
         phase = self.sup.phase  # the phase whose logic decides this setpoint (it may end now)
@@ -148,9 +159,33 @@ class ControlMixin:
         if thrust is not None:
             self._ground_setpoint(st, now_s, thrust, phase)
         else:
-            self._law_step(st, now_s, lateness_s)
+            self._law_step(st, now_s, now_s + uplink_s, lateness_s)
         self.last_used_t_s = now_s
         return True
+
+    def _record_sent(self, st: VehicleState, t_apply_s: float, sp: Any, thrust_norm: float) -> None:
+        """The setpoint just sent, for the delay predictor: from `t_apply_s` (vehicle clock)
+        the vehicle flies its thrust (as the thrust map turns the clamped command back into
+        newtons) along its attitude's body axis."""
+        tm = self.thrust_map
+        if not self.cfg.predict_delay or tm is None:
+            return
+        z = None
+        if isinstance(sp, AttitudeThrustSetpoint):
+            q = sp.q_ned_frd
+            z = predictor.body_down_axis((float(q[0]), float(q[1]), float(q[2]), float(q[3])))
+        sent = predictor.SentSetpoint(t_apply_s, tm.force_from_norm(thrust_norm), z)
+        self.predictor_state = predictor.record(self.predictor_state, sent, st.t_s)
+
+    def _predicted(self, st: VehicleState, t_target_s: float) -> VehicleState:
+        """The state the law sees: predicted to `t_target_s` (the setpoint's arrival, vehicle
+        clock) through the setpoints in flight, or, without the predictor, extrapolated at
+        constant velocity (at most MAX_EXTRAPOLATION_S); stamped `t_target_s`."""
+        if self.cfg.predict_delay:
+            est = predictor.predict(self.predictor_state, st, t_target_s, self.predictor_params)
+        else:
+            est = extrapolate(st, t_target_s)
+        return replace(est, t_s=t_target_s)
 
     def _setpoint_due(self, st: VehicleState) -> bool:
         every = 1 if self.plan is None else self.plan.setpoint_every
@@ -241,6 +276,7 @@ class ControlMixin:
             return
         t_ns = port.link_now_ns()
         port.send_setpoint(encoded)
+        self._record_sent(st, now_s + (port.uplink_delay_s() or 0.0), sp, thrust_norm)
         self.last_thrust_norm = thrust_norm
         stage = ""
         if phase is Phase.LIFTOFF and self.liftoff is not None:
@@ -254,12 +290,16 @@ class ControlMixin:
             "landed": port.tel.landed,
         })  # fmt: skip
 
-    def _law_step(self, st: VehicleState, now_s: float, lateness_s: float) -> None:
+    def _law_step(self, st: VehicleState, now_s: float, t_apply_s: float,
+                  lateness_s: float) -> None:  # fmt: skip
+        """The law on the state predicted to `t_apply_s` (when this setpoint reaches the
+        vehicle, vehicle clock) against the reference of that instant; `now_s` is the
+        vehicle time now (the log's step time)."""
         port = self.port
         wall0 = time.perf_counter()
-        est = replace(extrapolate(st, now_s), t_s=now_s)
+        est = self._predicted(st, t_apply_s)
         tracking = self.sup.tracking
-        ref, t_ref, raw_ref = self._reference_now(now_s)
+        ref, t_ref, raw_ref = self._reference_now(t_apply_s)
         try:
             step = self.law.step(self.law_state, est, ref)
             cmd = self._command(step.setpoint, ref.yaw_rate_rad_s)
@@ -270,6 +310,7 @@ class ControlMixin:
         compute_s = time.perf_counter() - wall0
         t_ns = port.link_now_ns()
         port.send_setpoint(encoded)
+        self._record_sent(st, t_apply_s, cmd.setpoint, cmd.thrust_norm)
         self.law_state = step.law_state
         self.last_diag = step.diagnostics
         self.last_thrust_norm = cmd.thrust_norm

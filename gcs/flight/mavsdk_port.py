@@ -310,6 +310,9 @@ class MavsdkPort:
     def state_age_s(self) -> float:
         return self.tel.age_s()
 
+    def uplink_delay_s(self) -> float | None:
+        return None  # no TIMESYNC mapping through MAVSDK: the delay is not measured
+
     def heartbeat_age_s(self) -> float | None:
         return time.monotonic() - self.bridge.last_heartbeat_s
 

@@ -113,6 +113,11 @@ class VehiclePort(Protocol):
         """Age of the newest vehicle heartbeat (None: not watched, e.g. in lockstep)."""
         ...
 
+    def uplink_delay_s(self) -> float | None:
+        """Estimated one-way delay of a setpoint to the vehicle (link clock seconds): half the
+        smallest recent TIMESYNC round trip; None when not measured (no TIMESYNC)."""
+        ...
+
     @property
     def link_stalled(self) -> bool:
         """The vehicle stopped answering (lockstep: three periods unanswered)."""

@@ -135,6 +135,16 @@ class PymavlinkPort:
     def state_age_s(self) -> float:
         return (self.link.now_ns() - self.tel.state_local_ns) / 1e9
 
+    def uplink_delay_s(self) -> float | None:
+        """Half the smallest recent TIMESYNC round trip (gcs/flight/predictor.py: why that
+        suffices on an asymmetric link too). In lockstep the vehicle's answer is read one tick
+        after it was given (our clock moved one period meanwhile): that period is not delay."""
+        ts = self.link.timesync
+        if not ts.valid:
+            return None
+        rtt_ns = ts.rtt_ns - (self.period_ns if self.cfg.lockstep else 0)
+        return max(rtt_ns, 0) / 2e9
+
     def heartbeat_age_s(self) -> float | None:
         if self.cfg.lockstep:
             return None  # the vehicle's clock (and heartbeat) only moves when we tick it

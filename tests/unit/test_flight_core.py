@@ -66,6 +66,7 @@ class ScriptedPort:
         self.received = 0
         self._state_link_s = 0.0
         self.heartbeat_age: float | None = None
+        self.uplink_delay: float | None = None
         self.offset = np.zeros(3)
         self.thrust = 0.0
         self.vel = np.zeros(3)
@@ -86,6 +87,9 @@ class ScriptedPort:
 
     def heartbeat_age_s(self) -> float | None:
         return self.heartbeat_age
+
+    def uplink_delay_s(self) -> float | None:
+        return self.uplink_delay
 
     @property
     def link_stalled(self) -> bool:
