@@ -133,6 +133,14 @@ def _add_limits(p: argparse.ArgumentParser) -> None:
         help="abort when the newest state is older than this (default 0.5 s)",
     )
     p.add_argument(
+        "--max-delay",
+        type=float,
+        default=0.3,  # gcs.flight.config.MAX_LOOP_DELAY_S (not imported: a light --help)
+        metavar="S",
+        help="hand the vehicle to HOLD when the measured loop delay (state age + uplink, the "
+        "round trip) stays above this for 0.5 s (default 0.3 s)",
+    )
+    p.add_argument(
         "--fence-radius",
         type=float,
         metavar="M",
@@ -233,6 +241,7 @@ def validate_options(args: argparse.Namespace) -> None:
         raise UserError(f"--rate {args.rate}: must be in (0, 1000] Hz")
     positive = {"--connect-timeout": args.connect_timeout, "--max-error": args.max_error,
                 "--stale-after": args.stale_after, "--fence-radius": args.fence_radius,
+                "--max-delay": args.max_delay,
                 "--fence-height": args.fence_height}  # fmt: skip
     for name, value in positive.items():
         if value is not None and not (math.isfinite(value) and value > 0):
@@ -424,6 +433,7 @@ def _flight_config(
         allow_torque_control=args.allow_torque_control or embedded,
         max_pos_err_m=args.max_error,
         stale_after_s=args.stale_after,
+        max_loop_delay_s=args.max_delay,
         geofence=geofence_for(mission, args.fence_radius, args.fence_height),
         invert_thr_mdl_fac=args.invert_thr_mdl_fac,
         hover_thrust_norm=args.hover_thrust,

@@ -87,6 +87,16 @@ def state_abort(
     return None
 
 
+def delay_over_bound(
+    loop_delay_s: float, bound_s: float, now_s: float, since_s: float | None
+) -> float | None:
+    """Since when (vehicle clock) the loop delay has been above `bound_s`: `since_s` kept
+    while it stays above, `now_s` when it just went above, None when it is within."""
+    if loop_delay_s <= bound_s:
+        return None
+    return now_s if since_s is None else since_s
+
+
 def on_ground(landed: bool | None, height_m: float | None, speed_m_s: float | None) -> bool:
     """The vehicle's landed state when it reports one; without it, within 10 cm of home and
     still (below 0.1 m/s)."""

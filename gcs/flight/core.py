@@ -43,6 +43,7 @@ from gcs.flight.config import (
     FlightConfig,
 )
 from gcs.flight.control import ControlMixin
+from gcs.flight.health import LinkHealthMixin
 from gcs.flight.ports import CommandStatus, VehiclePort
 from gcs.flight.preflight import (
     PreflightMixin,
@@ -79,10 +80,8 @@ from gcs.link.budget import LinkBudgetError, LinkPlan, plan_link
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 
-SILENT_FRACTION = 0.8  # of --stale-after: a stale state with a link this silent is comm lost
 
-
-class FlightCore(ControlMixin, PreflightMixin):
+class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
     """Runs one flight through `port`, logging everything to `log`."""
 
     def __init__(self, port: VehiclePort, law: ControlLaw, model: ControllerModel,
@@ -122,9 +121,8 @@ class FlightCore(ControlMixin, PreflightMixin):
         self._mode_ok_since_s: float | None = None  # vehicle clock
         self._takeoff_mode_seen = False
         self._disarm_tries = 1
-        self._rx_count = -1  # the port's received count at `_rx_link_ns` (link clock)
-        self._rx_link_ns = self.phase_t0_link_ns
         self.init_control()
+        self.init_health()
 
     # ------------------------------------------------------------------ mission shape
     def _starts_on_ground(self) -> bool:
@@ -340,15 +338,6 @@ class FlightCore(ControlMixin, PreflightMixin):
     def _wall_in_phase_s(self) -> float:
         return time.monotonic() - self.phase_wall0_s
 
-    def _silent_s(self) -> float:
-        """Link seconds since anything at all last arrived from the vehicle (the port's
-        received count moved), as seen at this tick."""
-        received = self.port.counts().messages_in
-        now_ns = self.port.link_now_ns()
-        if received != self._rx_count:
-            self._rx_count, self._rx_link_ns = received, now_ns
-        return (now_ns - self._rx_link_ns) / 1e9
-
     # ------------------------------------------------------------------ observations -> events
     def _observe(self) -> None:
         """The aborts first (link, state age, geofence, disarm, pilot), then the phase's own
@@ -357,29 +346,10 @@ class FlightCore(ControlMixin, PreflightMixin):
         in_phase_s = self._in_phase_s()
         st = port.tel.state
         self.log_vehicle(st)
-        silent_s = self._silent_s()
-        hb_age = port.heartbeat_age_s()
-        if hb_age is not None and hb_age > self.cfg.heartbeat_timeout_s and (
-            phase is not Phase.CONNECT
-        ):  # fmt: skip
-            what = f"no heartbeat for {hb_age:.1f} s"
-            self.feed(checks.comm_lost_abort(silent_s, what) if silent_s >= hb_age * 0.9 else
-                      Abort(AbortReason.STALE_TELEMETRY, what))  # fmt: skip
+        abort = self.link_abort(phase, st)
+        if abort is not None:
+            self.feed(abort)
             return
-        if st is not None and phase in checks.WATCHED_PHASES:
-            age = port.state_age_s()
-            fence, centre = self.cfg.geofence, self.fence_centre_ned_m
-            breach = None if fence is None or centre is None else (
-                lambda: fence.breached(st.pos_ned_m, centre)
-            )  # fmt: skip
-            stale = age > self.cfg.stale_after_s or port.link_stalled
-            # nothing for most of the stale window (the silence is seen once per tick, the
-            # state's age to the message): the link is gone, not only the state stream
-            silent_after_s = 0.0 if port.link_stalled else SILENT_FRACTION * self.cfg.stale_after_s
-            abort = checks.state_abort(phase, age, stale, breach, silent_s, silent_after_s)
-            if abort is not None:
-                self.feed(abort)
-                return
         heartbeat_may_lag = phase is Phase.TAKEOFF and in_phase_s < DISARM_HEARTBEAT_LAG_S
         if (
             self.sup.armed

@@ -137,13 +137,16 @@ class PymavlinkPort:
 
     def uplink_delay_s(self) -> float | None:
         """Half the smallest recent TIMESYNC round trip (gcs/flight/predictor.py: why that
-        suffices on an asymmetric link too). In lockstep the vehicle's answer is read one tick
-        after it was given (our clock moved one period meanwhile): that period is not delay."""
+        suffices on an asymmetric link too). In lockstep a round trip is a whole number of
+        periods, and an answer given at once is read after the next tick: one period is no
+        delay (a delay under half a period each way is not seen)."""
         ts = self.link.timesync
         if not ts.valid:
             return None
-        rtt_ns = ts.rtt_ns - (self.period_ns if self.cfg.lockstep else 0)
-        return max(rtt_ns, 0) / 2e9
+        rtt_ns = ts.rtt_ns
+        if self.cfg.lockstep and rtt_ns <= self.period_ns:
+            return 0.0
+        return rtt_ns / 2e9
 
     def heartbeat_age_s(self) -> float | None:
         if self.cfg.lockstep:

@@ -275,6 +275,8 @@ def test_a_whole_flight_with_the_status_line(tmp_path: Any) -> None:
         (in_track(2.0, lambda p: setattr(p, "heartbeat_age", 5.0)), {}, "telemetry stale",
          "mode land"),
         (in_track(2.0, lambda p: setattr(p, "cut", True)), {}, "comm lost", "mode land"),
+        (in_track(2.0, lambda p: setattr(p, "uplink_delay", 0.31)), {},
+         "link delay above bound", "mode hold"),
         (in_track(2.0, lambda p: p.core._interrupts.__setattr__("count", 1)), {},  # type: ignore[union-attr]
          "user interrupt", "mode hold"),
         (in_track(2.0, lambda p: setattr(p.tel, "mode", Mode.MANUAL)), {},
@@ -282,7 +284,8 @@ def test_a_whole_flight_with_the_status_line(tmp_path: Any) -> None:
         (in_track(2.0, lambda p: setattr(p.tel, "armed", False)), {},
          "vehicle disarmed itself", None),
     ],
-    ids=["tracking", "geofence", "stale", "heartbeat", "cut", "ctrl-c", "pilot", "disarmed"],
+    ids=["tracking", "geofence", "stale", "heartbeat", "cut", "delay", "ctrl-c", "pilot",
+         "disarmed"],
 )  # fmt: skip
 def test_every_abort_of_the_core(tmp_path: Any, script: Any, cfg: dict[str, Any],
                                  reason: str, asked: str | None) -> None:  # fmt: skip
@@ -314,6 +317,33 @@ def test_a_lost_link_is_declared_comm_lost_and_offboard_is_never_asked_again(tmp
     assert "nothing from the vehicle for 0.5" in result.abort_detail, result.abort_detail
     assert "will not re-engage offboard" in result.abort_detail
     assert port.requests.count("mode offboard") == 1 and port.requests[-1] == "mode land"
+
+
+def test_the_delay_bound_is_held_for_half_a_second_and_says_the_delay(tmp_path: Any) -> None:
+    """Above --max-delay for 0.5 s of vehicle time the core holds, naming the measured delay;
+    a spike shorter than that, or a delay within the bound, flies on."""
+    spikes: list[float] = []
+
+    def spike(port: ScriptedPort) -> None:  # 0.4 s above the bound, every 2 s
+        core = port.core
+        assert core is not None
+        t = core.ref.elapsed_s(port.t_s) % 2.0 if core.sup.tracking else 1.0
+        port.uplink_delay = 0.5 if t < 0.4 else 0.29
+        spikes.append(core.loop_delay_s)
+
+    result, _ = fly(tmp_path, spike)
+    assert result.completed, (result.abort_reason, result.abort_detail)
+    assert max(spikes) == pytest.approx(0.5) and 0.29 in spikes  # (0 before the first step)
+    result, port = fly(tmp_path, in_track(1.0, lambda p: setattr(p, "uplink_delay", 0.4)),
+                       max_loop_delay_s=0.35)  # fmt: skip
+    assert result.abort_reason == "link delay above bound", result
+    assert "measured loop delay 400 ms" in result.abort_detail
+    assert "(state 0 ms old + uplink 400 ms) above the bound 350 ms" in result.abort_detail
+    assert port.requests[-1] == "mode hold"
+    # held for DELAY_BOUND_HOLD_S of vehicle time: the abort came 0.5 s after the delay rose
+    track = next(p for p in result.phases if p["phase"] == "track")
+    aborted = result.phases[-1]
+    assert aborted["t_vehicle_s"] - track["t_vehicle_s"] == pytest.approx(1.5, abs=0.03)
 
 
 @pytest.mark.parametrize("uptime_s", [300.0, 7200.0])

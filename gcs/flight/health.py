@@ -1,0 +1,94 @@
+"""The flight core's link-health checks (a mixin of `FlightCore`, gcs/flight/core.py): a
+silent link (comm lost), a stale state, the geofence and the loop delay, each an abort.
+
+Clocks: the silence is measured on the link clock (`port.link_now_ns`: the tick at which the
+port's received count last moved); the state age is the port's; the delay bound is held on the
+vehicle clock (`port.vehicle_now_s`).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from gcs.flight import checks
+from gcs.flight.config import DELAY_BOUND_HOLD_S
+from gcs.flight.supervisor import Abort, AbortReason, Phase
+
+if TYPE_CHECKING:
+    from gcs.flight.config import FlightConfig
+    from gcs.flight.ports import VehiclePort
+    from gcs.flight.supervisor import SupervisorState
+    from gcs.types import VehicleState
+
+SILENT_FRACTION = 0.8  # of --stale-after: a stale state with a link this silent is comm lost
+
+
+class LinkHealthMixin:
+    """See the module docstring."""
+
+    port: VehiclePort
+    cfg: FlightConfig
+    sup: SupervisorState
+    fence_centre_ned_m: Any
+    loop_delay_s: float  # the newest control step's (ControlMixin)
+
+    def init_health(self) -> None:
+        self._delay_over_since_s: float | None = None  # vehicle clock
+        self._rx_count = -1  # the port's received count at `_rx_link_ns` (link clock)
+        self._rx_link_ns = self.port.link_now_ns()
+
+    def link_abort(self, phase: Phase, st: VehicleState | None) -> Abort | None:
+        """The first of: no heartbeat, a stale state (comm lost when the link is silent), the
+        geofence, the loop delay above its bound (while streaming)."""
+        port = self.port
+        silent_s = self._silent_s()
+        hb_age = port.heartbeat_age_s()
+        if hb_age is not None and hb_age > self.cfg.heartbeat_timeout_s and (
+            phase is not Phase.CONNECT
+        ):  # fmt: skip
+            what = f"no heartbeat for {hb_age:.1f} s"
+            if silent_s >= hb_age * SILENT_FRACTION:
+                return checks.comm_lost_abort(silent_s, what)
+            return Abort(AbortReason.STALE_TELEMETRY, what)
+        if st is None or phase not in checks.WATCHED_PHASES:
+            return None
+        age = port.state_age_s()
+        fence, centre = self.cfg.geofence, self.fence_centre_ned_m
+        breach = None if fence is None or centre is None else (
+            lambda: fence.breached(st.pos_ned_m, centre)
+        )  # fmt: skip
+        stale = age > self.cfg.stale_after_s or port.link_stalled
+        # nothing for most of the stale window (the silence is seen once per tick, the
+        # state's age to the message): the link is gone, not only the state stream
+        silent_after_s = 0.0 if port.link_stalled else SILENT_FRACTION * self.cfg.stale_after_s
+        abort = checks.state_abort(phase, age, stale, breach, silent_s, silent_after_s)
+        if abort is None and self.sup.streaming:
+            abort = self._delay_abort()
+        return abort
+
+    def _delay_abort(self) -> Abort | None:
+        """The loop delay of the newest control step (state age + uplink estimate) above
+        --max-delay for DELAY_BOUND_HOLD_S of vehicle time: hand over, saying the delay."""
+        now_s = self.port.vehicle_now_s()
+        bound_s = self.cfg.max_loop_delay_s
+        over = checks.delay_over_bound(self.loop_delay_s, bound_s, now_s,
+                                       self._delay_over_since_s)  # fmt: skip
+        self._delay_over_since_s = over
+        if over is None or now_s - over < DELAY_BOUND_HOLD_S:
+            return None
+        up_s = self.port.uplink_delay_s() or 0.0
+        return Abort(AbortReason.DELAY_ABOVE_BOUND, (
+            f"measured loop delay {self.loop_delay_s * 1e3:.0f} ms (state "
+            f"{(self.loop_delay_s - up_s) * 1e3:.0f} ms old + uplink {up_s * 1e3:.0f} ms) above "
+            f"the bound {bound_s * 1e3:.0f} ms (--max-delay) for {DELAY_BOUND_HOLD_S:g} s: "
+            "holding instead of flying on states that old"
+        ))  # fmt: skip
+
+    def _silent_s(self) -> float:
+        """Link seconds since anything at all last arrived from the vehicle (the port's
+        received count moved), as seen at this tick."""
+        received = self.port.counts().messages_in
+        now_ns = self.port.link_now_ns()
+        if received != self._rx_count:
+            self._rx_count, self._rx_link_ns = received, now_ns
+        return (now_ns - self._rx_link_ns) / 1e9
