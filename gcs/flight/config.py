@@ -130,6 +130,8 @@ class FlightConfig:
     max_loop_delay_s: float = MAX_LOOP_DELAY_S
     attitude_lag_s: float = ATTITUDE_LAG_S  # the delay predictor's attitude-loop lag (s)
     predict_delay: bool = True  # predict over the measured delay (gcs/flight/predictor.py)
+    # wall: a control loop silent this long while streaming has hung (gcs/flight/watchdog.py)
+    loop_watchdog_s: float = 0.5
 
     @property
     def period_s(self) -> float:

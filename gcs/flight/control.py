@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -81,6 +82,9 @@ class ControlMixin:
     hover: hover.HoverEstimate | None
 
     def feed(self, event: Event) -> None: ...
+
+    loop_hung: Callable[[], bool]  # LinkHealthMixin's (an annotation: a stub would shadow it)
+
     def event(self, level: Any, text: str) -> None: ...
     def landed_event(self) -> None: ...
 
@@ -274,6 +278,8 @@ class ControlMixin:
         except (SetpointError, ValueError) as exc:
             self.feed(Abort(AbortReason.INTERNAL_ERROR, f"ground setpoint: {exc}"))
             return
+        if self.loop_hung():
+            return
         t_ns = port.link_now_ns()
         port.send_setpoint(encoded)
         self._record_sent(st, now_s + (port.uplink_delay_s() or 0.0), sp, thrust_norm)
@@ -308,6 +314,8 @@ class ControlMixin:
             self.feed(Abort(AbortReason.INTERNAL_ERROR, f"{self.law.name}: {exc}"))
             return
         compute_s = time.perf_counter() - wall0
+        if self.loop_hung():
+            return
         t_ns = port.link_now_ns()
         port.send_setpoint(encoded)
         self._record_sent(st, t_apply_s, cmd.setpoint, cmd.thrust_norm)

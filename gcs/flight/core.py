@@ -123,6 +123,7 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
         self._disarm_tries = 1
         self.init_control()
         self.init_health()
+        self.init_watchdog()
 
     # ------------------------------------------------------------------ mission shape
     def _starts_on_ground(self) -> bool:
@@ -280,6 +281,9 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
 
     # ------------------------------------------------------------------ the loop
     def run(self, connect_timeout_s: float) -> FlightResult:
+        watchdog = self.watchdog
+        if watchdog is not None:
+            watchdog.start()
         try:
             with self._interrupts:
                 return self._run(connect_timeout_s)
@@ -292,6 +296,9 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
                 except Exception as handover_exc:  # pragma: no cover - best effort
                     self.event("error", f"handover failed: {handover_exc}")
             raise
+        finally:
+            if watchdog is not None:
+                watchdog.stop()
 
     def _run(self, connect_timeout_s: float) -> FlightResult:
         self.connect(connect_timeout_s)
@@ -305,6 +312,10 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
                 if self._finished():
                     break
             lateness_s = port.wait_tick()
+            if self.loop_hung():
+                break
+            if self.watchdog is not None:
+                self.watchdog.feed(self.sup.streaming)
             self._observe()
             if self._finished():
                 break

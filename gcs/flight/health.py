@@ -1,5 +1,6 @@
-"""The flight core's link-health checks (a mixin of `FlightCore`, gcs/flight/core.py): a
-silent link (comm lost), a stale state, the geofence and the loop delay, each an abort.
+"""The flight core's health checks (a mixin of `FlightCore`, gcs/flight/core.py): a silent
+link (comm lost), a stale state, the geofence, the loop delay and a hung loop (the watchdog),
+each an abort.
 
 Clocks: the silence is measured on the link clock (`port.link_now_ns`: the tick at which the
 port's received count last moved); the state age is the port's; the delay bound is held on the
@@ -13,11 +14,13 @@ from typing import TYPE_CHECKING, Any
 from gcs.flight import checks
 from gcs.flight.config import DELAY_BOUND_HOLD_S
 from gcs.flight.supervisor import Abort, AbortReason, Phase
+from gcs.flight.watchdog import LoopWatchdog
 
 if TYPE_CHECKING:
     from gcs.flight.config import FlightConfig
     from gcs.flight.ports import VehiclePort
-    from gcs.flight.supervisor import SupervisorState
+    from gcs.flight.supervisor import Event, SupervisorState
+    from gcs.flightlog import FlightLogWriter
     from gcs.types import VehicleState
 
 SILENT_FRACTION = 0.8  # of --stale-after: a stale state with a link this silent is comm lost
@@ -31,11 +34,41 @@ class LinkHealthMixin:
     sup: SupervisorState
     fence_centre_ned_m: Any
     loop_delay_s: float  # the newest control step's (ControlMixin)
+    log: FlightLogWriter
+    watchdog: LoopWatchdog | None
+
+    def feed(self, event: Event) -> None: ...
 
     def init_health(self) -> None:
         self._delay_over_since_s: float | None = None  # vehicle clock
         self._rx_count = -1  # the port's received count at `_rx_link_ns` (link clock)
         self._rx_link_ns = self.port.link_now_ns()
+
+    def init_watchdog(self) -> None:
+        """The loop watchdog (wall clock); none in lockstep, where the vehicle waits for a
+        hung loop (gcs/flight/watchdog.py)."""
+        cfg = self.cfg
+        self.watchdog = None if cfg.lockstep else LoopWatchdog(cfg.loop_watchdog_s, self._on_hung)
+
+    def _on_hung(self, silent_s: float) -> None:
+        """The watchdog's thread: the loop has not run for `silent_s` (wall) while streaming."""
+        self.port.stop_stream()
+        text = f"watchdog: control loop silent for {silent_s:.2f} s: stream stopped"
+        self.log.event(self.port.link_now_ns(), "error", text)
+
+    def loop_hung(self) -> bool:
+        """The watchdog tripped: abort (once) instead of sending what was computed before the
+        hang. True when it did."""
+        wd = self.watchdog
+        if wd is None or wd.tripped_after_s is None:
+            return False
+        if not self.sup.terminal:
+            self.feed(Abort(AbortReason.LOOP_HUNG, (
+                f"no control step for {wd.tripped_after_s:.2f} s (watchdog "
+                f"{wd.timeout_wall_s:g} s, wall clock): the stream was stopped; nothing "
+                "computed before the hang is sent"
+            )))  # fmt: skip
+        return True
 
     def link_abort(self, phase: Phase, st: VehicleState | None) -> Abort | None:
         """The first of: no heartbeat, a stale state (comm lost when the link is silent), the

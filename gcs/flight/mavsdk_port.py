@@ -287,6 +287,7 @@ class MavsdkPort:
         self.deadline_misses = 0
         self._t_next_wall_s: float | None = None
         self._pending: list[Any] | None = None  # [label, result or None]
+        self.watchdog_stop = ""  # the watchdog's Offboard.stop: "", "pending" or its result
 
     def close(self) -> None:
         self.bridge.stop()
@@ -428,6 +429,22 @@ class MavsdkPort:
         self.offboard.set_attitude(encoded)
         self.setpoints_sent = True
 
+    def stop_stream(self) -> None:
+        """The watchdog's thread: MAVSDK re-sends our last setpoint at 20 Hz on its own, so a
+        hung loop is stopped here: Offboard.stop switches PX4 to HOLD and ends the re-sending.
+        Its result is kept apart from the loop's command (`watchdog_stop`)."""
+        if not self.setpoints_sent or self.offboard is None:
+            return
+
+        def done(result: Any, _ud: Any = None) -> None:
+            self.watchdog_stop = str(getattr(result, "name", result))
+
+        self.watchdog_stop = "pending"
+        try:
+            self.offboard.stop_async(done)
+        except Exception as exc:  # reported in the summary; the core aborts on resume anyway
+            self.watchdog_stop = f"{type(exc).__name__}: {exc}"
+
     def idle_tick(self) -> None:
         pass
 
@@ -495,4 +512,4 @@ class MavsdkPort:
                           self.deadline_misses, 0)  # fmt: skip
 
     def result_extra(self) -> dict[str, Any]:
-        return {"backend": "mavsdk"}
+        return {"backend": "mavsdk", "watchdog_stop": self.watchdog_stop}

@@ -348,6 +348,9 @@ class PymavlinkPort:
         self.link.send(encoded)
         self._advanced()
 
+    def stop_stream(self) -> None:
+        pass  # single-threaded: nothing is sent while the loop hangs (gcs/flight/watchdog.py)
+
     def idle_tick(self) -> None:
         if self.cfg.lockstep:
             self._send_tick()

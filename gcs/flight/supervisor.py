@@ -50,6 +50,7 @@ class AbortReason(StrEnum):
     STALE_TELEMETRY = "telemetry stale"  # the state is old while other messages arrive
     COMM_LOST = "comm lost"  # nothing at all arrives from the vehicle
     DELAY_ABOVE_BOUND = "link delay above bound"  # measured state age over --max-delay
+    LOOP_HUNG = "control loop hung"  # the watchdog tripped (gcs/flight/watchdog.py)
     GEOFENCE = "geofence breached"
     PILOT_MODE_CHANGE = "mode changed by pilot"
     OFFBOARD_REJECTED = "offboard mode rejected"

@@ -67,6 +67,7 @@ class ScriptedPort:
         self._state_link_s = 0.0
         self.heartbeat_age: float | None = None
         self.uplink_delay: float | None = None
+        self.streams_stopped = 0
         self.offset = np.zeros(3)
         self.thrust = 0.0
         self.vel = np.zeros(3)
@@ -175,6 +176,9 @@ class ScriptedPort:
     def idle_tick(self) -> None:
         pass
 
+    def stop_stream(self) -> None:
+        self.streams_stopped += 1
+
     def after_setpoint(self, tick: int) -> None:
         pass
 
@@ -217,6 +221,9 @@ def fly(tmp_path: Any, script: Callable[[ScriptedPort], None] | None = None,
         out: io.StringIO | None = None, port_kw: dict[str, float] | None = None,
         **cfg: Any) -> tuple[Any, ScriptedPort]:  # fmt: skip
     mission = load_mission(DEFAULT_MISSION)
+    # the scripted vehicle's clock is its tick count, not the wall: a slow host must not trip
+    # the loop watchdog (wall clock) here, except where a test asks for it
+    cfg.setdefault("loop_watchdog_s", 60.0)
     config = FlightConfig(mission=mission, rate_hz=1 / PERIOD_S, status=out is not None, **cfg)
     port = ScriptedPort(script, **(port_kw or {}))
     log = FlightLogWriter(tmp_path / "f.mcap")
@@ -344,6 +351,42 @@ def test_the_delay_bound_is_held_for_half_a_second_and_says_the_delay(tmp_path: 
     track = next(p for p in result.phases if p["phase"] == "track")
     aborted = result.phases[-1]
     assert aborted["t_vehicle_s"] - track["t_vehicle_s"] == pytest.approx(1.5, abs=0.03)
+
+
+def test_a_hung_control_loop_stops_the_stream_and_nothing_stale_is_sent(tmp_path: Any) -> None:
+    """Issue 14: the control thread blocks inside the law for 0.8 s (wall) mid-track; the
+    watchdog (0.3 s) stops the port's stream from its own thread while the loop is stuck, and
+    the setpoint the law computed before the hang is never sent: the core aborts and holds."""
+    import time
+
+    hung: dict[str, Any] = {}
+
+    def hang_once(port: ScriptedPort) -> None:
+        core = port.core
+        assert core is not None
+        if "sent" in hung or core.ref.elapsed_s(port.t_s) < 2.0:
+            return
+        law = core.law
+
+        class SlowLaw:  # the law, with one step that blocks
+            def __getattr__(self, name: str) -> Any:
+                return getattr(law, name)
+
+            def step(self, *args: Any) -> Any:
+                hung["sent"] = port.sent
+                time.sleep(0.8)  # the control thread only: the watchdog thread runs on
+                hung["stopped_during_hang"] = port.streams_stopped
+                core.law = law
+                return law.step(*args)
+
+        core.law = SlowLaw()  # type: ignore[assignment]
+
+    result, port = fly(tmp_path, in_track(0.0, hang_once), loop_watchdog_s=0.3)
+    assert result.abort_reason == "control loop hung", result
+    assert "no control step for 0.3" in result.abort_detail
+    assert hung["stopped_during_hang"] == 1  # stopped while the loop was still stuck
+    assert port.sent == hung["sent"]  # nothing sent after the hang began
+    assert port.requests[-1] == "mode hold"
 
 
 @pytest.mark.parametrize("uptime_s", [300.0, 7200.0])

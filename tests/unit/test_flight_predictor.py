@@ -125,8 +125,11 @@ def test_a_torque_setpoint_keeps_the_measured_axis() -> None:
     assert out.vel_ned_m_s[2] == pytest.approx(-G * 0.1)
 
 
-@pytest.mark.parametrize(("field", "value"), [("mass_kg", 0.0), ("gravity_m_s2", math.nan),
-                                              ("max_horizon_s", -1.0), ("attitude_lag_s", -0.1)])  # fmt: skip
+BAD = [("mass_kg", 0.0), ("gravity_m_s2", math.nan), ("max_horizon_s", -1.0),
+       ("attitude_lag_s", -0.1)]  # fmt: skip
+
+
+@pytest.mark.parametrize(("field", "value"), BAD)
 def test_bad_parameters_are_refused_by_name(field: str, value: float) -> None:
     kw = {"mass_kg": M, "gravity_m_s2": G, "attitude_lag_s": 0.1, "max_horizon_s": 0.3}
     kw[field] = value
