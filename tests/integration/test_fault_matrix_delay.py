@@ -44,6 +44,7 @@ def delayed(flights: list[Flight], up_ms: float, down_ms: float) -> Flight:
 
 
 def fly(f: Flight, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:
+    tmp_path.mkdir(parents=True, exist_ok=True)
     code, s = f.fly(tmp_path, capsys, "--law", "smc2")
     assert s is not None, f.err
     s["exit_code"] = code
@@ -66,10 +67,25 @@ def test_above_the_delay_bound_the_gcs_holds_and_says_the_delay(
     s = fly(f, tmp_path, capsys)
     assert s["exit_code"] == 1 and s["abort_reason"] == "link delay above bound", s
     # the measured round trip (400 ms, lockstep-exact to a period) against the 300 ms default
-    assert "measured loop delay 39" in s["abort_detail"] or "measured loop delay 40" in (
-        s["abort_detail"]
+    assert (
+        "measured loop delay 39" in s["abort_detail"]
+        or "measured loop delay 40" in (s["abort_detail"])
     ), s["abort_detail"]
     assert "above the bound 300 ms" in s["abort_detail"]
     assert f.mode in ("HOLD", "LOITER") and s["final_mode"] in ("AUTO.LOITER", "HOLD"), s
     assert "flight aborted: link delay above bound: measured loop delay" in f.err
     assert s["track_steps"] == 0  # never flew the trajectory on states that old
+
+
+@pytest.mark.slow
+def test_only_the_round_trip_matters_an_asymmetric_link_flies_the_same(
+    flights: list[Flight], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """80 ms up and 20 ms down against 50 / 50: TIMESYNC cannot see the asymmetry, and it
+    need not (docs/theory.md Part IV section 3): the mapped clock is off by half the asymmetry
+    and the uplink estimate by the same the other way, so the predicted arrival is exact."""
+    sym = fly(delayed(flights, 50.0, 50.0), tmp_path / "sym", capsys)
+    asym = fly(delayed(flights, 80.0, 20.0), tmp_path / "asym", capsys)
+    assert sym["completed"] and asym["completed"], (sym, asym)
+    assert asym["latency_ms"] == pytest.approx(50.0, abs=1.0)  # RTT / 2, not the true 20 ms
+    assert asym["rms_pos_err_truth_m"] == pytest.approx(sym["rms_pos_err_truth_m"], rel=1e-6)

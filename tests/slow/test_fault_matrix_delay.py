@@ -1,15 +1,14 @@
 """Link delay 20, 50 and 200 ms with jitter, each way (issue 14): `sitl-plant --delay-ms D-J
 --jitter-ms 2J` (uniform in [D-J, D+J] per packet, both directions) while a real-time `gcs fly`
-(smc2) flies the paper mission. Today's figure per row in docs/reliability.md.
+(smc2) flies the paper mission. Today's figure per row in docs/reliability.md; the same rows in
+lockstep without jitter, exact: tests/integration/test_fault_matrix_delay.py.
 
-What the gcs does today: it maps the vehicle clock by TIMESYNC, takes the age of each state
-from that mapping (`latency_ms` in the summary is the median age of the state it used) and moves
-the state forward over that age at constant velocity (`gcs.flight.core.extrapolate`). At host
-load 9-13 the age it found was about half the one-way delay (23.5 ms at 50 ms, 86 ms at 200);
-at load ~10 with fewer of our own processes it was right (50.6 ms, 183.6 ms).
-It does not predict over the uplink delay (the setpoint flies D later than it was computed for)
-nor use the dynamics over the delay: the issue's target (50 ms costs <= 1 cm RMS) and the hold
-above a delay bound are strict xfails here, for the core's owner.
+What the gcs does: it maps the vehicle clock by TIMESYNC, takes the age of each state from that
+mapping (`latency_ms` in the summary is the median age of the state it used), estimates the
+uplink delay as half the smallest recent TIMESYNC round trip, and predicts the state to the
+instant the setpoint reaches the vehicle through the setpoints sent meanwhile
+(gcs/flight/predictor.py). Above the loop-delay bound (--max-delay, 0.3 s of state age plus
+uplink, held 0.5 s) it hands the vehicle to HOLD and says the measured delay.
 
 Real time, on a loaded shared machine the rows measure the host too: a clean flight beside
 other people's test runs (load 11-14 on 2 cores) gave 25 cm RMS and 300 ms state age even at a
@@ -59,24 +58,11 @@ def test_the_gcs_knows_how_old_its_state_is(
     assert r.summary["latency_ms"] >= 0.8 * delay_ms, r.row()
 
 
-NO_COMPENSATION = (
-    "issue 14: no compensation of the measured delay in the flight core: the state is only "
-    "extrapolated at constant velocity over its age, the uplink delay is not predicted over "
-    "(target: 50 ms <= 1 cm RMS)"
-)
-NO_DELAY_BOUND = (
-    "issue 14: no delay bound in the flight core: above it the gcs should hold (hand the "
-    "vehicle to HOLD, saying the measured delay) instead of flying blind on states 200 ms old"
-)
-
-
-@pytest.mark.xfail(strict=True, reason=NO_COMPENSATION)
 def test_50_ms_costs_at_most_1_cm_rms(tmp_path_factory: pytest.TempPathFactory) -> None:
     r = run(50.0, tmp_path_factory)
     assert r.summary.get("completed") and r.summary["rms_pos_err_m"] <= TARGET_RMS_M, r.row()
 
 
-@pytest.mark.xfail(strict=True, reason=NO_DELAY_BOUND)
 def test_above_the_delay_bound_the_gcs_holds(tmp_path_factory: pytest.TempPathFactory) -> None:
     r = run(200.0, tmp_path_factory)
     said = f"{r.summary.get('abort_reason', '')} {r.summary.get('abort_detail', '')} {r.stderr}"
