@@ -137,8 +137,8 @@ def _add_limits(p: argparse.ArgumentParser) -> None:
         type=float,
         default=0.3,  # gcs.flight.config.MAX_LOOP_DELAY_S (not imported: a light --help)
         metavar="S",
-        help="hand the vehicle to HOLD when the measured loop delay (state age + uplink, the "
-        "round trip) stays above this for 0.5 s (default 0.3 s)",
+        help="hand the vehicle to HOLD when the link's round trip (TIMESYNC) stays above this "
+        "for 0.5 s (default 0.3 s)",
     )
     p.add_argument(
         "--fence-radius",

@@ -49,8 +49,8 @@ ARM_TIMEOUT_WALL_S = 5.0
 DISARM_HEARTBEAT_LAG_S = 0.5  # vehicle: a disarmed heartbeat this early in TAKEOFF may lag
 DISARM_RETRY_S = 1.0  # vehicle: a refused disarm is asked again this often
 MAX_EXTRAPOLATION_S = 0.2
-# vehicle: the loop delay (state age + estimated uplink delay: the round trip) above which the
-# core hands over (--max-delay), held that long before it does (one jittery sample is not a trend)
+# vehicle: the link's round trip (TIMESYNC, smallest recent) above which the core hands over
+# (--max-delay), held that long before it does; also the predictor's longest horizon
 MAX_LOOP_DELAY_S = 0.3
 DELAY_BOUND_HOLD_S = 0.5
 # the autopilot's attitude loop as a first-order lag (s), for the delay predictor: PX4's
@@ -125,8 +125,8 @@ class FlightConfig:
     ekf_origin: tuple[float, float, float] | None = None  # --ekf-origin: lat, lon deg, alt m AMSL
     link_capacity_bytes_s: float | None = None  # --baud N / a serial URL: N / 10 bytes/s
     estimate_hover: bool = True  # the online hover-thrust estimate feeds the thrust map
-    # vehicle s: loop delay (state age + uplink, i.e. the round trip) above which the core
-    # hands the vehicle to HOLD (--max-delay); also the predictor's longest horizon
+    # vehicle s: the link's round trip above which the core hands the vehicle to HOLD
+    # (--max-delay); also the predictor's longest horizon
     max_loop_delay_s: float = MAX_LOOP_DELAY_S
     attitude_lag_s: float = ATTITUDE_LAG_S  # the delay predictor's attitude-loop lag (s)
     predict_delay: bool = True  # predict over the measured delay (gcs/flight/predictor.py)

@@ -100,21 +100,26 @@ class LinkHealthMixin:
         return abort
 
     def _delay_abort(self) -> Abort | None:
-        """The loop delay of the newest control step (state age + uplink estimate) above
-        --max-delay for DELAY_BOUND_HOLD_S of vehicle time: hand over, saying the delay."""
+        """The link's own delay above --max-delay for DELAY_BOUND_HOLD_S of vehicle time: hand
+        over, saying the delay. The delay is the round trip, twice the port's uplink estimate
+        (TIMESYNC: the smallest of the recent exchanges, so neither jitter nor a host that
+        stalls the loop moves it; a stalled loop is the stale-state check's). Not measured
+        (MAVSDK): no bound."""
+        up_s = self.port.uplink_delay_s()
+        if up_s is None:
+            return None
+        rtt_s = 2.0 * up_s
         now_s = self.port.vehicle_now_s()
         bound_s = self.cfg.max_loop_delay_s
-        over = checks.delay_over_bound(self.loop_delay_s, bound_s, now_s,
-                                       self._delay_over_since_s)  # fmt: skip
+        over = checks.delay_over_bound(rtt_s, bound_s, now_s, self._delay_over_since_s)
         self._delay_over_since_s = over
         if over is None or now_s - over < DELAY_BOUND_HOLD_S:
             return None
-        up_s = self.port.uplink_delay_s() or 0.0
         return Abort(AbortReason.DELAY_ABOVE_BOUND, (
-            f"measured loop delay {self.loop_delay_s * 1e3:.0f} ms (state "
-            f"{(self.loop_delay_s - up_s) * 1e3:.0f} ms old + uplink {up_s * 1e3:.0f} ms) above "
-            f"the bound {bound_s * 1e3:.0f} ms (--max-delay) for {DELAY_BOUND_HOLD_S:g} s: "
-            "holding instead of flying on states that old"
+            f"measured round trip {rtt_s * 1e3:.0f} ms (TIMESYNC; the newest state "
+            f"{(self.loop_delay_s - up_s) * 1e3:.0f} ms old) above the bound "
+            f"{bound_s * 1e3:.0f} ms (--max-delay) for {DELAY_BOUND_HOLD_S:g} s: holding "
+            "instead of flying on states that old"
         ))  # fmt: skip
 
     def _silent_s(self) -> float:

@@ -66,14 +66,11 @@ def test_above_the_delay_bound_the_gcs_holds_and_says_the_delay(
     f = delayed(flights, 200.0, 200.0)
     s = fly(f, tmp_path, capsys)
     assert s["exit_code"] == 1 and s["abort_reason"] == "link delay above bound", s
-    # the measured round trip (400 ms, lockstep-exact to a period) against the 300 ms default
-    assert (
-        "measured loop delay 39" in s["abort_detail"]
-        or "measured loop delay 40" in (s["abort_detail"])
-    ), s["abort_detail"]
-    assert "above the bound 300 ms" in s["abort_detail"]
+    # the measured round trip (lockstep: exact) against the 300 ms default
+    said = "measured round trip 400 ms (TIMESYNC; the newest state 200 ms old) above the bound 300"
+    assert said in s["abort_detail"], s["abort_detail"]
     assert f.mode in ("HOLD", "LOITER") and s["final_mode"] in ("AUTO.LOITER", "HOLD"), s
-    assert "flight aborted: link delay above bound: measured loop delay" in f.err
+    assert "flight aborted: link delay above bound: measured round trip" in f.err
     assert s["track_steps"] == 0  # never flew the trajectory on states that old
 
 

@@ -327,25 +327,26 @@ def test_a_lost_link_is_declared_comm_lost_and_offboard_is_never_asked_again(tmp
 
 
 def test_the_delay_bound_is_held_for_half_a_second_and_says_the_delay(tmp_path: Any) -> None:
-    """Above --max-delay for 0.5 s of vehicle time the core holds, naming the measured delay;
-    a spike shorter than that, or a delay within the bound, flies on."""
+    """A round trip (twice the uplink estimate) above --max-delay for 0.5 s of vehicle time:
+    the core holds, naming the measured delay; a spike shorter than that, or a delay within
+    the bound, flies on."""
     spikes: list[float] = []
 
     def spike(port: ScriptedPort) -> None:  # 0.4 s above the bound, every 2 s
         core = port.core
         assert core is not None
         t = core.ref.elapsed_s(port.t_s) % 2.0 if core.sup.tracking else 1.0
-        port.uplink_delay = 0.5 if t < 0.4 else 0.29
+        port.uplink_delay = 0.25 if t < 0.4 else 0.145
         spikes.append(core.loop_delay_s)
 
     result, _ = fly(tmp_path, spike)
     assert result.completed, (result.abort_reason, result.abort_detail)
-    assert max(spikes) == pytest.approx(0.5) and 0.29 in spikes  # (0 before the first step)
-    result, port = fly(tmp_path, in_track(1.0, lambda p: setattr(p, "uplink_delay", 0.4)),
+    assert max(spikes) == pytest.approx(0.25) and 0.145 in spikes  # (0 before the first step)
+    result, port = fly(tmp_path, in_track(1.0, lambda p: setattr(p, "uplink_delay", 0.2)),
                        max_loop_delay_s=0.35)  # fmt: skip
     assert result.abort_reason == "link delay above bound", result
-    assert "measured loop delay 400 ms" in result.abort_detail
-    assert "(state 0 ms old + uplink 400 ms) above the bound 350 ms" in result.abort_detail
+    said = "measured round trip 400 ms (TIMESYNC; the newest state 0 ms old) above the bound 350"
+    assert said in result.abort_detail, result.abort_detail
     assert port.requests[-1] == "mode hold"
     # held for DELAY_BOUND_HOLD_S of vehicle time: the abort came 0.5 s after the delay rose
     track = next(p for p in result.phases if p["phase"] == "track")
