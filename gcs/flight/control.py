@@ -83,7 +83,7 @@ class ControlMixin:
 
     def feed(self, event: Event) -> None: ...
 
-    loop_hung: Callable[[], bool]  # LinkHealthMixin's (an annotation: a stub would shadow it)
+    setpoint_stale: Callable[[], bool]  # LinkHealthMixin's (annotated: a stub would shadow it)
 
     def event(self, level: Any, text: str) -> None: ...
     def landed_event(self) -> None: ...
@@ -278,7 +278,7 @@ class ControlMixin:
         except (SetpointError, ValueError) as exc:
             self.feed(Abort(AbortReason.INTERNAL_ERROR, f"ground setpoint: {exc}"))
             return
-        if self.loop_hung():
+        if self.setpoint_stale():
             return
         t_ns = port.link_now_ns()
         port.send_setpoint(encoded)
@@ -314,7 +314,7 @@ class ControlMixin:
             self.feed(Abort(AbortReason.INTERNAL_ERROR, f"{self.law.name}: {exc}"))
             return
         compute_s = time.perf_counter() - wall0
-        if self.loop_hung():
+        if self.setpoint_stale():
             return
         t_ns = port.link_now_ns()
         port.send_setpoint(encoded)

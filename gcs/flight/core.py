@@ -312,7 +312,7 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
                 if self._finished():
                     break
             lateness_s = port.wait_tick()
-            if self.loop_hung():
+            if self.loop_hung() or self.stalled():
                 break
             if self.watchdog is not None:
                 self.watchdog.feed(self.sup.streaming)
@@ -583,6 +583,7 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
             counts=port.counts(),
             extra={
                 "final_mode": port.tel.mode_name,
+                "stale_setpoints_dropped": self.stale_setpoints_dropped,
                 **self.result_figures(),
                 **port.result_extra(),
             },

@@ -9,6 +9,7 @@ vehicle clock (`port.vehicle_now_s`).
 
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING, Any
 
 from gcs.flight import checks
@@ -17,6 +18,7 @@ from gcs.flight.supervisor import Abort, AbortReason, Phase
 from gcs.flight.watchdog import LoopWatchdog
 
 if TYPE_CHECKING:
+    from gcs.autopilot import AutopilotFacts
     from gcs.flight.config import FlightConfig
     from gcs.flight.ports import VehiclePort
     from gcs.flight.supervisor import Event, SupervisorState
@@ -36,6 +38,8 @@ class LinkHealthMixin:
     loop_delay_s: float  # the newest control step's (ControlMixin)
     log: FlightLogWriter
     watchdog: LoopWatchdog | None
+    facts: AutopilotFacts | None
+    params: dict[str, float]
 
     def feed(self, event: Event) -> None: ...
 
@@ -45,10 +49,51 @@ class LinkHealthMixin:
         self._rx_link_ns = self.port.link_now_ns()
 
     def init_watchdog(self) -> None:
-        """The loop watchdog (wall clock); none in lockstep, where the vehicle waits for a
-        hung loop (gcs/flight/watchdog.py)."""
+        """The loop watchdog's thread (wall clock) where something re-sends setpoints without
+        the loop (MAVSDK); none in lockstep, where the vehicle waits for a hung loop, nor where
+        a hung loop sends nothing (pymavlink: there `setpoint_stale` is the whole check, and a
+        host stall the loop recovers from is flown through). gcs/flight/watchdog.py."""
         cfg = self.cfg
-        self.watchdog = None if cfg.lockstep else LoopWatchdog(cfg.loop_watchdog_s, self._on_hung)
+        armed = self.port.resends_setpoints and not cfg.lockstep
+        self.watchdog = LoopWatchdog(cfg.loop_watchdog_s, self._on_hung) if armed else None
+        self.tick_wall_s = time.monotonic()  # when the loop last read the link (wall clock)
+        self.stale_setpoints_dropped = 0
+
+    def stalled(self) -> bool:
+        """After `wait_tick` (the link was just read): the loop had stopped for longer than the
+        watchdog's timeout while streaming (wall clock). Meanwhile the vehicle flew the last
+        setpoint blind (PX4 and ArduPilot keep it until COM_OF_LOSS_T / GUID_TIMEOUT; MAVSDK
+        re-sent it), so the flight is over: abort, True. Never in lockstep."""
+        now = time.monotonic()
+        gap_s, self.tick_wall_s = now - self.tick_wall_s, now
+        if self.cfg.lockstep or not self.sup.streaming or gap_s <= self.cfg.loop_watchdog_s:
+            return False
+        limit_s = None if self.facts is None else self.facts.offboard_timeout_s(self.params)
+        failsafe = "" if limit_s is None else (
+            f"; the autopilot's own failsafe acts after {limit_s:g} s without setpoints"
+        )  # fmt: skip
+        self.feed(Abort(AbortReason.LOOP_HUNG, (
+            f"no control step for {gap_s:.2f} s (wall clock; watchdog "
+            f"{self.cfg.loop_watchdog_s:g} s), the vehicle flew the last setpoint meanwhile"
+            f"{failsafe}; nothing computed before the stall is sent"
+        )))  # fmt: skip
+        return True
+
+    def setpoint_stale(self) -> bool:
+        """Just before a send: the watchdog tripped (abort: `loop_hung`), or, without it, the
+        state this setpoint was computed on was read more than the watchdog's timeout ago
+        (wall: the loop stalled inside the step). A stale setpoint is dropped, never sent."""
+        if self.loop_hung():
+            return True
+        if self.cfg.lockstep:
+            return False
+        age_s = time.monotonic() - self.tick_wall_s
+        if age_s <= self.cfg.loop_watchdog_s:
+            return False
+        self.stale_setpoints_dropped += 1
+        text = f"setpoint computed on a state read {age_s:.2f} s ago (wall) dropped, not sent"
+        self.log.event(self.port.link_now_ns(), "warning", text)
+        return True
 
     def _on_hung(self, silent_s: float) -> None:
         """The watchdog's thread: the loop has not run for `silent_s` (wall) while streaming."""

@@ -258,6 +258,7 @@ class MavsdkPort:
     """A `VehiclePort` (gcs/flight/ports.py) through MAVSDK. `close()` when done."""
 
     backend = "mavsdk"
+    resends_setpoints = True
 
     def __init__(self, url: str, config: FlightConfig, log: FlightLogWriter) -> None:
         if config.autopilot == "ardupilot":

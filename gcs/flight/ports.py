@@ -89,6 +89,9 @@ class VehiclePort(Protocol):
     """A vehicle, as the flight core drives it."""
 
     backend: str  # "pymavlink" | "mavsdk"
+    # something re-sends the last setpoint without the loop (MAVSDK's 20 Hz): a hung loop must
+    # be stopped by the watchdog's thread (gcs/flight/watchdog.py)
+    resends_setpoints: bool
 
     @property
     def tel(self) -> Telemetry: ...

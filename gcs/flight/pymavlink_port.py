@@ -63,6 +63,7 @@ class PymavlinkPort:
     """A `VehiclePort` (gcs/flight/ports.py) over a `MavlinkLink`."""
 
     backend = "pymavlink"
+    resends_setpoints = False
 
     def __init__(self, link: MavlinkLink, config: FlightConfig, log: FlightLogWriter,
                  is_emulator: bool = False) -> None:  # fmt: skip

@@ -4,7 +4,9 @@ wall-clock event (in lockstep the vehicle's clock stops with the loop, so nothin
 the watchdog is off there, gcs/flight/watchdog.py).
 
 - pymavlink: one thread sends everything, so the stream stops the moment the loop hangs; the
-  vehicle's own failsafe sees it (PX4 COM_OF_LOSS_T). On resume the core aborts before sending.
+  vehicle flies the last setpoint until its own failsafe (PX4 COM_OF_LOSS_T) takes over. On
+  resume after a stall longer than the watchdog's 0.5 s the core aborts before sending: the
+  vehicle has flown blind for that long.
 - MAVSDK: its thread re-sends the last setpoint at 20 Hz, hiding the hang from PX4; the
   watchdog stops it (Offboard.stop: PX4 to HOLD) within WATCHDOG_BOUND_S of the hang.
 
@@ -84,7 +86,7 @@ def record_setpoints(em: Emulator) -> list[float]:
     return seen
 
 
-def hang_once(monkeypatch: pytest.MonkeyPatch, em: Emulator) -> dict[str, Any]:
+def hang_once(monkeypatch: pytest.MonkeyPatch, em: Emulator, hang_s: float) -> dict[str, Any]:
     """Block the control thread (inside the law step) once, AFTER_TRACK_S into tracking."""
     hang: dict[str, Any] = {}
     original = ControlMixin._law_step
@@ -94,13 +96,24 @@ def hang_once(monkeypatch: pytest.MonkeyPatch, em: Emulator) -> dict[str, Any]:
             self.ref.elapsed_s(now_s) >= AFTER_TRACK_S
         ):  # fmt: skip
             hang["start"] = time.monotonic()
-            time.sleep(HANG_S)
+            time.sleep(hang_s)
             hang["end"] = time.monotonic()
             hang["mode_at_end"] = em.personality.mode
         original(self, st, now_s, *rest)
 
     monkeypatch.setattr(ControlMixin, "_law_step", law_step)
     return hang
+
+
+def fly(backend: str, url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Any:
+    mission = tmp_path / "hop.toml"
+    mission.write_text(HOP)
+    connect = "udpout:127.0.0.1:" + url.rpartition(":")[2]
+    code = main(["fly", str(mission), "--backend", backend, "--json", "--log",
+                 str(tmp_path / "f.mcap"), "--connect", connect])  # fmt: skip
+    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    s["exit_code"] = code
+    return s
 
 
 @pytest.mark.parametrize("backend", ["pymavlink", "mavsdk"])
@@ -110,16 +123,11 @@ def test_a_hung_loop_stops_the_stream_and_sends_nothing_stale(
 ) -> None:  # fmt: skip
     em, url = emulator
     seen = record_setpoints(em)
-    hang = hang_once(monkeypatch, em)
-    mission = tmp_path / "hop.toml"
-    mission.write_text(HOP)
-    connect = "udpout:127.0.0.1:" + url.rpartition(":")[2]
-    code = main(["fly", str(mission), "--backend", backend, "--json", "--log",
-                 str(tmp_path / "f.mcap"), "--connect", connect])  # fmt: skip
-    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    hang = hang_once(monkeypatch, em, HANG_S)
+    s = fly(backend, url, tmp_path, capsys)
     assert "start" in hang, s  # the flight got to the hang
-    assert code == 1 and s["abort_reason"] == "control loop hung", s
-    assert "nothing computed before the hang is sent" in s["abort_detail"]
+    assert s["exit_code"] == 1 and s["abort_reason"] == "control loop hung", s
+    assert "nothing computed before the" in s["abort_detail"], s["abort_detail"]
     during = [t - hang["start"] for t in seen if t > hang["start"]]
     print(f"{backend}: setpoints after the hang began at +{[round(d, 3) for d in during[-3:]]} s")
     if backend == "pymavlink":

@@ -46,6 +46,7 @@ class ScriptedPort:
     the core's lift-off ramp passes its hover thrust (0.5), and stops on the ground (down 0)."""
 
     backend = "scripted"
+    resends_setpoints = True  # as MAVSDK: the watchdog's thread is armed
 
     def __init__(self, script: Callable[[ScriptedPort], None] | None = None, *,
                  uptime_s: float = 100.0, clock_after_s: float = 0.0,
