@@ -43,6 +43,7 @@ from gcs.flight.config import (
     FlightConfig,
 )
 from gcs.flight.control import ControlMixin
+from gcs.flight.health import LinkHealthMixin
 from gcs.flight.ports import CommandStatus, VehiclePort
 from gcs.flight.preflight import (
     PreflightMixin,
@@ -80,7 +81,7 @@ from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 
 
-class FlightCore(ControlMixin, PreflightMixin):
+class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
     """Runs one flight through `port`, logging everything to `log`."""
 
     def __init__(self, port: VehiclePort, law: ControlLaw, model: ControllerModel,
@@ -121,6 +122,8 @@ class FlightCore(ControlMixin, PreflightMixin):
         self._takeoff_mode_seen = False
         self._disarm_tries = 1
         self.init_control()
+        self.init_health()
+        self.init_watchdog()
 
     # ------------------------------------------------------------------ mission shape
     def _starts_on_ground(self) -> bool:
@@ -278,6 +281,9 @@ class FlightCore(ControlMixin, PreflightMixin):
 
     # ------------------------------------------------------------------ the loop
     def run(self, connect_timeout_s: float) -> FlightResult:
+        watchdog = self.watchdog
+        if watchdog is not None:
+            watchdog.start()
         try:
             with self._interrupts:
                 return self._run(connect_timeout_s)
@@ -290,6 +296,9 @@ class FlightCore(ControlMixin, PreflightMixin):
                 except Exception as handover_exc:  # pragma: no cover - best effort
                     self.event("error", f"handover failed: {handover_exc}")
             raise
+        finally:
+            if watchdog is not None:
+                watchdog.stop()
 
     def _run(self, connect_timeout_s: float) -> FlightResult:
         self.connect(connect_timeout_s)
@@ -303,6 +312,10 @@ class FlightCore(ControlMixin, PreflightMixin):
                 if self._finished():
                     break
             lateness_s = port.wait_tick()
+            if self.loop_hung() or self.stalled():
+                break
+            if self.watchdog is not None:
+                self.watchdog.feed(self.sup.streaming)
             self._observe()
             if self._finished():
                 break
@@ -344,23 +357,10 @@ class FlightCore(ControlMixin, PreflightMixin):
         in_phase_s = self._in_phase_s()
         st = port.tel.state
         self.log_vehicle(st)
-        hb_age = port.heartbeat_age_s()
-        if hb_age is not None and hb_age > self.cfg.heartbeat_timeout_s and (
-            phase is not Phase.CONNECT
-        ):  # fmt: skip
-            self.feed(Abort(AbortReason.STALE_TELEMETRY, f"no heartbeat for {hb_age:.1f} s"))
+        abort = self.link_abort(phase, st)
+        if abort is not None:
+            self.feed(abort)
             return
-        if st is not None and phase in checks.WATCHED_PHASES:
-            age = port.state_age_s()
-            fence, centre = self.cfg.geofence, self.fence_centre_ned_m
-            breach = None if fence is None or centre is None else (
-                lambda: fence.breached(st.pos_ned_m, centre)
-            )  # fmt: skip
-            stale = age > self.cfg.stale_after_s or port.link_stalled
-            abort = checks.state_abort(phase, age, stale, breach)
-            if abort is not None:
-                self.feed(abort)
-                return
         heartbeat_may_lag = phase is Phase.TAKEOFF and in_phase_s < DISARM_HEARTBEAT_LAG_S
         if (
             self.sup.armed
@@ -583,6 +583,7 @@ class FlightCore(ControlMixin, PreflightMixin):
             counts=port.counts(),
             extra={
                 "final_mode": port.tel.mode_name,
+                "stale_setpoints_dropped": self.stale_setpoints_dropped,
                 **self.result_figures(),
                 **port.result_extra(),
             },

@@ -89,6 +89,9 @@ class VehiclePort(Protocol):
     """A vehicle, as the flight core drives it."""
 
     backend: str  # "pymavlink" | "mavsdk"
+    # something re-sends the last setpoint without the loop (MAVSDK's 20 Hz): a hung loop must
+    # be stopped by the watchdog's thread (gcs/flight/watchdog.py)
+    resends_setpoints: bool
 
     @property
     def tel(self) -> Telemetry: ...
@@ -111,6 +114,11 @@ class VehiclePort(Protocol):
 
     def heartbeat_age_s(self) -> float | None:
         """Age of the newest vehicle heartbeat (None: not watched, e.g. in lockstep)."""
+        ...
+
+    def uplink_delay_s(self) -> float | None:
+        """Estimated one-way delay of a setpoint to the vehicle (link clock seconds): half the
+        smallest recent TIMESYNC round trip; None when not measured (no TIMESYNC)."""
         ...
 
     @property
@@ -158,6 +166,11 @@ class VehiclePort(Protocol):
         ...
 
     def send_setpoint(self, encoded: Any) -> None: ...
+    def stop_stream(self) -> None:
+        """Called from the watchdog's thread when the loop hung: stop whatever keeps sending
+        setpoints without the loop (thread-safe; nothing to do where nothing re-sends)."""
+        ...
+
     def idle_tick(self) -> None:
         """A period without a setpoint (lockstep: advance the vehicle anyway)."""
         ...

@@ -61,6 +61,7 @@ class PymavlinkPort:
     """A `VehiclePort` (gcs/flight/ports.py) over a `MavlinkLink`."""
 
     backend = "pymavlink"
+    resends_setpoints = False
 
     def __init__(self, link: MavlinkLink, config: FlightConfig, log: FlightLogWriter,
                  is_emulator: bool = False) -> None:  # fmt: skip
@@ -128,6 +129,19 @@ class PymavlinkPort:
 
     def state_age_s(self) -> float:
         return (self.link.now_ns() - self.tel.state_local_ns) / 1e9
+
+    def uplink_delay_s(self) -> float | None:
+        """Half the smallest recent TIMESYNC round trip (gcs/flight/predictor.py: why that
+        suffices on an asymmetric link too). In lockstep a round trip is a whole number of
+        periods, and an answer given at once is read after the next tick: one period is no
+        delay (a delay under half a period each way is not seen)."""
+        ts = self.link.timesync
+        if not ts.valid:
+            return None
+        rtt_ns = ts.rtt_ns
+        if self.cfg.lockstep and rtt_ns <= self.period_ns:
+            return 0.0
+        return rtt_ns / 2e9
 
     def heartbeat_age_s(self) -> float | None:
         if self.cfg.lockstep:
@@ -338,6 +352,9 @@ class PymavlinkPort:
         self.link.send(encoded)
         self._advanced()
 
+    def stop_stream(self) -> None:
+        pass  # single-threaded: nothing is sent while the loop hangs (gcs/flight/watchdog.py)
+
     def idle_tick(self) -> None:
         if self.cfg.lockstep:
             self._send_tick()
@@ -415,9 +432,11 @@ class PymavlinkPort:
 
     def counts(self) -> LinkCounts:
         link = self.link
+        seqs = link.seq_account
         return LinkCounts(link.received, link.sent, link.lost, self.failsafes,
                           self.tel.statustexts, self.deadline_misses,
-                          self.lockstep_waits_missed)  # fmt: skip
+                          self.lockstep_waits_missed, seqs.reordered,
+                          seqs.duplicated)  # fmt: skip
 
     def result_extra(self) -> dict[str, Any]:
         return {"state_source": self.tel.source}

@@ -39,6 +39,7 @@ from gcs.link.commands import (
     CommandResult,
     CommandRetry,
 )
+from gcs.link.sequence import SequenceAccount
 from gcs.link.timesync import TimesyncEstimator
 from gcs.link.transport import Clock, LinkError, SystemClock, Transport
 
@@ -126,9 +127,8 @@ class MavlinkLink:
         self.lost = 0
         self.sent = 0
         self.bad_frames = 0
-        self._last_seq: int | None = None
         self._rx_pending: deque[tuple[Any, int]] = deque()  # (frame, read time): see poll
-        self._missing_seqs: dict[int, None] = {}  # seqs counted lost, oldest first (< 128 back)
+        self.seq_account = SequenceAccount()
 
     # ---------------------------------------------------------------- raw I/O
     def now_ns(self) -> int:
@@ -196,24 +196,9 @@ class MavlinkLink:
         self.received += 1
         if msg.get_srcComponent() != self.target_component and self.target_component:
             return
-        seq = msg.get_seq()
-        last = self._last_seq
-        if last is None:
-            self._last_seq = seq
-            return
-        gap = (seq - last - 1) % 256
-        missing = self._missing_seqs
-        if gap < 128:  # ahead of the newest: the `gap` frames in between are lost (so far)
-            self._last_seq = seq
-            if gap:
-                self.lost += gap
-                for k in range(1, gap + 1):
-                    missing[(last + k) % 256] = None
-            while missing and (seq - next(iter(missing))) % 256 >= 128:
-                del missing[next(iter(missing))]  # too old to tell from the next lap's
-        elif seq in missing:  # behind: a frame reordered (jitter; a marker that jumped the
-            del missing[seq]  # radio's queue), counted lost when its successor came first
-            self.lost -= 1
+        seq_account = self.seq_account  # lost / reordered / duplicated (gcs/link/sequence.py)
+        seq_account.add(msg.get_seq())
+        self.lost = seq_account.lost
 
     def _dispatch(self, msg: Any, t_ns: int) -> None:
         mtype = msg.get_type()

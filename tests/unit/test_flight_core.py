@@ -46,6 +46,7 @@ class ScriptedPort:
     the core's lift-off ramp passes its hover thrust (0.5), and stops on the ground (down 0)."""
 
     backend = "scripted"
+    resends_setpoints = True  # as MAVSDK: the watchdog's thread is armed
 
     def __init__(self, script: Callable[[ScriptedPort], None] | None = None, *,
                  uptime_s: float = 100.0, clock_after_s: float = 0.0,
@@ -62,7 +63,12 @@ class ScriptedPort:
         self.requests: list[str] = []
         self.sent = 0
         self.stale = False
+        self.cut = False  # the link is gone: nothing arrives, the state ages
+        self.received = 0
+        self._state_link_s = 0.0
         self.heartbeat_age: float | None = None
+        self.uplink_delay: float | None = None
+        self.streams_stopped = 0
         self.offset = np.zeros(3)
         self.thrust = 0.0
         self.vel = np.zeros(3)
@@ -79,10 +85,13 @@ class ScriptedPort:
         return round(self.link_s * 1e9)
 
     def state_age_s(self) -> float:
-        return 1.0 if self.stale else 0.0
+        return 1.0 if self.stale else round(self.link_s - self._state_link_s, 6)
 
     def heartbeat_age_s(self) -> float | None:
         return self.heartbeat_age
+
+    def uplink_delay_s(self) -> float | None:
+        return self.uplink_delay
 
     @property
     def link_stalled(self) -> bool:
@@ -137,12 +146,15 @@ class ScriptedPort:
         self.vel = (self.pos - before) / PERIOD_S
         if self.script is not None:
             self.script(self)
-        self._publish()
+        if not self.cut:
+            self.received += 1
+            self._publish()
         return 0.0
 
     def _publish(self) -> None:
         if not self.vehicle_clock_known:
             return
+        self._state_link_s = self.link_s
         self.tel.landed = bool(self.pos[2] > -0.02 and self.thrust <= 0.12)
         self.tel.state = VehicleState(
             self.t_s,
@@ -164,6 +176,9 @@ class ScriptedPort:
 
     def idle_tick(self) -> None:
         pass
+
+    def stop_stream(self) -> None:
+        self.streams_stopped += 1
 
     def after_setpoint(self, tick: int) -> None:
         pass
@@ -197,7 +212,7 @@ class ScriptedPort:
         pass
 
     def counts(self) -> LinkCounts:
-        return LinkCounts(self.sent, self.sent, 0, [], self.tel.statustexts)
+        return LinkCounts(self.received, self.sent, 0, [], self.tel.statustexts)
 
     def result_extra(self) -> dict[str, Any]:
         return {}
@@ -207,6 +222,9 @@ def fly(tmp_path: Any, script: Callable[[ScriptedPort], None] | None = None,
         out: io.StringIO | None = None, port_kw: dict[str, float] | None = None,
         **cfg: Any) -> tuple[Any, ScriptedPort]:  # fmt: skip
     mission = load_mission(DEFAULT_MISSION)
+    # the scripted vehicle's clock is its tick count, not the wall: a slow host must not trip
+    # the loop watchdog (wall clock) here, except where a test asks for it
+    cfg.setdefault("loop_watchdog_s", 60.0)
     config = FlightConfig(mission=mission, rate_hz=1 / PERIOD_S, status=out is not None, **cfg)
     port = ScriptedPort(script, **(port_kw or {}))
     log = FlightLogWriter(tmp_path / "f.mcap")
@@ -264,6 +282,9 @@ def test_a_whole_flight_with_the_status_line(tmp_path: Any) -> None:
          "mode land"),
         (in_track(2.0, lambda p: setattr(p, "heartbeat_age", 5.0)), {}, "telemetry stale",
          "mode land"),
+        (in_track(2.0, lambda p: setattr(p, "cut", True)), {}, "comm lost", "mode land"),
+        (in_track(2.0, lambda p: setattr(p, "uplink_delay", 0.31)), {},
+         "link delay above bound", "mode hold"),
         (in_track(2.0, lambda p: p.core._interrupts.__setattr__("count", 1)), {},  # type: ignore[union-attr]
          "user interrupt", "mode hold"),
         (in_track(2.0, lambda p: setattr(p.tel, "mode", Mode.MANUAL)), {},
@@ -271,7 +292,8 @@ def test_a_whole_flight_with_the_status_line(tmp_path: Any) -> None:
         (in_track(2.0, lambda p: setattr(p.tel, "armed", False)), {},
          "vehicle disarmed itself", None),
     ],
-    ids=["tracking", "geofence", "stale", "heartbeat", "ctrl-c", "pilot", "disarmed"],
+    ids=["tracking", "geofence", "stale", "heartbeat", "cut", "delay", "ctrl-c", "pilot",
+         "disarmed"],
 )  # fmt: skip
 def test_every_abort_of_the_core(tmp_path: Any, script: Any, cfg: dict[str, Any],
                                  reason: str, asked: str | None) -> None:  # fmt: skip
@@ -284,6 +306,89 @@ def test_every_abort_of_the_core(tmp_path: Any, script: Any, cfg: dict[str, Any]
     else:
         assert last == asked
     assert result.phases[-1]["phase"] == "aborted"
+
+
+def test_a_lost_link_is_declared_comm_lost_and_offboard_is_never_asked_again(tmp_path: Any) -> None:
+    """Issue 14: silence is comm lost (not "telemetry stale"), said with the promise not to
+    re-engage, and kept: the link coming back changes nothing."""
+
+    def cut_then_back(port: ScriptedPort) -> None:
+        core = port.core
+        assert core is not None
+        if core.sup.tracking and core.ref.elapsed_s(port.t_s) >= 2.0:
+            port.cut = True
+        elif core.sup.terminal:
+            port.cut = False
+
+    result, port = fly(tmp_path, cut_then_back)
+    assert result.abort_reason == "comm lost" and result.exit_code == 1
+    assert "nothing from the vehicle for 0.5" in result.abort_detail, result.abort_detail
+    assert "will not re-engage offboard" in result.abort_detail
+    assert port.requests.count("mode offboard") == 1 and port.requests[-1] == "mode land"
+
+
+def test_the_delay_bound_is_held_for_half_a_second_and_says_the_delay(tmp_path: Any) -> None:
+    """A round trip (twice the uplink estimate) above --max-delay for 0.5 s of vehicle time:
+    the core holds, naming the measured delay; a spike shorter than that, or a delay within
+    the bound, flies on."""
+    spikes: list[float] = []
+
+    def spike(port: ScriptedPort) -> None:  # 0.4 s above the bound, every 2 s
+        core = port.core
+        assert core is not None
+        t = core.ref.elapsed_s(port.t_s) % 2.0 if core.sup.tracking else 1.0
+        port.uplink_delay = 0.25 if t < 0.4 else 0.145
+        spikes.append(core.loop_delay_s)
+
+    result, _ = fly(tmp_path, spike)
+    assert result.completed, (result.abort_reason, result.abort_detail)
+    assert max(spikes) == pytest.approx(0.25) and 0.145 in spikes  # (0 before the first step)
+    result, port = fly(tmp_path, in_track(1.0, lambda p: setattr(p, "uplink_delay", 0.2)),
+                       max_loop_delay_s=0.35)  # fmt: skip
+    assert result.abort_reason == "link delay above bound", result
+    said = "measured round trip 400 ms (TIMESYNC; the newest state 0 ms old) above the bound 350"
+    assert said in result.abort_detail, result.abort_detail
+    assert port.requests[-1] == "mode hold"
+    # held for DELAY_BOUND_HOLD_S of vehicle time: the abort came 0.5 s after the delay rose
+    track = next(p for p in result.phases if p["phase"] == "track")
+    aborted = result.phases[-1]
+    assert aborted["t_vehicle_s"] - track["t_vehicle_s"] == pytest.approx(1.5, abs=0.03)
+
+
+def test_a_hung_control_loop_stops_the_stream_and_nothing_stale_is_sent(tmp_path: Any) -> None:
+    """Issue 14: the control thread blocks inside the law for 0.8 s (wall) mid-track; the
+    watchdog (0.3 s) stops the port's stream from its own thread while the loop is stuck, and
+    the setpoint the law computed before the hang is never sent: the core aborts and holds."""
+    import time
+
+    hung: dict[str, Any] = {}
+
+    def hang_once(port: ScriptedPort) -> None:
+        core = port.core
+        assert core is not None
+        if "sent" in hung or core.ref.elapsed_s(port.t_s) < 2.0:
+            return
+        law = core.law
+
+        class SlowLaw:  # the law, with one step that blocks
+            def __getattr__(self, name: str) -> Any:
+                return getattr(law, name)
+
+            def step(self, *args: Any) -> Any:
+                hung["sent"] = port.sent
+                time.sleep(0.8)  # the control thread only: the watchdog thread runs on
+                hung["stopped_during_hang"] = port.streams_stopped
+                core.law = law
+                return law.step(*args)
+
+        core.law = SlowLaw()  # type: ignore[assignment]
+
+    result, port = fly(tmp_path, in_track(0.0, hang_once), loop_watchdog_s=0.3)
+    assert result.abort_reason == "control loop hung", result
+    assert "no control step for 0.3" in result.abort_detail
+    assert hung["stopped_during_hang"] == 1  # stopped while the loop was still stuck
+    assert port.sent == hung["sent"]  # nothing sent after the hang began
+    assert port.requests[-1] == "mode hold"
 
 
 @pytest.mark.parametrize("uptime_s", [300.0, 7200.0])
