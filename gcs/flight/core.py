@@ -46,6 +46,8 @@ from gcs.flight.control import ControlMixin
 from gcs.flight.health import LinkHealthMixin
 from gcs.flight.ports import CommandStatus, VehiclePort
 from gcs.flight.preflight import (
+    ARMING_PREFIX,
+    WAITING_PREFIX,
     PreflightMixin,
     apply_param_changes,
     position_missing,
@@ -442,8 +444,9 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
         alt = self.cfg.takeoff_altitude_m
         if not missing and alt > 0.0:
             missing = port.missing_for_takeoff(alt)
+        waiting_for = WAITING_PREFIX
         if not missing:
-            missing = self._arming_mode_missing()
+            missing, waiting_for = self._arming_mode_missing(), ARMING_PREFIX
         if not missing:
             self.wait_note = ""
             self._choose_offboard_mode(view.gps_present)
@@ -451,7 +454,7 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
             if not self.sup.terminal:
                 self.feed(PreflightPassed())
             return
-        note = waiting_text(missing, waited_s)
+        note = waiting_text(missing, waited_s, waiting_for)
         self.wait_note = note
         last_missing, last_s = self._last_note
         if missing != last_missing or waited_s - last_s >= PREFLIGHT_NOTE_EVERY_S:
@@ -460,8 +463,8 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
             self.event("info", note + vehicle)
         limit = self.cfg.preflight_timeout_s
         if waited_s > limit or self._wall_in_phase_s() > limit:
-            self.feed(Abort(AbortReason.NOT_READY,
-                            f"no position estimate after {limit:g} s: {missing}"))  # fmt: skip
+            what = "no position estimate" if waiting_for is WAITING_PREFIX else "not ready to arm"
+            self.feed(Abort(AbortReason.NOT_READY, f"{what} after {limit:g} s: {missing}"))
 
     def _choose_offboard_mode(self, gps_present: bool | None) -> None:
         """A vehicle without GPS flies the autopilot's no-GPS offboard mode (ArduCopter

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from gcs.flight.ports import VehiclePort
 
 WAITING_PREFIX = "waiting for the position estimate"
+ARMING_PREFIX = "waiting to arm"  # the estimate is there; the vehicle is not ready to arm yet
 # PX4 modes a vehicle cannot arm in from a GCS (`HealthAndArmingChecks/checks/modeCheck.cpp`:
 # RTL and LAND "not suitable for arming"; `offboardCheck.cpp`: OFFBOARD without a setpoint
 # stream). A previous flight leaves the vehicle in OFFBOARD (or LAND after an abort).
@@ -62,9 +63,10 @@ def position_missing(view: EstimatorView, needs_global: bool, origin_sent: bool)
     return " / ".join(parts)
 
 
-def waiting_text(missing: str, waited_s: float) -> str:
-    """The status line's and the log events' text while the preflight waits."""
-    return f"{WAITING_PREFIX}: {missing}, {waited_s:.0f} s"
+def waiting_text(missing: str, waited_s: float, waiting_for: str = WAITING_PREFIX) -> str:
+    """The status line's and the log events' text while the preflight waits for `waiting_for`
+    (the position estimate, or, once it is there, the vehicle's readiness to arm)."""
+    return f"{waiting_for}: {missing}, {waited_s:.0f} s"
 
 
 def apply_param_changes(
@@ -130,12 +132,13 @@ class PreflightMixin:
         tel = self.port.tel
         if self.kind is not AutopilotKind.PX4 or tel.mode not in PX4_NO_ARM_MODES:
             return ""
+        mode_name = tel.mode_name  # before the request (a port may apply it at once)
         now = self.port.link_now_ns()
         last = self._hold_sent_link_ns
         if last is None or now - last >= MODE_RESEND_S * 1e9:
             self._hold_sent_link_ns = now
             self.port.request_mode(Mode.HOLD)
             if last is None:
-                self.event("info", f"the vehicle is in {tel.mode_name}, where PX4 does not arm: "
+                self.event("info", f"the vehicle is in {mode_name}, where PX4 does not arm: "
                                    "requesting HOLD")  # fmt: skip
-        return f"switching from {tel.mode_name} to HOLD to arm"
+        return f"switching from {mode_name} to HOLD"

@@ -271,6 +271,26 @@ def test_a_whole_flight_with_the_status_line(tmp_path: Any) -> None:
     assert read_log(tmp_path / "f.mcap").complete
 
 
+def test_a_vehicle_left_in_offboard_is_switched_to_hold_and_the_wait_says_so(
+    tmp_path: Any,
+) -> None:
+    """PX4 does not arm in OFFBOARD (a previous flight leaves it there): the core asks for HOLD
+    and says it is waiting to arm, not for the position estimate, which is already there."""
+
+    def left_in_offboard(port: ScriptedPort) -> None:
+        core = port.core
+        assert core is not None
+        if core.sup.phase is Phase.PREFLIGHT and "mode hold" not in port.requests:
+            port.tel.mode, port.tel.mode_name = Mode.OFFBOARD, "OFFBOARD"
+
+    result, port = fly(tmp_path, left_in_offboard)
+    assert result.completed, result
+    assert port.requests.index("mode hold") < port.requests.index("arm")
+    events = [d["message"] for _, d in read_log(tmp_path / "f.mcap").iter_json("/events")]
+    assert any(e.startswith("waiting to arm: switching from OFFBOARD to HOLD") for e in events)
+    assert not any(e.startswith("waiting for the position estimate") for e in events), events
+
+
 @pytest.mark.parametrize(
     ("script", "cfg", "reason", "asked"),
     [
