@@ -6,7 +6,7 @@ each packet on the vehicle clock (`ImpairmentConfig.delay_ns`, sitl_plant/link_i
 and the lockstep pacing reads each tick's answer however late the link makes it. A constant
 delay keeps the packets in order, so a flight is deterministic; jitter (which reorders them
 and makes the reading order depend on the host) is the real-time rows'
-(tests/slow/test_fault_matrix_delay.py).
+(tests/slow/test_fault_matrix_delay_long.py).
 
 Paper mission, smc2, hardened PX4 emulator. Before the predictor 50 ms each way cost 21.9 cm
 RMS (true position against the reference; 0.18 cm without delay); the issue's target is 1 cm.
