@@ -1,4 +1,5 @@
-"""Shared test helpers: a free loopback UDP port and the lockstep `Flight` harness.
+"""Shared test helpers: a free loopback UDP port, the lockstep `Flight` harness and its
+`flights` fixture (the Flights a test makes, stopped after it).
 
 Test modules must not import each other; what several of them need lives here. `Flight` is a
 class, not a fixture (tests build it with per-test emulator options), so modules that use it
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import json
 import socket
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -73,3 +75,12 @@ class Flight:
 
     def stop(self) -> None:
         self.emulator.stop()
+
+
+@pytest.fixture
+def flights() -> Iterator[list[Flight]]:
+    """The `Flight`s a test makes (append them); each is stopped after the test."""
+    made: list[Flight] = []
+    yield made
+    for f in made:
+        f.stop()

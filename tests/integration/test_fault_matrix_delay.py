@@ -14,7 +14,6 @@ RMS (true position against the reference; 0.18 cm without delay); the issue's ta
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -26,14 +25,6 @@ from sitl_plant.link_impairment import ImpairmentConfig
 pytestmark = pytest.mark.integration
 
 TARGET_RMS_M = 0.01  # issue 14: 50 ms costs <= 1 cm RMS once compensated
-
-
-@pytest.fixture
-def flights() -> Iterator[list[Flight]]:
-    made: list[Flight] = []
-    yield made
-    for f in made:
-        f.stop()
 
 
 def delayed(flights: list[Flight], up_ms: float, down_ms: float) -> Flight:

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from mission_toml import bezier_mission_toml
 
 from gcs.cli import main
 from gcs.flight.control import ControlMixin
@@ -36,31 +37,8 @@ AFTER_TRACK_S = 1.0  # vehicle s of tracking before the hang
 # the watchdog's timeout and poll, plus MAVSDK's mode command reaching the emulator and its
 # re-send stopping (a few of its 50 ms periods)
 WATCHDOG_BOUND_S = WATCHDOG_WALL_S * (1 + POLL_FRACTION) + 0.3
-HOP = """
-[mission]
-name = "hop"
-vehicle = "ardrone"
-origin = "takeoff"
-takeoff_altitude_m = 0.0
-yaw_policy = "fixed"
-yaw_deg = 0.0
-
-[trajectory]
-type = "bezier"
-duration_s = 4.0
-order = 8
-free_points_ned_m = [[0.2, -0.3, -1.0], [0.4, -0.6, -1.0], [0.6, -0.9, -1.0]]
-
-[trajectory.start]
-pos_ned_m = [0.0, 0.0, 0.0]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-
-[trajectory.end]
-pos_ned_m = [0.8, -1.2, 0.0]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-"""
+HOP = bezier_mission_toml("hop", 4.0, [[0.2, -0.3, -1.0], [0.4, -0.6, -1.0], [0.6, -0.9, -1.0]],
+                          [0.8, -1.2, 0.0])  # fmt: skip
 
 
 @pytest.fixture

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import signal
 import socket
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,14 +18,6 @@ from gcs.flightlog import read_log
 from sitl_plant.link_impairment import ImpairmentConfig
 
 pytestmark = pytest.mark.integration
-
-
-@pytest.fixture
-def flights() -> Iterator[list[Flight]]:
-    made: list[Flight] = []
-    yield made
-    for f in made:
-        f.stop()
 
 
 def at_vehicle_time(f: Flight, t_s: float, action: Callable[[], None]) -> None:

@@ -5,7 +5,6 @@ Each flight is the 10 s paper mission at 100 Hz; in lockstep it takes a few seco
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -21,14 +20,6 @@ pytestmark = pytest.mark.integration
 ROUGH = {"perturb_mass_pct": 20.0, "perturb_inertia_pct": 20.0, "noise": True}
 DELAY = ImpairmentConfig(delay_ns=10_000_000)
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
-
-
-@pytest.fixture
-def flights() -> Iterator[list[Flight]]:
-    made: list[Flight] = []
-    yield made
-    for f in made:
-        f.stop()
 
 
 def start(flights: list[Flight], **kw: Any) -> Flight:

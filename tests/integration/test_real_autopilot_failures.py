@@ -12,7 +12,6 @@ ArduCopter spool-up / land detector / angle boost, PX4 land detector and ground 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -28,14 +27,6 @@ pytestmark = pytest.mark.integration
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 PAPER = str(MISSIONS / "paper.toml")
 FIGURE8 = str(MISSIONS / "figure8.toml")
-
-
-@pytest.fixture
-def flights() -> Iterator[list[Flight]]:
-    made: list[Flight] = []
-    yield made
-    for f in made:
-        f.stop()
 
 
 def start(flights: list[Flight], **kw: Any) -> Flight:

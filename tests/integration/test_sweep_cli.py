@@ -11,11 +11,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from mission_toml import SWEEP_HOP_TOML
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(900)]
 
-HOP = (Path(__file__).resolve().parents[1] / "unit" / "test_sweep_batched.py").read_text()
-HOP = HOP.split('HOP = """', 1)[1].split('"""', 1)[0]
+HOP = SWEEP_HOP_TOML
 
 
 def gcs(*args: str) -> subprocess.CompletedProcess[str]:

@@ -7,10 +7,10 @@ from __future__ import annotations
 import os
 import signal
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
+from mission_toml import SWEEP_HOP_TOML
 
 from gcs.sweep.executors import Chunk, make_chunks, run_dask, run_inline
 from gcs.sweep.scenario import CampaignConfig
@@ -19,8 +19,7 @@ from gcs.sweep.space import parse_space, sample_space
 distributed = pytest.importorskip("distributed")
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(900)]
 
-HOP = (Path(__file__).resolve().parents[1] / "unit" / "test_sweep_batched.py").read_text()
-HOP = HOP.split('HOP = """', 1)[1].split('"""', 1)[0]
+HOP = SWEEP_HOP_TOML
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from mission_toml import SWEEP_HOP_TOML
 
 from gcs.sweep.executors import Chunk, run_chunk
 from gcs.sweep.results import read_csv
@@ -21,8 +22,7 @@ from gcs.sweep.space import parse_space, sample_space
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(300)]
 
-HOP = (Path(__file__).resolve().parents[1] / "unit" / "test_sweep_batched.py").read_text()
-HOP = HOP.split('HOP = """', 1)[1].split('"""', 1)[0]
+HOP = SWEEP_HOP_TOML
 VARY = "mass=-30%..+30%,noise=on"
 STOP_BOUND_S = 10.0
 """Wall seconds from the signal to the exit of the command and of its workers. Observed:

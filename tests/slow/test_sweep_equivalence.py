@@ -19,6 +19,7 @@ import math
 from pathlib import Path
 
 import pytest
+from mission_toml import bezier_mission_toml
 
 from gcs.mission import DEFAULT_MISSION
 from gcs.sweep.executors import Chunk, run_chunk
@@ -37,31 +38,9 @@ EVERYTHING = (
 # the hop's flights tilt 2.5 deg and more: a 1-2 deg limit makes validation rebuild setpoints
 CLAMPING = EVERYTHING + ",gains.validation.max_tilt_deg=1..2"
 PAPER_PLANT = "mass=-30%..+30%,inertia=-30%..+30%,noise=on,delay_ms=0..40"
-HOP_AND_LAND = """
-[mission]
-name = "hop-and-land"
-vehicle = "ardrone"
-origin = "takeoff"
-takeoff_altitude_m = 0.0
-yaw_policy = "fixed"
-yaw_deg = 20.0
-
-[trajectory]
-type = "bezier"
-duration_s = 2.0
-order = 8
-free_points_ned_m = [[0.2, -0.1, -0.9], [0.4, -0.3, -0.9], [0.6, -0.4, -0.9]]
-
-[trajectory.start]
-pos_ned_m = [0.0, 0.0, 0.0]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-
-[trajectory.end]
-pos_ned_m = [0.8, -0.5, 0.0]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-"""
+HOP_AND_LAND = bezier_mission_toml("hop-and-land", 2.0,
+                                   [[0.2, -0.1, -0.9], [0.4, -0.3, -0.9], [0.6, -0.4, -0.9]],
+                                   [0.8, -0.5, 0.0], yaw_deg=20.0)  # fmt: skip
 
 
 @pytest.fixture(scope="module")

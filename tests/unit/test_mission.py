@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mission_toml import bezier_mission_toml
 
 from gcs.errors import UserError
 from gcs.mission import BUNDLED_MISSIONS_DIR, DEFAULT_MISSION, load_mission
@@ -41,31 +42,8 @@ t_s = 4.0
 yaw_deg = 180.0
 """
 
-BEZIER = """\
-[mission]
-name = "bz"
-vehicle = "ardrone"
-origin = "takeoff"
-takeoff_altitude_m = 0.0
-yaw_policy = "fixed"
-yaw_deg = 0.0
-
-[trajectory]
-type = "bezier"
-duration_s = 10.0
-order = 8
-free_points_ned_m = [[0.5, -2.0, -1.4], [1.0, -4.0, -1.4], [1.5, -6.0, -1.4]]
-
-[trajectory.start]
-pos_ned_m = [0.0, 0.0, 0.0]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-
-[trajectory.end]
-pos_ned_m = [2.0, -8.0, 0.0]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-"""
+BEZIER = bezier_mission_toml("bz", 10.0, [[0.5, -2.0, -1.4], [1.0, -4.0, -1.4], [1.5, -6.0, -1.4]],
+                             [2.0, -8.0, 0.0])  # fmt: skip
 
 
 def test_paper_mission_reproduces_section_v() -> None:

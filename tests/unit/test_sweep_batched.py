@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mission_toml import SWEEP_HOP_TOML
 
 from gcs.sim import run_closed_loop
 from gcs.sweep.engine import fly_batch
@@ -24,31 +25,7 @@ from gcs.sweep.single import fly_single, make_simulator, single_metrics
 from gcs.sweep.space import parse_space, sample_space
 from sitl_plant import batch_contact
 
-HOP = """
-[mission]
-name = "hop"
-vehicle = "ardrone"
-origin = "takeoff"
-takeoff_altitude_m = 0.0
-yaw_policy = "fixed"
-yaw_deg = 20.0
-
-[trajectory]
-type = "bezier"
-duration_s = 2.0
-order = 8
-free_points_ned_m = [[0.1, -0.1, -0.7], [0.2, -0.2, -0.7], [0.3, -0.3, -0.7]]
-
-[trajectory.start]
-pos_ned_m = [0.0, 0.0, 0.0]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-
-[trajectory.end]
-pos_ned_m = [0.4, -0.4, -0.3]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-"""
+HOP = SWEEP_HOP_TOML
 TOLERANCE_M = 1e-9
 EVERYTHING = (
     "mass=-30%..+30%,inertia=-30%..+30%,noise=on,wind=0..6,gust=0..1.5,"

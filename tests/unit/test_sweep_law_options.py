@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 
 import pytest
+from mission_toml import bezier_mission_toml
 
 from gcs.laws import make_law
 from gcs.mission import load_mission
@@ -19,31 +20,8 @@ from gcs.sweep.scenario import CampaignConfig
 from gcs.sweep.space import parse_space, sample_space
 
 ROOT = Path(__file__).resolve().parents[2]
-HOP = """
-[mission]
-name = "hop"
-vehicle = "ardrone"
-origin = "takeoff"
-takeoff_altitude_m = 0.0
-yaw_policy = "fixed"
-yaw_deg = 0.0
-
-[trajectory]
-type = "bezier"
-duration_s = 1.5
-order = 8
-free_points_ned_m = [[0.2, 0.0, -0.7], [0.4, 0.0, -0.7], [0.6, 0.0, -0.7]]
-
-[trajectory.start]
-pos_ned_m = [0.0, 0.0, 0.0]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-
-[trajectory.end]
-pos_ned_m = [0.8, 0.0, -0.4]
-vel_ned_m_s = [0.0, 0.0, 0.0]
-acc_ned_m_s2 = [0.0, 0.0, 0.0]
-"""
+HOP = bezier_mission_toml("hop", 1.5, [[0.2, 0.0, -0.7], [0.4, 0.0, -0.7], [0.6, 0.0, -0.7]],
+                          [0.8, 0.0, -0.4])  # fmt: skip
 
 
 def _rows(tmp_path: Path, law: str, gains: str, vary: str) -> tuple[list[dict], list[dict]]:
