@@ -838,7 +838,7 @@ class Emulator:
             packet = pack(msg)
             # lockstep: the end-of-tick marker jumps the radio's queue, its bytes charged
             # (sitl_plant/link_impairment.py)
-            marker = lockstep and int.from_bytes(packet[7:10], "little") == MSG_ID_SYSTEM_TIME
+            marker = lockstep and msg.id == MSG_ID_SYSTEM_TIME
             if signing:
                 packet = self.signing.sign(packet, _crc_extra(packet))
             self.downlink.submit(packet, self.t_ns, len(packet), express=marker)

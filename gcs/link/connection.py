@@ -124,7 +124,6 @@ class MavlinkLink:
         self.last_heartbeat: Any = None
         self.last_heartbeat_ns = 0
         self.received = 0
-        self.lost = 0
         self.sent = 0
         self.bad_frames = 0
         self._rx_pending: deque[tuple[Any, int]] = deque()  # (frame, read time): see poll
@@ -196,9 +195,13 @@ class MavlinkLink:
         self.received += 1
         if msg.get_srcComponent() != self.target_component and self.target_component:
             return
-        seq_account = self.seq_account  # lost / reordered / duplicated (gcs/link/sequence.py)
-        seq_account.add(msg.get_seq())
-        self.lost = seq_account.lost
+        self.seq_account.add(msg.get_seq())  # lost / reordered / duplicated (gcs/link/sequence.py)
+
+    @property
+    def lost(self) -> int:
+        """Frames of the vehicle's component missing from its sequence so far (a reordered one
+        that arrived late is not lost)."""
+        return self.seq_account.lost
 
     def _dispatch(self, msg: Any, t_ns: int) -> None:
         mtype = msg.get_type()
