@@ -191,6 +191,13 @@ def limit_tilt(q_ned_frd: FloatArray, max_tilt_rad: float) -> FloatArray:
     return q_ned_frd if out == (w, x, y, z) else np.array(out)
 
 
+def _finite_intent(intent: ThrustIntent) -> bool:
+    """Every number of `intent` is finite (the rebuild divides by and scales with them)."""
+    tx, ty, tz = intent.thrust_vec_ned_n
+    fin = math.isfinite
+    return fin(tx) and fin(ty) and fin(tz) and fin(intent.yaw_rad) and fin(intent.yaw_rate_rad_s)
+
+
 def validate_attitude_f(
     q: Sequence[float],
     omega: Sequence[float],
@@ -236,6 +243,11 @@ def validate_attitude_f(
             limit = math.degrees(limits.max_tilt_rad)
             reasons.append(f"tilt {math.degrees(tilt):.1f} deg > limit {limit:.1f} deg")
         _clamp_thrust(thrust_n, limits, reasons)  # the reason only: the bound is below
+        if intent is not None and not _finite_intent(intent):
+            # a law whose own thrust vector overflowed (huge gains or state): its setpoint is
+            # finite and normalised by now, so rebuild from what that setpoint implies
+            reasons.append("the law's thrust vector is not finite: rebuilt from its setpoint")
+            intent = None
         if intent is None:
             intent = intent_of_attitude_f((w, x, y, z), thrust_n, (p, r, yr))
         (w, x, y, z), (p, r, yr), thrust_n = bounded_attitude_f(intent, limits, measured_q_ned_frd)

@@ -25,7 +25,7 @@ import math
 import hypothesis.strategies as st
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from invalid_setpoints import (
     CORE,
     DIAG,
@@ -66,6 +66,11 @@ def test_no_invalid_torque_setpoint_reaches_the_wire(seed: int) -> None:
 @settings(max_examples=500, deadline=None, derandomize=True, database=None)
 @given(st.lists(st.one_of(st.floats(-1e150, 1e150), st.sampled_from(NON_FINITE)), min_size=8,
                 max_size=8))  # fmt: skip
+# found by this test in CI: a finite setpoint whose law's thrust vector overflowed to inf (the
+# rebuild made the thrust NaN and the codec refused it: an abort instead of the clamp)
+@example(
+    [0.0, 0.0, 2.9129930752777375e85, 2.9129930752777375e85, 0.0, 0.0, 0.0, 1.0592699686781913e137]
+)
 def test_hypothesis_floats_anywhere_are_made_safe(vec: list[float]) -> None:
     q, omega, thrust = vec[:4], vec[4:7], vec[7]
     step = finish_attitude(
