@@ -16,7 +16,9 @@ History of the reference (`python tests/unit/test_law_golden.py --write`):
   the `within_bounds` digests are those of the code before that change, checked then;
 - re-recorded when the rebuilt thrust was clamped to the minimum as well as the maximum (a
   rounding bit below min_thrust_n, found by the invalid-setpoint property test): only
-  smc2_tanh's all-steps digest moved, every `within_bounds` digest is unchanged.
+  smc2_tanh's all-steps digest moved, every `within_bounds` digest is unchanged;
+- smc2's anti-chattering scenarios added (recorded on main 583c463, before the smc2 step's
+  speed work of issue 18), the other digests unchanged.
 The scenarios fly the gains of tests/data/gains_e7561b0.toml (the defaults until the
 equal-bandwidth rule), so a change of the bundled defaults does not move them.
 Pure-Python float arithmetic is IEEE and the same everywhere, but sin/cos/atan2/asin come from
@@ -48,6 +50,7 @@ STEPS = 400
 
 GAINS = Path(__file__).resolve().parents[1] / "data" / "gains_e7561b0.toml"
 NONE: dict[str, Any] = {}
+SMC2_FILTER = {"smc2.xy.surface_filter_hz": 8.0, "smc2.z.surface_filter_hz": 3.0}
 SCENARIOS: dict[str, tuple[str, dict[str, Any] | None, dict[str, Any]]] = {
     "smc2": ("smc2", None, NONE),
     "smc2_no_integral": (
@@ -56,6 +59,11 @@ SCENARIOS: dict[str, tuple[str, dict[str, Any] | None, dict[str, Any]]] = {
         NONE,
     ),
     "smc2_tanh": ("smc2", {"smc2.switching": "tanh"}, NONE),
+    # the anti-chattering options (issue 17) and the bundled defaults' gravity term
+    "smc2_filter_refgravity": ("smc2", None, {**SMC2_FILTER, "smc2.gravity_term": "reference"}),
+    "smc2_adaptive": ("smc2", None, {**SMC2_FILTER, "smc2.boundary": "adaptive"}),
+    "smc2_adaptive_tanh": ("smc2", None, {"smc2.boundary": "adaptive", "smc2.switching": "tanh"}),
+    "smc2_super_twisting": ("smc2", None, {"smc2.switching": "super_twisting"}),
     "smc4": ("smc4", None, NONE),
     "smc4_sgn": ("smc4", {"smc4.switching": "sgn"}, NONE),
     # gains/observer.toml's one key
