@@ -65,6 +65,8 @@ POSE: Schema = {
     "required": ["position", "orientation"],
 }
 
+# Foxglove's published schemas as data: their dict layout repeats on purpose (one schema per message
+# type; tests/integration/test_flight_log_roundtrip.py validates every logged message).
 FRAME_TRANSFORM_SCHEMA: Schema = {
     "title": "foxglove.FrameTransform",
     "type": "object",

@@ -148,6 +148,18 @@ GCS_FOCUS = (
 )
 
 
+def feed_chunks(factory: FrameFactory, data: bytes, feed: Callable[[bytes], object]) -> int:
+    """One fuzz input cut into the factory's reads (`FrameFactory.chunk`), each given to
+    `feed` in order; the number of frames started in them."""
+    ch = Choices(data)
+    frames = 0
+    while not ch.exhausted:
+        chunk, n = factory.chunk(ch)
+        feed(chunk)
+        frames += n
+    return frames
+
+
 class GcsLinkTarget:
     """Hostile vehicle-side traffic into the ground station (the vehicle is sysid 1, compid 1).
 
@@ -169,12 +181,7 @@ class GcsLinkTarget:
         self.frames = 0
 
     def one_input(self, data: bytes) -> int:
-        ch = Choices(data)
-        frames = 0
-        while not ch.exhausted:
-            chunk, n = self.factory.chunk(ch)
-            self.side.feed(chunk)
-            frames += n
+        frames = feed_chunks(self.factory, data, self.side.feed)
         self.side.housekeeping()
         self.profile.genuine_clock_us += 20_000
         self.frames += frames
@@ -323,12 +330,7 @@ class EmulatorTarget:
         emu.personality.handle = guarded_handle  # type: ignore[method-assign]
 
     def one_input(self, data: bytes) -> int:
-        ch = Choices(data)
-        frames = 0
-        while not ch.exhausted:
-            chunk, n = self.factory.chunk(ch)
-            self.emu._receive_chunk(chunk)
-            frames += n
+        frames = feed_chunks(self.factory, data, self.emu._receive_chunk)
         if self.emu.signing.active:
             # a hostile SETUP_SIGNING set a key, as PX4 and ArduPilot let anyone do on a vehicle
             # without one (sitl_plant/link_signing.py); the genuine sender here does not sign

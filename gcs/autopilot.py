@@ -174,6 +174,7 @@ class AutopilotFacts:
 class Px4Facts(AutopilotFacts):
     """PX4: custom_mode = main << 16 | sub << 24; OFFBOARD needs > 1 s of setpoints first."""
 
+    # the same facts as ArduPilotFacts, laid out alike on purpose (tests/unit/test_autopilot.py)
     kind = AutopilotKind.PX4
     params = ("MPC_THR_HOVER", "THR_MDL_FAC", "COM_OF_LOSS_T", "COM_OBL_RC_ACT", "MIS_TAKEOFF_ALT")
     hover_param = "MPC_THR_HOVER"
@@ -244,6 +245,7 @@ class ArduPilotFacts(AutopilotFacts):
     """ArduPilot Copter: custom_mode is the mode number; SET_ATTITUDE_TARGET works in GUIDED
     and GUIDED_NOGPS; thrust is a climb rate unless GUID_OPTIONS bit 3 (8) is set."""
 
+    # the same facts as Px4Facts, laid out alike on purpose (tests/unit/test_autopilot.py)
     kind = AutopilotKind.ARDUPILOT
     params = ("MOT_THST_HOVER", "GUID_OPTIONS", "GUID_TIMEOUT", "FS_GCS_ENABLE", "ATC_ANGLE_BOOST")
     hover_param = "MOT_THST_HOVER"

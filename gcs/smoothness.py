@@ -22,7 +22,7 @@ Pure: arrays in, numbers out; no clock, no I/O.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,11 +41,7 @@ class Smoothness:
     high_freq_share: float
 
     def as_dict(self) -> dict[str, float]:
-        return {
-            "thrust_tv_per_s": self.thrust_tv_per_s,
-            "attitude_tv_rad_per_s": self.attitude_tv_rad_per_s,
-            "high_freq_share": self.high_freq_share,
-        }
+        return asdict(self)  # every field, in order
 
 
 NOT_MEASURED = Smoothness(math.nan, math.nan, math.nan)

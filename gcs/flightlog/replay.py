@@ -17,7 +17,7 @@ import binascii
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from gcs.errors import UserError
@@ -50,12 +50,7 @@ class ReemitResult:
     max_late_ms: float
 
     def to_json(self) -> dict[str, Any]:
-        return {
-            "frames": self.frames,
-            "log_span_s": self.log_span_s,
-            "wall_s": self.wall_s,
-            "max_late_ms": self.max_late_ms,
-        }
+        return asdict(self)  # every field, in order
 
 
 def is_vehicle_side_log(log: LogReadResult) -> bool:

@@ -108,41 +108,49 @@ def controller_step_schema() -> Schema:
 
 
 _NUM3: Schema = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
-GROUND_STEP_SCHEMA: Schema = {
-    "title": "flatsmc.GroundStep",
-    "description": "A setpoint the flight core sent itself next to the ground (lift-off ramp, "
-    "touchdown spool-down, idle): level on the reference heading (SI, NED, vehicle time).",
-    "type": "object",
-    "properties": {
-        "t_vehicle_s": {"type": "number"},
-        "phase": {"type": "string"},
+_NUMBER: Schema = {"type": "number"}
+
+
+def _phase_record(title: str, description: str, fields: Schema, also_required: list[str]) -> Schema:
+    """A flatsmc record of a flight phase on the vehicle clock: `t_vehicle_s` and `phase`
+    (both required) first, then `fields` (the ground-step and truth channels)."""
+    return {
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": {"t_vehicle_s": _NUMBER, "phase": {"type": "string"}, **fields},
+        "required": ["t_vehicle_s", "phase", *also_required],
+    }
+
+
+GROUND_STEP_SCHEMA = _phase_record(
+    "flatsmc.GroundStep",
+    "A setpoint the flight core sent itself next to the ground (lift-off ramp, touchdown "
+    "spool-down, idle): level on the reference heading (SI, NED, vehicle time).",
+    {
         "stage": {"type": "string"},
-        "thrust_norm": {"type": "number"},
-        "yaw_rad": {"type": "number"},
+        "thrust_norm": _NUMBER,
+        "yaw_rad": _NUMBER,
         "pos_ned_m": _NUM3,
         "vel_ned_m_s": _NUM3,
         "landed": {"type": ["boolean", "null"]},
     },
-    "required": ["t_vehicle_s", "phase", "thrust_norm", "yaw_rad"],
-}
-TRUTH_SCHEMA: Schema = {
-    "title": "flatsmc.TruthState",
-    "description": "The emulator's true state (DEBUG_FLOAT_ARRAY SIM_TRUTH) and the reference "
-    "position at its time, logged while tracking (SI, NED, vehicle time).",
-    "type": "object",
-    "properties": {
-        "t_vehicle_s": {"type": "number"},
-        "phase": {"type": "string"},
+    ["thrust_norm", "yaw_rad"],
+)
+TRUTH_SCHEMA = _phase_record(
+    "flatsmc.TruthState",
+    "The emulator's true state (DEBUG_FLOAT_ARRAY SIM_TRUTH) and the reference position at its "
+    "time, logged while tracking (SI, NED, vehicle time).",
+    {
         "pos_ned_m": _NUM3,
         "vel_ned_m_s": _NUM3,
-        "q_ned_frd": {"type": "array", "items": {"type": "number"}},
+        "q_ned_frd": {"type": "array", "items": _NUMBER},
         "omega_frd_rad_s": _NUM3,
         "ref_pos_ned_m": _NUM3,
-        "pos_err_m": {"type": "number"},
+        "pos_err_m": _NUMBER,
     },
-    "required": ["t_vehicle_s", "phase", "pos_ned_m", "ref_pos_ned_m", "pos_err_m"],
-}
-
+    ["pos_ned_m", "ref_pos_ned_m", "pos_err_m"],
+)
 PHASE_SCHEMA: Schema = {
     "title": "flatsmc.Phase",
     "type": "object",
@@ -203,6 +211,8 @@ _ENTITY: Schema = {
     },
     "required": ["timestamp", "frame_id", "id", "lifetime", "frame_locked"],
 }
+# Foxglove's published schemas as data: their dict layout repeats on purpose (one schema per message
+# type; tests/integration/test_flight_log_roundtrip.py validates every logged message).
 SCENE_UPDATE_SCHEMA: Schema = {
     "title": "foxglove.SceneUpdate",
     "type": "object",

@@ -13,7 +13,7 @@ import json
 import tempfile
 import tomllib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,14 +39,7 @@ class VerifyResult:
     divergence: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
-        return {
-            "ok": self.ok,
-            "steps_checked": self.steps_checked,
-            "steps_total": self.steps_total,
-            "law": self.law,
-            "message": self.message,
-            "divergence": self.divergence,
-        }
+        return asdict(self)  # every field, in order
 
 
 def _toml_text(log: LogReadResult, name: str, table: str | None) -> str | None:
