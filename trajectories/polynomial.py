@@ -144,7 +144,9 @@ class PiecewisePolynomial:
             else min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
         )
         tau = min(max((t - knots[i]) / self._dur_list[i], 0.0), 1.0)
-        out = tau**self._tau_pow @ self._sample_rows[i]  # (5 * 4,): derivative k, axis a
+        # (5 * 4,): derivative k, axis a. np.dot is the BLAS gemv `@` calls for a vector times
+        # a C-contiguous matrix, with less dispatch (tests/unit/test_fastpath_equivalence.py)
+        out = np.dot(tau**self._tau_pow, self._sample_rows[i])
         if t < knots[0] or t > knots[-1]:
             out[4:] = 0.0
         yaw, yaw1, yaw2 = out[3:12:4].tolist()

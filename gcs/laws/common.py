@@ -9,21 +9,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any, TypeVar
+from dataclasses import dataclass
+from typing import Any, ClassVar, Generic, Protocol, Self, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from flightdefs.rotations import QuatLike
 from gcs.errors import UserError
-from gcs.laws.base import LawDiagnostics, LawStep
+from gcs.laws.base import LawDiagnostics, LawStep, OutputKind
 from gcs.laws.gains import GainsDoc
 from gcs.laws.validation import Limits, ThrustIntent, validate_attitude_f, validate_torque_f
-from gcs.types import AttitudeThrustSetpoint, FloatArray, TorqueThrustSetpoint, VehicleState
+from gcs.types import (
+    AttitudeThrustSetpoint,
+    FloatArray,
+    Setpoint,
+    TorqueThrustSetpoint,
+    VehicleState,
+)
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 
 T = TypeVar("T")
+G = TypeVar("G")
 _new = object.__new__
 
 
@@ -56,6 +64,32 @@ def limits_from_gains(model: ControllerModel, gains: GainsDoc) -> Limits:
 def gains_error(gains: GainsDoc, key: str, value: object, why: str) -> UserError:
     """A one-line gains error (helper so messages look the same everywhere)."""
     return UserError(f"{gains.where(key)} = {value!r}: {why}")
+
+
+class GainsTable(Protocol):
+    """A law's gains, parsed from the gains document."""
+
+    @staticmethod
+    def from_doc(doc: GainsDoc) -> Any: ...
+
+
+@dataclass(frozen=True)
+class GainedLaw(Generic[G]):
+    """What smc2, smc4 and pid share: the nominal model, the law's gains table, the output
+    limits, and `from_doc` building all three from a gains document. A law adds a `name`
+    field with its default, its gains table class (`gains_type`) and, if not "attitude",
+    `output_kind`."""
+
+    model: ControllerModel
+    gains: G
+    limits: Limits
+
+    output_kind: ClassVar[OutputKind] = "attitude"
+    gains_type: ClassVar[type[GainsTable]]
+
+    @classmethod
+    def from_doc(cls, model: ControllerModel, doc: GainsDoc) -> Self:
+        return cls(model, cls.gains_type.from_doc(doc), limits_from_gains(model, doc))
 
 
 def time_step(prev_t_s: float | None, t_s: float) -> float:
@@ -92,15 +126,73 @@ def diagnostics(
 def _diagnostics(a: FloatArray, at: int, reasons: list[str]) -> LawDiagnostics:
     """Diagnostics whose vectors are views of `a[at:]` (3 + 3 + 4 + 4 floats): one numpy
     construction per step for all of them."""
-    return build(
-        LawDiagnostics,
+    out = _new(LawDiagnostics)  # `build`, written out: this runs every step
+    out.__dict__.update(
         pos_err_ned_m=a[at : at + 3],
         vel_err_ned_m_s=a[at + 3 : at + 6],
         sliding_surface=a[at + 6 : at + 10],
         v=a[at + 10 : at + 14],
         clamped=bool(reasons),
-        clamp_reason="; ".join(reasons),
+        clamp_reason="; ".join(reasons) if reasons else "",
     )
+    return out
+
+
+@dataclass(frozen=True)
+class MemorylessState:
+    """The state of a law without memory (ff, se3): the last state time only."""
+
+    t_s: float | None = None
+
+
+@dataclass(frozen=True)
+class MemorylessLaw:
+    """What ff and se3 share: the nominal model and the output limits, no law state beyond
+    the state time (`MemorylessState`)."""
+
+    model: ControllerModel
+    limits: Limits
+
+    output_kind: ClassVar[OutputKind] = "attitude"
+
+    @classmethod
+    def from_doc(cls, model: ControllerModel, doc: GainsDoc) -> Self:
+        return cls(model, limits_from_gains(model, doc), **cls.gains_fields(model, doc))
+
+    @staticmethod
+    def gains_fields(model: ControllerModel, doc: GainsDoc) -> dict[str, float]:
+        """The law's own fields from the gains document (none by default)."""
+        return {}
+
+    def initial_state(self) -> MemorylessState:
+        return MemorylessState()
+
+
+def finish_memoryless(
+    q: Sequence[float],
+    omega: Sequence[float],
+    thrust_n: float,
+    limits: Limits,
+    state: VehicleState,
+    errors: tuple[Sequence[float], Sequence[float]],
+    intent: ThrustIntent,
+) -> LawStep:
+    """`finish_attitude` for a law without memory: its next state is the state time, and it
+    has no sliding surface or v to report (NaN)."""
+    nan4 = (math.nan,) * 4
+    law_state = build(MemorylessState, t_s=state.t_s)
+    return finish_attitude(
+        q, omega, thrust_n, limits, state, law_state, (*errors, nan4, nan4), intent
+    )
+
+
+def _law_step(
+    setpoint: Setpoint, raw: Setpoint, law_state: object, diag: LawDiagnostics
+) -> LawStep:
+    """The `LawStep` record, built without its `__init__` (see `build`)."""
+    out = _new(LawStep)
+    out.__dict__.update(setpoint=setpoint, raw_setpoint=raw, law_state=law_state, diagnostics=diag)
+    return out
 
 
 Diag = tuple[Sequence[float], Sequence[float], Sequence[float], Sequence[float]]
@@ -133,13 +225,7 @@ def finish_attitude(
         setpoint = raw  # validation changed nothing (not even a rounding bit)
     else:
         setpoint = AttitudeThrustSetpoint(np.array(qv), np.array(wv), tv)
-    return build(
-        LawStep,
-        setpoint=setpoint,
-        raw_setpoint=raw,
-        law_state=law_state,
-        diagnostics=_diagnostics(a, 7, reasons),
-    )
+    return _law_step(setpoint, raw, law_state, _diagnostics(a, 7, reasons))
 
 
 def finish_torque(
@@ -160,13 +246,7 @@ def finish_torque(
         setpoint = raw  # validation changed nothing
     else:
         setpoint = TorqueThrustSetpoint(tv, np.array(cv))
-    return build(
-        LawStep,
-        setpoint=setpoint,
-        raw_setpoint=raw,
-        law_state=law_state,
-        diagnostics=_diagnostics(a, 3, reasons),
-    )
+    return _law_step(setpoint, raw, law_state, _diagnostics(a, 3, reasons))
 
 
 LawInputs = tuple[

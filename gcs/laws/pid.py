@@ -18,19 +18,18 @@ import numpy as np
 
 from flightdefs.rotations import quat_from_rotmat_f
 from gcs.flatness import attitude_from_thrust_axis_f
-from gcs.laws.base import LawStep, OutputKind
+from gcs.laws.base import LawStep
 from gcs.laws.common import (
+    GainedLaw,
     build,
     finish_attitude,
     floats,
     law_inputs,
-    limits_from_gains,
     time_step,
 )
 from gcs.laws.gains import GainsDoc
-from gcs.laws.validation import Limits, ThrustIntent
+from gcs.laws.validation import ThrustIntent
 from gcs.types import FloatArray, VehicleState
-from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 
 
@@ -69,21 +68,11 @@ class PidGains:
 
 
 @dataclass(frozen=True)
-class Pid:
+class Pid(GainedLaw[PidGains]):
     """PX4-style cascaded P / PID position control."""
 
-    model: ControllerModel
-    gains: PidGains
-    limits: Limits
     name: str = "pid"
-
-    @property
-    def output_kind(self) -> OutputKind:
-        return "attitude"
-
-    @staticmethod
-    def from_doc(model: ControllerModel, doc: GainsDoc) -> Pid:
-        return Pid(model, PidGains.from_doc(doc), limits_from_gains(model, doc))
+    gains_type = PidGains
 
     def initial_state(self) -> PidState:
         return PidState()
@@ -145,7 +134,7 @@ class Pid:
                 PidState,
                 t_s=state.t_s,
                 integral_m_s2=np.array(integral),
-                prev_vel_ned_m_s=np.array(vel, dtype=float),
+                prev_vel_ned_m_s=np.array(vel),  # floats from law_inputs: float64
             ),
             (e, ed, (math.nan,) * 4, (*acc, math.nan)),
             intent,

@@ -16,54 +16,39 @@ from dataclasses import dataclass
 
 from flightdefs.rotations import quat_from_rotmat_f
 from gcs.flatness import attitude_projected_heading_f, flat_attitude_f
-from gcs.laws.base import LawStep, OutputKind
-from gcs.laws.common import build, errors_of, finish_attitude, law_inputs, limits_from_gains
+from gcs.laws.base import LawStep
+from gcs.laws.common import (
+    MemorylessLaw,
+    MemorylessState,
+    errors_of,
+    finish_memoryless,
+    law_inputs,
+)
 from gcs.laws.gains import GainsDoc
-from gcs.laws.validation import Limits, ThrustIntent
+from gcs.laws.validation import ThrustIntent
 from gcs.types import VehicleState
 from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 
 
 @dataclass(frozen=True)
-class Se3State:
-    """No memory."""
-
-    t_s: float | None = None
-
-
-@dataclass(frozen=True)
-class Se3:
+class Se3(MemorylessLaw):
     """Lee et al.'s position loop on SE(3), with diagonal gains (horizontal, vertical) as
     RotorPy's SE3Control has them; `kx`, `kv` are the horizontal ones."""
 
-    model: ControllerModel
     kx: float
     kv: float
-    limits: Limits
     name: str = "se3"
     kx_z: float | None = None  # None: the same as kx (Lee's scalar gains)
     kv_z: float | None = None
 
-    @property
-    def output_kind(self) -> OutputKind:
-        return "attitude"
-
     @staticmethod
-    def from_doc(model: ControllerModel, doc: GainsDoc) -> Se3:
-        return Se3(
-            model,
-            doc.number("se3.kx_per_kg") * model.mass_kg,
-            doc.number("se3.kv_per_kg") * model.mass_kg,
-            limits_from_gains(model, doc),
-            kx_z=doc.number("se3.kx_z_per_kg") * model.mass_kg,
-            kv_z=doc.number("se3.kv_z_per_kg") * model.mass_kg,
-        )
+    def gains_fields(model: ControllerModel, doc: GainsDoc) -> dict[str, float]:
+        """The gains per kilogram of the gains document, times the nominal mass."""
+        keys = ("kx", "kv", "kx_z", "kv_z")
+        return {k: doc.number(f"se3.{k}_per_kg") * model.mass_kg for k in keys}
 
-    def initial_state(self) -> Se3State:
-        return Se3State()
-
-    def step(self, law_state: Se3State, state: VehicleState, ref: FlatOutput) -> LawStep:
+    def step(self, law_state: MemorylessState, state: VehicleState, ref: FlatOutput) -> LawStep:
         m, g = self.model.mass_kg, self.model.gravity_m_s2
         kx, kv = self.kx, self.kv
         kx_z = kx if self.kx_z is None else self.kx_z
@@ -93,14 +78,12 @@ class Se3:
             m,
             g,
         )
-        nan4 = (math.nan,) * 4
-        return finish_attitude(
+        return finish_memoryless(
             q,
             omega_ff,
             thrust,
             self.limits,
             state,
-            build(Se3State, t_s=state.t_s),
-            (e, ed, nan4, nan4),
+            (e, ed),
             ThrustIntent((-Ax, -Ay, -Az), ref.yaw_rad, ref.yaw_rate_rad_s, lee=True),
         )

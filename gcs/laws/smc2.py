@@ -28,19 +28,18 @@ import numpy as np
 from flightdefs.rotations import Quat
 from gcs.errors import UserError
 from gcs.flatness import Vec3, flat_attitude_f
-from gcs.laws.base import LawStep, OutputKind
+from gcs.laws.base import LawStep
 from gcs.laws.common import (
+    GainedLaw,
     build,
     finish_attitude,
     floats,
     law_inputs,
-    limits_from_gains,
     time_step,
 )
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
-from gcs.laws.validation import Limits, ThrustIntent
+from gcs.laws.validation import ThrustIntent
 from gcs.types import FloatArray, VehicleState
-from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 
 SMC2_SWITCHING_NAMES = (*SWITCHING_NAMES, "super_twisting")
@@ -138,21 +137,11 @@ class Smc2Gains:
 
 
 @dataclass(frozen=True)
-class Smc2:
+class Smc2(GainedLaw[Smc2Gains]):
     """Position sliding mode -> nonlinear flatness map -> attitude setpoint."""
 
-    model: ControllerModel
-    gains: Smc2Gains
-    limits: Limits
     name: str = "smc2"
-
-    @property
-    def output_kind(self) -> OutputKind:
-        return "attitude"
-
-    @staticmethod
-    def from_doc(model: ControllerModel, doc: GainsDoc) -> Smc2:
-        return Smc2(model, Smc2Gains.from_doc(doc), limits_from_gains(model, doc))
+    gains_type = Smc2Gains
 
     def initial_state(self) -> Smc2State:
         return Smc2SmoothState() if self.gains.smooth else Smc2State()
@@ -198,10 +187,9 @@ class Smc2:
         sz = edz + c1z * ez + c0z * iz
         # Corrected acceleration a = a_d - c1 e' - c0 e - k s - alpha sw(s).
         boundary = self._boundary_tau
+        options = None
         if isinstance(law_state, Smc2SmoothState):
-            law_state, (sx, sy, sz), (rx, ry, rz) = self._smooth_reaching(
-                law_state, (sx, sy, sz), dt
-            )
+            options, (sx, sy, sz), (rx, ry, rz) = self._smooth_reaching(law_state, (sx, sy, sz), dt)
             ax = rax - c1x * edx - c0x * ex - rx
             ay = ray - c1y * edy - c0y * ey - ry
             az = raz - c1z * edz - c0z * ez - rz
@@ -237,7 +225,7 @@ class Smc2:
             thrust,
             self.limits,
             state,
-            _next_state(law_state, state.t_s, (ix, iy, iz)),
+            _next_state(state.t_s, (ix, iy, iz), options),
             ((ex, ey, ez), (edx, edy, edz), (sx, sy, sz, nan), (ax, ay, az, nan)),
             intent,
         )
@@ -267,29 +255,39 @@ class Smc2:
         intent = ThrustIntent((t * fx, t * fy, t * fz), ref.yaw_rad, ref.yaw_rate_rad_s)
         return thrust, q, omega, intent
 
+    @cached_property
+    def _smooth_consts(self) -> tuple[list[float], ...]:
+        """(filter Hz, tau, k, alpha, st_k1, st_k2) per NED axis as plain floats, built once."""
+        g = self.gains
+        return tuple(
+            a.tolist() for a in (g.surface_filter_hz, g.tau, g.k, g.alpha, g.st_k1, g.st_k2)
+        )
+
     def _smooth_reaching(
         self, law_state: Smc2SmoothState, s: Vec3, dt: float
-    ) -> tuple[Smc2SmoothState, Vec3, Vec3]:
+    ) -> tuple[_Options, Vec3, Vec3]:
         """The reaching term r (a = a_d - c1 e' - c0 e - r) with the anti-chattering options,
-        the next option state and the sliding variable the reaching law used, per axis.
+        the next option state (`_Options`) and the sliding variable the reaching law used,
+        per axis.
 
         Filter: s_f <- s_f + (1 - exp(-2 pi f dt)) (s - s_f) (exact for a first-order lag
         under a zero-order hold; s_f = s on the first step). Adaptive layer: the noise variance
         of the used s from its increments, var <- var + (1 - exp(-dt/T)) ((ds)^2/2 - var),
         tau_eff = max(tau, kappa sqrt(var)). Super-twisting: v <- clamp(v - k2 sgn(s) dt),
-        r = k s + k1 |s|^(1/2) sgn(s) - v; otherwise r = k s + alpha sw(s; tau_eff)."""
+        r = k s + k1 |s|^(1/2) sgn(s) - v; otherwise r = k s + alpha sw(s; tau_eff).
+        The option state a step leaves unchanged (the noise variance with a fixed layer, v
+        without super-twisting) is passed on as the same array."""
         g = self.gains
+        f_hz, taus, k_lin, alpha, st_k1, st_k2 = self._smooth_consts
         used = list(s)
         prev = law_state.surface_filtered
         if prev is not None:
-            for i, (f_hz, p) in enumerate(
-                zip(g.surface_filter_hz.tolist(), prev.tolist(), strict=True)
-            ):
-                if f_hz > 0.0:
-                    used[i] = p + (1.0 - math.exp(-2.0 * math.pi * f_hz * dt)) * (used[i] - p)
-        var = law_state.surface_noise_var.tolist()
-        taus = g.tau.tolist()
+            for i, p in enumerate(prev.tolist()):
+                if f_hz[i] > 0.0:
+                    used[i] = p + (1.0 - math.exp(-2.0 * math.pi * f_hz[i] * dt)) * (used[i] - p)
+        var_arr = law_state.surface_noise_var
         if g.boundary == "adaptive":
+            var = var_arr.tolist()
             last = law_state.prev_surface
             if last is not None and dt > 0.0:
                 b = 1.0 - math.exp(-dt / g.boundary_noise_time_s)
@@ -297,45 +295,46 @@ class Smc2:
                     v + b * (0.5 * (x - p) ** 2 - v)
                     for v, x, p in zip(var, used, last.tolist(), strict=True)
                 ]
+                var_arr = np.array(var)
             taus = [
                 max(t, g.boundary_noise_gain * math.sqrt(v)) for t, v in zip(taus, var, strict=True)
             ]
-        twist = law_state.twist_m_s2.tolist()
+        twist_arr = law_state.twist_m_s2
         r = []
-        k_lin, alpha = g.k.tolist(), g.alpha.tolist()
         if g.switching == "super_twisting":
+            twist = twist_arr.tolist()
             lim = g.max_twist_m_s2
-            for i, (x, k1, k2) in enumerate(
-                zip(used, g.st_k1.tolist(), g.st_k2.tolist(), strict=True)
-            ):
+            for i, x in enumerate(used):
                 sign = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
-                twist[i] = min(max(twist[i] - k2 * sign * dt, -lim), lim)
-                r.append(k_lin[i] * x + k1 * math.sqrt(abs(x)) * sign - twist[i])
+                twist[i] = min(max(twist[i] - st_k2[i] * sign * dt, -lim), lim)
+                r.append(k_lin[i] * x + st_k1[i] * math.sqrt(abs(x)) * sign - twist[i])
+            twist_arr = np.array(twist)
+        elif g.switching == "boundary":  # switching_function's s/(|s| + tau), written in place
+            for x, k, al, t in zip(used, k_lin, alpha, taus, strict=True):
+                r.append(k * x + al * (x / (abs(x) + t)))
         else:
             for x, k, al, t in zip(used, k_lin, alpha, taus, strict=True):
                 r.append(k * x + al * switching_function(g.switching, t)(x))
-        new = build(
-            Smc2SmoothState,
-            t_s=law_state.t_s,
-            integral_ned_m_s=law_state.integral_ned_m_s,
-            surface_filtered=np.array(used),
-            twist_m_s2=np.array(twist),
-            surface_noise_var=np.array(var),
-            prev_surface=np.array(used),
-        )
-        return new, (used[0], used[1], used[2]), (r[0], r[1], r[2])
+        # the filtered s is also the last s: one read-only array for both
+        options = (np.array(used), twist_arr, var_arr)
+        return options, (used[0], used[1], used[2]), (r[0], r[1], r[2])
 
 
-def _next_state(law_state: Smc2State, t_s: float, integral: Vec3) -> Smc2State:
+_Options = tuple[FloatArray, FloatArray, FloatArray]
+"""The next anti-chattering state: (filtered = last sliding variable, v, noise variance)."""
+
+
+def _next_state(t_s: float, integral: Vec3, options: _Options | None) -> Smc2State:
     """The next law state: time and integral, plus the option state when there is one."""
-    if isinstance(law_state, Smc2SmoothState):
+    if options is not None:
+        used, twist, var = options
         return build(
             Smc2SmoothState,
             t_s=t_s,
             integral_ned_m_s=np.array(integral),
-            surface_filtered=law_state.surface_filtered,
-            twist_m_s2=law_state.twist_m_s2,
-            surface_noise_var=law_state.surface_noise_var,
-            prev_surface=law_state.prev_surface,
+            surface_filtered=used,
+            twist_m_s2=twist,
+            surface_noise_var=var,
+            prev_surface=used,
         )
     return build(Smc2State, t_s=t_s, integral_ned_m_s=np.array(integral))

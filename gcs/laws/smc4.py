@@ -25,19 +25,17 @@ from functools import cached_property, partial
 import numpy as np
 
 from flightdefs.frames import paper_euler_f, paper_torque_to_frd_f, wrap_angle
-from gcs.laws.base import LawStep, OutputKind
+from gcs.laws.base import LawStep
 from gcs.laws.common import (
+    GainedLaw,
     build,
     finish_torque,
     floats,
     law_inputs,
-    limits_from_gains,
     time_step,
 )
 from gcs.laws.gains import SWITCHING_NAMES, GainsDoc, poly_from_poles, switching_function
-from gcs.laws.validation import Limits
 from gcs.types import FloatArray, VehicleState
-from gcs.vehicle_model import ControllerModel
 from trajectories import FlatOutput
 
 
@@ -168,21 +166,12 @@ def _angle_acc(v: float, d2: float, d3: float, G: float, z3: float, z4: float) -
 
 
 @dataclass(frozen=True)
-class Smc4:
+class Smc4(GainedLaw[Smc4Gains]):
     """The paper's law; see the module docstring."""
 
-    model: ControllerModel
-    gains: Smc4Gains
-    limits: Limits
     name: str = "smc4"
-
-    @property
-    def output_kind(self) -> OutputKind:
-        return "torque"
-
-    @staticmethod
-    def from_doc(model: ControllerModel, doc: GainsDoc) -> Smc4:
-        return Smc4(model, Smc4Gains.from_doc(doc), limits_from_gains(model, doc))
+    output_kind = "torque"
+    gains_type = Smc4Gains
 
     def initial_state(self) -> Smc4State:
         return Smc4TwistState() if self.gains.switching == "super_twisting" else Smc4State()

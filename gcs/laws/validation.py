@@ -141,6 +141,8 @@ def bounded_attitude_f(
     bx, by, bz = bound_thrust_vector_f(tx, ty, tz, limits)
     thrust = math.sqrt(bx * bx + by * by + bz * bz)
     zx, zy, zz = (bx / thrust, by / thrust, bz / thrust) if thrust > 0.0 else (0.0, 0.0, 1.0)
+    # gcs/sweep/laws/vmath.py's bounded_attitude is this on arrays, bit for bit on purpose
+    # (tests/slow/test_sweep_equivalence.py: a clamped hop batched equals one by one)
     if intent.lee:
         R = attitude_projected_heading_f(zx, zy, zz, intent.yaw_rad)
         w, x, y, z = measured_q_ned_frd

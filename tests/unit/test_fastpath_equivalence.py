@@ -7,6 +7,7 @@ same equations, to ~1e-12.
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -449,3 +450,32 @@ def test_paper_model_fast_paths_are_bit_identical(scale: float) -> None:
                 ref_rk4_paper(s, u, c, dt)
             )
             assert float_bits(ned_from_paper_f(s)) == float_bits(ref_ned_from_paper(s))
+
+
+def _matmul_sample(poly: PiecewisePolynomial, t: float) -> list[float]:
+    """PiecewisePolynomial.sample's row as it was computed before issue 18 (`@`), flat."""
+    knots, durs = poly._knot_list, poly._dur_list
+    i = min(max(bisect.bisect_right(knots, t) - 1, 0), len(durs) - 1)
+    tau = min(max((t - knots[i]) / durs[i], 0.0), 1.0)
+    out = tau**poly._tau_pow @ poly._sample_rows[i]
+    if t < knots[0] or t > knots[-1]:
+        out[4:] = 0.0
+    return list(out[0:3]) + list(out[4:7]) + list(out[8:11]) + list(out[12:15])
+
+
+def test_one_sample_product_is_the_matmul_one_bit_for_bit() -> None:
+    """`sample` computes its row with np.dot (less dispatch than `@`); both are the same BLAS
+    product, so every flight's reference is bit-identical to what `@` gave (the flight digests
+    pin it end to end; this pins it where it is computed, on every bundled mission)."""
+    rng = np.random.default_rng(18)
+    checked = 0
+    for name, traj in bundled_trajectories():
+        poly = getattr(traj, "_poly", traj)
+        if not isinstance(poly, PiecewisePolynomial):
+            continue
+        checked += 1
+        for t in times_over(poly, rng, 300):
+            s = poly.sample(t)
+            got = [*s.pos_ned_m, *s.vel_ned_m_s, *s.acc_ned_m_s2, *s.jerk_ned_m_s3]
+            assert got == _matmul_sample(poly, t), (name, t)
+    assert checked >= 2  # the Bezier missions' polynomial and a min-snap one at least
