@@ -205,6 +205,8 @@ def omega_frd_to_euler_rates(
 
 def quat_from_euler_f(roll: float, pitch: float, yaw: float) -> Quat:
     """`quat_from_euler` on plain floats (scalar part kept >= 0)."""
+    # sitl_plant/batch.py's batch_ned_from_paper writes these lines on arrays, on purpose (the
+    # batched plant; test_physics.py::test_batch_matches_single_vehicle_steps checks it)
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)

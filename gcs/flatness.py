@@ -223,6 +223,7 @@ def attitude_from_thrust_axis(z_b: FloatArray, yaw_rad: float) -> FloatArray:
 
 
 def flat_state(
+    # a flat output's fields by FlatOutput's names, like FlatOutput.of's (deliberately alike)
     acc_ned_m_s2: FloatArray,
     jerk_ned_m_s3: FloatArray,
     snap_ned_m_s4: FloatArray,

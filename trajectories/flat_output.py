@@ -32,6 +32,7 @@ class FlatOutput:
     @classmethod
     def of(
         cls,
+        # every field, positional (the per-step path); gcs.flatness.flat_state takes the same
         t_s: float,
         pos_ned_m: FloatArray,
         vel_ned_m_s: FloatArray,
