@@ -44,11 +44,28 @@ def smc2_batchable(law: ControlLaw) -> bool:
     return bool(g.switching != "super_twisting" and g.boundary == "fixed")
 
 
-class BatchSmc2:
+class _BatchAttitude:
+    """What every batched attitude law keeps of its N laws: the nominal mass and gravity (one
+    model for the batch, as the sweep builds it) and the stacked output limits."""
+
+    output_kind = "attitude"
+    mass: float
+    g: float
+    limits: BatchLimits
+
+    def initial_state(self) -> Any:  # None: no memory (se3, ff); smc2 and pid override it
+        return None
+
+    def _model_and_limits(self, laws: list[ControlLaw]) -> None:
+        m = laws[0].model  # type: ignore[attr-defined]
+        self.mass, self.g = m.mass_kg, m.gravity_m_s2
+        self.limits = BatchLimits.stack([law.limits for law in laws])  # type: ignore[attr-defined]
+
+
+class BatchSmc2(_BatchAttitude):
     """`gcs.laws.smc2.Smc2` for N vehicles (per-vehicle gains)."""
 
     name = "smc2"
-    output_kind = "attitude"
 
     def __init__(self, laws: list[ControlLaw]) -> None:
         gs = [law.gains for law in laws]  # type: ignore[attr-defined]
@@ -72,9 +89,7 @@ class BatchSmc2:
         self.filter_hz = stack([g.surface_filter_hz for g in gs])
         self.smooth = np.array([g.smooth for g in gs])  # per vehicle: Smc2SmoothState
         self.filtered = bool(np.any(self.smooth))
-        m = laws[0].model  # type: ignore[attr-defined]
-        self.mass, self.g = m.mass_kg, m.gravity_m_s2
-        self.limits = BatchLimits.stack([law.limits for law in laws])  # type: ignore[attr-defined]
+        self._model_and_limits(laws)
         self.n = len(laws)
 
     def initial_state(self) -> Smc2State:
@@ -157,11 +172,10 @@ class BatchSmc2:
         )
 
 
-class BatchSe3:
+class BatchSe3(_BatchAttitude):
     """`gcs.laws.se3.Se3` for N vehicles."""
 
     name = "se3"
-    output_kind = "attitude"
 
     def __init__(self, laws: list[ControlLaw]) -> None:
         self.kx = np.array([law.kx for law in laws])  # type: ignore[attr-defined]
@@ -169,12 +183,7 @@ class BatchSe3:
         # the vertical gains (None: Lee's scalar gains, the horizontal ones)
         self.kx_z = np.array([law.kx if law.kx_z is None else law.kx_z for law in laws])  # type: ignore[attr-defined]
         self.kv_z = np.array([law.kv if law.kv_z is None else law.kv_z for law in laws])  # type: ignore[attr-defined]
-        m = laws[0].model  # type: ignore[attr-defined]
-        self.mass, self.g = m.mass_kg, m.gravity_m_s2
-        self.limits = BatchLimits.stack([law.limits for law in laws])  # type: ignore[attr-defined]
-
-    def initial_state(self) -> None:
-        return None
+        self._model_and_limits(laws)
 
     def step(self, ls: None, st: BatchState, ref: BatchRef) -> tuple[BatchOut, None]:
         m, g, kx, kv = self.mass, self.g, self.kx, self.kv
@@ -213,20 +222,17 @@ class PidState:
     prev_vel: V3 | None
 
 
-class BatchPid:
+class BatchPid(_BatchAttitude):
     """`gcs.laws.pid.Pid` for N vehicles."""
 
     name = "pid"
-    output_kind = "attitude"
 
     def __init__(self, laws: list[ControlLaw]) -> None:
         gs = [law.gains for law in laws]  # type: ignore[attr-defined]
         self.p, self.vp = stack([g.p for g in gs]), stack([g.vel_p for g in gs])
         self.vi, self.vd = stack([g.vel_i for g in gs]), stack([g.vel_d for g in gs])
         self.lim_i = np.array([g.max_integral_m_s2 for g in gs])
-        m = laws[0].model  # type: ignore[attr-defined]
-        self.mass, self.g = m.mass_kg, m.gravity_m_s2
-        self.limits = BatchLimits.stack([law.limits for law in laws])  # type: ignore[attr-defined]
+        self._model_and_limits(laws)
         self.n = len(laws)
 
     def initial_state(self) -> PidState:
@@ -258,19 +264,13 @@ class BatchPid:
         return out, PidState(st.t_s, (integral[0], integral[1], integral[2]), st.vel)
 
 
-class BatchFf:
+class BatchFf(_BatchAttitude):
     """`gcs.laws.ff.FeedForward` for N vehicles."""
 
     name = "ff"
-    output_kind = "attitude"
 
     def __init__(self, laws: list[ControlLaw]) -> None:
-        m = laws[0].model  # type: ignore[attr-defined]
-        self.mass, self.g = m.mass_kg, m.gravity_m_s2
-        self.limits = BatchLimits.stack([law.limits for law in laws])  # type: ignore[attr-defined]
-
-    def initial_state(self) -> None:
-        return None
+        self._model_and_limits(laws)
 
     def step(self, ls: Any, st: BatchState, ref: BatchRef) -> tuple[BatchOut, None]:
         m, g, ra = self.mass, self.g, ref.acc

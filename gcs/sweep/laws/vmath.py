@@ -213,6 +213,8 @@ def bounded_attitude(intent: BatchIntent, lim: BatchLimits, mq: Q) -> tuple[Q, V
     zx = np.where(pos, bx / thrust, 0.0)
     zy = np.where(pos, by / thrust, 0.0)
     zz = np.where(pos, bz / thrust, 1.0)
+    # gcs/laws/validation.py's bounded_attitude_f on arrays, bit for bit on purpose
+    # (tests/slow/test_sweep_equivalence.py: a clamped hop batched equals one by one)
     if intent.lee:
         R = attitude_projected_heading(zx, zy, zz, intent.yaw_rad)
         w, x, y, z = mq
@@ -261,14 +263,8 @@ def validate_attitude(
     out = (out | (thrust < lim.min_thrust_n)) & ~bad
     clamped |= out
     if np.any(out):
-        (bw, bx, by, bz), (bp, br, byr), bt = bounded_attitude(intent, lim, mq)
-        w, x, y, z = (
-            np.where(out, bw, w),
-            np.where(out, bx, x),
-            np.where(out, by, y),
-            np.where(out, bz, z),
-        )
-        p, r, yr = np.where(out, bp, p), np.where(out, br, r), np.where(out, byr, yr)
+        bq, bw, bt = bounded_attitude(intent, lim, mq)
+        (w, x, y, z), (p, r, yr) = _where(out, bq, (w, x, y, z)), _where(out, bw, (p, r, yr))
         thrust = np.where(out, bt, thrust)
     rate = np.sqrt(p * p + r * r + yr * yr)
     fast = rate > lim.max_body_rate_rad_s
@@ -276,17 +272,18 @@ def validate_attitude(
     k = np.where(fast, lim.max_body_rate_rad_s / rate, 1.0)
     p, r, yr = np.where(fast, p * k, p), np.where(fast, r * k, r), np.where(fast, yr * k, yr)
     if np.any(bad):
-        lw, lx, ly, lz = _level(mq)
         zero = np.zeros_like(w)
-        w, x, y, z = (
-            np.where(bad, lw, w),
-            np.where(bad, lx, x),
-            np.where(bad, ly, y),
-            np.where(bad, lz, z),
+        (w, x, y, z), (p, r, yr) = (
+            _where(bad, _level(mq), (w, x, y, z)),
+            _where(bad, (zero, zero, zero), (p, r, yr)),
         )
-        p, r, yr = np.where(bad, zero, p), np.where(bad, zero, r), np.where(bad, zero, yr)
         thrust = np.where(bad, lim.hover_thrust_n, thrust)
     return (w, x, y, z), (p, r, yr), thrust, clamped
+
+
+def _where(cond: B, new: tuple[A, ...], old: tuple[A, ...]) -> tuple[A, ...]:
+    """`np.where(cond, n, o)` for each component pair of two vectors (q or rates)."""
+    return tuple(np.where(cond, n, o) for n, o in zip(new, old, strict=True))
 
 
 def validate_torque(thrust: A, torque: V3, lim: BatchLimits, mq: Q) -> tuple[A, V3, B]:
