@@ -1,6 +1,6 @@
-"""`physics.ground_contact_f` for N vehicles at once: rigid feet and motor tops, friction, tipping.
+"""`ground_contact.ground_contact_f` for N vehicles at once: feet, motor tops, friction, tipping.
 
-The scalar solver (`sitl_plant.physics`) resolves one vehicle's contact after a free step:
+The scalar solver (`sitl_plant.ground_contact`) resolves one vehicle's contact after a free step:
 the in-flight test, the exact static test of a vehicle parked level, then sequential impulses
 over the touching points of `ContactCoeffs.points` (four feet, four motor tops), the positional
 projection out of the ground, the rest snap and the settle on four feet. Here the same steps
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from sitl_plant.physics import (
+from sitl_plant.ground_contact import (
     _CONTACT_TOL,
     _REST_SPEED,
     _SEPARATING,
@@ -138,7 +138,7 @@ def ground_contact_many(
 
 
 def _rotation(s: Arr) -> tuple[Arr, ...]:
-    """R(q) of `physics.ground_contact_f`, row by row (r00, r01, ..., r22)."""
+    """R(q) of `ground_contact.ground_contact_f`, row by row (r00, r01, ..., r22)."""
     qw, qx, qy, qz = s[6], s[7], s[8], s[9]
     return (
         1.0 - 2.0 * (qy * qy + qz * qz),
@@ -163,7 +163,7 @@ def _touching(s: Arr, cc: _Sub) -> Mask:
 
 
 def _parked(p: Arr) -> Mask:
-    """`physics._parked` on arrays."""
+    """`ground_contact._parked` on arrays."""
     out: Mask = (
         (p[2] == 0.0)
         & (p[3] == 0.0) & (p[4] == 0.0) & (p[5] == 0.0)
@@ -174,7 +174,7 @@ def _parked(p: Arr) -> Mask:
 
 
 def _stays_parked(s: Arr, prev: Arr, cc: _Sub) -> Mask:
-    """`physics._stays_parked` on arrays (same operations; hypot ties settled by math.hypot)."""
+    """`ground_contact._stays_parked` on arrays (same operations; hypot ties by math.hypot)."""
     qw, qz = prev[6], prev[9]
     c = 1.0 - 2.0 * qz * qz
     sn = 2.0 * qw * qz
@@ -329,7 +329,7 @@ def _solve_contacts(
     cc: _Sub,
     active: Mask,
 ) -> None:
-    """`physics._solve_contacts` on st = [v_ned, omega_ned] (6, M), in place (every vehicle
+    """`ground_contact._solve_contacts` on st = [v_ned, omega_ned] (6, M), in place (every vehicle
     has at least one contact: `active` is all true).
 
     Slot by slot in the scalar order, the normal impulse then the two friction impulses; a

@@ -27,6 +27,7 @@ import numpy as np
 from flightdefs.rotations import FloatArray, quat_from_axis_angle, quat_multiply
 from sitl_plant.attitude_control import attitude_rate_setpoint_f, d_filter_alpha, rate_pid_f
 from sitl_plant.environment import NoiseConfig, WindConfig, WindField
+from sitl_plant.ground_contact import contact_coeffs, ground_contact_f
 from sitl_plant.mixer import mix_f, mixer_coeffs
 from sitl_plant.paper_model import (
     inputs_from_frd,
@@ -40,8 +41,6 @@ from sitl_plant.paper_model import (
 from sitl_plant.params import PlantParams
 from sitl_plant.physics import (
     RigidBodyState,
-    contact_coeffs,
-    ground_contact_f,
     motor_lag,
     physics_coeffs,
     rk4_step_f,

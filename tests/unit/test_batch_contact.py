@@ -1,5 +1,5 @@
 """The array contact solver (`sitl_plant.batch_contact`) against the scalar one
-(`sitl_plant.physics.ground_contact_f`), state for state, to the bit.
+(`sitl_plant.ground_contact.ground_contact_f`), state for state, to the bit.
 
 The states cover every branch of the scalar solver: in flight, parked and held (the exact static
 test), parked and pushed off (sliding, pivoting), touching down tilted, pivoting on two feet,
@@ -16,10 +16,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+import sitl_plant.ground_contact as contact
 import sitl_plant.physics as physics
 from sitl_plant.batch_contact import BatchContactCoeffs, ground_contact_many
+from sitl_plant.ground_contact import contact_coeffs, ground_contact_f
 from sitl_plant.params import load_plant_params
-from sitl_plant.physics import contact_coeffs, ground_contact_f
 
 
 def _quat(rng: np.random.Generator, max_tilt_rad: float) -> list[float]:
@@ -61,7 +62,7 @@ def _cases(
             s = [*rng.normal(0, 0.5, 2).tolist(), 0.0, *rng.normal(0, speed, 3).tolist(), *q,
                  *rng.normal(0, speed, 3).tolist()]  # fmt: skip
             # depth: the lowest point just below (or above) the ground
-            r = physics.contact_coeffs(PARAMS)
+            r = contact.contact_coeffs(PARAMS)
             low = max(_point_down(q, p) for p in r.points)
             s[2] = h - low + rng.uniform(-2e-3, 1e-3)
             prev = list(s)
@@ -83,7 +84,7 @@ def _point_down(q: list[float], p: tuple[float, float, float]) -> float:
 PARAMS = load_plant_params("ardrone")
 
 
-def _vehicles(n: int) -> list[physics.ContactCoeffs]:
+def _vehicles(n: int) -> list[contact.ContactCoeffs]:
     rng = np.random.default_rng(3)
     out = []
     for _ in range(n):
@@ -104,13 +105,13 @@ def test_array_solver_is_the_scalar_solver_to_the_bit(with_prev: bool) -> None:
     expected, landed = [], []
     counts = {"parked": 0, "settled": 0, "rest": 0, "solver": 0, "free": 0}
     calls = {"solve": 0}
-    real_solve = physics._solve_contacts
+    real_solve = contact._solve_contacts
 
     def counting(*a: object) -> None:
         calls["solve"] += 1
         real_solve(*a)  # type: ignore[arg-type]
 
-    physics._solve_contacts = counting  # type: ignore[assignment]
+    contact._solve_contacts = counting  # type: ignore[assignment]
     try:
         for s, p, cc in zip(states, prevs, ccs, strict=True):
             e = list(s)
@@ -124,7 +125,7 @@ def test_array_solver_is_the_scalar_solver_to_the_bit(with_prev: bool) -> None:
             counts["rest"] += solved and e[3:6] == [0.0, 0.0, 0.0] and e[10:13] == [0.0] * 3
             counts["settled"] += solved and e[2] == 0.0 and e[7] == 0.0 and e[8] == 0.0
     finally:
-        physics._solve_contacts = real_solve
+        contact._solve_contacts = real_solve
     assert counts["solver"] > 200 and counts["rest"] > 20 and counts["settled"] > 5, counts
     assert counts["free"] > 10 and (counts["parked"] > 20 or not with_prev), counts
     assert 50 < sum(landed) < n - 50

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from flightdefs.rotations import quat_from_euler, rotmat_from_quat
+from sitl_plant.ground_contact import ground_contact
 from sitl_plant.mixer import mix
 from sitl_plant.paper_model import ned_from_paper_f, paper_from_ned_f
 from sitl_plant.params import (
@@ -23,7 +24,6 @@ from sitl_plant.params import (
 from sitl_plant.physics import (
     RigidBodyState,
     body_wrench,
-    ground_contact,
     rk4_step,
 )
 from sitl_plant.simulator import Simulator
