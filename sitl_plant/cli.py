@@ -14,7 +14,8 @@ import sys
 from collections.abc import Sequence
 from dataclasses import replace
 
-from sitl_plant.endpoint import DEFAULT_LISTEN, EmulatorConfig, EmulatorError, main_loop
+from sitl_plant.endpoint import DEFAULT_LISTEN, Emulator, EmulatorConfig, EmulatorError
+from sitl_plant.lifecycle import StopSignals
 from sitl_plant.link_impairment import BurstLoss, ImpairmentConfig
 
 
@@ -227,6 +228,46 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
         battery_sag_pct_per_min=args.battery_sag,
         signing_key_file=args.signing_key,
     )
+
+
+def main_loop(config: EmulatorConfig) -> int:
+    """Run an emulator in the foreground, print the ready line, serve until stopped.
+
+    SIGTERM, SIGINT (even when a shell started us with it ignored, as in `sitl-plant &`) and
+    SIGHUP (unless ignored: nohup) stop it cleanly: the loop ends and `--log` is finished with
+    its MCAP summary and index. Exit status 0."""
+    emulator = Emulator(config)
+    emulator.bind()
+    print(emulator.ready_line(), flush=True)
+    with StopSignals(emulator.request_stop) as signals:
+        try:
+            emulator.run()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            emulator.stop()
+    if signals.received is not None:
+        log = f"; log {config.log_path} closed" if config.log_path is not None else ""
+        print(f"sitl-plant: stopped by {signals.received}{log}", file=sys.stderr)
+    refused = emulator.signing.rejected
+    if refused:
+        reasons = ", ".join(f"{n} {why}" for why, n in refused.most_common())
+        print(f"sitl-plant: signing refused {sum(refused.values())} frames ({reasons})",
+              file=sys.stderr)  # fmt: skip
+    if not (config.uplink.is_transparent and config.downlink.is_transparent):
+        print(f"sitl-plant: link {link_report(emulator)}", file=sys.stderr)
+    sys.stdout.flush()
+    return 0
+
+
+def link_report(emulator: Emulator) -> str:
+    """What the impairment did, per direction: `uplink lost L of S (B in bursts), ...` (the
+    fault-matrix tests read it to check the loss they asked for was the loss applied)."""
+    parts = []
+    for name, link in (("uplink", emulator.uplink), ("downlink", emulator.downlink)):
+        st = link.stats
+        parts.append(f"{name} lost {st.lost} of {st.submitted} ({st.burst_lost} in bursts)")
+    return ", ".join(parts)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

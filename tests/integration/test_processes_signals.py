@@ -4,7 +4,7 @@ Real subprocesses, real signals, real MCAP files read back with `mcap`'s indexed
 (`make_reader(...).get_summary()` is what Foxglove and `@mcap/core` need: a file without it is
 "damaged" to them). Linux only (/proc tells the children, their sockets and signal masks).
 
-- `gcs fly --lockstep` forks its emulator (sitl_plant/endpoint.py::start_process). Under
+- `gcs fly --lockstep` forks its emulator (sitl_plant/serving.py::start_process). Under
   SIGKILL, SIGTERM, SIGHUP and Ctrl-C (SIGINT to the process group, as a terminal sends it) the
   child ends and its UDP port is free again; under the three catchable ones the flight is
   aborted like a Ctrl-C (exit 1, "user interrupt: <signal>") and the log is complete.
