@@ -67,7 +67,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing key file (mode 0600; 64 hex digits or a passphrase): "
                    "sign everything, accept unsigned only what the autopilot does")  # fmt: skip
-    h = p.add_argument_group("how hard the vehicle is (defaults: as the real autopilots)")
+    _add_hardness_options(
+        p.add_argument_group("how hard the vehicle is (defaults: as the real autopilots)")
+    )
+    return p
+
+
+def _add_hardness_options(h: argparse._ArgumentGroup) -> None:
+    """The options that make the vehicle as hard to fly as the real autopilots (or not)."""
     h.add_argument("--uptime", type=float, default=None, metavar="S",
                    help="vehicle clock at start, s since boot (default: from --seed, "
                    "120..7200 s)")  # fmt: skip
@@ -104,7 +111,6 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="serial radio: N baud each way (N/10 bytes/s), SiK-like queue",
     )
-    return p
 
 
 def _parse_wind(text: str | None) -> tuple[tuple[float, float, float], float]:
@@ -187,7 +193,32 @@ def _check_finite(args: argparse.Namespace) -> None:
         raise EmulatorError(f"--baud {args.baud!r}: must be > 0")
 
 
+_AS_GIVEN = {  # EmulatorConfig field: the option (argparse dest) that sets it unchanged
+    "listen": "listen",
+    "autopilot": "autopilot",
+    "vehicle": "vehicle",
+    "lockstep": "lockstep",
+    "lockstep_rate_hz": "lockstep_rate",
+    "speed": "speed",
+    "perturb_mass_pct": "perturb_mass",
+    "perturb_inertia_pct": "perturb_inertia",
+    "noise": "noise",
+    "seed": "seed",
+    "model": "model",
+    "log_path": "log",
+    "log_rate_hz": "log_rate",
+    "boot_uptime_s": "uptime",
+    "ekf_warmup_s": "ekf_warmup",
+    "arming_delay_s": "arming_delay",
+    "hover_param": "hover_param",
+    "estimator_error": "estimator_error",
+    "battery_sag_pct_per_min": "battery_sag",
+    "signing_key_file": "signing_key",
+}
+
+
 def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
+    """The configuration the parsed options describe (one-line EmulatorError if bad)."""
     _check_finite(args)
     wind, turbulence = _parse_wind(args.wind)
     cuts = []
@@ -200,33 +231,15 @@ def config_from_args(args: argparse.Namespace) -> EmulatorConfig:
             raise EmulatorError(f"--cut {item!r}: not finite")
         cuts.append((int(start_s * 1e9), int((start_s + dur_s) * 1e9)))
     uplink, downlink = _links(args, cuts)
+    as_given = {field: getattr(args, option) for field, option in _AS_GIVEN.items()}
     return EmulatorConfig(
-        listen=args.listen,
-        autopilot=args.autopilot,
-        vehicle=args.vehicle,
-        lockstep=args.lockstep,
-        lockstep_rate_hz=args.lockstep_rate,
-        speed=args.speed,
-        perturb_mass_pct=args.perturb_mass,
-        perturb_inertia_pct=args.perturb_inertia,
-        noise=args.noise,
+        **as_given,
         wind_ned_m_s=wind,
         wind_turbulence_m_s=turbulence,
         uplink=uplink,
         downlink=downlink,
         params=_parse_params(args.param),
-        seed=args.seed,
-        model=args.model,
-        log_path=args.log,
-        log_rate_hz=args.log_rate,
-        boot_uptime_s=args.uptime,
-        ekf_warmup_s=args.ekf_warmup,
-        arming_delay_s=args.arming_delay,
         gps=not args.no_gps,
-        hover_param=args.hover_param,
-        estimator_error=args.estimator_error,
-        battery_sag_pct_per_min=args.battery_sag,
-        signing_key_file=args.signing_key,
     )
 
 

@@ -1,6 +1,6 @@
 """The shape of the code, read from the source with `ast` (nothing is imported): the package
 direction flightdefs <- trajectories <- sitl_plant <- gcs <- benchmarks, no import cycle among
-gcs modules, and the size limits of gcs (docs/architecture.md says why)."""
+gcs modules, and the size limits of gcs and sitl_plant (docs/architecture.md says why)."""
 
 from __future__ import annotations
 
@@ -169,9 +169,8 @@ def test_cycle_finder_finds_one() -> None:
     assert _cycle({"a": {"b"}, "b": set()}) is None
 
 
-@pytest.mark.parametrize("name", sorted(m for m in MODULES if top(m) == "gcs"))
-def test_gcs_module_and_function_sizes(name: str) -> None:
-    path = MODULES[name]
+def _assert_sizes(path: Path, ceilings: dict[tuple[str, str], int]) -> None:
+    """No module over MAX_MODULE_LINES, no function over MAX_FUNCTION_LINES (or its ceiling)."""
     source = path.read_text()
     assert len(source.splitlines()) <= MAX_MODULE_LINES, f"{path}: over {MAX_MODULE_LINES} lines"
     rel = str(path.relative_to(ROOT))
@@ -179,5 +178,21 @@ def test_gcs_module_and_function_sizes(name: str) -> None:
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
             assert node.end_lineno is not None
             length = node.end_lineno - node.lineno + 1
-            limit = LONG_FUNCTIONS.get((rel, node.name), MAX_FUNCTION_LINES)
+            limit = ceilings.get((rel, node.name), MAX_FUNCTION_LINES)
             assert length <= limit, f"{rel}:{node.lineno} {node.name} is {length} lines"
+
+
+@pytest.mark.parametrize("name", sorted(m for m in MODULES if top(m) == "gcs"))
+def test_gcs_module_and_function_sizes(name: str) -> None:
+    _assert_sizes(MODULES[name], LONG_FUNCTIONS)
+
+
+# sitl_plant's functions over MAX_FUNCTION_LINES, with their length as a ceiling: the RK4 core is
+# hand-unrolled on purpose (it runs at physics rate; see its docstring)
+SITL_LONG_FUNCTIONS = {("sitl_plant/physics.py", "rk4_step_f"): 144}
+
+
+@pytest.mark.parametrize("name", sorted(m for m in MODULES if top(m) == "sitl_plant"))
+def test_sitl_plant_module_and_function_sizes(name: str) -> None:
+    """The emulator keeps gcs's limits too (issue 13)."""
+    _assert_sizes(MODULES[name], SITL_LONG_FUNCTIONS)
