@@ -3,17 +3,20 @@
 What a ground station needs from an autopilot (https://mavlink.io/en/services/mission.html):
 MISSION_REQUEST_LIST -> MISSION_COUNT (0 when empty) and MISSION_ITEM_INT for each
 MISSION_REQUEST_INT (MISSION_ITEM for the legacy MISSION_REQUEST); an upload is MISSION_COUNT
-from the ground, then the vehicle requests every item with MISSION_REQUEST_INT (re-requesting
-after a silence) and ends with MISSION_ACK; MISSION_CLEAR_ALL empties a list. Items are stored
-as sent and read back unchanged. The vehicle does not fly missions (no AUTO/MISSION mode).
+from the ground, then the vehicle requests every item (PX4 with MISSION_REQUEST_INT, ArduPilot
+with MISSION_REQUEST; re-requesting after a silence) and ends with MISSION_ACK;
+MISSION_CLEAR_ALL empties a list. Items are stored as sent and read back unchanged. The
+vehicle does not fly missions (no AUTO/MISSION mode).
 
 Per autopilot (`MissionProfile`):
 - PX4 `src/modules/mavlink/mavlink_mission.{h,cpp}`: an unanswered request is repeated after
   MAVLINK_MISSION_RETRY_TIMEOUT_DEFAULT (250 ms); after MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT
   (5 s) without an item the transfer is dropped with the STATUSTEXT "Operation timeout", no ACK.
-- ArduPilot `libraries/GCS_MAVLink/MissionItemProtocol.cpp`: re-requests after 1 s, gives up
-  after `upload_timeout_ms` (8 s) with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED; during an
-  upload (`receiving`) every MISSION_REQUEST_LIST and MISSION_REQUEST_INT is DENIED, the
+- ArduPilot `libraries/GCS_MAVLink/MissionItemProtocol.cpp`: asks for each upload item with
+  the legacy MISSION_REQUEST (`queued_request_send`: `mavlink_msg_mission_request_send`, with
+  the mission type; ground stations answer it with MISSION_ITEM_INT), re-requests after 1 s,
+  gives up after `upload_timeout_ms` (8 s) with MISSION_ACK MAV_MISSION_OPERATION_CANCELLED;
+  during an upload (`receiving`) every MISSION_REQUEST_LIST and MISSION_REQUEST_INT is DENIED, the
   uploader's own included, and another GCS's MISSION_COUNT too (the uploader may restart); the
   legacy MISSION_REQUEST is answered all the same (`handle_mission_request` has no `receiving`
   check: it converts to MISSION_REQUEST_INT, `get_item`, MISSION_ITEM) and the first one since
@@ -98,6 +101,9 @@ class MissionProfile:
     """ArduPilot: the legacy MISSION_REQUEST is answered even during an upload."""
     legacy_request_warning: str = ""
     """STATUSTEXT (WARNING) for the first legacy MISSION_REQUEST since boot ("" = none)."""
+    requests_with_legacy: bool = False
+    """ArduPilot: upload items are requested with MISSION_REQUEST (id 40), not
+    MISSION_REQUEST_INT (`MissionItemProtocol::queued_request_send`)."""
 
 
 PX4_MISSION_PROFILE = MissionProfile(
@@ -118,6 +124,7 @@ ARDUPILOT_MISSION_PROFILE = MissionProfile(
     reads_denied_during_upload=True,
     legacy_request_during_upload=True,
     legacy_request_warning="got MISSION_REQUEST; use MISSION_REQUEST_INT!",
+    requests_with_legacy=True,
 )
 
 
@@ -323,9 +330,12 @@ class MissionStore:
         self.lists[mtype] = list(items)
 
     def _request(self, up: _Upload) -> Any:
-        return mav.MAVLink_mission_request_int_message(
-            up.partner[0], up.partner[1], len(up.items), up.mission_type
-        )
+        """The request for the upload's next item, in the autopilot's message."""
+        if self.profile.requests_with_legacy:
+            make: Any = mav.MAVLink_mission_request_message
+        else:
+            make = mav.MAVLink_mission_request_int_message
+        return make(up.partner[0], up.partner[1], len(up.items), up.mission_type)
 
     def _ack(self, partner: tuple[int, int], result: int, mtype: int) -> Any:
         return mav.MAVLink_mission_ack_message(partner[0], partner[1], int(result), mtype)

@@ -181,10 +181,9 @@ def emulator_config(kwargs: dict[str, Any]) -> Any:
     (ImpairmentConfig, ...), lists become tuples (recursively)."""
     import typing
 
-    from sitl_plant import endpoint
     from sitl_plant.endpoint import EmulatorConfig
 
-    hints = typing.get_type_hints(EmulatorConfig, vars(endpoint))
+    hints = typing.get_type_hints(EmulatorConfig)  # resolved in its own module's namespace
     built: dict[str, Any] = {}
     for key, value in kwargs.items():
         if key not in hints:

@@ -47,11 +47,13 @@ def test_a_lost_item_is_requested_again_without_ticks(
     em, gcs = station
     t_before_ns = em.t_ns
     rally = mav.MAV_MISSION_TYPE_RALLY
+    # ArduPilot asks with the legacy MISSION_REQUEST (MissionItemProtocol.cpp), PX4 with _INT
+    asked_with = "MISSION_REQUEST" if em.config.autopilot == "ardupilot" else "MISSION_REQUEST_INT"
     gcs.mav.mission_count_send(1, 1, 2, rally)
-    first = gcs.recv("MISSION_REQUEST_INT")
+    first = gcs.recv(asked_with)
     assert first is not None and first.seq == 0
     # the item never goes out (lost): the request comes again, within a few wall seconds
-    again = gcs.recv("MISSION_REQUEST_INT", timeout_s=4.0)
+    again = gcs.recv(asked_with, timeout_s=4.0)
     assert again is not None and again.seq == 0 and again.target_system == 255
     for seq in range(2):
         gcs.mav.mission_item_int_send(
@@ -59,7 +61,7 @@ def test_a_lost_item_is_requested_again_without_ticks(
             0, 1, 0, 0, 0, 0, 473977420 + seq, 85455940, 15.0, rally,
         )  # fmt: skip
         if seq == 0:
-            assert gcs.recv("MISSION_REQUEST_INT", condition=lambda m: m.seq == 1) is not None
+            assert gcs.recv(asked_with, condition=lambda m: m.seq == 1) is not None
     ack = gcs.recv("MISSION_ACK")
     assert ack is not None and ack.type == mav.MAV_MISSION_ACCEPTED
     assert em.t_ns == t_before_ns  # no tick: vehicle time stood still throughout

@@ -99,10 +99,12 @@ def test_mission_upload_from_one_station_is_acknowledged_to_it_only(
     """A uploads two rally points with pymavlink; B, asking for the list during the upload, is
     DENIED (ArduPilot `MissionItemProtocol.cpp`; PX4 refuses a second transfer as busy); after
     it B downloads what A stored."""
-    _em, a, b = two_gcs
+    em, a, b = two_gcs
     rally = mav.MAV_MISSION_TYPE_RALLY
+    # ArduPilot asks with the legacy MISSION_REQUEST (MissionItemProtocol.cpp), PX4 with _INT
+    asked_with = "MISSION_REQUEST" if em.config.autopilot == "ardupilot" else "MISSION_REQUEST_INT"
     a.mav.mission_count_send(1, 1, 2, rally)
-    req = a.recv("MISSION_REQUEST_INT")
+    req = a.recv(asked_with)
     assert req is not None and req.seq == 0 and req.target_system == 255
     b.mav.mission_request_list_send(1, 1, rally)
     denied = b.recv("MISSION_ACK")
@@ -113,14 +115,14 @@ def test_mission_upload_from_one_station_is_acknowledged_to_it_only(
             0, 1, 0, 0, 0, 0, 473977420 + seq, 85455940, 15.0, rally,
         )  # fmt: skip
         if seq == 0:
-            assert a.recv("MISSION_REQUEST_INT", condition=lambda m: m.seq == 1) is not None
+            assert a.recv(asked_with, condition=lambda m: m.seq == 1) is not None
     ack = a.recv("MISSION_ACK")
     assert ack is not None and ack.type == mav.MAV_MISSION_ACCEPTED and ack.mission_type == rally
     b.mav.mission_request_list_send(1, 1, rally)
     count = b.recv("MISSION_COUNT")
     assert count is not None and count.count == 2 and count.target_system == 254
     b.drain()
-    assert not [m for m in b.received if m.get_type() == "MISSION_REQUEST_INT"]
+    assert not [m for m in b.received if m.get_type() == asked_with]
     assert _targets(b, "MISSION_ACK") == {254}
     a.drain()
     assert _targets(a, "MISSION_ACK") == {255}

@@ -38,10 +38,15 @@ def _item(seq: int, mtype: int, lat_e7: int = 473977420) -> Any:
     )  # fmt: skip
 
 
+def _request_type(store: MissionStore) -> str:
+    """The message the store asks for upload items with (ArduPilot: the legacy one)."""
+    return "MISSION_REQUEST" if store.profile.requests_with_legacy else "MISSION_REQUEST_INT"
+
+
 def _upload(store: MissionStore, mtype: int, n: int, t_ns: int = 0) -> list[Any]:
     replies = store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, n, mtype)), t_ns)
     for seq in range(n):
-        assert replies[-1].get_type() == "MISSION_REQUEST_INT" and replies[-1].seq == seq
+        assert replies[-1].get_type() == _request_type(store) and replies[-1].seq == seq
         replies = store.handle(_from(_GCS, _item(seq, mtype)), t_ns)
     return replies
 
@@ -70,6 +75,33 @@ def test_upload_is_requested_item_by_item_acknowledged_and_read_back(mtype: int)
     other = MISSION if mtype != MISSION else FENCE
     count = store.handle(_from(_GCS, mav.MAVLink_mission_request_list_message(1, 1, other)), 0)
     assert count[0].count == 0  # the three lists are separate
+
+
+@pytest.mark.parametrize(
+    ("autopilot", "asked_with"), [("ardupilot", "MISSION_REQUEST"), ("px4", "MISSION_REQUEST_INT")]
+)
+def test_upload_items_are_requested_with_the_autopilots_message(
+    autopilot: str, asked_with: str
+) -> None:
+    """ArduCopter 4.x asks for each upload item with the legacy MISSION_REQUEST (id 40), mission
+    type set: ArduPilot `libraries/GCS_MAVLink/MissionItemProtocol.cpp`
+    (`queued_request_send` calls `mavlink_msg_mission_request_send`; the first request from
+    `init_send_requests`, the next from `handle_mission_item`, the 1 s retry from `update`, all
+    through it). PX4 (`src/modules/mavlink/mavlink_mission.cpp`) asks with MISSION_REQUEST_INT.
+    Through the emulator: first request, the retry and the next item's request alike."""
+    em = make_emulator(autopilot)
+    em.inject(mav.MAVLink_mission_count_message(1, 1, 2, FENCE))
+    em.step()  # one lockstep period: no retry yet
+    for _ in range(300):  # 3 s of vehicle time: past either autopilot's retry
+        em.step()
+    em.inject(_item(0, FENCE))
+    em.inject(_item(1, FENCE))
+    asks = [m for m in em.outgoing or [] if m.get_type().startswith("MISSION_REQUEST")]
+    assert len(asks) >= 3 and {m.get_type() for m in asks} == {asked_with}
+    assert [m.seq for m in asks][:1] == [0] and asks[-1].seq == 1
+    assert all(m.mission_type == FENCE and m.target_system == 255 for m in asks)
+    acks = sent(em, "MISSION_ACK")
+    assert acks and acks[-1].type == mav.MAV_MISSION_ACCEPTED  # type: ignore[attr-defined]
 
 
 def test_legacy_mission_request_is_answered_with_mission_item_in_degrees() -> None:
@@ -118,7 +150,7 @@ def test_ardupilot_repeats_after_1_s_and_cancels_after_8_s_with_an_ack() -> None
     store = MissionStore(ARDUPILOT_MISSION_PROFILE)
     store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 1, RALLY)), 0)
     assert store.on_time(900_000_000) == []
-    assert store.on_time(1_001_000_000)[0].get_type() == "MISSION_REQUEST_INT"
+    assert store.on_time(1_001_000_000)[0].get_type() == "MISSION_REQUEST"
     ack = store.on_time(8_001_000_000)[0]
     assert ack.get_type() == "MISSION_ACK"
     assert ack.type == mav.MAV_MISSION_OPERATION_CANCELLED and ack.target_system == 255
@@ -139,7 +171,7 @@ def test_second_gcs_is_denied_during_an_upload_and_out_of_sequence_items_refused
     ack = store.handle(_from(_GCS, _item(1, FENCE)), 0)[0]
     assert ack.type == mav.MAV_MISSION_INVALID_SEQUENCE
     restart = store.handle(_from(_GCS, mav.MAVLink_mission_count_message(1, 1, 1, FENCE)), 0)
-    assert restart[0].get_type() == "MISSION_REQUEST_INT" and restart[0].seq == 0
+    assert restart[0].get_type() == "MISSION_REQUEST" and restart[0].seq == 0
     assert store.handle(_from(_GCS, _item(0, FENCE)), 0)[0].type == mav.MAV_MISSION_ACCEPTED
 
 
