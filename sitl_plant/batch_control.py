@@ -139,7 +139,8 @@ def batch_mix_f(T: Arr, tx: Arr, ty: Arr, tz: Arr, inv_4d: Arr, inv_4km: Arr, fm
     pos = az > 0.0
     up = np.minimum(np.minimum(fm - u0, fm - u1), np.minimum(u2, u3))
     down = np.minimum(np.minimum(u0, u1), np.minimum(fm - u2, fm - u3))
-    room = np.where(pos, up / az, down / -az)
+    with np.errstate(divide="ignore", invalid="ignore"):  # az == 0: y = 0 below, room unused
+        room = np.where(pos, up / az, down / -az)
     k = np.where(room > 1.0, 1.0, np.where(room > 0.0, room, 0.0))
     y = np.where(az == 0.0, 0.0, k * az)
     nz = az != 0.0

@@ -33,7 +33,7 @@ from sitl_plant.physics import RigidBodyState, motor_lag, physics_coeffs, state_
 _TORQUE, _ATTITUDE = 1, 3
 
 
-def _coeff_arrays(params: list[PlantParams], dt_s: float) -> dict[str, Any]:
+def coeff_arrays(params: list[PlantParams], dt_s: float) -> dict[str, Any]:
     """Per-vehicle (N,) arrays of everything the float cores read from their coefficients."""
     cs = [physics_coeffs(p) for p in params]
     lags = [motor_lag(c, dt_s) for c in cs]
@@ -97,7 +97,7 @@ class BatchVehicles:
         self.dt_s = self.dt_ns * 1e-9
         self.steps = 0
         self._pending_ns = 0
-        self.c = _coeff_arrays(params, self.dt_s)
+        self.c = coeff_arrays(params, self.dt_s)
         g = [p.attitude_control for p in params]
         self.att_p = (
             np.array([x.attitude_p_1_s[0] for x in g]),

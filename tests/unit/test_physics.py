@@ -381,10 +381,10 @@ def test_batch_matches_single_vehicle_steps(ardrone: PlantParams) -> None:
     ]
     thrust = ardrone.hover_thrust_n * (0.3 + 1.6 * rng.random(n))
     torque = 0.3 * rng.standard_normal((n, 3)) * np.array([1.0, 1.0, 0.1])
-    # Mixer: vectorised == scalar, including the saturated cases drawn here.
+    # Mixer: vectorised == scalar to the bit, including the saturated cases drawn here.
     cmds = batch_mix(ardrone, thrust, torque)
     for i in range(n):
-        assert np.allclose(cmds[i], mix(ardrone, thrust[i], torque[i]), atol=1e-12)
+        assert np.array_equal(cmds[i], mix(ardrone, thrust[i], torque[i]))
     wind = np.array([1.0, -2.0, 0.5])
     batch = BatchSimulator(ardrone, n, initial_state=BatchState.from_states(states))
     batch.set_wind(wind)
@@ -404,6 +404,6 @@ def test_batch_matches_single_vehicle_steps(ardrone: PlantParams) -> None:
             (got.omega_frd_rad_s, single.omega_frd_rad_s),
             (got.motor_thrust_n, single.motor_thrust_n),
         ):
-            assert np.allclose(a, b, atol=1e-10)
+            assert np.array_equal(a, b)  # the batched cores are the scalar ones, bit for bit
     assert batch.landed[0] and not batch.landed[1:].any()
     assert batch.t_ns == 50 * MS
