@@ -91,6 +91,8 @@ def attitude_rate_setpoint_f(
     Roll and pitch use their own P gains; PX4 runs yaw with the roll gain on a yaw error scaled
     by `yaw_weight` (= yaw P / roll P), which is what makes tilt converge first.
     """
+    # batch_control.batch_attitude_rate_setpoint is its numpy twin, line for line on purpose
+    # (duplicates: deliberate), pinned to the bit by tests/unit/test_sweep_batched.py.
     w, x, y, z = q
     dw, dx, dy, dz = qd
     # Current and desired body z axes in NED (third columns of the rotation matrices).

@@ -40,6 +40,8 @@ class BatchState:
     """N rigid-body states: pos/vel (N, 3) NED, q (N, 4) q_ned_frd, omega (N, 3) FRD,
     rotor thrusts (N, 4)."""
 
+    # RigidBodyState's fields on purpose (duplicates: deliberate; N rows each), see `vehicle`.
+
     pos_ned_m: FloatArray
     vel_ned_m_s: FloatArray
     q_ned_frd: FloatArray

@@ -23,6 +23,8 @@ def batch_attitude_rate_setpoint(
     max_rate: Arr,
 ) -> tuple[Arr, Arr, Arr]:
     """`attitude_control.attitude_rate_setpoint_f` on arrays (same operations, same order)."""
+    # Line for line the scalar core on purpose (duplicates: deliberate), pinned to the bit by
+    # tests/unit/test_sweep_batched.py (batched flights == one-by-one Simulator flights).
     w, x, y, z = q
     dw, dx, dy, dz = qd
     ezx = 2.0 * (x * z + w * y)

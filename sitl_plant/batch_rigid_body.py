@@ -82,6 +82,8 @@ def batch_rk4_f(
 
 def _paper_deriv(s: list[Arr], u: tuple[Arr, Arr, Arr, Arr], c: dict[str, Any]) -> list[Arr]:
     """`paper_model._deriv` on arrays."""
+    # The scalar `_deriv` line for line on purpose (duplicates: deliberate; numpy's sin/cos
+    # here), pinned by test_sweep_batched.py::test_batched_equals_one_by_one_paper_plant.
     _, _, _, xd, yd, zd, phi, th, psi, phid, thd, psid = s
     u1, u2, u3, u4 = u
     sph, cph = np.sin(phi), np.cos(phi)
@@ -109,6 +111,8 @@ def batch_rk4_paper(
     s: list[Arr], u: tuple[Arr, Arr, Arr, Arr], c: dict[str, Any], dt_s: float
 ) -> list[Arr]:
     """`paper_model.rk4_step_paper_f` on arrays."""
+    # The loop form of RK4, as test_fastpath_equivalence.py's ref_rk4_paper writes it for the
+    # scalar core (duplicates: the same shape on purpose, both are that loop).
     h, h2 = dt_s, 0.5 * dt_s
     k1 = _paper_deriv(s, u, c)
     k2 = _paper_deriv([s[i] + h2 * k1[i] for i in range(12)], u, c)
@@ -135,6 +139,8 @@ def batch_paper_ground_contact(s: list[Arr], prev: list[Arr] | None) -> Any:
 
 def batch_ned_from_paper(s: list[Arr]) -> list[Arr]:
     """`paper_model.ned_from_paper_f` on arrays: the 13 NED/FRD floats of the paper state."""
+    # Euler -> quaternion as flightdefs/rotations.py writes it for floats (duplicates: same
+    # shape on purpose, here on arrays), pinned by the paper-plant test of test_sweep_batched.py.
     x, y, z, xd, yd, zd, phi, th, psi, phid, thd, psid = s
     roll, pitch, yaw = phi, -th, -psi
     cr, sr = np.cos(roll / 2), np.sin(roll / 2)

@@ -84,6 +84,8 @@ class _Collector:
 class EndpointStats:
     """Counters for diagnostics and tests."""
 
+    # Same shape as environment.NoiseConfig's field list by coincidence (duplicates).
+
     received_messages: int = 0
     bad_packets: int = 0
     handler_errors: int = 0

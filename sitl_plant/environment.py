@@ -65,6 +65,8 @@ class WindConfig:
 class NoiseConfig:
     """Standard deviations of the measurement errors (all >= 0; 0 = exact)."""
 
+    # Same shape as endpoint.EndpointStats's field list by coincidence (duplicates).
+
     pos_std_m: float = 0.0
     vel_std_m_s: float = 0.0
     att_std_rad: float = 0.0

@@ -50,6 +50,8 @@ T = TypeVar("T")
 class BurstLoss:
     """Gilbert-Elliott two-state loss, per packet (see the module docstring)."""
 
+    # Same shape as position_control.PositionControlConfig's fields by coincidence (duplicates).
+
     p_good_to_bad: float
     p_bad_to_good: float
     loss_good: float = 0.0

@@ -66,6 +66,8 @@ def inputs_from_frd(
 
 
 def _deriv(s: State12, u: tuple[float, float, float, float], c: PaperCoeffs) -> State12:
+    # batch_rigid_body._paper_deriv is its numpy twin (duplicates: deliberate), pinned by
+    # test_sweep_batched.py::test_batched_equals_one_by_one_paper_plant.
     _, _, _, xd, yd, zd, phi, th, psi, phid, thd, psid = s
     u1, u2, u3, u4 = u
     sph, cph = math.sin(phi), math.cos(phi)
@@ -107,6 +109,8 @@ def rk4_step_paper_f(
     izy, izx, iyx = c.iz - c.iy, c.iz - c.ix, c.iy - c.ix
     ix, iy, iz = c.ix, c.iy, c.iz
     bx, by, bz = c.arm / ix * u3, c.arm / iy * u2, c.arm / iz * u4
+    # The stages repeat one shape on purpose (unrolled; duplicates: deliberate), pinned to the
+    # loop form by test_fastpath_equivalence.py::test_paper_model_fast_paths_are_bit_identical.
     # k1 at s (velocities and angular rates are the state's own).
     sph, cph, sth, cth, sps, cps = sin(phi), cos(phi), sin(th), cos(th), sin(psi), cos(psi)
     ax1 = a * (cps * sth * cph + sps * sph)

@@ -39,6 +39,8 @@ State13 = list[float]
 class RigidBodyState:
     """Truth state of the vehicle (NED world, FRD body, rotor thrusts in motor order 1..4)."""
 
+    # batch.BatchState has these fields on purpose (duplicates: deliberate; N rows each).
+
     pos_ned_m: FloatArray
     vel_ned_m_s: FloatArray
     q_ned_frd: FloatArray
@@ -235,6 +237,8 @@ def rk4_step_f(
     h = dt_s
     hh = 0.5 * h
     hq = 0.5 * hh  # quaternion stages carry 2 q' (exact: scaling by 2)
+    # The four stages repeat one shape on purpose (unrolled for speed; duplicates: deliberate),
+    # pinned by test_fastpath_equivalence.py::test_unrolled_rk4_matches_the_numpy_reference.
     # k1 = f(y0) at t0 (rotor thrusts m).
     tt = -Ta * 2.0
     an1 = tt * (qx * qz + qw * qy) - k * (vn - wn)

@@ -23,6 +23,8 @@ from flightdefs.rotations import FloatArray, quat_from_rotmat
 class PositionControlConfig:
     """Gains (PX4 defaults) and limits of the cascade."""
 
+    # Same shape as link_impairment.BurstLoss's fields by coincidence (duplicates).
+
     hover_thrust_norm: float
     gravity_m_s2: float
     pos_p_xy: float = 0.95
