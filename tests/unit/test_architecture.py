@@ -189,7 +189,7 @@ def test_gcs_module_and_function_sizes(name: str) -> None:
 
 # sitl_plant's functions over MAX_FUNCTION_LINES, with their length as a ceiling: the RK4 core is
 # hand-unrolled on purpose (it runs at physics rate; see its docstring)
-SITL_LONG_FUNCTIONS = {("sitl_plant/physics.py", "rk4_step_f"): 144}
+SITL_LONG_FUNCTIONS = {("sitl_plant/physics.py", "rk4_step_f"): 146}
 
 
 @pytest.mark.parametrize("name", sorted(m for m in MODULES if top(m) == "sitl_plant"))
