@@ -53,6 +53,7 @@ DEFAULT_MAX_QUEUE = 250_000
 """Items the loop may queue ahead of the writer thread before calls are dropped (counted)."""
 
 _DRAIN_PERIOD_S = 0.01
+METADATA_WAIT_S = 1.0  # wall s metadata() waits for its record to be in the file
 _YIELD_EVERY = 4  # release the GIL every so many encoded items so the loop thread is not held
 _STATIC_TF_PERIOD_NS = 1_000_000_000
 _SAFETY_CHUNK_BYTES = 4 * 1024 * 1024
@@ -200,17 +201,25 @@ class FlightLogWriter:
         atexit.register(self.close)
 
     # -- loop-thread API (cheap: one tuple onto a deque) ---------------------------------------
-    def _put(self, item: tuple[Any, ...]) -> None:
+    def _put(self, item: tuple[Any, ...]) -> bool:
         if self._closed or self.error is not None:
-            return
+            return False
         if len(self._queue) >= self._max_queue:
             self.dropped += 1
-            return
+            return False
         self._queue.append(item)
+        return True
 
-    def metadata(self, name: str, data: Mapping[str, str]) -> None:
-        """An MCAP metadata record (mission, vehicle, gains, law, autopilot, ...)."""
-        self._put((_META, name, {str(k): str(v) for k, v in data.items()}))
+    def metadata(
+        self, name: str, data: Mapping[str, str], *, wait_s: float = METADATA_WAIT_S
+    ) -> bool:
+        """An MCAP metadata record (mission, vehicle, gains, law, ...); True: in the file (a
+        SIGKILL after cannot lose it), waited for up to `wait_s` of wall time behind the queue.
+        For setup, not the control loop; False: not written yet (it will be, in order)."""
+        done = threading.Event()
+        if not self._put((_META, name, {str(k): str(v) for k, v in data.items()}, done)):
+            return False
+        return done.wait(wait_s)
 
     def mavlink(self, direction: Literal["in", "out"], t_ns: int, raw: bytes, msg: Any) -> None:
         """One MAVLink frame received ("in") or sent ("out") at GCS time `t_ns`.
@@ -572,9 +581,12 @@ class FlightLogWriter:
         cid = self._channel(sch.TOPIC_PHASE, "flatsmc.Phase", lambda: sch.PHASE_SCHEMA)
         self._emit(cid, t_ns, {"phase": phase})
 
-    def _do_metadata(self, name: str, data: dict[str, str]) -> None:
-        self._mcap.add_metadata(name, data)
-        self._good_offset = self._tell()
+    def _do_metadata(self, name: str, data: dict[str, str], done: threading.Event) -> None:
+        try:
+            self._mcap.add_metadata(name, data)  # written through to the file at once
+            self._good_offset = self._tell()
+        finally:
+            done.set()
 
     def _do_flush(self) -> None:
         self._mcap.flush()  # type: ignore[no-untyped-call]

@@ -10,10 +10,11 @@ from pathlib import Path
 import pytest
 from sigkill_helpers import sigkill_trials
 
-# In the long-run harness for now: in one full CI run (25 min, 2 cores) a recovered log of
-# this 5-kill slice had its messages but not its metadata records; alone it passes. Open
-# (issue 14's closing note): python -m pytest -m long tests/integration/test_replay_sigkill.py
-pytestmark = [pytest.mark.integration, pytest.mark.long]
+# Back in the default run: its one failure (a full CI run, 2 cores: a log without its
+# metadata records; seed 6 kills 1 ms after the first step) was the writer's metadata still
+# queued behind a sleeping writer thread; `metadata()` now returns once the record is in the
+# file (tests/integration/test_sigkill_metadata.py kills at that moment on purpose).
+pytestmark = pytest.mark.integration
 
 
 def test_sigkill_loses_at_most_the_last_second(tmp_path: Path) -> None:
