@@ -186,9 +186,7 @@ class ControlMixin:
         clock) through the setpoints in flight, or, without the predictor, extrapolated at
         constant velocity (at most MAX_EXTRAPOLATION_S); stamped `t_target_s`."""
         if self.cfg.predict_delay:
-            ps = predictor.observe(self.predictor_state, st, self.predictor_params)
-            self.predictor_state = ps  # the model-error estimate, from this measured state
-            est = predictor.predict(ps, st, t_target_s, self.predictor_params)
+            est = predictor.predict(self.predictor_state, st, t_target_s, self.predictor_params)
         else:
             est = extrapolate(st, t_target_s)
         return replace(est, t_s=t_target_s)

@@ -23,15 +23,6 @@ before this module.
 Attitude and body rate are extrapolated at the measured body rate (the attitude laws read only
 the heading from them). A zero horizon returns the state unchanged, so a flight without
 measured delay flies exactly as without the predictor.
-
-Model error (a wrong mass, a thrust map off, a steady wind): `observe` compares each measured
-velocity, `CORRECTION_WINDOW_S` of vehicle time after the previous compared one (the anchor),
-with the velocity the uncorrected model predicts for it from the anchor through the setpoints
-then in effect. The mean acceleration residual over that window is the model's error; a
-first-order low-pass of time constant `CORRECTION_TAU_S` (vehicle clock) of it, bounded by
-`MAX_BIAS_M_S2`, is added (NED) to the predicted acceleration while a setpoint is in effect.
-The residual does not depend on the correction itself (it is measured against the bare model),
-so the estimate is a plain low-pass of the measured error, stable for any constants.
 """
 
 from __future__ import annotations
@@ -45,16 +36,6 @@ from flightdefs.rotations import quat_integrate
 from gcs.types import VehicleState
 
 SUBSTEP_S = 0.002  # vehicle s: the forward model's largest integration step
-CORRECTION_WINDOW_S = 0.1
-"""Vehicle s between compared velocities: long enough that velocity noise (about 1 cm/s here)
-is 0.1 m/s^2 of acceleration, short against the horizon bound."""
-CORRECTION_TAU_S = 1.0
-"""Vehicle s, the model-error low-pass: an order slower than the attitude loop and the
-setpoint-to-acceleration lag the model already carries (0.1 s), whose mismatch then averages
-out, and fast enough to settle within a mission's first seconds."""
-MAX_BIAS_M_S2 = 3.0
-"""The correction's bound (NED norm), 0.3 g: a thrust model 30 % off; beyond it the residual
-is something else (ground contact, a collision) and predicting it forward would be a guess."""
 
 
 @dataclass(frozen=True)
@@ -66,24 +47,15 @@ class PredictorParams:
     gravity_m_s2: float
     attitude_lag_s: float
     max_horizon_s: float
-    correction_tau_s: float = CORRECTION_TAU_S  # vehicle s; 0: no model-error correction
-    correction_window_s: float = CORRECTION_WINDOW_S  # vehicle s
-    max_bias_m_s2: float = MAX_BIAS_M_S2
 
     def __post_init__(self) -> None:
-        for name in ("mass_kg", "gravity_m_s2", "max_horizon_s", "correction_window_s"):
+        for name in ("mass_kg", "gravity_m_s2", "max_horizon_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"predictor {name} {value!r}: must be finite and > 0")
-        for name in ("attitude_lag_s", "correction_tau_s", "max_bias_m_s2"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"predictor {name} {value!r}: must be finite and >= 0")
-        if self.correction_window_s > self.max_horizon_s:
-            raise ValueError(
-                f"predictor correction_window_s {self.correction_window_s!r}: must not exceed "
-                f"max_horizon_s {self.max_horizon_s!r} (the window is predicted over)"
-            )
+        lag = self.attitude_lag_s
+        if not (math.isfinite(lag) and lag >= 0.0):
+            raise ValueError(f"predictor attitude_lag_s {lag!r}: must be finite and >= 0")
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,12 +70,9 @@ class SentSetpoint:
 
 @dataclass(frozen=True)
 class PredictorState:
-    """The setpoints sent recently, oldest first (their `t_apply_s` non-decreasing); the
-    model-error estimate (NED, m/s^2) and the measured state it was last compared at."""
+    """The setpoints sent recently, oldest first (their `t_apply_s` non-decreasing)."""
 
     sent: tuple[SentSetpoint, ...] = ()
-    bias_ned_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    anchor: VehicleState | None = None
 
 
 def body_down_axis(q_ned_frd: tuple[float, float, float, float]) -> tuple[float, float, float]:
@@ -117,39 +86,11 @@ def record(state: PredictorState, sent: SentSetpoint, oldest_needed_s: float) ->
     oldest state stamp still to be predicted from) dropped, keeping the one in effect then. A
     setpoint applying before the newest one (the uplink estimate shrank) replaces the newer
     ones: a UDP uplink does not reorder what one sender sends in a row, the estimate moved."""
-    if state.anchor is not None:  # observe predicts from the anchor
-        oldest_needed_s = min(oldest_needed_s, state.anchor.t_s)
     kept = [s for s in state.sent if s.t_apply_s < sent.t_apply_s]
     first = 0
     while first + 1 < len(kept) and kept[first + 1].t_apply_s <= oldest_needed_s:
         first += 1
-    return replace(state, sent=(*kept[first:], sent))
-
-
-def observe(state: PredictorState, vs: VehicleState, params: PredictorParams) -> PredictorState:
-    """The model-error estimate updated with the measured state `vs` (module docstring): once
-    `vs` is a window after the anchor, the mean acceleration residual over the window is
-    low-passed into the bias and `vs` becomes the anchor. A gap longer than the horizon bound
-    (a stall, lost telemetry) re-anchors without an update."""
-    if params.correction_tau_s <= 0.0:
-        return state
-    anchor = state.anchor
-    if anchor is None:
-        return replace(state, anchor=vs)
-    dt = vs.t_s - anchor.t_s
-    if dt < params.correction_window_s:
-        return state
-    if dt > params.max_horizon_s:
-        return replace(state, anchor=vs)
-    bare = predict(replace(state, bias_ned_m_s2=(0.0, 0.0, 0.0)), anchor, vs.t_s, params)
-    keep = math.exp(-dt / params.correction_tau_s)
-    residual = (np.asarray(vs.vel_ned_m_s, dtype=float) - bare.vel_ned_m_s) / dt
-    bias = keep * np.asarray(state.bias_ned_m_s2) + (1.0 - keep) * residual
-    norm = float(np.linalg.norm(bias))
-    if norm > params.max_bias_m_s2:
-        bias *= params.max_bias_m_s2 / norm
-    return replace(state, bias_ned_m_s2=(float(bias[0]), float(bias[1]), float(bias[2])),
-                   anchor=vs)  # fmt: skip
+    return PredictorState((*kept[first:], sent))
 
 
 def predict(
@@ -167,7 +108,6 @@ def predict(
     vx, vy, vz = (float(c) for c in vs.vel_ned_m_s)
     zx, zy, zz = body_down_axis((float(q[0]), float(q[1]), float(q[2]), float(q[3])))
     g, inv_m, lag = params.gravity_m_s2, 1.0 / params.mass_kg, params.attitude_lag_s
-    bx, by, bz = state.bias_ned_m_s2
     sent = state.sent
     i = -1  # index of the setpoint in effect at t
     while i + 1 < len(sent) and sent[i + 1].t_apply_s <= t0:
@@ -193,7 +133,7 @@ def predict(
             else:
                 mx, my, mz = zx, zy, zz
             f = cur.thrust_n * inv_m
-            ax, ay, az = bx - f * mx, by - f * my, bz + g - f * mz
+            ax, ay, az = -f * mx, -f * my, g - f * mz
         px += (vx + 0.5 * ax * dt) * dt
         py += (vy + 0.5 * ay * dt) * dt
         pz += (vz + 0.5 * az * dt) * dt
