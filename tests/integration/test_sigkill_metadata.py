@@ -4,8 +4,10 @@ thread, which sleeps up to 10 ms between drains and encodes the backlog queued b
 MAVLink of connect and preflight, for `gcs fly`): a kill in that window left a log with its
 messages' header but no metadata, which `gcs replay --verify` and the long SIGKILL run refuse.
 Here the child queues a backlog of steps the writer cannot have encoded by the time it kills
-itself (thousands of records, tens of milliseconds of encoding), so without the wait the kill
-lands before the metadata every time, not by luck of timing.
+itself (250 steps: about 25 ms of encoding, while the kill follows the queueing within
+microseconds; well inside the wait's 1 s bound even on a loaded host: 2000 steps once missed
+it at load 10), so without the wait the kill lands before the metadata every time, not by
+luck of timing.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from gcs.flightlog import FlightLogWriter
 from gcs.flightlog.synthetic import synthetic_steps, write_step
 
 writer = FlightLogWriter(sys.argv[1])
-for step in synthetic_steps(8.0, 250.0):  # 2000 steps queued ahead of the metadata
+for step in synthetic_steps(1.0, 250.0):  # 250 steps queued ahead of the metadata
     write_step(writer, step)
 written = [
     writer.metadata("mission", {"path": "<synthetic>", "toml": "[mission]\n"}),
