@@ -115,7 +115,7 @@ class FlightConfig:
     allow_set_params: bool = False  # --yes: gcs may set GUID_OPTIONS and ATC_ANGLE_BOOST
     allow_torque_control: bool = False
     max_pos_err_m: float = 1.0
-    stale_after_s: float = 0.5  # vehicle (link clock in lockstep): age of the newest state
+    stale_after_s: float = 0.5  # age of the newest state: receive age (link) or stamp (vehicle)
     geofence: Geofence | None = None
     heartbeat_timeout_s: float = 3.0  # link clock: age of the newest vehicle heartbeat
     invert_thr_mdl_fac: bool = False

@@ -3,8 +3,9 @@ link (comm lost), a stale state, the geofence, the loop delay and a hung loop (t
 each an abort.
 
 Clocks: the silence is measured on the link clock (`port.link_now_ns`: the tick at which the
-port's received count last moved); the state age is the port's; the delay bound is held on the
-vehicle clock (`port.vehicle_now_s`).
+port's received count last moved); the state age is the larger of the port's receive age (link
+clock) and the state's own stamp against the vehicle clock (`port.vehicle_now_s`, TIMESYNC); the
+delay bound is held on the vehicle clock.
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ class LinkHealthMixin:
             return Abort(AbortReason.STALE_TELEMETRY, what)
         if st is None or phase not in checks.WATCHED_PHASES:
             return None
-        age = port.state_age_s()
+        age = max(port.state_age_s(), self._stamp_age_s(st))
         fence, centre = self.cfg.geofence, self.fence_centre_ned_m
         breach = None if fence is None or centre is None else (
             lambda: fence.breached(st.pos_ned_m, centre)
@@ -143,6 +144,20 @@ class LinkHealthMixin:
         if abort is None and self.sup.streaming:
             abort = self._delay_abort()
         return abort
+
+    def _stamp_age_s(self, st: VehicleState) -> float:
+        """How old the state is by its own stamp: the vehicle clock now (TIMESYNC-mapped) minus
+        the state's vehicle time; 0 while the vehicle clock is unknown. A state can arrive
+        promptly and still be old: a vehicle (or emulator) whose estimator output lags its
+        clock sends fresh datagrams with old stamps, and the port's receive age alone took
+        those for fresh (issue 14: beside 4 busy processes the gcs flew on states 2.4 s old
+        until the tracking error stopped it). Where the port has no clock of its own (no
+        TIMESYNC, MAVSDK) its vehicle clock is the newest stamp plus its receive age, so
+        this adds nothing there."""
+        port = self.port
+        if not port.vehicle_clock_known:
+            return 0.0
+        return max(port.vehicle_now_s() - st.t_s, 0.0)
 
     def _delay_abort(self) -> Abort | None:
         """The link's own delay above --max-delay for DELAY_BOUND_HOLD_S of vehicle time: hand

@@ -63,6 +63,7 @@ class ScriptedPort:
         self.requests: list[str] = []
         self.sent = 0
         self.stale = False
+        self.stamp_lag_s = 0.0  # the states' stamps this far behind the vehicle clock
         self.cut = False  # the link is gone: nothing arrives, the state ages
         self.received = 0
         self._state_link_s = 0.0
@@ -157,7 +158,7 @@ class ScriptedPort:
         self._state_link_s = self.link_s
         self.tel.landed = bool(self.pos[2] > -0.02 and self.thrust <= 0.12)
         self.tel.state = VehicleState(
-            self.t_s,
+            round(self.t_s - self.stamp_lag_s, 6),
             self.pos + self.offset,
             self.vel.copy(),
             np.array([1.0, 0, 0, 0]),
@@ -345,6 +346,17 @@ def test_a_lost_link_is_declared_comm_lost_and_offboard_is_never_asked_again(tmp
     assert "nothing from the vehicle for 0.5" in result.abort_detail, result.abort_detail
     assert "will not re-engage offboard" in result.abort_detail
     assert port.requests.count("mode offboard") == 1 and port.requests[-1] == "mode land"
+
+
+def test_a_state_that_arrives_promptly_with_an_old_stamp_is_stale(tmp_path: Any) -> None:
+    """Issue 14 (CPU starvation): states that keep arriving on time but are stamped 1 s behind
+    the vehicle clock (an estimator or emulator lagging its own clock) are stale telemetry,
+    not fresh ones: the flight hands over (LAND) saying how old they are, instead of flying
+    on them until the tracking error. The receive age alone (`state_age_s`) stays ~0 here."""
+    result, port = fly(tmp_path, in_track(2.0, lambda p: setattr(p, "stamp_lag_s", 1.0)))
+    assert result.abort_reason == "telemetry stale", result
+    assert "last state 1.00 s old" in result.abort_detail, result.abort_detail
+    assert port.requests[-1] == "mode land" and port.state_age_s() < 0.05
 
 
 def test_the_delay_bound_is_held_for_half_a_second_and_says_the_delay(tmp_path: Any) -> None:
