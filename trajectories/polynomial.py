@@ -79,9 +79,12 @@ class PiecewisePolynomial:
         self._knot_list = [float(x) for x in knots]
         self._dur_list = [float(x) for x in self._durations]
         self._one_segment = len(self._dur_list) == 1
-        # For `sample_exact`: the divisors T_i^k exactly as `evaluate_all` computes them.
-        t_pow = self._durations[:, None] ** self._k_pow[None, :]  # (N, 5)
-        self._lanes = [_horner_lanes(stacked[i], t_pow[i]) for i in range(c.shape[0])]
+        # For `sample_exact`: the divisors T_i^k exactly as `evaluate_all` computes them, and
+        # each segment's Horner lanes, built on its first sample (~20 us a segment: building
+        # all of them here made a 1,000-segment min-snap solve 2.4x slower)
+        self._stacked = stacked
+        self._t_pow = self._durations[:, None] ** self._k_pow[None, :]  # (N, 5)
+        self._lanes: list[list[_Lane] | None] = [None] * c.shape[0]
 
     @property
     def knots_s(self) -> FloatArray:
@@ -177,7 +180,10 @@ class PiecewisePolynomial:
         # np.clip(x, 0, 1): min(max(x, 0), 1) with numpy's tie rule (-0.0 becomes 0.0)
         tau = x if x > 0.0 else 0.0
         tau = tau if tau < 1.0 else 1.0
-        out = _horner(self._lanes[i], tau)
+        lanes = self._lanes[i]
+        if lanes is None:
+            lanes = self._lanes[i] = _horner_lanes(self._stacked[i], self._t_pow[i])
+        out = _horner(lanes, tau)
         if t < knots[0] or t > knots[-1]:
             out[4:] = [0.0] * 16
         v = np.array(out)  # (5 * 4,): derivative k, axis a
