@@ -59,6 +59,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="HZ",
         help="control/setpoint rate (default 100; 250 works)",
     )
+    p.add_argument(
+        "--pace",
+        choices=("deadline", "telemetry"),
+        default="deadline",  # gcs.flight.config.DEFAULT_PACE (not imported: a light --help)
+        help="what wakes the real-time loop: an absolute deadline per period, or each complete "
+        "new state (the deadline then watches for missing telemetry); default deadline: it "
+        "tracked better under --delay-ms 10 (docs/theory.md). Lockstep is paced by the "
+        "vehicle's ticks either way; --backend mavsdk is deadline-paced",
+    )
     p.add_argument("--log", type=Path, metavar="FILE.mcap", help="log file (default runs/)")
     p.add_argument("--backend", choices=("pymavlink", "mavsdk"), default="pymavlink")
     p.add_argument(
@@ -438,7 +447,7 @@ def _flight_config(
     args: argparse.Namespace, mission: Mission, autopilot: str, embedded: bool
 ) -> FlightConfig:
     from gcs.flight import FlightConfig, geofence_for
-    from gcs.flight.config import AutopilotChoice
+    from gcs.flight.config import AutopilotChoice, Pace
 
     return FlightConfig(
         mission=mission,
@@ -458,6 +467,7 @@ def _flight_config(
         ekf_origin=ekf_origin(args),
         link_capacity_bytes_s=link_capacity_bytes_s(args),
         estimate_hover=not args.no_hover_estimate,
+        pace=cast(Pace, args.pace),  # argparse choices
     )
 
 

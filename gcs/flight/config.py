@@ -104,6 +104,16 @@ def geofence_for(mission: Mission, radius_m: float | None, height_m: float | Non
     )
 
 
+Pace = Literal["deadline", "telemetry"]
+PACES: tuple[Pace, ...] = ("deadline", "telemetry")
+# the pace that tracked better under --delay-ms 10 on both personalities (docs/theory.md,
+# "The loop's pace"; benchmarks/README.md)
+DEFAULT_PACE: Pace = "deadline"
+# telemetry pace: a state is missing when none came within this many state intervals of the
+# previous one (half an interval over one: the stream's own jitter is not a gap)
+STATE_GAP_INTERVALS = 1.5
+
+
 @dataclass(frozen=True)
 class FlightConfig:
     """Everything the flight core needs besides the vehicle port, the law and the log."""
@@ -132,6 +142,10 @@ class FlightConfig:
     predict_delay: bool = True  # predict over the measured delay (gcs/flight/predictor.py)
     # wall: a control loop silent this long while streaming has hung (gcs/flight/watchdog.py)
     loop_watchdog_s: float = 0.5
+    # what wakes the real-time loop (gcs/flight/pymavlink_port.py): "deadline", an absolute
+    # deadline per period; "telemetry", a complete new state (the deadline then only watches
+    # for missing telemetry). Lockstep is paced by the vehicle's ticks either way.
+    pace: Pace = DEFAULT_PACE
 
     @property
     def period_s(self) -> float:

@@ -322,7 +322,7 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
             if self._finished():
                 break
             port.before_setpoint(self.ticks)
-            if not (self.sup.streaming and self.control_step(lateness_s)):
+            if not (self.sup.streaming and (self._hold() or self.control_step(lateness_s))):
                 port.idle_tick()
             port.after_setpoint(self.ticks)
             self.ticks += 1
@@ -332,6 +332,15 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
 
     def _finished(self) -> bool:
         return self.sup.terminal
+
+    def _hold(self) -> bool:
+        """Telemetry pace, the first watchdog wake-up without a new state: the newest setpoint
+        again instead of a step on the old state. From the second one on the control step runs
+        per period on the extrapolated state (the deadline loop) until a state comes or the
+        stale rule (--stale-after) aborts."""
+        if self.port.state_missing_ticks != 1:
+            return False
+        return self.setpoint_stale() or self.port.hold_setpoint()
 
     # ------------------------------------------------------------------ clocks
     def _in_phase_s(self) -> float:

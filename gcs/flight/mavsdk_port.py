@@ -413,6 +413,13 @@ class MavsdkPort:
             self._t_next_wall_s += (-delay // self.period_s) * self.period_s
         return -delay
 
+    # MAVSDK's telemetry arrives on its own thread: the loop is deadline-paced (`--pace`
+    # applies to the pymavlink backend), and MAVSDK re-sends the last setpoint itself
+    state_missing_ticks = 0
+
+    def hold_setpoint(self) -> bool:
+        return False
+
     def before_setpoint(self, tick: int) -> None:
         pass  # MAVSDK sends its own heartbeat
 

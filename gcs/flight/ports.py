@@ -160,6 +160,17 @@ class VehiclePort(Protocol):
         """Wait for the next period (reading the vehicle meanwhile); its lateness in s."""
         ...
 
+    @property
+    def state_missing_ticks(self) -> int:
+        """Wake-ups in a row on the watchdog deadline without a new state (telemetry pace;
+        always 0 where the deadline paces the loop)."""
+        ...
+
+    def hold_setpoint(self) -> bool:
+        """Send the newest setpoint again (telemetry pace, one missing state); False when
+        there is none or the port does not hold."""
+        ...
+
     def before_setpoint(self, tick: int) -> None: ...
     def encode_setpoint(self, cmd: SetpointCommand) -> Any:
         """The setpoint as the port sends it; SetpointError/ValueError when it must not go."""

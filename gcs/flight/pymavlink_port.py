@@ -1,14 +1,18 @@
 """The vehicle port over our own MAVLink link (`gcs fly`'s default backend, lockstep capable).
 
 It owns the link: the telemetry tracker, the one command in flight (re-sent from the loop,
-never blocking it), the setpoint encoding per autopilot, and the loop's pacing — an absolute
-deadline at the loop rate in real time; in lockstep, the vehicle's answer to the previous tick
-(its burst up to the end-of-period marker, and the state of that period: see
-gcs/link/connection.py), so a lockstep flight is deterministic.
+never blocking it), the setpoint encoding per autopilot, and the loop's pacing. In real time,
+`--pace deadline`: an absolute deadline at the loop rate; `--pace telemetry`: the arrival of a
+complete new state (PX4: an ODOMETRY; ArduPilot: a LOCAL_POSITION_NED, the second of its pair,
+gcs/link/telemetry.py), the deadline then kept as the watchdog of missing telemetry. In
+lockstep, either way, the vehicle's answer to the previous tick (its burst up to the
+end-of-period marker, and the state of that period: see gcs/link/connection.py), so a lockstep
+flight is deterministic and each setpoint already answers the state of its period.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -26,7 +30,7 @@ from gcs.autopilot import (
     kind_from_heartbeat_autopilot,
 )
 from gcs.flight import checks
-from gcs.flight.config import FlightConfig
+from gcs.flight.config import STATE_GAP_INTERVALS, FlightConfig
 from gcs.flight.ports import CommandStatus, Identity, SetpointCommand
 from gcs.flight.result import LinkCounts
 from gcs.flightlog import FlightLogWriter
@@ -86,6 +90,14 @@ class PymavlinkPort:
         self.lockstep_waits_missed = 0
         self._misses_in_row = 0
         self._state_every = 1  # ticks per state sample (the link plan)
+        # telemetry pace (real time only; lockstep ticks pace themselves)
+        self.telemetry_paced = config.pace == "telemetry" and not config.lockstep
+        self._states_seen = 0  # the tracker's state count at the last wake-up on a state
+        self._watch_base_ns = 0  # link clock: the last wake-up the watchdog deadline counts from
+        self.state_missing_ticks = 0  # wake-ups in a row without a new state (telemetry pace)
+        self.setpoints_held = 0
+        self._last_setpoint: Any = None  # the newest setpoint sent (held over a missing state)
+        self.state_to_setpoint_ns: list[int] = []  # link clock: state dispatched -> its send
         link.observers.append(self._log_mavlink)
         self.lockstep_clock: LockstepClock | None = None
         if config.lockstep:
@@ -275,9 +287,57 @@ class PymavlinkPort:
                 self._misses_in_row += 1
             self._service(msgs)
             return 0.0
-        lateness_s, msgs = self._wait_deadline(first)
+        if self.telemetry_paced:
+            lateness_s, msgs = self._wait_state(first)
+        else:
+            lateness_s, msgs = self._wait_deadline(first)
         self._service(msgs)
         return lateness_s
+
+    def _wait_state(self, first: bool) -> tuple[float, list[Any]]:
+        """Telemetry pace: read until a complete new state has arrived (the tracker's state
+        count moved; then whatever else is already queued, so the step runs on the newest), or
+        until the watchdog deadline: STATE_GAP_INTERVALS state intervals after the last
+        wake-up on a state, then one period per wake-up while none comes (the deadline loop).
+        Returns (lateness past the watchdog deadline, 0 on a state; messages read)."""
+        link, tel = self.link, self.tel
+        if first:
+            self._watch_base_ns = link.now_ns()
+        if self.state_missing_ticks == 0:
+            gap_ns = round(STATE_GAP_INTERVALS * self.period_ns * self._state_every)
+        else:
+            gap_ns = self.period_ns
+        deadline_ns = self._watch_base_ns + gap_ns
+        seen = self._states_seen
+        msgs: list[Any] = []
+        while tel.updates == seen:
+            remaining_ns = deadline_ns - link.now_ns()
+            if remaining_ns <= 0:
+                break
+            msgs.extend(link.poll(remaining_ns / 1e9))
+        msgs.extend(self._drain())
+        now_ns = link.now_ns()
+        if tel.updates != seen:
+            self._states_seen = tel.updates
+            self.state_missing_ticks = 0
+            self._watch_base_ns = now_ns
+            return 0.0, msgs
+        self.state_missing_ticks += 1
+        lateness_ns = now_ns - deadline_ns
+        if lateness_ns > self.period_ns:
+            self.deadline_misses += 1
+            deadline_ns += (lateness_ns // self.period_ns) * self.period_ns  # skip, no burst
+        self._watch_base_ns = deadline_ns
+        return lateness_ns / 1e9, msgs
+
+    def hold_setpoint(self) -> bool:
+        """Telemetry pace, the first wake-up without a new state: send the newest setpoint
+        again (the vehicle flies it anyway; the stream stays alive). False: nothing to hold."""
+        if self._last_setpoint is None:
+            return False
+        self.link.send(self._last_setpoint)
+        self.setpoints_held += 1
+        return True
 
     def _wait_deadline(self, first: bool) -> tuple[float, list[Any]]:
         link = self.link
@@ -349,7 +409,11 @@ class PymavlinkPort:
         )
 
     def send_setpoint(self, encoded: Any) -> None:
-        self.link.send(encoded)
+        link = self.link
+        link.send(encoded)
+        self._last_setpoint = encoded
+        if not self.cfg.lockstep:
+            self.state_to_setpoint_ns.append(link.now_ns() - self.tel.state_local_ns)
         self._advanced()
 
     def stop_stream(self) -> None:
@@ -439,4 +503,25 @@ class PymavlinkPort:
                           seqs.duplicated)  # fmt: skip
 
     def result_extra(self) -> dict[str, Any]:
-        return {"state_source": self.tel.source}
+        """The state's source; in real time also the pace, the setpoints held over a missing
+        state and the state-to-setpoint latency (link clock: the state's dispatch -> its
+        setpoint's send; in lockstep the loop is paced by ticks and that clock stands still)."""
+        extra: dict[str, Any] = {"state_source": self.tel.source}
+        if not self.cfg.lockstep:
+            lat_ms = [ns / 1e6 for ns in self.state_to_setpoint_ns]
+            extra.update({
+                "pace": self.cfg.pace,
+                "setpoints_held": self.setpoints_held,
+                "state_to_setpoint_p50_ms": _percentile(lat_ms, 50.0),
+                "state_to_setpoint_p99_ms": _percentile(lat_ms, 99.0),
+            })  # fmt: skip
+        return extra
+
+
+def _percentile(values: list[float], q: float) -> float:
+    """numpy's linear percentile; NaN for no values (a flight that never streamed)."""
+    if not values:
+        return math.nan
+    import numpy as np
+
+    return round(float(np.percentile(values, q)), 4)

@@ -164,6 +164,11 @@ class ScriptedPort:
             np.zeros(3),
         )
 
+    state_missing_ticks = 0  # deadline-paced (one state per tick)
+
+    def hold_setpoint(self) -> bool:
+        return False
+
     def before_setpoint(self, tick: int) -> None:
         pass
 
