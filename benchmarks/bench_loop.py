@@ -8,6 +8,10 @@ encodes the validated SET_ATTITUDE_TARGET (`gcs.link.codec`), sends it, and logs
 the controller step (`gcs.flightlog`, when present). ODOMETRY is requested at the loop rate with
 SET_MESSAGE_INTERVAL; the vehicle is put in OFFBOARD and armed after one second of setpoints.
 
+At 250 Hz the same loop also runs telemetry-paced (`gcs fly --pace telemetry`, rows
+`loop.250hz_telemetry.*`): it waits in select() for the next ODOMETRY and answers it at once,
+the deadline (1.5 periods after the last wake-up) only waking it when telemetry is missing.
+
 Per rate it reports: achieved setpoint rate, deadline lateness (wake-up minus deadline),
 state-to-setpoint latency (kernel receive timestamp of the ODOMETRY used -> its setpoint sent),
 the cycle's compute time (wake-up -> setpoint sent and logged) and CPU% of this (gcs) process.
@@ -22,6 +26,7 @@ import json
 import math
 import os
 import resource
+import select
 import socket
 import struct
 import subprocess
@@ -53,8 +58,13 @@ LOCKSTEP_OUTSIDE = "lockstep.startup_and_teardown"
 LOCKSTEP_FIRST_SETPOINT = "lockstep.first_setpoint_wall"
 
 
-def row(rate: int, what: str) -> str:
-    return f"loop.{rate}hz.{what}"
+PACED_RATE_HZ = 250  # the rate the telemetry-paced loop is measured at (the issue's target)
+STATE_GAP_INTERVALS = 1.5  # gcs.flight.config's: the watchdog deadline, in state intervals
+
+
+def row(rate: int, what: str, pace: str = "deadline") -> str:
+    suffix = "" if pace == "deadline" else f"_{pace}"
+    return f"loop.{rate}hz{suffix}.{what}"
 
 
 class _Gcs:
@@ -134,8 +144,9 @@ def _state_from_odometry(msg: Any, t0_us: int) -> Any:
     )
 
 
-def fly_realtime(rate_hz: int, duration_s: float) -> dict[str, Any]:
-    """One real-time flight of `duration_s` at `rate_hz` against a fresh `sitl-plant`."""
+def fly_realtime(rate_hz: int, duration_s: float, pace: str = "deadline") -> dict[str, Any]:
+    """One real-time flight of `duration_s` at `rate_hz` against a fresh `sitl-plant`, paced
+    by the deadline or by the telemetry."""
     laws = require("gcs.laws", "make_law")
     vm = require("gcs.vehicle_model", "load_controller_model")
     codec = require("gcs.link.codec", "encode_attitude_target")
@@ -173,7 +184,7 @@ def fly_realtime(rate_hz: int, duration_s: float) -> dict[str, Any]:
                 raise RuntimeError("no ODOMETRY from sitl-plant after SET_MESSAGE_INTERVAL")
             return _loop(
                 g, law, traj, model, thrust_map, codec, types, flightlog, writer, rate_hz,
-                duration_s,
+                duration_s, pace,
             )  # fmt: skip
         finally:
             if writer is not None:
@@ -193,6 +204,7 @@ def _loop(
     writer: Any,
     rate_hz: int,
     duration_s: float,
+    pace: str = "deadline",
 ) -> dict[str, Any]:
     period = 1.0 / rate_hz
     prestream_s = 1.2
@@ -210,22 +222,20 @@ def _loop(
     t_end = t_measure + duration_s
     k = 1
     cpu0 = wall0 = 0.0
+    paced = pace == "telemetry"
+    last_wake = start
     while True:
-        deadline = start + k * period
+        deadline = last_wake + STATE_GAP_INTERVALS * period if paced else start + k * period
         if deadline >= t_end:
             break
-        now = time.perf_counter()
-        if deadline - now > 0:
-            time.sleep(deadline - now)
-        wake = time.perf_counter()
-        late = wake - deadline
-        if late > period:  # missed: skip to the next future deadline
+        wake, late, frames = _wait_frames(g, paced, deadline)
+        last_wake = wake
+        if late > period and not paced:  # missed: skip to the next future deadline
             k += int(late / period)
         k += 1
-        measuring = deadline >= t_measure
+        measuring = (wake if paced else deadline) >= t_measure
         if measuring and not cpu0:
             cpu0, wall0, sent = time.process_time(), wake, 0
-        frames = g.drain()
         for rx_ns, raw, msg in frames:
             if writer is not None:
                 writer.mavlink("in", rx_ns, raw, msg)
@@ -284,11 +294,34 @@ def _loop(
     }
 
 
-def _loop_bench(rate: int) -> Any:
+def _wait_frames(g: _Gcs, paced: bool, deadline: float) -> tuple[float, float, list[Any]]:
+    """(wake-up, lateness past `deadline`, frames read), perf_counter seconds. Deadline pace:
+    sleep to the deadline, then read. Telemetry pace: read as frames come (select) until an
+    ODOMETRY is among them (lateness 0) or the deadline passes (telemetry missing)."""
+    if not paced:
+        now = time.perf_counter()
+        if deadline > now:
+            time.sleep(deadline - now)
+        wake = time.perf_counter()
+        return wake, wake - deadline, g.drain()
+    frames: list[Any] = []
+    while True:
+        got = g.drain()
+        frames.extend(got)
+        if any(msg.get_type() == "ODOMETRY" for _, _, msg in got):
+            return time.perf_counter(), 0.0, frames
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            wake = time.perf_counter()
+            return wake, wake - deadline, frames
+        select.select([g.sock], [], [], left)
+
+
+def _loop_bench(rate: int, pace: str = "deadline") -> Any:
     def bench(ctx: Context) -> Mapping[str, Measurement | str]:
         runs = ctx.pick(3, 1)
         duration = ctx.pickf(5.0, 1.5)
-        results = [fly_realtime(rate, duration) for _ in range(runs)]
+        results = [fly_realtime(rate, duration, pace) for _ in range(runs)]
         pooled: dict[str, list[float]] = {"lateness_ms": [], "latency_ms": [], "cycle_us": []}
         for r in results:
             for key in pooled:
@@ -299,18 +332,21 @@ def _loop_bench(rate: int) -> Any:
             "law": "smc2",
             "logging": results[0]["logging"],
             "loop": "benchmark's own (gcs.flight not used)",
+            "pace": pace,
         }
         rates = [r["rate_hz"] for r in results]
-        return {
-            row(rate, "rate"): Measurement(
+        out = {
+            row(rate, "rate", pace): Measurement(
                 rates,
                 {**extra, "requested_hz": rate, "achieved_pct": round(100 * min(rates) / rate, 2)},
             ),
-            row(rate, "lateness"): Measurement(pooled["lateness_ms"], extra, include_p99=True),
-            row(rate, "latency"): Measurement(pooled["latency_ms"], extra, include_p99=True),
-            row(rate, "cycle"): Measurement(pooled["cycle_us"], extra, include_p99=True),
-            row(rate, "cpu"): Measurement([r["cpu_pct"] for r in results], extra),
+            row(rate, "latency", pace): Measurement(pooled["latency_ms"], extra, include_p99=True),
+            row(rate, "cycle", pace): Measurement(pooled["cycle_us"], extra, include_p99=True),
+            row(rate, "cpu", pace): Measurement([r["cpu_pct"] for r in results], extra),
         }
+        if pace == "deadline":
+            out[row(rate, "lateness")] = Measurement(pooled["lateness_ms"], extra, include_p99=True)
+        return out
 
     return bench
 
@@ -541,8 +577,33 @@ def _fly_rows() -> tuple[RowSpec, ...]:
     return tuple(rows)
 
 
+def _paced_rows(rate: int) -> tuple[RowSpec, ...]:
+    pace = "telemetry"
+    return (
+        RowSpec(row(rate, "rate", pace), "Hz", description="setpoints per second, one per state"),
+        RowSpec(
+            row(rate, "latency", pace),
+            "ms",
+            target=Target("<=", 0.3),
+            limit=UDP_RTT,
+            description="ODOMETRY kernel receive -> its setpoint sent, telemetry-paced",
+        ),
+        RowSpec(
+            row(rate, "cycle", pace),
+            "us",
+            description="state read -> parse, control, send, log done, telemetry-paced",
+        ),
+        RowSpec(row(rate, "cpu", pace), "%", description="CPU of the gcs process, telemetry-paced"),
+    )
+
+
 BENCHES = [
     *(Bench(f"loop.{rate}hz", _loop_rows(rate), _loop_bench(rate)) for rate in RATES_HZ),
+    Bench(
+        f"loop.{PACED_RATE_HZ}hz_telemetry",
+        _paced_rows(PACED_RATE_HZ),
+        _loop_bench(PACED_RATE_HZ, "telemetry"),
+    ),
     Bench("loop.gcs_fly", _fly_rows(), bench_gcs_fly, quick=False),
     Bench(
         "lockstep",

@@ -32,7 +32,10 @@ def wire(log_path: Path) -> list[tuple[int, str, str, dict[str, Any]]]:
     """(log time, "in"|"out", message name, fields) of every logged frame, in loop order."""
     out = []
     for m in read_log(log_path).iter_prefix("/mavlink/"):
-        _, _, direction, name = m.topic.split("/")
+        parts = m.topic.split("/")  # /mavlink/in/NAME, /mavlink/out/NAME (and /mavlink/raw...)
+        if len(parts) != 4:
+            continue
+        _, _, direction, name = parts
         out.append((m.log_time_ns, direction, name, json.loads(m.data)))
     return out
 
