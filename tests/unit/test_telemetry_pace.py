@@ -138,3 +138,18 @@ def test_the_emulator_order_completes_on_the_attitude_of_the_same_instant(port: 
     transport.push(position(3020, north_m=1.5))
     p.wait_tick()
     assert p.state_missing_ticks == 1 and p.tel.state.t_s == pytest.approx(3.01)
+
+
+def test_the_cli_default_pace_is_the_flight_cores() -> None:
+    import argparse
+
+    from gcs.commands.fly import add_arguments
+    from gcs.flight.config import DEFAULT_PACE
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert parser.parse_args([]).pace == DEFAULT_PACE  # hard-coded there for a light --help
+    assert f"default {DEFAULT_PACE}" in " ".join(parser.format_help().split())
+    assert FlightConfig(mission=load_mission(DEFAULT_MISSION), rate_hz=RATE_HZ).pace == (
+        DEFAULT_PACE
+    )
