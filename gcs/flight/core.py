@@ -334,10 +334,8 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
         return self.sup.terminal
 
     def _hold(self) -> bool:
-        """Telemetry pace, the first watchdog wake-up without a new state: the newest setpoint
-        again instead of a step on the old state. From the second one on the control step runs
-        per period on the extrapolated state (the deadline loop) until a state comes or the
-        stale rule (--stale-after) aborts."""
+        """Telemetry pace, the first wake-up without a new state: the newest setpoint again;
+        from the second one the deadline loop steps (docs/theory.md Part IV §6)."""
         if self.port.state_missing_ticks != 1:
             return False
         return self.setpoint_stale() or self.port.hold_setpoint()
