@@ -7,19 +7,6 @@ next to the link that reads them.
 A state is kept only when finite, with a unit quaternion (within 1 %), and newer than the one
 held (a duplicate or a reordered message is dropped). Clocks: `state_local_ns` is on the link
 clock; every state's `t_s` is vehicle time.
-
-The pair (ArduPilot; PX4 without ODOMETRY) is one state when both halves have come since the
-last state, whichever came second: ArduPilot sends ATTITUDE_QUATERNION first (a deferred
-bucket goes lowest `ap_message` id first, `libraries/GCS_MAVLink/GCS_Common.cpp`
-`next_deferred_bucket_message_to_send`; MSG_ATTITUDE_QUATERNION = 2 before MSG_LOCAL_POSITION
-= 49 in `ap_message.h`), so there the position completes it; the emulator sends its streams in
-the order they were asked (the position first), so there the attitude does. Either way the
-state's attitude is of the same instant as its position (combining on every position with
-whatever attitude was held paired each position with the attitude of the period before on the
-emulator). The two `time_boot_ms` need not match (each message stamps its own
-`AP_HAL::millis()`, and a bucket's pass can be cut short by the scheduler); the state is
-stamped with the position's. A half that stops coming stops the states (the stale rule then
-acts) instead of pairing new positions with a frozen attitude.
 """
 
 from __future__ import annotations
@@ -180,8 +167,6 @@ class TelemetryTracker:
         self.updates = 0
         self._lpn: Any = None
         self._att: Any = None
-        self._lpn_new = False  # a LOCAL_POSITION_NED since the last pair state
-        self._att_new = False  # an ATTITUDE_QUATERNION since the last pair state
         self.mode = Mode.OTHER
         self.mode_name = "?"
         self.armed = False
@@ -207,14 +192,12 @@ class TelemetryTracker:
         if t == "ODOMETRY":
             self._odometry(msg)
         elif t == "LOCAL_POSITION_NED":
-            self._lpn, self._lpn_new = msg, True
+            self._lpn = msg
             self.status.handle(msg)
-            if self._att_new and self.source != STATE_SOURCE_ODOMETRY:
+            if self.source != STATE_SOURCE_ODOMETRY:
                 self._combine()
         elif t == "ATTITUDE_QUATERNION":
-            self._att, self._att_new = msg, True
-            if self._lpn_new and self.source != STATE_SOURCE_ODOMETRY:
-                self._combine()
+            self._att = msg
         elif t == "HEARTBEAT" and msg.get_srcComponent() == self.link.target_component:
             self.armed = is_armed(int(msg.base_mode))
             if self.facts is not None:
@@ -282,9 +265,9 @@ class TelemetryTracker:
         self._set(state, STATE_SOURCE_ODOMETRY)
 
     def _combine(self) -> None:
-        """The pair as one state (both halves new: see the module docstring)."""
         p, a = self._lpn, self._att
-        self._lpn_new = self._att_new = False
+        if p is None or a is None:
+            return
         q = np.array([a.q1, a.q2, a.q3, a.q4], dtype=float)
         n = float(np.linalg.norm(q))
         if not math.isfinite(n) or abs(n - 1.0) > 0.01:

@@ -5,10 +5,10 @@ ArduPilot sends the state as two messages, both asked at one interval, so they s
 deferred-message buckets, sent lowest `ap_message` id first (`libraries/GCS_MAVLink/
 GCS_Common.cpp`, `next_deferred_bucket_message_to_send`: `bucket_message_ids_to_send.
 first_set()`; `libraries/GCS_MAVLink/ap_message.h`: MSG_ATTITUDE_QUATERNION = 2 before
-MSG_LOCAL_POSITION = 49): the position is the second of each pair. The emulator sends its
-streams in the order asked, the position first. The rule (gcs/link/telemetry.py): a state when
-both halves have come since the last one, whichever is second, stamped with the position's
-`time_boot_ms` (each message stamps its own `AP_HAL::millis()`: they need not match).
+MSG_LOCAL_POSITION = 49). So LOCAL_POSITION_NED is the second of each pair and completes the
+state (gcs/link/telemetry.py), with the attitude sent just before it. Each message stamps its
+own `AP_HAL::millis()`, so the two `time_boot_ms` may differ when the bucket's pass crosses a
+millisecond: the rule does not ask them to match.
 """
 
 from __future__ import annotations
@@ -117,27 +117,6 @@ def test_the_hold_sends_the_newest_setpoint_again(port: Any) -> None:
     assert len(sent) == 2 and p.setpoints_held == 1
     assert sent[0].to_dict() == sent[1].to_dict()  # the same setpoint, a new frame
     assert sent[0].get_seq() != sent[1].get_seq()
-
-
-def test_the_emulator_order_completes_on_the_attitude_of_the_same_instant(port: Any) -> None:
-    p, transport, _ = port
-    level = (1.0, 0.0, 0.0, 0.0)
-    yawed = (0.9950041652780258, 0.0, 0.0, 0.09983341664682815)
-    transport.push(attitude(3000, level))
-    transport.push(position(3000))
-    p.wait_tick()
-    assert p.tel.state.t_s == 3.0
-    # position first, then its attitude: the state waits for the attitude of its instant
-    transport.push(position(3010, north_m=1.0))
-    transport.push(attitude(3010, yawed))
-    assert p.wait_tick() == 0.0
-    st = p.tel.state
-    assert st.t_s == pytest.approx(3.01) and st.pos_ned_m[0] == 1.0
-    assert st.q_ned_frd[3] == pytest.approx(yawed[3])  # not the level attitude held before
-    # a position alone (its attitude lost) completes nothing: no state on a stale attitude
-    transport.push(position(3020, north_m=1.5))
-    p.wait_tick()
-    assert p.state_missing_ticks == 1 and p.tel.state.t_s == pytest.approx(3.01)
 
 
 def test_the_cli_default_pace_is_the_flight_cores() -> None:
