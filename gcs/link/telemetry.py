@@ -7,6 +7,14 @@ next to the link that reads them.
 A state is kept only when finite, with a unit quaternion (within 1 %), and newer than the one
 held (a duplicate or a reordered message is dropped). Clocks: `state_local_ns` is on the link
 clock; every state's `t_s` is vehicle time.
+
+The pair (ArduPilot; PX4 without ODOMETRY): each LOCAL_POSITION_NED completes a state with the
+newest ATTITUDE_QUATERNION. ArduPilot sends the attitude first (a deferred bucket goes lowest
+`ap_message` id first, `libraries/GCS_MAVLink/GCS_Common.cpp`
+`next_deferred_bucket_message_to_send`; MSG_ATTITUDE_QUATERNION = 2, MSG_LOCAL_POSITION = 49 in
+`ap_message.h`), so that is the attitude of the same instant; the stamps are not asked to match
+(each message stamps its own `AP_HAL::millis()`). The emulator sends the position first (its
+streams go in the order asked), so there the attitude is the period before's.
 """
 
 from __future__ import annotations
