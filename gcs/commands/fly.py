@@ -65,7 +65,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="deadline",  # gcs.flight.config.DEFAULT_PACE (not imported: a light --help)
         help="what wakes the real-time loop: an absolute deadline per period, or each complete "
         "new state (the deadline then watches for missing telemetry); default deadline: it "
-        "tracked better under --delay-ms 10 (docs/theory.md). Lockstep is paced by the "
+        "tracked as well or better under --delay-ms 10 (docs/theory.md). Lockstep is paced by the "
         "vehicle's ticks either way; --backend mavsdk is deadline-paced",
     )
     p.add_argument("--log", type=Path, metavar="FILE.mcap", help="log file (default runs/)")

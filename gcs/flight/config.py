@@ -106,8 +106,8 @@ def geofence_for(mission: Mission, radius_m: float | None, height_m: float | Non
 
 Pace = Literal["deadline", "telemetry"]
 PACES: tuple[Pace, ...] = ("deadline", "telemetry")
-# the pace that tracked better under --delay-ms 10 on both personalities (docs/theory.md,
-# "The loop's pace"; benchmarks/README.md)
+# the pace that tracked as well or better under --delay-ms 10 on both personalities
+# (docs/theory.md Part IV §6, "The loop's pace"; benchmarks/README.md)
 DEFAULT_PACE: Pace = "deadline"
 # telemetry pace: a state is missing when none came within this many state intervals of the
 # previous one (half an interval over one: the stream's own jitter is not a gap)
