@@ -322,7 +322,7 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
             if self._finished():
                 break
             port.before_setpoint(self.ticks)
-            if not (self.sup.streaming and self.control_step(lateness_s)):
+            if not (self.sup.streaming and (self._hold() or self.control_step(lateness_s))):
                 port.idle_tick()
             port.after_setpoint(self.ticks)
             self.ticks += 1
@@ -332,6 +332,13 @@ class FlightCore(ControlMixin, LinkHealthMixin, PreflightMixin):
 
     def _finished(self) -> bool:
         return self.sup.terminal
+
+    def _hold(self) -> bool:
+        """Telemetry pace, the first wake-up without a new state: the newest setpoint again;
+        from the second one the deadline loop steps (docs/theory.md Part IV §6)."""
+        if self.port.state_missing_ticks != 1:
+            return False
+        return self.setpoint_stale() or self.port.hold_setpoint()
 
     # ------------------------------------------------------------------ clocks
     def _in_phase_s(self) -> float:
