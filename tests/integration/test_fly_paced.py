@@ -101,9 +101,11 @@ def _cut_downlink_when_flying(em: Emulator, cut_s: float, done: threading.Event)
     em.downlink.config = replace(em.downlink.config, cut=False)
 
 
-def test_a_telemetry_gap_holds_one_period_then_steps_until_the_stale_rule(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+HOST_STALL = "control loop hung"  # the wall-clock watchdog: the host, not the link, stalled
+
+
+def _fly_through_a_gap(log: Path, capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any]]:
+    """One real-time telemetry-paced flight whose downlink is cut for CUT_S once it flies."""
     with raised_priority():
         em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4",
                                      **LENIENT_SETTINGS))  # fmt: skip
@@ -111,7 +113,6 @@ def test_a_telemetry_gap_holds_one_period_then_steps_until_the_stale_rule(
         done = threading.Event()
         cutter = threading.Thread(target=_cut_downlink_when_flying, args=(em, CUT_S, done))
         cutter.start()
-        log = tmp_path / "gap.mcap"
         try:
             code = main([
                 "fly", "--connect", url, "--json", "--pace", "telemetry", "--rate", "100",
@@ -121,7 +122,20 @@ def test_a_telemetry_gap_holds_one_period_then_steps_until_the_stale_rule(
             done.set()
             cutter.join()
             em.stop()
-    s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    return code, json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def test_a_telemetry_gap_holds_one_period_then_steps_until_the_stale_rule(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A host stall over the loop watchdog's 0.5 s (seen at load 10-16 on a shared 2-vCPU guest,
+    # 3 flights in 13) ends the flight as "control loop hung" before the cut: that flight says
+    # nothing about the gap, so it is flown once more; the second must show the gap's handling.
+    for attempt in range(2):
+        log = tmp_path / f"gap-{attempt}.mcap"
+        code, s = _fly_through_a_gap(log, capsys)
+        if s["abort_reason"] != HOST_STALL:
+            break
     said = [text for _, text in _events(log)][-12:]
     assert code != 0 and s["abort_reason"] in ("comm lost", "telemetry stale"), (s, said)
     assert s["pace"] == "telemetry"
