@@ -188,6 +188,7 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
     `STOP_GRACE_S` (wall clock), then let the executor's threads go."""
     # the executor's own table of worker processes (no public accessor; a copy, it shrinks)
     procs = list(dict(getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)  # shutdown forgets it
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in procs:
         with contextlib.suppress(OSError, ValueError):
@@ -199,6 +200,12 @@ def _stop_pool(pool: ProcessPoolExecutor) -> None:
             if proc.is_alive():
                 proc.kill()
                 proc.join(1.0)
+    # Wait for the executor's manager thread to see the workers gone and close its wake-up
+    # pipe now: left running, it closes that pipe while the interpreter's exit hook
+    # (concurrent.futures.process._python_exit) writes to it, and CPython 3.11 prints an
+    # "OSError: [Errno 9] Bad file descriptor" traceback after the stop message.
+    if manager is not None:
+        manager.join(STOP_GRACE_S)
 
 
 def default_workers() -> int:
