@@ -21,7 +21,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,22 @@ def raise_priority() -> None:
     """preexec_fn: a raised priority where permitted (root / CAP_SYS_NICE), else unchanged."""
     with contextlib.suppress(PermissionError, OSError):
         os.nice(RAISED_NICE)
+
+
+@contextlib.contextmanager
+def raised_priority() -> Iterator[None]:
+    """This thread's priority raised where permitted (root / CAP_SYS_NICE), restored after; the
+    threads it starts meanwhile (the emulator's, the log writer's, MAVSDK's) inherit it (Linux
+    nice values are per thread). An in-process real-time flight on a shared 2-vCPU machine
+    otherwise stalls for most of a second at times, and the loop watchdog (0.5 s, wall clock)
+    ends it before what the test is there for."""
+    before = os.getpriority(os.PRIO_PROCESS, 0)
+    with contextlib.suppress(PermissionError, OSError):
+        os.setpriority(os.PRIO_PROCESS, 0, RAISED_NICE)
+    try:
+        yield
+    finally:
+        os.setpriority(os.PRIO_PROCESS, 0, before)
 
 
 @dataclass

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from fault_matrix_helpers import raised_priority
 from mission_toml import bezier_mission_toml
 
 from gcs.cli import main
@@ -24,12 +25,16 @@ HOP = bezier_mission_toml("hop", 4.0, [[0.2, -0.3, -1.0], [0.4, -0.6, -1.0], [0.
 
 @pytest.fixture
 def emulator() -> Iterator[Emulator]:
-    """The emulator's PX4 personality on a free loopback port (its URL in `URLS`)."""
-    em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4", **LENIENT_SETTINGS))
-    URLS[id(em)] = em.start()
-    yield em
-    em.stop()
-    del URLS[id(em)]
+    """The emulator's PX4 personality on a free loopback port (its URL in `URLS`), the test's
+    threads at a raised priority where permitted (real time: a host stall over the loop
+    watchdog's 0.5 s ends a flight as "control loop hung", seen once under a loaded run)."""
+    with raised_priority():
+        em = Emulator(EmulatorConfig(listen="udpin:127.0.0.1:0", autopilot="px4",
+                                     **LENIENT_SETTINGS))  # fmt: skip
+        URLS[id(em)] = em.start()
+        yield em
+        em.stop()
+        del URLS[id(em)]
 
 
 URLS: dict[int, str] = {}

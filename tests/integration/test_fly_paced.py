@@ -9,18 +9,16 @@ extrapolated state each period until the stale rule (--stale-after) aborts.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import threading
 import time
-from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import pytest
 from conftest import Flight
+from fault_matrix_helpers import raised_priority
 
 from gcs.cli import main
 from gcs.flightlog import read_log
@@ -31,22 +29,6 @@ pytestmark = pytest.mark.integration
 SP = "SET_ATTITUDE_TARGET"
 CUT_S = 1.5  # wall: the downlink cut, longer than --stale-after, shorter than the handover wait
 STALE_AFTER_S = 0.6
-RAISED_NICE = -10  # as tests/fault_matrix_helpers.py's real-time flights
-
-
-@contextlib.contextmanager
-def raised_priority() -> Iterator[None]:
-    """This thread's priority raised where permitted (root / CAP_SYS_NICE), restored after; the
-    threads it starts meanwhile (the emulator's, the log writer's) inherit it. A real-time
-    flight on a shared 2-vCPU machine otherwise stalls for most of a second at times, and the
-    loop watchdog (0.5 s) ends it before the telemetry gap it is here for."""
-    before = os.getpriority(os.PRIO_PROCESS, 0)
-    with contextlib.suppress(PermissionError, OSError):
-        os.setpriority(os.PRIO_PROCESS, 0, RAISED_NICE)
-    try:
-        yield
-    finally:
-        os.setpriority(os.PRIO_PROCESS, 0, before)
 
 
 def wire(log_path: Path) -> list[tuple[int, str, str, dict[str, Any]]]:
