@@ -19,6 +19,7 @@ and torques applied directly. Both are seen through the same NED/FRD API.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from typing import Literal
 
@@ -148,6 +149,10 @@ class Simulator:
         s, f = state_to_floats(state)
         self._s: list[float] = s
         self._f: list[float] = f
+        # A motors-off, windless step's fixed point (`_step_full`): while `_s` and `_f` are
+        # these very lists, a motors-off step is skipped (it would return them unchanged).
+        self._rest_s: list[float] | None = None
+        self._rest_f: list[float] | None = None
         self._ps: list[float] = paper_from_ned_f(s) if model == "paper" else []
         self._u = (0.0, 0.0, 0.0, 0.0)
 
@@ -366,21 +371,30 @@ class Simulator:
     def _step_full(self) -> None:
         s = self._s
         mode = self._mode
+        wind = self._wind
         if mode == _OFF:
+            if s is self._rest_s and self._f is self._rest_f:
+                # Parked, motors off, no wind: the previous step gave back its input bit for
+                # bit, and the step is a pure function of (s, f, command), so this one would
+                # too (the estimator warm-up before arming: ~5,000 steps). `_landed` holds.
+                self._motor_cmd = [0.0, 0.0, 0.0, 0.0]
+                return
             cmd = [0.0, 0.0, 0.0, 0.0]
         else:
             tx, ty, tz = self._torque if mode == _TORQUE else self._loop_torque(s)
             cmd = mix_f(self._thrust, tx, ty, tz, self._mixc)
         self._motor_cmd = cmd
-        wind = self._wind
         if wind is not None:
             wn, we, wd = wind.current
             wind.step()
         else:
             wn = we = wd = 0.0
-        new, self._f = rk4_step_f(s, self._f, cmd, self._c, self._lag, self._dt_s, wn, we, wd)
+        f = self._f
+        new, self._f = rk4_step_f(s, f, cmd, self._c, self._lag, self._dt_s, wn, we, wd)
         self._landed = ground_contact_f(new, self._cc, s)
         self._s = new
+        if mode == _OFF and wind is None and _same_bits(new, s) and _same_bits(self._f, f):
+            self._rest_s, self._rest_f = new, self._f
 
     def _step_paper(self) -> None:
         mode = self._mode
@@ -396,6 +410,18 @@ class Simulator:
         ps = rk4_step_paper_f(self._ps, u, self._pc, self._dt_s)
         self._landed = paper_ground_contact_f(ps, self._ps)
         self._ps = ps
+
+
+_BITS13 = struct.Struct("<13d")
+_BITS4 = struct.Struct("<4d")
+
+
+def _same_bits(a: list[float], b: list[float]) -> bool:
+    """a and b hold the same floats bit for bit (-0.0 is not 0.0; equal NaNs are equal)."""
+    if len(a) != len(b):
+        return False
+    packer = _BITS13 if len(a) == 13 else _BITS4 if len(a) == 4 else struct.Struct(f"<{len(a)}d")
+    return packer.pack(*a) == packer.pack(*b)
 
 
 def _tuple3(v: FloatArray) -> tuple[float, float, float]:

@@ -264,3 +264,49 @@ def test_a_simulator_can_start_on_a_vehicle_that_has_been_up_for_a_while() -> No
     assert sim.measure().t_ns == sim.t_ns
     with pytest.raises(ValueError, match="start_ns"):
         Simulator(params, start_ns=-1)
+
+
+def _bits(sim: Simulator) -> tuple[bytes, bool, int]:
+    truth = sim.truth
+    arrays = (truth.pos_ned_m, truth.vel_ned_m_s, truth.q_ned_frd, truth.omega_frd_rad_s,
+              truth.motor_thrust_n)  # fmt: skip
+    return b"".join(np.asarray(a, dtype=float).tobytes() for a in arrays), sim.landed, sim.t_ns
+
+
+@pytest.mark.parametrize("drop_m", [0.0, 0.05])
+def test_motors_off_rest_skip_is_bit_identical(
+    ardrone: PlantParams, drop_m: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A parked, motors-off, windless step is skipped once the previous one returned its input
+    unchanged (the estimator warm-up); the flight it gives must be the stepped one bit for bit:
+    at rest, after falling from `drop_m` and settling, and through a take-off after it."""
+
+    engaged = []
+
+    def fly(skip: bool) -> list[tuple[bytes, bool, int]]:
+        if not skip:
+            monkeypatch.setattr("sitl_plant.simulator._same_bits", lambda a, b: False)
+        start = RigidBodyState.at_rest(np.array([0.0, 0.0, -drop_m]), yaw_rad=0.3)
+        sim = Simulator(ardrone, initial_state=start)
+        seen = []
+        for _ in range(40):
+            sim.advance(50_000_000)
+            seen.append(_bits(sim))
+        engaged.append(sim._s is sim._rest_s)
+        sim.command_attitude(np.array([1.0, 0.0, 0.0, 0.0]), 1.5 * ardrone.mass_kg * 9.81)
+        for _ in range(10):
+            sim.advance(50_000_000)
+            seen.append(_bits(sim))
+        sim.command_motors_off()
+        for _ in range(10):
+            sim.advance(50_000_000)
+            seen.append(_bits(sim))
+        monkeypatch.undo()
+        return seen
+
+    stepped = fly(skip=False)
+    skipped = fly(skip=True)
+    assert skipped == stepped
+    assert engaged == [False, True]  # the skip was taken (parked, motors off) only when allowed
+    assert stepped[39][1]  # parked before the take-off
+    assert not stepped[49][1]  # airborne after it
