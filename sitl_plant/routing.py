@@ -78,6 +78,18 @@ def packet_target_system(packet: bytes) -> int:
     return packet[10 + offset]
 
 
+_REPLY_IDS = frozenset({mav.MAVLINK_MSG_ID_TIMESYNC, mav.MAVLINK_MSG_ID_PARAM_VALUE})
+
+
+def _first_msg_id(datagram: bytes) -> int | None:
+    """The message id of the datagram's first frame as `_frames` reads it (None: no frame)."""
+    if len(datagram) >= 12 and datagram[0] == _MAVLINK2:
+        return datagram[7] | datagram[8] << 8 | datagram[9] << 16
+    if len(datagram) >= 8 and datagram[0] == _MAVLINK1:
+        return datagram[5]
+    return None
+
+
 def _frames(datagram: bytes) -> list[tuple[int, int, bytes]]:
     """(sysid, msg id, payload zero-padded to the message's length) of each MAVLink frame in a
     datagram, up to the first byte that does not start one."""
@@ -172,6 +184,8 @@ class PeerTable:
 
     def _reply_destinations(self, packet: bytes, now_s: float) -> list[Address] | None:
         """The asker(s) of an untargeted reply (TIMESYNC, PARAM_VALUE); None: every peer."""
+        if _first_msg_id(packet) not in _REPLY_IDS:
+            return None  # the telemetry of every tick: no frame walk (issue 18)
         frames = _frames(packet)
         if not frames:
             return None

@@ -12,9 +12,13 @@ import multiprocessing
 import os
 import signal
 import threading
+import time
 from typing import Any, Self
 
 from sitl_plant.lifecycle import die_with_parent
+
+STOP_POLL_WALL_S = 0.005
+"""How often (host monotonic seconds) the serving loop reads its stop event at most."""
 
 
 class ServingLoop:
@@ -28,6 +32,7 @@ class ServingLoop:
         self._watch_fd: int | None = None  # write end of the child's watch pipe
         self._ready = threading.Event()
         self._error: BaseException | None = None
+        self._next_stop_poll_wall_s = 0.0  # host monotonic clock (`_stopping`)
 
     def bind(self) -> str:
         """Open the link (once); returns its URL."""
@@ -92,7 +97,15 @@ class ServingLoop:
         self._stop_reason = reason or "stop requested"
 
     def _stopping(self) -> bool:
-        return self._stop_reason is not None or self._stop.is_set()
+        """Stop requested? The cross-process event (a lock round trip in a child) is read at
+        most every STOP_POLL_WALL_S of the host monotonic clock: a lockstep tick is ~0.3 ms."""
+        if self._stop_reason is not None:
+            return True
+        now_wall_s = time.monotonic()
+        if now_wall_s < self._next_stop_poll_wall_s:
+            return False
+        self._next_stop_poll_wall_s = now_wall_s + STOP_POLL_WALL_S
+        return bool(self._stop.is_set())
 
     def _serve_child(self, parent_pid: int, watch_r: int, watch_w: int) -> None:
         os.close(watch_w)  # only the parent may hold the write end (its exit closes it)
