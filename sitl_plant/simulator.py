@@ -207,6 +207,13 @@ class Simulator:
             return state_from_floats(ned_from_paper_f(self._ps), [0.25 * u1] * 4)
         return state_from_floats(list(self._s), list(self._f))
 
+    def truth_floats(self) -> list[float]:
+        """The true pos NED (m), vel NED (m/s), q NED->FRD and omega FRD (rad/s) as 13 floats:
+        `truth`'s values, bit for bit, without building its arrays (the truth stream)."""
+        if self._model == "paper":
+            return ned_from_paper_f(self._ps)
+        return self._s[:]
+
     @property
     def landed(self) -> bool:
         """The ground carries the vehicle (some contact point touches it and is not lifting off);

@@ -304,7 +304,11 @@ class Telemetry:
 
     def msg_debug_float_array(self) -> Any:
         """The TRUE state (emulator extension, only when a client asks for message 350)."""
-        s = self.sim.truth
-        values = [*s.pos_ned_m, *s.vel_ned_m_s, *s.q_ned_frd, *s.omega_frd_rad_s]
+        floats = getattr(self.sim, "truth_floats", None)  # sitl_plant's Simulator: no arrays
+        if floats is not None:
+            values = floats()
+        else:
+            s = self.sim.truth
+            values = [*s.pos_ned_m, *s.vel_ned_m_s, *s.q_ned_frd, *s.omega_frd_rad_s]
         data = [float(x) for x in values] + [0.0] * (58 - len(values))
         return mav.MAVLink_debug_float_array_message(self.t_ns // 1000, SIM_TRUTH_NAME, 0, data)

@@ -310,3 +310,16 @@ def test_motors_off_rest_skip_is_bit_identical(
     assert engaged == [False, True]  # the skip was taken (parked, motors off) only when allowed
     assert stepped[39][1]  # parked before the take-off
     assert not stepped[49][1]  # airborne after it
+
+
+@pytest.mark.parametrize("model", ["full", "paper"])
+def test_truth_floats_are_the_truth_bit_for_bit(ardrone: PlantParams, model: str) -> None:
+    """The truth stream's fast read (`truth_floats`) carries `truth`'s values exactly."""
+    sim = Simulator(ardrone, model=model, initial_state=RigidBodyState.at_rest(yaw_rad=0.4))  # type: ignore[arg-type]
+    sim.command_attitude(np.array([0.99, 0.1, 0.05, 0.0]), 1.3 * ardrone.mass_kg * 9.81)
+    sim.advance(300_000_000)
+    truth = sim.truth
+    arrays = (truth.pos_ned_m, truth.vel_ned_m_s, truth.q_ned_frd, truth.omega_frd_rad_s)
+    expected = np.concatenate([np.asarray(a, dtype=float) for a in arrays])
+    assert not sim.landed and expected[2] < -0.01  # flying: every field moves
+    assert np.array(sim.truth_floats()).tobytes() == expected.tobytes()
