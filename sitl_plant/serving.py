@@ -17,7 +17,7 @@ from typing import Any, Self
 
 from sitl_plant.lifecycle import die_with_parent
 
-STOP_POLL_WALL_S = 0.005
+STOP_POLL_WALL_S = 0.02
 """How often (host monotonic seconds) the serving loop reads its stop event at most."""
 
 
@@ -98,7 +98,7 @@ class ServingLoop:
 
     def _stopping(self) -> bool:
         """Stop requested? The cross-process event (a lock round trip in a child) is read at
-        most every STOP_POLL_WALL_S of the host monotonic clock: a lockstep tick is ~0.3 ms."""
+        most every STOP_POLL_WALL_S of the host monotonic clock (a lockstep tick: 1-3 ms)."""
         if self._stop_reason is not None:
             return True
         now_wall_s = time.monotonic()
