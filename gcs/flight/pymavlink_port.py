@@ -12,7 +12,6 @@ flight is deterministic and each setpoint already answers the state of its perio
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
@@ -512,16 +511,7 @@ class PymavlinkPort:
             extra.update({
                 "pace": self.cfg.pace,
                 "setpoints_held": self.setpoints_held,
-                "state_to_setpoint_p50_ms": _percentile(lat_ms, 50.0),
-                "state_to_setpoint_p99_ms": _percentile(lat_ms, 99.0),
+                "state_to_setpoint_p50_ms": round(checks.percentile_or_nan(lat_ms, 50.0), 4),
+                "state_to_setpoint_p99_ms": round(checks.percentile_or_nan(lat_ms, 99.0), 4),
             })  # fmt: skip
         return extra
-
-
-def _percentile(values: list[float], q: float) -> float:
-    """numpy's linear percentile; NaN for no values (a flight that never streamed)."""
-    if not values:
-        return math.nan
-    import numpy as np
-
-    return round(float(np.percentile(values, q)), 4)
