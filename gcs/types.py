@@ -24,6 +24,29 @@ class VehicleState:
     q_ned_frd: FloatArray
     omega_frd_rad_s: FloatArray
 
+    @classmethod
+    def of(
+        cls,
+        t_s: float,
+        pos_ned_m: FloatArray,
+        vel_ned_m_s: FloatArray,
+        q_ned_frd: FloatArray,
+        omega_frd_rad_s: FloatArray,
+    ) -> VehicleState:
+        """The same object as the constructor builds, without the frozen dataclass's one
+        `object.__setattr__` per field (the per-step path: `dataclasses.replace` of a state
+        costs ~3 us on this machine, this ~1 us). Nothing is converted, as in the
+        constructor."""
+        out = object.__new__(cls)
+        out.__dict__.update(
+            t_s=t_s,
+            pos_ned_m=pos_ned_m,
+            vel_ned_m_s=vel_ned_m_s,
+            q_ned_frd=q_ned_frd,
+            omega_frd_rad_s=omega_frd_rad_s,
+        )
+        return out
+
 
 @dataclass(frozen=True, eq=False)
 class AttitudeThrustSetpoint:

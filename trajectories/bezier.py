@@ -226,5 +226,9 @@ class BezierTrajectory:
         """One sample, bit-identical to `sample_many` there (see PiecewisePolynomial)."""
         return self._poly.sample_exact(t_s)
 
+    def sample_exact_floats(self, t_s: float) -> list[float]:
+        """`sample_exact`'s 20 values as floats (see PiecewisePolynomial)."""
+        return self._poly.sample_exact_floats(t_s)
+
     def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
         return self._poly.sample_many(t_s)

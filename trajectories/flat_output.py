@@ -63,6 +63,14 @@ class FlatOutput:
         )
         return out
 
+    @classmethod
+    def from_floats(cls, t_s: float, d: list[float]) -> FlatOutput:
+        """The flat output of 20 floats laid out derivative-major (position, velocity,
+        acceleration, jerk, snap; each north, east, down, yaw), as the single-point sample
+        paths compute them: one array, the five vectors views of it, the yaw terms floats."""
+        v = np.array(d)
+        return cls.of(t_s, v[0:3], v[4:7], v[8:11], v[12:15], v[16:19], d[3], d[7], d[11])
+
     def derivative(self, order: int) -> FloatArray:
         """Position derivative of the given order (0 = position ... 4 = snap)."""
         return (

@@ -146,15 +146,19 @@ class PiecewisePolynomial:
             if self._one_segment
             else min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
         )
-        tau = min(max((t - knots[i]) / self._dur_list[i], 0.0), 1.0)
+        x = (t - knots[i]) / self._dur_list[i]
+        # min(max(x, 0.0), 1.0) without the two builtin calls (the same value, -0.0 and NaN
+        # included: max keeps its first argument unless the second is greater, min likewise)
+        x = 0.0 if x < 0.0 else x
+        tau = 1.0 if x > 1.0 else x
         # (5 * 4,): derivative k, axis a. np.dot is the BLAS gemv `@` calls for a vector times
         # a C-contiguous matrix, with less dispatch (tests/unit/test_fastpath_equivalence.py)
         out = np.dot(tau**self._tau_pow, self._sample_rows[i])
         if t < knots[0] or t > knots[-1]:
             out[4:] = 0.0
-        yaw, yaw1, yaw2 = out[3:12:4].tolist()
+        item = out.item  # the yaw terms as Python floats, without a strided view
         return FlatOutput.of(
-            t, out[0:3], out[4:7], out[8:11], out[12:15], out[16:19], yaw, yaw1, yaw2
+            t, out[0:3], out[4:7], out[8:11], out[12:15], out[16:19], item(3), item(7), item(11)
         )
 
     def sample_exact(self, t_s: float) -> FlatOutput:
@@ -166,9 +170,16 @@ class PiecewisePolynomial:
         evaluates differently (one row-times-matrix product) and agrees with this to ~1e-15
         relative, not to the bit.
         """
+        return FlatOutput.from_floats(float(t_s), self.sample_exact_floats(t_s))
+
+    def sample_exact_floats(self, t_s: float) -> list[float]:
+        """`sample_exact`'s 20 values as a new list of Python floats, derivative-major
+        (position, velocity, ..., snap; each north, east, down, yaw): what the wrappers adjust
+        before building the one `FlatOutput` (`FlatOutput.from_floats`)."""
         t = float(t_s)
-        if not math.isfinite(t):
-            return self.sample_many(np.array([t])).at(0)  # NaN/inf: numpy's own rules
+        if not math.isfinite(t):  # NaN/inf: numpy's own rules
+            nonfinite: list[float] = self.evaluate_all(np.array([t]))[0].ravel().tolist()
+            return nonfinite
         knots = self._knot_list
         # the segment evaluate_all picks (searchsorted, clipped); always 0 with one segment
         i = (
@@ -186,10 +197,7 @@ class PiecewisePolynomial:
         out = _horner(lanes, tau)
         if t < knots[0] or t > knots[-1]:
             out[4:] = [0.0] * 16
-        v = np.array(out)  # (5 * 4,): derivative k, axis a
-        return FlatOutput.of(
-            t, v[0:3], v[4:7], v[8:11], v[12:15], v[16:19], out[3], out[7], out[11]
-        )
+        return out
 
     def evaluate_all(self, t_s: ArrayLike) -> FloatArray:
         """Derivatives 0..4 of all four axes in one pass: shape (len(t_s), 5, 4)."""

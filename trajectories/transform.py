@@ -11,6 +11,27 @@ from numpy.typing import ArrayLike
 from trajectories.flat_output import FlatOutput, FlatOutputBatch, FloatArray, Trajectory
 
 
+def sample_exact_floats(traj: Trajectory, t_s: float) -> list[float]:
+    """`sample_exact(traj, t_s)`'s 20 values as a new list of floats, derivative-major
+    (`FlatOutput.from_floats`' layout), from the trajectory's own float path when it has one."""
+    fast = getattr(traj, "sample_exact_floats", None)
+    if fast is not None:
+        out: list[float] = fast(t_s)
+        return out
+    b = sample_exact(traj, t_s)
+    d: list[float] = []
+    for vec, yaw in (
+        (b.pos_ned_m, b.yaw_rad),
+        (b.vel_ned_m_s, b.yaw_rate_rad_s),
+        (b.acc_ned_m_s2, b.yaw_acc_rad_s2),
+        (b.jerk_ned_m_s3, 0.0),
+        (b.snap_ned_m_s4, 0.0),
+    ):
+        d.extend(np.asarray(vec, dtype=float).tolist())
+        d.append(float(yaw))
+    return d
+
+
 def sample_exact(traj: Trajectory, t_s: float) -> FlatOutput:
     """`traj` at one time, bit-identical to `traj.sample_many([t_s]).at(0)`.
 
@@ -51,22 +72,20 @@ class Shifted:
     def sample(self, t_s: float) -> FlatOutput:
         """One sample, bit-identical to `sample_many` at that time (the per-step path)."""
         t = float(t_s)
-        b = sample_exact(self.base, t - self._dt_s)
-        ox, oy, oz = self._offset
-        px, py, pz = b.pos_ned_m.tolist()
-        return FlatOutput.of(
-            t,
-            np.array((px + ox, py + oy, pz + oz)),
-            b.vel_ned_m_s,
-            b.acc_ned_m_s2,
-            b.jerk_ned_m_s3,
-            b.snap_ned_m_s4,
-            b.yaw_rad,
-            b.yaw_rate_rad_s,
-            b.yaw_acc_rad_s2,
-        )
+        return FlatOutput.from_floats(t, self.sample_exact_floats(t))
 
     sample_exact = sample
+
+    def sample_exact_floats(self, t_s: float) -> list[float]:
+        """`sample`'s 20 values as floats (`FlatOutput.from_floats`' layout): the base's at
+        the shifted time, the offset added to the position (one float addition per axis, as
+        `sample_many`'s array addition does)."""
+        d = sample_exact_floats(self.base, float(t_s) - self._dt_s)
+        ox, oy, oz = self._offset
+        d[0] += ox
+        d[1] += oy
+        d[2] += oz
+        return d
 
     def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
@@ -93,20 +112,16 @@ class FixedYaw:
 
     def sample(self, t_s: float) -> FlatOutput:
         """One sample, bit-identical to `sample_many` at that time (the per-step path)."""
-        b = sample_exact(self.base, t_s)
-        return FlatOutput.of(
-            b.t_s,
-            b.pos_ned_m,
-            b.vel_ned_m_s,
-            b.acc_ned_m_s2,
-            b.jerk_ned_m_s3,
-            b.snap_ned_m_s4,
-            self.yaw_rad,
-            0.0,
-            0.0,
-        )
+        t = float(t_s)
+        return FlatOutput.from_floats(t, self.sample_exact_floats(t))
 
     sample_exact = sample
+
+    def sample_exact_floats(self, t_s: float) -> list[float]:
+        """`sample`'s 20 values as floats: the base's, yaw held (rate and acceleration 0)."""
+        d = sample_exact_floats(self.base, t_s)
+        d[3], d[7], d[11] = self.yaw_rad, 0.0, 0.0
+        return d
 
     def sample_many(self, t_s: FloatArray) -> FlatOutputBatch:
         b = self.base.sample_many(t_s)

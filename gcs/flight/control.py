@@ -189,7 +189,10 @@ class ControlMixin:
             est = predictor.predict(self.predictor_state, st, t_target_s, self.predictor_params)
         else:
             est = extrapolate(st, t_target_s)
-        return replace(est, t_s=t_target_s)
+        # `replace(est, t_s=t_target_s)` without its per-field `__setattr__` (per step)
+        return VehicleState.of(
+            t_target_s, est.pos_ned_m, est.vel_ned_m_s, est.q_ned_frd, est.omega_frd_rad_s
+        )
 
     def _setpoint_due(self, st: VehicleState) -> bool:
         every = 1 if self.plan is None else self.plan.setpoint_every

@@ -47,12 +47,19 @@ def smooth_step(tau: float) -> tuple[float, float, float, float, float]:
 
 def shift_reference(ref: FlatOutput, offset_ned_m: np.ndarray[Any, Any], yaw_offset_rad: float,
                     t_s: float) -> FlatOutput:  # fmt: skip
-    """A trajectory sample moved to the mission origin and stamped with vehicle time."""
-    return replace(
-        ref,
-        t_s=t_s,
-        pos_ned_m=ref.pos_ned_m + offset_ned_m,
-        yaw_rad=ref.yaw_rad + yaw_offset_rad,
+    """A trajectory sample moved to the mission origin and stamped with vehicle time (the
+    per-step call: `replace(ref, t_s=..., pos_ned_m=..., yaw_rad=...)` built with
+    `FlatOutput.of`, without the frozen dataclass's per-field `__setattr__`)."""
+    return type(ref).of(
+        t_s,
+        ref.pos_ned_m + offset_ned_m,
+        ref.vel_ned_m_s,
+        ref.acc_ned_m_s2,
+        ref.jerk_ned_m_s3,
+        ref.snap_ned_m_s4,
+        ref.yaw_rad + yaw_offset_rad,
+        ref.yaw_rate_rad_s,
+        ref.yaw_acc_rad_s2,
     )
 
 
