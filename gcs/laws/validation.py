@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -200,6 +201,14 @@ def _finite_intent(intent: ThrustIntent) -> bool:
     return fin(tx) and fin(ty) and fin(tz) and fin(intent.yaw_rad) and fin(intent.yaw_rate_rad_s)
 
 
+@lru_cache(maxsize=64)
+def _upright_cos(max_tilt_rad: float) -> float:
+    """A body-down z component above which a unit quaternion's tilt is certainly within
+    `max_tilt_rad` (+ validation's 1e-9): cos of the limit plus a margin of 1e-12, far above
+    the rounding of acos and cos (~1e-16), so skipping the acos there changes no decision."""
+    return math.cos(min(max_tilt_rad, math.pi)) + 1e-12
+
+
 def validate_attitude_f(
     q: Sequence[float],
     omega: Sequence[float],
@@ -217,7 +226,9 @@ def validate_attitude_f(
     w, x, y, z = q[0], q[1], q[2], q[3]
     p, r, yr = omega[0], omega[1], omega[2]
     fin = math.isfinite
-    finite = (
+    # a finite sum has finite terms (a NaN or an inf anywhere makes it NaN or inf); only a
+    # non-finite sum, which finite terms can also give by overflowing, checks them one by one
+    finite = fin(w + x + y + z + p + r + yr + thrust_n) or (
         fin(w) and fin(x) and fin(y) and fin(z) and fin(p) and fin(r) and fin(yr) and fin(thrust_n)
     )
     norm = math.sqrt(w * w + x * x + y * y + z * z) if finite else 0.0
@@ -237,9 +248,13 @@ def validate_attitude_f(
     if w < 0.0:
         norm = -norm
     w, x, y, z = w / norm, x / norm, y / norm, z / norm
-    # tilt_angle_rad((w, x, y, z)) written out (this runs every control step)
-    tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
-    tilted = tilt > limits.max_tilt_rad + 1e-9
+    # tilt_angle_rad((w, x, y, z)) > limit, written out (this runs every control step); the
+    # acos only near the limit: above `_upright_cos` the tilt is clearly within it
+    zz = 1.0 - 2.0 * (x * x + y * y)
+    tilted = False
+    if zz <= _upright_cos(limits.max_tilt_rad):
+        tilt = math.acos(max(-1.0, min(1.0, zz)))
+        tilted = tilt > limits.max_tilt_rad + 1e-9
     if tilted or thrust_n > limits.max_thrust_n or thrust_n < limits.min_thrust_n:
         if tilted:
             limit = math.degrees(limits.max_tilt_rad)

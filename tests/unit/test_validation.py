@@ -98,3 +98,39 @@ def test_law_reports_clamp_and_keeps_raw(name: str, model: ControllerModel) -> N
     assert out.raw_setpoint.thrust_n > model.max_collective_thrust_n
     if isinstance(out.setpoint, AttitudeThrustSetpoint):
         assert tilt_angle_rad(out.setpoint.q_ned_frd) <= math.radians(35.0) + 1e-9
+
+
+def test_tilt_decision_at_the_limit_is_the_acos_one(limits: Limits) -> None:
+    """validate_attitude_f skips the acos well inside the tilt limit: around the limit, to the
+    last bits of the angle, it must still decide exactly as acos(z_b,z) > limit + 1e-9 on the
+    normalised quaternion (the decision before the shortcut)."""
+    from dataclasses import replace
+
+    from gcs.laws.validation import validate_attitude_f
+
+    rng = np.random.default_rng(18)
+    for max_tilt in (1e-6, 0.3, math.radians(35.0), 1.5, math.pi - 1e-3, 4.0):
+        lim = replace(limits, max_tilt_rad=max_tilt)
+        for k in range(400):
+            # angles within a few ulp, then a few 1e-12 / 1e-9, of the limit
+            step = (1e-16, 1e-12, 1e-9)[k % 3] * rng.uniform(-3.0, 3.0)
+            angle = min(max_tilt + 1e-9 + step, math.pi)
+            q = quat_from_euler(angle, 0.0, rng.uniform(-3.0, 3.0)).tolist()
+            w, x, y, z = q
+            n = math.sqrt(w * w + x * x + y * y + z * z)  # normalised as validation does
+            x, y = x / n, y / n
+            expect = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y)))) > max_tilt + 1e-9
+            *_, reasons = validate_attitude_f(q, (0.0, 0.0, 0.0), 3.0, lim, LEVEL)
+            assert any("tilt" in r for r in reasons) == expect, (max_tilt, angle)
+
+
+def test_finite_components_whose_sum_overflows_are_not_non_finite(limits: Limits) -> None:
+    """The finite check sums the components first; a sum that overflows (finite terms) must
+    fall back to the one-by-one check, not replace the setpoint by a level hover."""
+    from gcs.laws.validation import validate_attitude_f
+
+    q = (1e308, 1e308, 0.0, 0.0)  # the sum overflows to inf; each term is finite
+    *_, reasons = validate_attitude_f(q, (0.0, 0.0, 0.0), 3.0, limits, LEVEL)
+    assert not any("non-finite" in r for r in reasons), reasons
+    *_, reasons = validate_attitude_f((1.0, 0.0, 0.0, 0.0), (math.inf, 0, 0), 3.0, limits, LEVEL)
+    assert any("non-finite" in r for r in reasons), reasons
