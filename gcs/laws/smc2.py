@@ -174,7 +174,8 @@ class Smc2(GainedLaw[Smc2Gains]):
         dt = time_step(law_state.t_s, state.t_s)
         (px, py, pz), (vx, vy, vz), _, rp, rv, ra, jerk = law_inputs(state, ref)
         (rpx, rpy, rpz), (rvx, rvy, rvz), (rax, ray, raz) = rp, rv, ra
-        ix, iy, iz = floats(law_state.integral_ned_m_s)
+        integral = law_state.integral_ned_m_s
+        ix, iy, iz = integral.tolist() if type(integral) is np.ndarray else floats(integral)
         # Errors e, e' and the (clamped) integral of e, per NED axis.
         ex, ey, ez = px - rpx, py - rpy, pz - rpz
         edx, edy, edz = vx - rvx, vy - rvy, vz - rvz
@@ -189,7 +190,14 @@ class Smc2(GainedLaw[Smc2Gains]):
         boundary = self._boundary_tau
         options = None
         if isinstance(law_state, Smc2SmoothState):
-            options, (sx, sy, sz), (rx, ry, rz) = self._smooth_reaching(law_state, (sx, sy, sz), dt)
+            if self._filter_consts is not None:  # the bundled options: low-pass, fixed layer
+                options, (sx, sy, sz), (rx, ry, rz) = self._filtered_reaching(
+                    law_state, sx, sy, sz, dt
+                )
+            else:
+                options, (sx, sy, sz), (rx, ry, rz) = self._smooth_reaching(
+                    law_state, (sx, sy, sz), dt
+                )
             ax = rax - c1x * edx - c0x * ex - rx
             ay = ray - c1y * edy - c0y * ey - ry
             az = raz - c1z * edz - c0z * ez - rz
@@ -204,7 +212,7 @@ class Smc2(GainedLaw[Smc2Gains]):
             ay = ray - c1y * edy - c0y * ey - ky * sy - aly * wy
             az = raz - c1z * edz - c0z * ez - kz * sz - alz * wz
         m = self.model
-        if self.gains.gravity_term == "reference" and m.gravity_m_s2 - raz > 0.1 * m.gravity_m_s2:
+        if self._reference_gravity and m.gravity_m_s2 - raz > 0.1 * m.gravity_m_s2:
             thrust, q, omega, intent = self._map_reference_gravity((ax, ay, az), raz, jerk, ref)
         else:
             thrust, q, omega = flat_attitude_f(
@@ -254,6 +262,48 @@ class Smc2(GainedLaw[Smc2Gains]):
         t = max(thrust, self.limits.min_thrust_n) / norm
         intent = ThrustIntent((t * fx, t * fy, t * fz), ref.yaw_rad, ref.yaw_rate_rad_s)
         return thrust, q, omega, intent
+
+    @cached_property
+    def _reference_gravity(self) -> bool:
+        """`gravity_term = "reference"` (one string comparison, not one per step)."""
+        return self.gains.gravity_term == "reference"
+
+    @cached_property
+    def _filter_consts(self) -> tuple[Vec3, Vec3, Vec3, Vec3] | None:
+        """(filter Hz, tau, k, alpha) per NED axis when the only anti-chattering option on is
+        the low-pass (boundary-layer switching, fixed layer: the bundled gains), for
+        `_filtered_reaching`; else None (`_smooth_reaching` handles every combination)."""
+        g = self.gains
+        if g.switching != "boundary" or g.boundary != "fixed":
+            return None
+        f, t, k, a = (tuple(v.tolist()) for v in (g.surface_filter_hz, g.tau, g.k, g.alpha))
+        return (f[0], f[1], f[2]), (t[0], t[1], t[2]), (k[0], k[1], k[2]), (a[0], a[1], a[2])
+
+    def _filtered_reaching(
+        self, law_state: Smc2SmoothState, sx: float, sy: float, sz: float, dt: float
+    ) -> tuple[_Options, Vec3, Vec3]:
+        """`_smooth_reaching` for the low-pass alone (see `_filter_consts`), per axis written
+        out: the same expressions in the same order, so the same bits (law goldens)."""
+        consts = self._filter_consts
+        assert consts is not None
+        (fx, fy, fz), (tx, ty, tz), (kx, ky, kz), (ax, ay, az) = consts
+        prev = law_state.surface_filtered
+        if prev is not None:
+            px, py, pz = prev.tolist()
+            two_pi = 2.0 * math.pi
+            if fx > 0.0:
+                sx = px + (1.0 - math.exp(-two_pi * fx * dt)) * (sx - px)
+            if fy > 0.0:
+                sy = py + (1.0 - math.exp(-two_pi * fy * dt)) * (sy - py)
+            if fz > 0.0:
+                sz = pz + (1.0 - math.exp(-two_pi * fz * dt)) * (sz - pz)
+        r = (
+            kx * sx + ax * (sx / (abs(sx) + tx)),
+            ky * sy + ay * (sy / (abs(sy) + ty)),
+            kz * sz + az * (sz / (abs(sz) + tz)),
+        )
+        options = (np.array((sx, sy, sz)), law_state.twist_m_s2, law_state.surface_noise_var)
+        return options, (sx, sy, sz), r
 
     @cached_property
     def _smooth_consts(self) -> tuple[list[float], ...]:
