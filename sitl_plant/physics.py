@@ -197,7 +197,8 @@ def rk4_step_f(
     omega' = J^-1 (tau - omega x J omega - c_w omega). The position stages are not formed:
     nothing depends on position, so p_end = p + h/6 (v1 + 2 v2 + 2 v3 + v4).
     """
-    im, g, ix, iy, iz, k, cw, ax, ay, az, fm, _ = c
+    # the torque rows unpacked here: 36 tuple subscripts fewer below
+    im, g, ix, iy, iz, k, cw, (a0, a1, a2, a3), (b0, b1, b2, b3), (d0, d1, d2, d3), fm, _ = c
     c0, c1, c2, c3 = cmd
     c0 = fm if c0 > fm else (0.0 if c0 < 0.0 else c0)
     c1 = fm if c1 > fm else (0.0 if c1 < 0.0 else c1)
@@ -220,17 +221,17 @@ def rk4_step_f(
     )
     # Thrust per unit mass and torque at t0, t0 + h/2, t0 + h.
     Ta = (m0 + m1 + m2 + m3) * im
-    xa = ax[0] * m0 + ax[1] * m1 + ax[2] * m2 + ax[3] * m3
-    ya = ay[0] * m0 + ay[1] * m1 + ay[2] * m2 + ay[3] * m3
-    za = az[0] * m0 + az[1] * m1 + az[2] * m2 + az[3] * m3
+    xa = a0 * m0 + a1 * m1 + a2 * m2 + a3 * m3
+    ya = b0 * m0 + b1 * m1 + b2 * m2 + b3 * m3
+    za = d0 * m0 + d1 * m1 + d2 * m2 + d3 * m3
     Tb = (h0 + h1 + h2 + h3) * im
-    xb = ax[0] * h0 + ax[1] * h1 + ax[2] * h2 + ax[3] * h3
-    yb = ay[0] * h0 + ay[1] * h1 + ay[2] * h2 + ay[3] * h3
-    zb = az[0] * h0 + az[1] * h1 + az[2] * h2 + az[3] * h3
+    xb = a0 * h0 + a1 * h1 + a2 * h2 + a3 * h3
+    yb = b0 * h0 + b1 * h1 + b2 * h2 + b3 * h3
+    zb = d0 * h0 + d1 * h1 + d2 * h2 + d3 * h3
     Tc = (e0 + e1 + e2 + e3) * im
-    xc = ax[0] * e0 + ax[1] * e1 + ax[2] * e2 + ax[3] * e3
-    yc = ay[0] * e0 + ay[1] * e1 + ay[2] * e2 + ay[3] * e3
-    zc = az[0] * e0 + az[1] * e1 + az[2] * e2 + az[3] * e3
+    xc = a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3
+    yc = b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3
+    zc = d0 * e0 + d1 * e1 + d2 * e2 + d3 * e3
     izy, ixz, iyx = iz - iy, ix - iz, iy - ix
 
     pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, p, q, r = s
@@ -267,12 +268,11 @@ def rk4_step_f(
     dp2 = (xb - izy * q2 * r2 - cw * p2) / ix
     dq2 = (yb - ixz * r2 * p2 - cw * q2) / iy
     dr2 = (zb - iyx * p2 * q2 - cw * r2) / iz
-    # k3 = f(y0 + h/2 k2) at t0 + h/2.
+    # k3 = f(y0 + h/2 k2) at t0 + h/2 (rotor thrusts h: stage 2's tt).
     vn3, ve3, vd3 = vn + hh * an2, ve + hh * ae2, vd + hh * ad2
     qw3, qx3 = qw + hq * dw2, qx + hq * dx2
     qy3, qz3 = qy + hq * dy2, qz + hq * dz2
     p3, q3, r3 = p + hh * dp2, q + hh * dq2, r + hh * dr2
-    tt = -Tb * 2.0
     an3 = tt * (qx3 * qz3 + qw3 * qy3) - k * (vn3 - wn)
     ae3 = tt * (qy3 * qz3 - qw3 * qx3) - k * (ve3 - we)
     ad3 = g - Tb * (1.0 - 2.0 * (qx3 * qx3 + qy3 * qy3)) - k * (vd3 - wd)
