@@ -132,8 +132,8 @@ def attitude_rate_setpoint_f(
     mz = rw * dz - rx * dy + ry * dx - rz * dw
     if mw < 0.0:
         mw, mz = -mw, -mz
-    mw = min(1.0, max(-1.0, mw))
-    mz = min(1.0, max(-1.0, mz))
+    mw = (mw if mw < 1.0 else 1.0) if mw > -1.0 else -1.0  # min(1, max(-1, mw)), no calls
+    mz = (mz if mz < 1.0 else 1.0) if mz > -1.0 else -1.0  # (the same value, NaN included)
     half_w = yaw_weight * math.acos(mw)
     half_z = yaw_weight * math.asin(mz)
     yw, yz = math.cos(half_w), math.sin(half_z)
@@ -151,11 +151,9 @@ def attitude_rate_setpoint_f(
     p = s * ex * roll_p + omega_ff[0]
     qr_ = s * ey * pitch_p + omega_ff[1]
     r = s * ez * roll_p + omega_ff[2]
-    return (
-        min(max_rate, max(-max_rate, p)),
-        min(max_rate, max(-max_rate, qr_)),
-        min(max_rate, max(-max_rate, r)),
-    )
+    lo, hi = -max_rate, max_rate  # min(hi, max(lo, x)) without the calls (same values)
+    p, qr_, r = p if p > lo else lo, qr_ if qr_ > lo else lo, r if r > lo else lo
+    return (p if p < hi else hi, qr_ if qr_ < hi else hi, r if r < hi else hi)
 
 
 def rate_pid_f(
