@@ -132,7 +132,11 @@ def _first_order(
     # Roll and pitch of q, as euler_from_quat computes them (its yaw is not needed here).
     w, x, y, z = q
     roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    # max(-1.0, min(1.0, sin_p)) without the two calls (min keeps 1.0 unless sin_p is
+    # smaller, so NaN gives 1.0, as there; max then keeps -1.0 unless its second is greater)
+    sin_p = 2 * (w * y - z * x)
+    sin_p = sin_p if sin_p < 1.0 else 1.0
+    pitch = math.asin(sin_p if sin_p > -1.0 else -1.0)
     sr, cr = math.sin(roll), math.cos(roll)
     sp, cp = math.sin(pitch), math.cos(pitch)
     # omega_x = -y_b . z_b', omega_y = x_b . z_b'.

@@ -109,7 +109,9 @@ class Pid(GainedLaw[PidGains]):
             # on the measured acceleration, reference acceleration as feed-forward.
             vel_err = (vr - kp * ei) - v
             acc_meas = (v - v0) / dt if use_d else 0.0
-            ii = min(max(i0 + kvi * vel_err * dt, -lim), lim)
+            ii = i0 + kvi * vel_err * dt  # min(max(ii, -lim), lim), without the two calls
+            ii = -lim if -lim > ii else ii
+            ii = lim if lim < ii else ii
             e.append(ei)
             ed.append(v - vr)
             integral.append(ii)

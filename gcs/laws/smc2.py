@@ -179,9 +179,12 @@ class Smc2(GainedLaw[Smc2Gains]):
         # Errors e, e' and the (clamped) integral of e, per NED axis.
         ex, ey, ez = px - rpx, py - rpy, pz - rpz
         edx, edy, edz = vx - rvx, vy - rvy, vz - rvz
-        ix = min(max(ix + ex * dt, -lim), lim)
-        iy = min(max(iy + ey * dt, -lim), lim)
-        iz = min(max(iz + ez * dt, -lim), lim)
+        ix, iy, iz = ix + ex * dt, iy + ey * dt, iz + ez * dt
+        # min(max(i, -lim), lim) without six builtin calls (the same value for every float:
+        # max/min keep their first argument unless a later one is strictly greater/smaller)
+        nlim = -lim
+        ix, iy, iz = nlim if nlim > ix else ix, nlim if nlim > iy else iy, nlim if nlim > iz else iz
+        ix, iy, iz = lim if lim < ix else ix, lim if lim < iy else iy, lim if lim < iz else iz
         # Surfaces s = e' + c1 e + c0 int(e).
         sx = edx + c1x * ex + c0x * ix
         sy = edy + c1y * ey + c0y * iy
