@@ -38,13 +38,12 @@ class VehicleState:
         costs ~3 us on this machine, this ~1 us). Nothing is converted, as in the
         constructor."""
         out = object.__new__(cls)
-        out.__dict__.update(
-            t_s=t_s,
-            pos_ned_m=pos_ned_m,
-            vel_ned_m_s=vel_ned_m_s,
-            q_ned_frd=q_ned_frd,
-            omega_frd_rad_s=omega_frd_rad_s,
-        )
+        d = out.__dict__
+        d["t_s"] = t_s
+        d["pos_ned_m"] = pos_ned_m
+        d["vel_ned_m_s"] = vel_ned_m_s
+        d["q_ned_frd"] = q_ned_frd
+        d["omega_frd_rad_s"] = omega_frd_rad_s
         return out
 
 

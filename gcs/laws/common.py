@@ -126,15 +126,14 @@ def diagnostics(
 def _diagnostics(a: FloatArray, at: int, reasons: list[str]) -> LawDiagnostics:
     """Diagnostics whose vectors are views of `a[at:]` (3 + 3 + 4 + 4 floats): one numpy
     construction per step for all of them."""
-    out = _new(LawDiagnostics)  # `build`, written out: this runs every step
-    out.__dict__.update(
-        pos_err_ned_m=a[at : at + 3],
-        vel_err_ned_m_s=a[at + 3 : at + 6],
-        sliding_surface=a[at + 6 : at + 10],
-        v=a[at + 10 : at + 14],
-        clamped=bool(reasons),
-        clamp_reason="; ".join(reasons) if reasons else "",
-    )
+    out = _new(LawDiagnostics)  # `build`, written out item by item: this runs every step
+    d = out.__dict__
+    d["pos_err_ned_m"] = a[at : at + 3]
+    d["vel_err_ned_m_s"] = a[at + 3 : at + 6]
+    d["sliding_surface"] = a[at + 6 : at + 10]
+    d["v"] = a[at + 10 : at + 14]
+    d["clamped"] = bool(reasons)
+    d["clamp_reason"] = "; ".join(reasons) if reasons else ""
     return out
 
 
@@ -189,9 +188,14 @@ def finish_memoryless(
 def _law_step(
     setpoint: Setpoint, raw: Setpoint, law_state: object, diag: LawDiagnostics
 ) -> LawStep:
-    """The `LawStep` record, built without its `__init__` (see `build`)."""
+    """The `LawStep` record, built without its `__init__` (see `build`; item by item, ~25 %
+    quicker than `dict.update` with keywords)."""
     out = _new(LawStep)
-    out.__dict__.update(setpoint=setpoint, raw_setpoint=raw, law_state=law_state, diagnostics=diag)
+    d = out.__dict__
+    d["setpoint"] = setpoint
+    d["raw_setpoint"] = raw
+    d["law_state"] = law_state
+    d["diagnostics"] = diag
     return out
 
 
@@ -217,9 +221,11 @@ def finish_attitude(
     """
     e, ed, sl, v = diag
     a = np.array([*q, *omega, *e, *ed, *sl, *v], _F64)  # a list and the dtype: ~30 % quicker
-    raw = build(
-        AttitudeThrustSetpoint, q_ned_frd=a[:4], omega_ff_frd_rad_s=a[4:7], thrust_n=thrust_n
-    )
+    raw = _new(AttitudeThrustSetpoint)  # `build`, written out (per step)
+    d = raw.__dict__
+    d["q_ned_frd"] = a[:4]
+    d["omega_ff_frd_rad_s"] = a[4:7]
+    d["thrust_n"] = thrust_n
     qv, wv, tv, reasons = validate_attitude_f(q, omega, thrust_n, limits, state.q_ned_frd, intent)
     if qv == tuple(q) and wv == tuple(omega) and tv == thrust_n:
         setpoint = raw  # validation changed nothing (not even a rounding bit)

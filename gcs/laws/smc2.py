@@ -381,13 +381,13 @@ def _next_state(t_s: float, integral: Vec3, options: _Options | None) -> Smc2Sta
     """The next law state: time and integral, plus the option state when there is one."""
     if options is not None:
         used, twist, var = options
-        return build(
-            Smc2SmoothState,
-            t_s=t_s,
-            integral_ned_m_s=np.array(integral),
-            surface_filtered=used,
-            twist_m_s2=twist,
-            surface_noise_var=var,
-            prev_surface=used,
-        )
+        out = object.__new__(Smc2SmoothState)  # `build`, written out item by item (per step)
+        d = out.__dict__
+        d["t_s"] = t_s
+        d["integral_ned_m_s"] = np.array(integral)
+        d["surface_filtered"] = used
+        d["twist_m_s2"] = twist
+        d["surface_noise_var"] = var
+        d["prev_surface"] = used
+        return out
     return build(Smc2State, t_s=t_s, integral_ned_m_s=np.array(integral))
