@@ -206,6 +206,9 @@ class BezierTrajectory:
         coeffs[0, : yaw_c.shape[0], 3] = yaw_c[:, 0]
         t0 = position.t0_s
         self._poly = PiecewisePolynomial([t0, t0 + position.duration_s], coeffs)
+        # the per-step call bound straight to the polynomial's (one Python frame fewer than the
+        # method below, which stays the documented one)
+        self.sample = self._poly.sample  # type: ignore[method-assign]
 
     @property
     def t0_s(self) -> float:
