@@ -92,7 +92,8 @@ def attitude_projected_heading_f(b3x: float, b3y: float, b3z: float, yaw_rad: fl
     plane normal to b3; its ZYX yaw equals psi only for a tilt along or across the heading)."""
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     b2x, b2y, b2z = -b3z * s, b3z * c, b3x * s - b3y * c
-    nb = max(math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z), 1e-9)
+    nb = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+    nb = 1e-9 if nb < 1e-9 else nb  # max(nb, 1e-9) without the call (the same, NaN included)
     b2x, b2y, b2z = b2x / nb, b2y / nb, b2z / nb
     b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
     return (b1x, b2x, b3x, b1y, b2y, b3y, b1z, b2z, b3z)

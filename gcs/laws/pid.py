@@ -124,7 +124,8 @@ class Pid(GainedLaw[PidGains]):
         q = quat_from_rotmat_f(*attitude_from_thrust_axis_f(zx, zy, zz, ref.yaw_rad))
         # The thrust vector PX4 bounds: along body z, the collective at least the minimum
         # (PositionControl: min(thrust_ned_z / cos, -MPC_THR_MIN)), so it never reverses.
-        t = max(thrust, self.limits.min_thrust_n)
+        t_min = self.limits.min_thrust_n  # max(thrust, t_min), without the builtin call
+        t = t_min if t_min > thrust else thrust
         intent = ThrustIntent((t * zx, t * zy, t * zz), ref.yaw_rad, ref.yaw_rate_rad_s)
         return finish_attitude(
             q,

@@ -262,7 +262,8 @@ class Smc2(GainedLaw[Smc2Gains]):
         fx, fy, fz = -acc[0], -acc[1], g - ref_az
         norm = math.sqrt(fx * fx + fy * fy + fz * fz)
         thrust = m.mass_kg * (g - acc[2]) * norm / fz
-        t = max(thrust, self.limits.min_thrust_n) / norm
+        t_min = self.limits.min_thrust_n  # max(thrust, t_min), without the builtin call
+        t = (t_min if t_min > thrust else thrust) / norm
         intent = ThrustIntent((t * fx, t * fy, t * fz), ref.yaw_rad, ref.yaw_rate_rad_s)
         return thrust, q, omega, intent
 
