@@ -50,12 +50,12 @@ def extrapolate(state: VehicleState, t_s: float) -> VehicleState:
     dt = min(max(t_s - state.t_s, 0.0), MAX_EXTRAPOLATION_S)
     if dt <= 0.0:
         return state
-    return VehicleState(
-        t_s=state.t_s + dt,
-        pos_ned_m=state.pos_ned_m + state.vel_ned_m_s * dt,
-        vel_ned_m_s=state.vel_ned_m_s,
-        q_ned_frd=quat_integrate(state.q_ned_frd, state.omega_frd_rad_s, dt),
-        omega_frd_rad_s=state.omega_frd_rad_s,
+    return VehicleState.of(  # the constructor's object, without its per-field __setattr__
+        state.t_s + dt,
+        state.pos_ned_m + state.vel_ned_m_s * dt,
+        state.vel_ned_m_s,
+        quat_integrate(state.q_ned_frd, state.omega_frd_rad_s, dt),
+        state.omega_frd_rad_s,
     )
 
 

@@ -63,6 +63,22 @@ def shift_reference(ref: FlatOutput, offset_ned_m: np.ndarray[Any, Any], yaw_off
     )
 
 
+def restamp(ref: FlatOutput, t_s: float) -> FlatOutput:
+    """`replace(ref, t_s=t_s)` without the frozen dataclass's per-field `__setattr__` (the
+    hold reference, every step before tracking starts)."""
+    return type(ref).of(
+        t_s,
+        ref.pos_ned_m,
+        ref.vel_ned_m_s,
+        ref.acc_ned_m_s2,
+        ref.jerk_ned_m_s3,
+        ref.snap_ned_m_s4,
+        ref.yaw_rad,
+        ref.yaw_rate_rad_s,
+        ref.yaw_acc_rad_s2,
+    )
+
+
 class FlightReference:
     """The placed, timed trajectory of one flight (explicit state: origin, start time)."""
 
@@ -167,7 +183,7 @@ class FlightReference:
             ref = shift_reference(raw, self.origin_ned_m, self.yaw_offset_rad, t_vehicle_s)
             return ref, t, raw
         assert self._hold is not None, "place() before the first reference"
-        return replace(self._hold, t_s=t_vehicle_s), 0.0, None
+        return restamp(self._hold, t_vehicle_s), 0.0, None
 
     def position_at_state(self, t_state_s: float, t_ref: float,
                           raw: FlatOutput | None) -> np.ndarray[Any, Any]:  # fmt: skip
