@@ -62,7 +62,8 @@ def mix_f(T: float, tx: float, ty: float, tz: float, m: MixerCoeffs) -> list[flo
     d1 = ax - ay
     d2 = ax + ay
     d3 = -d2
-    half = abs(d0) if abs(d0) > abs(d2) else abs(d2)  # max(d) = -min(d) = half
+    h0, h2 = abs(d0), abs(d2)
+    half = h0 if h0 > h2 else h2  # max(d) = -min(d) = half
     if 2.0 * half > fm:
         k = fm / (2.0 * half)
         d0 *= k
