@@ -90,32 +90,30 @@ class Pid(GainedLaw[PidGains]):
         dt = time_step(law_state.t_s, state.t_s)
         prev = law_state.prev_vel_ned_m_s
         use_d = dt > 0.0 and prev is not None
-        prev_v = floats(prev) if prev is not None else [0.0, 0.0, 0.0]
-        e, ed, integral, acc = [], [], [], []
+        v0x, v0y, v0z = floats(prev) if prev is not None else (0.0, 0.0, 0.0)
         pos, vel, _, rpos, rvel, racc, _ = law_inputs(state, ref)
-        for (kp, kvp, kvi, kvd), p, v, pr, vr, ar, i0, v0 in zip(
-            self._per_axis,
-            pos,
-            vel,
-            rpos,
-            rvel,
-            racc,
-            floats(law_state.integral_m_s2),
-            prev_v,
-            strict=True,
-        ):
-            ei = p - pr
-            # Velocity setpoint from the position P, PID on the velocity error with the D term
-            # on the measured acceleration, reference acceleration as feed-forward.
-            vel_err = (vr - kp * ei) - v
-            acc_meas = (v - v0) / dt if use_d else 0.0
-            ii = i0 + kvi * vel_err * dt  # min(max(ii, -lim), lim), without the two calls
-            ii = -lim if -lim > ii else ii
-            ii = lim if lim < ii else ii
-            e.append(ei)
-            ed.append(v - vr)
-            integral.append(ii)
-            acc.append(ar + kvp * vel_err + ii - kvd * acc_meas)
+        (px, py, pz), (vx, vy, vz), (rpx, rpy, rpz), (rvx, rvy, rvz) = pos, vel, rpos, rvel
+        (rax, ray, raz), (i0x, i0y, i0z) = racc, floats(law_state.integral_m_s2)
+        (kpx, kvpx, kvix, kvdx), (kpy, kvpy, kviy, kvdy), (kpz, kvpz, kviz, kvdz) = self._per_axis
+        # Per NED axis, written out (the same expressions in the same order as a loop): velocity
+        # setpoint from the position P, PID on the velocity error with the D term on the
+        # measured acceleration, reference acceleration as feed-forward.
+        ex, ey, ez = px - rpx, py - rpy, pz - rpz
+        vex, vey, vez = (rvx - kpx * ex) - vx, (rvy - kpy * ey) - vy, (rvz - kpz * ez) - vz
+        if use_d:
+            amx, amy, amz = (vx - v0x) / dt, (vy - v0y) / dt, (vz - v0z) / dt
+        else:
+            amx = amy = amz = 0.0
+        ix, iy, iz = i0x + kvix * vex * dt, i0y + kviy * vey * dt, i0z + kviz * vez * dt
+        nlim = -lim  # min(max(i, -lim), lim) without the builtin calls (the same values)
+        ix, iy, iz = nlim if nlim > ix else ix, nlim if nlim > iy else iy, nlim if nlim > iz else iz
+        ix, iy, iz = lim if lim < ix else ix, lim if lim < iy else iy, lim if lim < iz else iz
+        e, ed, integral = (ex, ey, ez), (vx - rvx, vy - rvy, vz - rvz), (ix, iy, iz)
+        acc = (
+            rax + kvpx * vex + ix - kvdx * amx,
+            ray + kvpy * vey + iy - kvdy * amy,
+            raz + kvpz * vez + iz - kvdz * amz,
+        )
         # Thrust direction the PX4 way: body z along (-ax, -ay, g).
         zx, zy, zz = -acc[0], -acc[1], g
         n = math.sqrt(zx * zx + zy * zy + zz * zz)
