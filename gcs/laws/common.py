@@ -178,11 +178,14 @@ def finish_memoryless(
 ) -> LawStep:
     """`finish_attitude` for a law without memory: its next state is the state time, and it
     has no sliding surface or v to report (NaN)."""
-    nan4 = (math.nan,) * 4
-    law_state = build(MemorylessState, t_s=state.t_s)
+    law_state = _new(MemorylessState)  # `build`, written out (per step)
+    law_state.__dict__["t_s"] = state.t_s
     return finish_attitude(
-        q, omega, thrust_n, limits, state, law_state, (*errors, nan4, nan4), intent
+        q, omega, thrust_n, limits, state, law_state, (*errors, _NAN4, _NAN4), intent
     )
+
+
+_NAN4 = (math.nan,) * 4
 
 
 def _law_step(

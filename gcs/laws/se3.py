@@ -20,7 +20,6 @@ from gcs.laws.base import LawStep
 from gcs.laws.common import (
     MemorylessLaw,
     MemorylessState,
-    errors_of,
     finish_memoryless,
     law_inputs,
 )
@@ -54,7 +53,9 @@ class Se3(MemorylessLaw):
         kx_z = kx if self.kx_z is None else self.kx_z
         kv_z = kv if self.kv_z is None else self.kv_z
         p, v, q_meas, rp, rv, ra, jerk = law_inputs(state, ref)
-        e, ed = errors_of(p, v, rp, rv)
+        # errors_of(p, v, rp, rv), written out (per step)
+        e = (p[0] - rp[0], p[1] - rp[1], p[2] - rp[2])
+        ed = (v[0] - rv[0], v[1] - rv[1], v[2] - rv[2])
         # A = -kx e_x - kv e_v - m g e3 + m a_d.
         Ax = -kx * e[0] - kv * ed[0] + m * ra[0]
         Ay = -kx * e[1] - kv * ed[1] + m * ra[1]
