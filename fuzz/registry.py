@@ -44,6 +44,12 @@ def _emulator(autopilot: str) -> Callable[[int], Target]:
     return make
 
 
+def _wire_parse(seed: int) -> Target:
+    from fuzz.wire_targets import WireParseTarget
+
+    return WireParseTarget()
+
+
 def _toml(seed: int) -> Target:
     from fuzz.file_targets import TomlTarget
 
@@ -77,15 +83,24 @@ TARGETS: dict[str, TargetSpec] = {
             "gcs-link",
             "frames",
             _gcs_link,
-            ("gcs", "pymavlink.dialects.v20.ardupilotmega"),
+            ("gcs", "flightdefs", "pymavlink.dialects.v20.ardupilotmega"),
             (
                 *_PARSER,
+                ("flightdefs.wire_parse", "FrameReader"),
                 ("gcs.link.connection", "MavlinkLink.poll"),
                 ("gcs.link.connection", "MavlinkLink._account"),
                 ("gcs.link.connection", "MavlinkLink._dispatch"),
                 ("gcs.link.telemetry", "TelemetryTracker"),
             ),
             "vehicle -> ground station: MavlinkLink.poll + TelemetryTracker (PX4 facts)",
+        ),
+        TargetSpec(
+            "wire-parse",
+            "frames",
+            _wire_parse,
+            ("flightdefs", "pymavlink.dialects.v20.ardupilotmega"),
+            (*_PARSER, ("flightdefs.wire_parse", "FrameReader")),
+            "the lean frame reader against pymavlink's parser on the same hostile reads",
         ),
         TargetSpec(
             "emulator-px4",
