@@ -19,6 +19,7 @@ from gcs.flight.core import FlightCore
 from gcs.flight.pymavlink_port import PymavlinkPort
 from gcs.laws.common import finish_attitude, finish_torque
 from gcs.laws.validation import Limits, ThrustIntent
+from gcs.link.codec import AttitudeTargetPacker
 from gcs.types import AttitudeThrustSetpoint, TorqueThrustSetpoint, VehicleState
 from gcs.vehicle_model import load_controller_model
 
@@ -109,15 +110,23 @@ PORTS = {kind: _port(kind) for kind in (AutopilotKind.PX4, AutopilotKind.ARDUPIL
 
 
 def _on_the_wire(port: Any, encoded: Any, decode: bool) -> Any:
-    """The message as encoded; with `decode`, the frame as packed, decoded by a fresh parser
-    (what the vehicle reads: float32 on the wire). Packing and parsing cost 10x the rest, so
-    one frame in DECODE_EVERY goes the whole way."""
+    """The message as encoded (a SET_ATTITUDE_TARGET comes as its validated arguments, packed
+    at send time: gcs/link/codec.py AttitudeTargetPacker); with `decode`, the frame as packed
+    (the packer's bytes for those), decoded by a fresh parser (what the vehicle reads: float32
+    on the wire). Packing and parsing cost 10x the rest, so one frame in DECODE_EVERY goes the
+    whole way."""
+    if type(encoded) is tuple:
+        packer = AttitudeTargetPacker(port.link.mav)
+        msg = packer.cls(*encoded)
+        frame = packer.pack(port.link.mav, encoded)
+    else:
+        msg = encoded
+        frame = encoded.pack(port.link.mav)
     if not decode:
-        return encoded
-    frame = encoded.pack(port.link.mav)
-    msg = mavlink2.MAVLink(None).decode(bytearray(frame))
-    assert msg.get_type() == encoded.get_type()
-    return msg
+        return msg
+    decoded = mavlink2.MAVLink(None).decode(bytearray(frame))
+    assert decoded.get_type() == msg.get_type()
+    return decoded
 
 
 def _check_attitude_frame(msg: Any) -> None:

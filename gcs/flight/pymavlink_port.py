@@ -13,7 +13,7 @@ flight is deterministic and each setpoint already answers the state of its perio
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Literal
 
 from flightdefs import mavlink_ids as ids
 from flightdefs.mavlink_ids import (
@@ -34,9 +34,13 @@ from gcs.flight.ports import CommandStatus, Identity, SetpointCommand
 from gcs.flight.result import LinkCounts
 from gcs.flightlog import FlightLogWriter
 from gcs.link.budget import STATE_ODOMETRY, LinkPlan
-from gcs.link.codec import encode_actuator_control_target, encode_attitude_target
+from gcs.link.codec import (
+    AttitudeTargetPacker,
+    attitude_target_args,
+    encode_actuator_control_target,
+)
 from gcs.link.commands import CommandRetry
-from gcs.link.connection import MavlinkLink
+from gcs.link.connection import LINK_READ_IDS, DeferredMessage, MavlinkLink
 from gcs.link.telemetry import EstimatorView, TelemetryTracker
 from gcs.link.transport import LinkError, LockstepClock
 from gcs.types import AttitudeThrustSetpoint
@@ -57,6 +61,7 @@ UNUSED_STREAMS = {
 STATUS_STREAMS = ((ids.MSG_EXTENDED_SYS_STATE, 5.0), (ids.MSG_HEARTBEAT, 1.0),
                   (ids.MSG_GLOBAL_POSITION_INT, 2.0), (ids.MSG_SYS_STATUS, 1.0),
                   (ids.MSG_GPS_RAW_INT, 1.0), (ids.MSG_GPS_GLOBAL_ORIGIN, 1.0))  # fmt: skip
+HANDOFF_MAX_WALL_S = 0.05  # wall: the longest the log's batch waits outside the cycle
 LOCKSTEP_STALL_MISSES = 3  # lockstep: unanswered periods in a row that make the state stale
 
 
@@ -98,6 +103,14 @@ class PymavlinkPort:
         self._last_setpoint: Any = None  # the newest setpoint sent (held over a missing state)
         self.state_to_setpoint_ns: list[int] = []  # link clock: state dispatched -> its send
         link.observers.append(self._log_mavlink)
+        # the lean wire path (issue 18): only what the flight reads is decoded on this thread,
+        # the rest reaches the log as raw bytes (decoded there); the log gets one hand-over a
+        # cycle (wait_tick), and one at least every HANDOFF_MAX_WALL_S while no cycle runs
+        link.set_read_ids(LINK_READ_IDS)
+        self._packer = AttitudeTargetPacker(link.mav)
+        log.batched = True
+        self._handoff_wall_s = time.monotonic()
+        link.idle_hooks.append(self._handoff_if_due)
         self.lockstep_clock: LockstepClock | None = None
         if config.lockstep:
             # keep a lockstep clock the caller already gave the link (its log stamps then agree)
@@ -109,7 +122,21 @@ class PymavlinkPort:
 
     # ------------------------------------------------------------------ plumbing
     def _log_mavlink(self, direction: str, t_ns: int, raw: bytes, msg: Any) -> None:
-        self.log.mavlink("in" if direction == "in" else "out", t_ns, raw, msg)
+        way: Literal["in", "out"] = "in" if direction == "in" else "out"
+        if type(msg) is DeferredMessage:
+            self.log.mavlink_built(way, t_ns, raw, msg.build, msg.args)
+        else:
+            self.log.mavlink(way, t_ns, raw, msg)
+
+    def _handoff(self) -> None:
+        self.log.handoff()
+        self._handoff_wall_s = time.monotonic()
+
+    def _handoff_if_due(self) -> None:
+        """Outside the cycle (connect, preflight, blocking commands): a hand-over at least
+        every HANDOFF_MAX_WALL_S of wall time, so a SIGKILL still loses at most ~1 s."""
+        if time.monotonic() - self._handoff_wall_s >= HANDOFF_MAX_WALL_S:
+            self._handoff()
 
     def _on_statustext(self, text: str, severity: int) -> None:
         if checks.is_failsafe_text(text):
@@ -271,6 +298,7 @@ class PymavlinkPort:
         Lockstep: read the vehicle's answer to the previous tick. Then service the command."""
         first = self._waits == 0
         self._waits += 1
+        self._handoff()  # the last cycle's log items, before this one waits for the vehicle
         if self.cfg.lockstep:
             # the tick's burst up to its end marker, and the state of that period (the newest
             # state stamped no earlier than the marker), whatever their order; over a radio
@@ -334,7 +362,7 @@ class PymavlinkPort:
         again (the vehicle flies it anyway; the stream stays alive). False: nothing to hold."""
         if self._last_setpoint is None:
             return False
-        self.link.send(self._last_setpoint)
+        self._send_encoded(self._last_setpoint)
         self.setpoints_held += 1
         return True
 
@@ -380,6 +408,9 @@ class PymavlinkPort:
             self.link.send_heartbeat()
 
     def encode_setpoint(self, cmd: SetpointCommand) -> Any:
+        """The validated setpoint: SET_ATTITUDE_TARGET as its arguments (packed at send time
+        into the preallocated frame, `send_setpoint`), SET_ACTUATOR_CONTROL_TARGET as a
+        message."""
         link = self.link
         sp = cmd.setpoint
         t_ms = int(self.vehicle_now_s() * 1000)
@@ -389,13 +420,13 @@ class PymavlinkPort:
                 # (rate_sp += q^-1 * e_z * yawspeed) and ignores roll/pitch rates: send the
                 # reference's psi', not the body omega_z
                 rates = [0.0, 0.0, cmd.ref_yaw_rate_rad_s]
-                return encode_attitude_target(
-                    link.mav, link.target_system, link.target_component, t_ms,
+                return attitude_target_args(
+                    link.target_system, link.target_component, t_ms,
                     sp.q_ned_frd, rates, cmd.thrust_norm, yaw_rate_only=True,
                 )  # fmt: skip
             # ArduPilot: attitude + all three body rates as feed-forward
-            return encode_attitude_target(
-                link.mav, link.target_system, link.target_component, t_ms,
+            return attitude_target_args(
+                link.target_system, link.target_component, t_ms,
                 sp.q_ned_frd, sp.omega_ff_frd_rad_s, cmd.thrust_norm,
             )  # fmt: skip
         assert cmd.torque_norm is not None
@@ -407,9 +438,18 @@ class PymavlinkPort:
             [*cmd.torque_norm, cmd.thrust_norm],
         )
 
+    def _send_encoded(self, encoded: Any) -> None:
+        link = self.link
+        if type(encoded) is tuple:  # attitude_target_args: the preallocated frame
+            packer = self._packer
+            raw = packer.pack(link.mav, encoded)
+            link.send_frame(raw, "SET_ATTITUDE_TARGET", DeferredMessage(packer.cls, encoded))
+        else:
+            link.send(encoded)
+
     def send_setpoint(self, encoded: Any) -> None:
         link = self.link
-        link.send(encoded)
+        self._send_encoded(encoded)
         self._last_setpoint = encoded
         if not self.cfg.lockstep:
             self.state_to_setpoint_ns.append(link.now_ns() - self.tel.state_local_ns)

@@ -10,6 +10,7 @@ Field names come from the dataclasses themselves, so the JSON keys never drift f
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -109,6 +110,101 @@ def step_to_json(rec: ControllerStepRecord) -> JsonDict:
     out["setpoint"] = setpoint_to_json(rec.setpoint)
     out["diagnostics"] = _obj(rec.diagnostics, DIAGNOSTICS_FIELDS)
     return out
+
+
+def json_safe(v: Any) -> Any:
+    """pymavlink's decoded values made JSON-safe: NaN/inf -> None, bytes -> list of ints."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, list | tuple):
+        return [json_safe(x) for x in v]
+    if isinstance(v, bytes | bytearray):
+        return list(v)
+    if isinstance(v, int | str | bool) or v is None:
+        return v
+    if isinstance(v, np.generic):
+        return json_safe(v.item())
+    return str(v)
+
+
+def mavlink_fields_json(fields: Mapping[str, Any]) -> dict[str, Any]:
+    """`{k: json_safe(v)}` with fast paths for what pymavlink decodes to (ints, finite floats,
+    strings, lists of floats): this runs for every MAVLink message in and out."""
+    isfinite = math.isfinite
+    out: dict[str, Any] = {}
+    for k, v in fields.items():
+        t = type(v)
+        if t is int or t is str:
+            out[k] = v
+        elif t is float:
+            out[k] = v if isfinite(v) else None
+        elif t is list and all(type(x) is float and isfinite(x) for x in v):
+            out[k] = v.copy()
+        else:
+            out[k] = json_safe(v)
+    return out
+
+
+def stamp(t_ns: int) -> dict[str, int]:
+    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+
+def xyz(v: Any) -> dict[str, float]:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def quat_xyzw(q_wxyz: Any) -> dict[str, float]:
+    return {
+        "x": float(q_wxyz[1]),
+        "y": float(q_wxyz[2]),
+        "z": float(q_wxyz[3]),
+        "w": float(q_wxyz[0]),
+    }
+
+
+_IDENTITY_POSE = {
+    "position": {"x": 0.0, "y": 0.0, "z": 0.0},
+    "orientation": quat_xyzw([1, 0, 0, 0]),
+}
+
+
+def scene_entity(t_ns: int, frame_id: str, entity_id: str, **primitives: Sequence[Any]) -> JsonDict:
+    """A foxglove.SceneUpdate with one entity in `frame_id` holding `primitives`."""
+    ent: JsonDict = {
+        "timestamp": stamp(t_ns),
+        "frame_id": frame_id,
+        "id": entity_id,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": [],
+    }
+    for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts"):
+        ent[kind] = list(primitives.get(kind, []))
+    ent["models"] = []
+    return {"deletions": [], "entities": [ent]}
+
+
+def reference_sphere(pos: Any) -> JsonDict:
+    """The reference point's sphere (foxglove SpherePrimitive)."""
+    return {
+        "pose": {"position": xyz(pos), "orientation": _IDENTITY_POSE["orientation"]},
+        "size": {"x": 0.12, "y": 0.12, "z": 0.12},
+        "color": {"r": 1.0, "g": 0.3, "b": 0.1, "a": 0.9},
+    }
+
+
+def path_line(points: Any) -> JsonDict:
+    """The planned path as a foxglove LinePrimitive (LINE_STRIP)."""
+    return {
+        "type": 0,  # LINE_STRIP
+        "pose": _IDENTITY_POSE,
+        "thickness": 0.03,
+        "scale_invariant": False,
+        "points": [xyz(p) for p in points],
+        "color": {"r": 0.1, "g": 0.6, "b": 1.0, "a": 1.0},
+        "colors": [],
+        "indices": [],
+    }
 
 
 class RecordFormatError(ValueError):

@@ -1,8 +1,13 @@
 """Crash-safe MCAP flight-log writer that never blocks the control loop.
 
-The loop thread only appends a tuple to a deque (well under a microsecond per call); a writer
-thread does the JSON encoding, the MCAP record building, the compression and the I/O. That
-thread closes the current chunk and flushes the stream every `flush_interval_s` of wall time
+The loop thread only appends a tuple to a list (well under a microsecond per call) and hands the
+list over once per control cycle (`handoff`: one deque append, one wake-up of the writer, so
+the writer works while the loop waits for its next state instead of taking the GIL from it in
+the middle of a cycle); a writer thread does the decoding of the MAVLink frames the loop did not
+decode (`mavlink(..., msg=None)`, `mavlink_built`), the JSON encoding, the MCAP record
+building, the compression and the I/O (without `batched=True` each call is its own hand-over:
+callers on other threads, the MAVSDK backend's). The writer thread closes the current chunk
+and flushes the stream every `flush_interval_s` of wall time
 (default 0.5 s), so a process killed with SIGKILL leaves a file whose every closed chunk is in
 the page cache: `gcs.flightlog.read_log` recovers all of it. A clean `close()` writes the MCAP
 summary (chunk/message indexes, statistics) and the closing magic, so any MCAP tool opens it.
@@ -26,7 +31,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO, Any, Literal
 
@@ -36,18 +41,28 @@ from mcap.writer import CompressionType, Writer
 from flightdefs.mcap_schemas import MAP_FROM_NED_XYZW, frame_header
 from gcs import __version__
 from gcs.flightlog import schemas as sch
-from gcs.flightlog.records import ControllerStepRecord, display_slot, step_to_json, truth_record
+from gcs.flightlog.records import (
+    ControllerStepRecord,
+    display_slot,
+    mavlink_fields_json,
+    path_line,
+    quat_xyzw,
+    reference_sphere,
+    scene_entity,
+    stamp,
+    step_to_json,
+    truth_record,
+    xyz,
+)
 from gcs.flightlog.sink import FileSink, cut_to, warning_chunk
 
 Compression = Literal["zstd", "lz4", "none"]
-_COMPRESSION = {
-    "zstd": CompressionType.ZSTD,
-    "lz4": CompressionType.LZ4,
-    "none": CompressionType.NONE,
-}
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}  # fmt: skip
 
-# Work item tags (first element of each queued tuple).
-_STEP, _MAV, _POSE, _REF, _PATH, _EVENT, _PHASE, _META, _FLUSH, _JSON, _TRUTH_POSE = range(11)
+# Work item tags (first element of each queued tuple; a queued list is a batch of them).
+(_STEP, _MAV, _POSE, _REF, _PATH, _EVENT, _PHASE, _META, _FLUSH, _JSON, _TRUTH_POSE,
+ _BUILT) = range(12)  # fmt: skip
 
 DEFAULT_MAX_QUEUE = 250_000
 """Items the loop may queue ahead of the writer thread before calls are dropped (counted)."""
@@ -55,66 +70,11 @@ DEFAULT_MAX_QUEUE = 250_000
 _DRAIN_PERIOD_S = 0.01
 METADATA_WAIT_S = 1.0  # wall s metadata() waits for its record to be in the file
 _YIELD_EVERY = 4  # release the GIL every so many encoded items so the loop thread is not held
+_YIELD_S = 0.0  # wall s of that release (0: a bare release, the waiting thread may miss it)
 _STATIC_TF_PERIOD_NS = 1_000_000_000
 _SAFETY_CHUNK_BYTES = 4 * 1024 * 1024
 
 _dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
-
-
-def _stamp(t_ns: int) -> dict[str, int]:
-    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
-
-
-def _xyz(v: Any) -> dict[str, float]:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-
-
-def _quat_xyzw(q_wxyz: Any) -> dict[str, float]:
-    return {
-        "x": float(q_wxyz[1]),
-        "y": float(q_wxyz[2]),
-        "z": float(q_wxyz[3]),
-        "w": float(q_wxyz[0]),
-    }
-
-
-_IDENTITY_POSE = {
-    "position": {"x": 0.0, "y": 0.0, "z": 0.0},
-    "orientation": _quat_xyzw([1, 0, 0, 0]),
-}
-
-
-def _json_safe(v: Any) -> Any:
-    """pymavlink's decoded values made JSON-safe: NaN/inf -> None, bytes -> list of ints."""
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, list | tuple):
-        return [_json_safe(x) for x in v]
-    if isinstance(v, bytes | bytearray):
-        return list(v)
-    if isinstance(v, int | str | bool) or v is None:
-        return v
-    if isinstance(v, np.generic):
-        return _json_safe(v.item())
-    return str(v)
-
-
-def _fields_json(fields: Mapping[str, Any]) -> dict[str, Any]:
-    """`{k: _json_safe(v)}` with fast paths for what pymavlink decodes to (ints, finite floats,
-    strings, lists of floats): this runs for every MAVLink message in and out."""
-    isfinite = math.isfinite
-    out: dict[str, Any] = {}
-    for k, v in fields.items():
-        t = type(v)
-        if t is int or t is str:
-            out[k] = v
-        elif t is float:
-            out[k] = v if isfinite(v) else None
-        elif t is list and all(type(x) is float and isfinite(x) for x in v):
-            out[k] = v.copy()
-        else:
-            out[k] = _json_safe(v)
-    return out
 
 
 def _default_on_error(text: str) -> None:
@@ -140,6 +100,7 @@ class FlightLogWriter:
         max_queue: int = DEFAULT_MAX_QUEUE,
         display_rate_hz: float = 50.0,
         on_error: Callable[[str], None] | None = None,
+        batched: bool = False,
     ) -> None:
         if compression not in _COMPRESSION:
             raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}: {compression!r}")
@@ -167,7 +128,10 @@ class FlightLogWriter:
         # a display does not need the control rate, and they are a fifth of the file otherwise.
         self._display_period_ns = int(1e9 / display_rate_hz) if display_rate_hz > 0 else 0
         self._due_ns: dict[str, int] = {}  # per decimated channel: when the next one is due
-        self._queue: deque[tuple[Any, ...]] = deque()
+        self._queue: deque[Any] = deque()  # items, or lists of items (batches)
+        self.batched = batched  # set by the loop's owner (gcs/flight/pymavlink_port.py)
+        self._batch: list[tuple[Any, ...]] = []
+        self._decoder: Any = None  # writer thread: pymavlink parser of frames passed undecoded
         self._closed = False
         self._close_lock = threading.Lock()
         self._wake = threading.Event()
@@ -195,20 +159,35 @@ class FlightLogWriter:
             _FLUSH: self._do_flush,
             _JSON: self._do_json,
             _TRUTH_POSE: self._do_truth_pose,
+            _BUILT: self._do_built,
         }
         self._thread = threading.Thread(target=self._run, name="flightlog-writer", daemon=True)
         self._thread.start()
         atexit.register(self.close)
 
-    # -- loop-thread API (cheap: one tuple onto a deque) ---------------------------------------
+    # -- loop-thread API (cheap: one tuple onto a list or deque) -------------------------------
     def _put(self, item: tuple[Any, ...]) -> bool:
+        """Queue one item (batched: onto this cycle's list). `max_queue` bounds the hand-overs
+        waiting for the writer thread (and the items of one batch)."""
         if self._closed or self.error is not None:
             return False
-        if len(self._queue) >= self._max_queue:
+        if len(self._queue) >= self._max_queue or len(self._batch) >= self._max_queue:
             self.dropped += 1
             return False
-        self._queue.append(item)
+        if self.batched:
+            self._batch.append(item)
+        else:
+            self._queue.append(item)
         return True
+
+    def handoff(self) -> None:
+        """Batched: hand this cycle's items to the writer thread in one piece and wake it (the
+        loop calls it once per cycle, before it waits for the vehicle)."""
+        batch = self._batch
+        if batch:
+            self._batch = []
+            self._queue.append(batch)
+            self._wake.set()
 
     def metadata(
         self, name: str, data: Mapping[str, str], *, wait_s: float = METADATA_WAIT_S
@@ -219,16 +198,25 @@ class FlightLogWriter:
         done = threading.Event()
         if not self._put((_META, name, {str(k): str(v) for k, v in data.items()}, done)):
             return False
+        self.handoff()
         return done.wait(wait_s)
 
     def mavlink(self, direction: Literal["in", "out"], t_ns: int, raw: bytes, msg: Any) -> None:
         """One MAVLink frame received ("in") or sent ("out") at GCS time `t_ns`.
 
         `raw` is the frame's bytes (re-emitted byte for byte by `gcs replay --to`); `msg` is the
-        decoded pymavlink message (or None if it could not be decoded). The message object must
+        decoded pymavlink message, or None: the writer thread decodes `raw` itself (pymavlink's
+        decode; a frame it cannot decode is logged raw, as UNKNOWN). The message object must
         not be modified afterwards (it is encoded later, on the writer thread).
         """
         self._put((_MAV, direction, t_ns, bytes(raw), msg))
+
+    def mavlink_built(self, direction: Literal["in", "out"], t_ns: int, raw: bytes,
+                      build: Callable[..., Any], args: tuple[Any, ...]) -> None:  # fmt: skip
+        """A frame whose decoded form the writer thread makes as `build(*args)` (an encoder
+        that packed `raw` without a message object: the log keeps the message as the encode
+        call had it, as when the message object itself is passed)."""
+        self._put((_BUILT, direction, t_ns, raw, build, args))
 
     def controller_step(self, t_ns: int, record: ControllerStepRecord) -> None:
         """One control step (frozen record; its arrays must not be modified afterwards)."""
@@ -284,12 +272,14 @@ class FlightLogWriter:
         phase changes or before a risky operation.
         """
         self._put((_FLUSH,))
+        self.handoff()
 
     def close(self) -> None:
         """Drain the queue, write the MCAP summary and close the file. Idempotent."""
         with self._close_lock:
             if self._closed:
                 return
+            self.handoff()
             self._closed = True
         atexit.unregister(self.close)
         self._wake.set()
@@ -303,8 +293,8 @@ class FlightLogWriter:
 
     @property
     def queued(self) -> int:
-        """Items waiting for the writer thread."""
-        return len(self._queue)
+        """Hand-overs (items or batches) waiting for the writer thread, plus this cycle's."""
+        return len(self._queue) + len(self._batch)
 
     # -- writer thread -------------------------------------------------------------------------
     def _run(self) -> None:
@@ -322,6 +312,7 @@ class FlightLogWriter:
                 if stopping:
                     break
                 self._wake.wait(min(_DRAIN_PERIOD_S, self._flush_interval_s))
+                self._wake.clear()  # (a close in between is seen at the next turn)
             if self.dropped or self.bad_items:
                 self._do_event(
                     self._last_t_ns,
@@ -357,7 +348,7 @@ class FlightLogWriter:
             text += f"; the log is readable up to byte {good} (gcs replay)"
             sid = self._schemas.get("foxglove.Log", max(self._schemas.values(), default=0) + 1)
             cid = self._channels.get(sch.TOPIC_EVENTS, max(self._channels.values(), default=-1) + 1)
-            event = {"timestamp": _stamp(self._last_t_ns), "level": sch.LOG_LEVELS["warning"],
+            event = {"timestamp": stamp(self._last_t_ns), "level": sch.LOG_LEVELS["warning"],
                      "message": text, "name": "flatsmc", "file": "", "line": 0}  # fmt: skip
             chunk = warning_chunk(sid, cid, self._channel_seq.get(cid, 0), self._last_t_ns,
                                   _dumps(event).encode())  # fmt: skip
@@ -373,22 +364,34 @@ class FlightLogWriter:
         """Write queued items until the queue is empty or the monotonic clock passes
         `until_s` (checked every _YIELD_EVERY items)."""
         q = self._queue
-        handlers = self._handlers
         n = 0
         while q:
-            item = q.popleft()
-            try:
-                handlers[item[0]](*item[1:])
-            except (ValueError, TypeError, AttributeError) as exc:
-                # one unencodable item (NaN pose, odd message object) must not stop the log
-                self.bad_items += 1
-                if self.first_bad_item is None:
-                    self.first_bad_item = f"{type(exc).__name__}: {exc}"
+            entry = q.popleft()
+            if type(entry) is list:
+                for k, item in enumerate(entry):
+                    self._handle(item)
+                    n += 1
+                    if n % _YIELD_EVERY == 0:
+                        time.sleep(_YIELD_S)  # let a waiting control loop take the GIL
+                        if time.monotonic() >= until_s:
+                            q.appendleft(entry[k + 1 :])  # the rest first, next time
+                            return
+                continue
+            self._handle(entry)
             n += 1
             if n % _YIELD_EVERY == 0:
-                time.sleep(0)  # let a waiting control loop take the GIL
+                time.sleep(_YIELD_S)  # let a waiting control loop take the GIL
                 if time.monotonic() >= until_s:
                     return
+
+    def _handle(self, item: tuple[Any, ...]) -> None:
+        try:
+            self._handlers[item[0]](*item[1:])
+        except (ValueError, TypeError, AttributeError) as exc:
+            # one unencodable item (NaN pose, odd message object) must not stop the log
+            self.bad_items += 1
+            if self.first_bad_item is None:
+                self.first_bad_item = f"{type(exc).__name__}: {exc}"
 
     def _channel(self, topic: str, schema_name: str, schema: Callable[[], sch.Schema]) -> int:
         cid = self._channels.get(topic)
@@ -421,9 +424,28 @@ class FlightLogWriter:
         cid = self._channel(sch.TOPIC_STEP, "flatsmc.ControllerStep", sch.controller_step_schema)
         self._emit(cid, t_ns, step_to_json(rec))
 
+    def _decode(self, raw: bytes) -> Any:
+        """A frame the loop passed undecoded, decoded here as pymavlink decodes it (None: it is
+        not one valid message)."""
+        dec = self._decoder
+        if dec is None:
+            from pymavlink.dialects.v20 import ardupilotmega as mavlink2
+
+            dec = self._decoder = mavlink2.MAVLink(None)
+        try:
+            return dec.decode(bytearray(raw))
+        except Exception:
+            return None
+
+    def _do_built(self, direction: str, t_ns: int, raw: bytes, build: Callable[..., Any],
+                  args: tuple[Any, ...]) -> None:  # fmt: skip
+        self._do_mavlink(direction, t_ns, raw, build(*args))
+
     def _do_mavlink(self, direction: str, t_ns: int, raw: bytes, msg: Any) -> None:
         seq, sysid, compid, msgid = frame_header(raw)
         mtype = "UNKNOWN"
+        if msg is None:
+            msg = self._decode(raw)
         if msg is not None:
             try:
                 mtype = str(msg.get_type())
@@ -452,7 +474,7 @@ class FlightLogWriter:
         if dcid is None:
             dcid = self._channel(topic, f"mavlink.{mtype}", lambda: sch.mavlink_schema(mtype, msg))
         try:
-            fields = _fields_json(msg.to_dict())
+            fields = mavlink_fields_json(msg.to_dict())
         except Exception:
             fields = {"mavpackettype": mtype}
         self._emit(dcid, t_ns, fields)
@@ -469,7 +491,7 @@ class FlightLogWriter:
             cid,
             t_ns,
             {
-                "timestamp": _stamp(t_ns),
+                "timestamp": stamp(t_ns),
                 "parent_frame_id": sch.FRAME_MAP,
                 "child_frame_id": sch.FRAME_NED,
                 "translation": {"x": 0.0, "y": 0.0, "z": 0.0},
@@ -479,9 +501,9 @@ class FlightLogWriter:
 
     def _do_pose(self, t_ns: int, pos: Any, q: Any) -> None:
         self._static_tf(t_ns)
-        stamp = _stamp(t_ns)
-        position = _xyz(pos)
-        orientation = _quat_xyzw(q)
+        stamp_ = stamp(t_ns)
+        position = xyz(pos)
+        orientation = quat_xyzw(q)
         cid = self._channel(
             sch.TOPIC_TF, "foxglove.FrameTransform", lambda: sch.FRAME_TRANSFORM_SCHEMA
         )
@@ -489,7 +511,7 @@ class FlightLogWriter:
             cid,
             t_ns,
             {
-                "timestamp": stamp,
+                "timestamp": stamp_,
                 "parent_frame_id": sch.FRAME_NED,
                 "child_frame_id": sch.FRAME_BODY,
                 "translation": position,
@@ -503,52 +525,29 @@ class FlightLogWriter:
             pcid,
             t_ns,
             {
-                "timestamp": stamp,
+                "timestamp": stamp_,
                 "frame_id": sch.FRAME_NED,
                 "pose": {"position": position, "orientation": orientation},
             },
         )
 
-    def _entity(self, t_ns: int, entity_id: str, **primitives: Sequence[Any]) -> dict[str, Any]:
-        ent: dict[str, Any] = {
-            "timestamp": _stamp(t_ns),
-            "frame_id": sch.FRAME_NED,
-            "id": entity_id,
-            "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": False,
-            "metadata": [],
-        }
-        for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts"):
-            ent[kind] = list(primitives.get(kind, []))
-        ent["models"] = []
-        return {"deletions": [], "entities": [ent]}
-
     def _do_reference(self, t_ns: int, pos: Any) -> None:
         self._static_tf(t_ns)
-        sphere = {
-            "pose": {"position": _xyz(pos), "orientation": _IDENTITY_POSE["orientation"]},
-            "size": {"x": 0.12, "y": 0.12, "z": 0.12},
-            "color": {"r": 1.0, "g": 0.3, "b": 0.1, "a": 0.9},
-        }
         cid = self._channel(
             sch.TOPIC_REFERENCE, "foxglove.SceneUpdate", lambda: sch.SCENE_UPDATE_SCHEMA
         )
-        self._emit(cid, t_ns, self._entity(t_ns, "reference", spheres=[sphere]))
+        self._emit(
+            cid,
+            t_ns,
+            scene_entity(t_ns, sch.FRAME_NED, "reference", spheres=[reference_sphere(pos)]),
+        )
 
     def _do_path(self, t_ns: int, points: Any) -> None:
         self._static_tf(t_ns)
-        line = {
-            "type": 0,  # LINE_STRIP
-            "pose": _IDENTITY_POSE,
-            "thickness": 0.03,
-            "scale_invariant": False,
-            "points": [_xyz(p) for p in points],
-            "color": {"r": 0.1, "g": 0.6, "b": 1.0, "a": 1.0},
-            "colors": [],
-            "indices": [],
-        }
         cid = self._channel(sch.TOPIC_PATH, "foxglove.SceneUpdate", lambda: sch.SCENE_UPDATE_SCHEMA)
-        self._emit(cid, t_ns, self._entity(t_ns, "planned_path", lines=[line]))
+        self._emit(
+            cid, t_ns, scene_entity(t_ns, sch.FRAME_NED, "planned_path", lines=[path_line(points)])
+        )
 
     def _do_json(self, topic: str, schema_name: str, t_ns: int, obj: dict[str, Any]) -> None:
         schema = sch.GROUND_STEP_SCHEMA if topic == sch.TOPIC_GROUND else sch.TRUTH_SCHEMA
@@ -558,8 +557,8 @@ class FlightLogWriter:
         schema = sch.POSE_IN_FRAME_SCHEMA
         cid = self._channel(sch.TOPIC_TRUTH_POSE, "foxglove.PoseInFrame", lambda: schema)
         self._emit(cid, t_ns, {
-            "timestamp": _stamp(t_ns), "frame_id": sch.FRAME_NED,
-            "pose": {"position": _xyz(pos), "orientation": _quat_xyzw(q)},
+            "timestamp": stamp(t_ns), "frame_id": sch.FRAME_NED,
+            "pose": {"position": xyz(pos), "orientation": quat_xyzw(q)},
         })  # fmt: skip
 
     def _do_event(self, t_ns: int, level: str, text: str) -> None:
@@ -568,7 +567,7 @@ class FlightLogWriter:
             cid,
             t_ns,
             {
-                "timestamp": _stamp(t_ns),
+                "timestamp": stamp(t_ns),
                 "level": sch.LOG_LEVELS.get(level, 0),
                 "message": text,
                 "name": "flatsmc",

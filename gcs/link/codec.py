@@ -6,6 +6,7 @@ without complaint, so every setpoint is checked here before it can reach the wir
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Sequence
 from typing import Any
 
@@ -71,8 +72,7 @@ def _validated_attitude_target(
     return q, rates
 
 
-def encode_attitude_target(
-    mav: Any,
+def attitude_target_args(
     target_system: int,
     target_component: int,
     time_boot_ms: int,
@@ -80,10 +80,12 @@ def encode_attitude_target(
     body_rates_frd_rad_s: Sequence[float] | np.ndarray[Any, Any] | None,
     thrust_norm: float,
     yaw_rate_only: bool = False,
-) -> Any:
-    """A validated SET_ATTITUDE_TARGET: q NED->FRD (w first), optional body-rate feed-forward
-    (all three or none, as ArduPilot requires), normalised thrust (or climb-rate for ArduPilot
-    without GUID_OPTIONS bit 3 — the caller decides what the number means).
+) -> tuple[Any, ...]:
+    """A validated SET_ATTITUDE_TARGET as the arguments of pymavlink's
+    `set_attitude_target_encode` (and of the message class): q NED->FRD (w first), optional
+    body-rate feed-forward (all three or none, as ArduPilot requires), normalised thrust (or
+    climb-rate for ArduPilot without GUID_OPTIONS bit 3 — the caller decides what the number
+    means).
 
     `yaw_rate_only` (PX4): only the third rate is sent, roll/pitch rates masked out; PX4 reads
     body_yaw_rate with an attitude as a world-z yaw-rate feed-forward, so the caller puts the
@@ -98,17 +100,70 @@ def encode_attitude_target(
     else:
         mask = 0
         rates = checked_rates
-    return mav.set_attitude_target_encode(
-        int(time_boot_ms) & UINT32_MAX,
-        target_system,
-        target_component,
-        mask,
-        q,
-        rates[0],
-        rates[1],
-        rates[2],
-        float(thrust_norm),
-    )
+    return (int(time_boot_ms) & UINT32_MAX, target_system, target_component, mask, q,
+            rates[0], rates[1], rates[2], float(thrust_norm))  # fmt: skip
+
+
+def encode_attitude_target(
+    mav: Any,
+    target_system: int,
+    target_component: int,
+    time_boot_ms: int,
+    q_ned_frd: Sequence[float] | np.ndarray[Any, Any],
+    body_rates_frd_rad_s: Sequence[float] | np.ndarray[Any, Any] | None,
+    thrust_norm: float,
+    yaw_rate_only: bool = False,
+) -> Any:
+    """A validated SET_ATTITUDE_TARGET message object (`attitude_target_args`); the flight
+    loop packs the same arguments with `AttitudeTargetPacker` instead."""
+    args = attitude_target_args(target_system, target_component, time_boot_ms, q_ned_frd,
+                                body_rates_frd_rad_s, thrust_norm, yaw_rate_only)  # fmt: skip
+    return mav.set_attitude_target_encode(*args)
+
+
+class AttitudeTargetPacker:
+    """SET_ATTITUDE_TARGET framed into one preallocated buffer: the payload with the message
+    class's struct (`pack_into`), MAVLink 2 trailing-zero truncation, the header with the
+    link's sequence number, pymavlink's `x25crc` + CRC_EXTRA. The bytes are pymavlink's own
+    for the same arguments (`set_attitude_target_encode(*args).pack(mav)`, unsigned: a signed
+    link signs in its transport, gcs/link/signing.py), without a message object per setpoint."""
+
+    def __init__(self, mav: Any) -> None:
+        import importlib
+
+        dialect = importlib.import_module(type(mav).__module__)
+        self.cls: Any = dialect.MAVLink_set_attitude_target_message
+        self._crc = dialect.x25crc
+        self._struct: struct.Struct = self.cls.unpacker
+        self._crc_extra = bytes([int(self.cls.crc_extra)])
+        self._size = self._struct.size
+        self._buf = bytearray(_HEADER_LEN + self._size + 2)
+        self._view = memoryview(self._buf)
+        self.msg_id = int(self.cls.id)
+
+    def pack(self, mav: Any, args: tuple[Any, ...]) -> bytes:
+        """The frame for `args` (attitude_target_args) with `mav`'s seq and ids (the caller
+        increments mav.seq after writing it, as for any frame)."""
+        t_ms, sysid, compid, mask, q, roll, pitch, yaw, thrust = args
+        buf = self._buf
+        self._struct.pack_into(buf, _HEADER_LEN, t_ms, q[0], q[1], q[2], q[3], roll, pitch, yaw,
+                               thrust, sysid, compid, mask)  # fmt: skip
+        plen = self._size
+        while plen > 1 and buf[_HEADER_LEN + plen - 1] == 0:
+            plen -= 1  # MAVLink 2 drops the payload's trailing zeros, keeping one byte
+        msg_id = self.msg_id
+        _FRAME_HEADER.pack_into(buf, 0, 0xFD, plen, 0, 0, mav.seq, mav.srcSystem,
+                                mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)  # fmt: skip
+        end = _HEADER_LEN + plen
+        crc = self._crc(self._view[1:end])
+        crc.accumulate(self._crc_extra)
+        _CRC.pack_into(buf, end, crc.crc)
+        return bytes(self._view[: end + 2])
+
+
+_HEADER_LEN = 10
+_FRAME_HEADER = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
 
 
 def validate_actuator_controls(controls: Sequence[float] | np.ndarray[Any, Any]) -> None:

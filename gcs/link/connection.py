@@ -21,8 +21,9 @@ import struct
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, NamedTuple
 
+from flightdefs import mavlink_ids as ids
 from flightdefs.mavlink_ids import (
     GCS_COMPONENT_ID,
     GCS_SYSTEM_ID,
@@ -32,6 +33,7 @@ from flightdefs.mavlink_ids import (
     MAV_CMD_SET_MESSAGE_INTERVAL,
     MAV_TYPE_GCS,
 )
+from flightdefs.wire_parse import FrameReader, RawFrame
 from gcs.link.commands import (
     COMMAND_RETRIES,
     COMMAND_TIMEOUT_S,
@@ -60,8 +62,34 @@ LOCKSTEP_BOOT_SILENCE_S = 0.3  # wall: before any marker, a silent tick counts a
 # PARAM_VALUE param_type for integers (MAV_PARAM_TYPE_*) -> struct code of the same width
 _INT_PARAM_STRUCT = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
 
+
+class DeferredMessage(NamedTuple):
+    """A sent frame's message as `build(*args)` (packed without a message object: the
+    observer builds it if it needs it, e.g. the flight log on its writer thread)."""
+
+    build: Callable[..., Any]
+    args: tuple[Any, ...]
+
+
 MessageObserver = Callable[[str, int, bytes, Any], None]
-"""(direction "in"|"out", local monotonic ns, raw frame bytes, decoded message)."""
+"""(direction "in"|"out", local monotonic ns, raw frame bytes, decoded message; None for a
+frame the link did not decode: one of an id outside `read_ids`, which the observer decodes
+itself if it wants it — the flight log does, on its writer thread; a DeferredMessage for a
+frame sent without a message object)."""
+
+_MSG_PARAM_VALUE, _MSG_COMMAND_ACK, _MSG_TIMESYNC, _MSG_STATUSTEXT = 22, 77, 111, 253  # common.xml
+# Every message id this package's readers look at: the connection (heartbeat, lockstep marker,
+# TIMESYNC, COMMAND_ACK, PARAM_VALUE, AUTOPILOT_VERSION), the telemetry tracker and the
+# vehicle status (gcs/link/telemetry.py). Frames of these ids are decoded by the lean reader
+# (flightdefs/wire_parse.py) on the loop thread; a port that sets `read_ids` to this set gets
+# every other id as raw bytes for the log only.
+LINK_READ_IDS = frozenset(
+    {ids.MSG_HEARTBEAT, ids.MSG_SYS_STATUS, ids.MSG_SYSTEM_TIME, ids.MSG_GPS_RAW_INT,
+     ids.MSG_ATTITUDE_QUATERNION, ids.MSG_LOCAL_POSITION_NED, ids.MSG_GLOBAL_POSITION_INT,
+     ids.MSG_GPS_GLOBAL_ORIGIN, _MSG_PARAM_VALUE, _MSG_COMMAND_ACK, _MSG_TIMESYNC,
+     ids.MSG_AUTOPILOT_VERSION, ids.MSG_HOME_POSITION, ids.MSG_EXTENDED_SYS_STATE,
+     _MSG_STATUSTEXT, ids.MSG_ODOMETRY, ids.MSG_DEBUG_FLOAT_ARRAY}
+)  # fmt: skip
 
 
 def decode_param_value(value: float, param_type: int, bytewise_ints: bool) -> float:
@@ -103,6 +131,10 @@ class MavlinkLink:
         )
         self.mav.robust_parsing = True
         self.dialect: Any = mavlink2
+        # None: every frame decoded and dispatched; a set: see `set_read_ids`
+        self.read_ids: frozenset[int] | None = None
+        self._reader = FrameReader(self.mav, LINK_READ_IDS)
+        self.frames_read = 0  # the vehicle's valid frames read (decoded or not): lockstep quiet
         self.target_system = 0
         self.target_component = 0
         self.autopilot_id = MAV_AUTOPILOT_INVALID
@@ -135,16 +167,21 @@ class MavlinkLink:
 
     def send(self, msg: Any) -> None:
         """Pack and write one message; observers (the flight log) see it with our send time."""
-        raw = bytes(msg.pack(self.mav))
-        self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink only counts in its own send()
+        self.send_frame(bytes(msg.pack(self.mav)), msg.get_type(), msg)
+
+    def send_frame(self, raw: bytes, mtype: str, logged: Any) -> None:
+        """Write one frame the caller packed with this link's `mav.seq` (it is incremented
+        here: pymavlink only counts in its own send()); observers get `logged` as the message
+        (a message object, or what they know how to decode later: DeferredMessage)."""
+        self.mav.seq = (self.mav.seq + 1) % 256
         t_ns = self.now_ns()
         self.transport.write(raw)
         self.sent += 1
-        if self.tick is not None and msg.get_type() in LOCKSTEP_TICK_TYPES:
+        if self.tick is not None and mtype in LOCKSTEP_TICK_TYPES:
             self._ticks_sent += 1
             self._quiet_since_wall_s = time.monotonic()
         for obs in self.observers:
-            obs("out", t_ns, raw, msg)
+            obs("out", t_ns, raw, logged)
 
     def poll(self, timeout_s: float = 0.0) -> list[Any]:
         """Dispatch and return the frames of one transport read within `timeout_s` (or, first,
@@ -170,18 +207,27 @@ class MavlinkLink:
                     hook()
                 return []
             read_ns = self.now_ns()
-            pending.extend((m, read_ns) for m in self.mav.parse_buffer(data) or ())
+            pending.extend((m, read_ns) for m in self._reader.parse(data))
         out: list[Any] = []
         while pending:
             msg, read_ns = pending.popleft()
+            t_ns = read_ns if self.tick is None else self.now_ns()
+            if type(msg) is RawFrame:
+                # an id nobody here reads: counted and logged, decoded by the log if at all
+                for obs in self.observers:
+                    obs("in", t_ns, msg.frame, None)
+                if not self.target_system or msg.src_system == self.target_system:
+                    self.frames_read += 1
+                    self._account_header(msg.src_component, msg.seq)
+                continue
             if msg.get_type() == "BAD_DATA":
                 self.bad_frames += 1
                 continue
-            t_ns = read_ns if self.tick is None else self.now_ns()
             raw = bytes(msg.get_msgbuf())
             for obs in self.observers:
                 obs("in", t_ns, raw, msg)
             if not self.target_system or msg.get_srcSystem() == self.target_system:
+                self.frames_read += 1
                 self._account(msg)
                 self._dispatch(msg, t_ns)
                 out.append(msg)
@@ -191,11 +237,23 @@ class MavlinkLink:
             hook()
         return out
 
+    def set_read_ids(self, read_ids: frozenset[int] | None) -> None:
+        """Decode and dispatch only frames of `read_ids` (None: all). The others still count
+        (received, sequence) and reach the observers as raw bytes, with no decoded message:
+        on the loop thread no time goes into messages nobody reads."""
+        self.read_ids = None if read_ids is None else frozenset(read_ids)
+        fast = LINK_READ_IDS if read_ids is None else self.read_ids
+        assert fast is not None
+        self._reader = FrameReader(self.mav, fast, raw_others=read_ids is not None)
+
     def _account(self, msg: Any) -> None:
+        self._account_header(msg.get_srcComponent(), msg.get_seq())
+
+    def _account_header(self, src_component: int, seq: int) -> None:
         self.received += 1
-        if msg.get_srcComponent() != self.target_component and self.target_component:
+        if src_component != self.target_component and self.target_component:
             return
-        self.seq_account.add(msg.get_seq())  # lost / reordered / duplicated (gcs/link/sequence.py)
+        self.seq_account.add(seq)  # lost / reordered / duplicated (gcs/link/sequence.py)
 
     @property
     def lost(self) -> int:
@@ -274,8 +332,9 @@ class MavlinkLink:
         if left <= 0:
             self._ticks_answered = self._ticks_sent
             return [], False
+        frames_before = self.frames_read
         got = self._poll_frame(min(left, 0.05))
-        if got:
+        if self.frames_read != frames_before:
             self._quiet_since_wall_s = time.monotonic()
         return got, True
 
@@ -389,6 +448,13 @@ class MavlinkLink:
     def request_message(self, msg_id: int, timeout_s: float = 0.5, retries: int = 3) -> Any:
         """MAV_CMD_REQUEST_MESSAGE and wait for the message itself; None if it never comes."""
         name = self.dialect.mavlink_map[msg_id].msgname
+        read_ids = self.read_ids
+        if read_ids is not None and msg_id not in read_ids:
+            self.set_read_ids(read_ids | {msg_id})  # decoded while we wait for it
+            try:
+                return self.request_message(msg_id, timeout_s, retries)
+            finally:
+                self.set_read_ids(read_ids)
         for _ in range(retries + 1):
             self.send(
                 self.mav.command_long_encode(

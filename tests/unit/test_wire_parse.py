@@ -160,11 +160,13 @@ def test_a_flight_burst_is_decoded_by_the_reader_not_by_pymavlink() -> None:
     """The frames the flight reads (a PX4 burst: ODOMETRY, SYSTEM_TIME, a STATUSTEXT with its
     text cut at the NULs, a HEARTBEAT), all in one datagram, never reach pymavlink's parser."""
     tx = mavlink2.MAVLink(None, 1, 1)
+    zeros = [0.0] * 21
+    odometry = tx.odometry_encode(123, 1, 12, 1.0, 2.0, -3.0, [1.0, 0.0, 0.0, 0.0], 0.1, 0.2,
+                                  0.3, 0.0, 0.0, 0.0, zeros, zeros, 0, 0, 0)  # fmt: skip
     burst = b"".join(
         bytes(m.pack(tx))
         for m in (
-            tx.odometry_encode(123, 1, 12, 1.0, 2.0, -3.0, [1.0, 0.0, 0.0, 0.0], 0.1, 0.2, 0.3,
-                               0.0, 0.0, 0.0, [0.0] * 21, [0.0] * 21, 0, 0, 0),  # fmt: skip
+            odometry,
             tx.system_time_encode(0, 5000),
             tx.statustext_encode(6, b"takeoff", 0, 0),
             tx.heartbeat_encode(2, 12, 1, 6 << 16, 4),
