@@ -25,6 +25,7 @@ from benchmarks.harness import Bench, Context, Measurement, RowSpec, Skip, Targe
 from benchmarks.procs import LOOPBACK, script, stop
 
 STEP = "logging.step_cost_loop_thread"
+STEP_PER_CALL = "logging.step_cost_loop_thread_per_call"
 BYTES = "logging.bytes_per_s_of_flight"
 READ = "logging.read_speed"
 SUMMARY = "logging.replay_summary_speed"
@@ -47,30 +48,41 @@ def _summary_fn() -> Any:
     return summarize_file
 
 
+def _paced_costs(fl: Any, syn: Any, steps: list[Any], path: Path,
+                 batched: bool) -> tuple[list[float], Any, float]:  # fmt: skip
+    """Loop-thread us of each step's log calls, paced at RATE_HZ with the writer thread
+    running (batched: the step's items handed over once, that hand-over counted)."""
+    period = 1.0 / RATE_HZ
+    writer = fl.FlightLogWriter(path, batched=batched)
+    syn.write_metadata(writer)
+    costs: list[float] = []
+    t_next = time.perf_counter() + period
+    for step in steps:
+        remaining = t_next - time.perf_counter()
+        if remaining > 0:
+            time.sleep(remaining)
+        t_next += period
+        t0 = time.perf_counter_ns()
+        syn.write_step(writer, step)
+        writer.handoff()
+        costs.append((time.perf_counter_ns() - t0) * 1e-3)
+    t_close = time.perf_counter()
+    writer.close()
+    return costs, writer, time.perf_counter() - t_close
+
+
 def bench_logging(ctx: Context) -> Mapping[str, Measurement | str]:
     fl = require("gcs.flightlog", "FlightLogWriter", "read_log")
     syn = require("gcs.flightlog.synthetic", "synthetic_steps", "write_step", "write_metadata")
     out: dict[str, Measurement | str] = {}
     paced_s = ctx.pickf(10.0, 2.0)
     steps = list(syn.synthetic_steps(paced_s, RATE_HZ))
-    period = 1.0 / RATE_HZ
     with tempfile.TemporaryDirectory(prefix="flatsmc-bench-") as tmp:
         path = Path(tmp) / "paced.mcap"
-        writer = fl.FlightLogWriter(path)
-        syn.write_metadata(writer)
-        costs: list[float] = []
-        t_next = time.perf_counter() + period
-        for step in steps:
-            remaining = t_next - time.perf_counter()
-            if remaining > 0:
-                time.sleep(remaining)
-            t_next += period
-            t0 = time.perf_counter_ns()
-            syn.write_step(writer, step)
-            costs.append((time.perf_counter_ns() - t0) * 1e-3)
-        t_close = time.perf_counter()
-        writer.close()
-        close_s = time.perf_counter() - t_close
+        # the per-call path first (one deque put per call, the writer polling), then the
+        # product's (a batch a cycle, handed over before the loop sleeps), same steps
+        per_call, _, _ = _paced_costs(fl, syn, steps, Path(tmp) / "per_call.mcap", False)
+        costs, writer, close_s = _paced_costs(fl, syn, steps, path, True)
         size = path.stat().st_size
         extra = {
             "steps": len(steps),
@@ -79,7 +91,8 @@ def bench_logging(ctx: Context) -> Mapping[str, Measurement | str]:
             "writer_error": writer.error,
             "close_s": round(close_s, 3),
         }
-        out[STEP] = Measurement(costs, extra, include_p99=True)
+        out[STEP] = Measurement(costs, {**extra, "batched": True}, include_p99=True)
+        out[STEP_PER_CALL] = Measurement(per_call, {"steps": len(steps)}, include_p99=True)
         out[BYTES] = Measurement(
             [size / paced_s], {"file_bytes": size, "flight_s": paced_s, "rate_hz": RATE_HZ}
         )
@@ -199,7 +212,13 @@ BENCHES = [
                 STEP,
                 "us",
                 target=Target("<=", 20.0),
-                description="loop-thread time of one step's log calls, paced at 250 Hz",
+                description="loop-thread time of one step's log calls + its batch hand-over, "
+                "paced at 250 Hz",
+            ),
+            RowSpec(
+                STEP_PER_CALL,
+                "us",
+                description="the same with one queue put per call (the path before issue 18)",
             ),
             RowSpec(BYTES, "B/s", description="MCAP file size per second of 250 Hz flight"),
             RowSpec(READ, "x", description="read_log of a 250 Hz flight, x real time"),

@@ -68,9 +68,13 @@ def row(rate: int, what: str, pace: str = "deadline") -> str:
 
 
 class _Gcs:
-    """The benchmark's ground station side: one UDP socket, pymavlink, kernel rx timestamps."""
+    """The benchmark's ground station side: one UDP socket, kernel rx timestamps, and the
+    product's wire path (`lean`): the link's frame reader (flightdefs/wire_parse.py, the ids
+    `gcs.link.connection.LINK_READ_IDS` decoded, the rest raw for the log) and the preallocated
+    SET_ATTITUDE_TARGET packer (gcs/link/codec.py); `lean=False`: pymavlink's parse_buffer
+    and encode + pack, the path before issue 18 (for before/after pairs)."""
 
-    def __init__(self, port: int) -> None:
+    def __init__(self, port: int, lean: bool = True) -> None:
         from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -82,9 +86,22 @@ class _Gcs:
         self.mav: Any = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
         self.mav.robust_parsing = True
         self.cmsg_space = socket.CMSG_SPACE(16)
+        self.lean = lean
+        self.reader: Any = None
+        self.packer: Any = None
+        if lean:
+            wire = require("flightdefs.wire_parse", "FrameReader")
+            conn = require("gcs.link.connection", "LINK_READ_IDS")
+            codec = require("gcs.link.codec", "AttitudeTargetPacker")
+            self.reader = wire.FrameReader(self.mav, conn.LINK_READ_IDS, raw_others=True)
+            self.raw_frame = wire.RawFrame
+            self.packer = codec.AttitudeTargetPacker(self.mav)
 
     def send(self, msg: Any) -> bytes:
-        raw = bytes(msg.pack(self.mav))
+        return self.send_raw(bytes(msg.pack(self.mav)))
+
+    def send_raw(self, raw: bytes) -> bytes:
+        """Write a frame packed with `mav.seq` (counted here, as the link does)."""
         self.mav.seq = (self.mav.seq + 1) % 256
         self.sock.send(raw)
         return raw
@@ -104,8 +121,15 @@ class _Gcs:
                 if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
                     sec, nsec = struct.unpack("qq", cdata[:16])
                     rx_ns = sec * 1_000_000_000 + nsec
-            for msg in self.mav.parse_buffer(data) or []:
-                if msg.get_type() != "BAD_DATA":
+            if self.reader is None:
+                for msg in self.mav.parse_buffer(data) or []:
+                    if msg.get_type() != "BAD_DATA":
+                        out.append((rx_ns, bytes(msg.get_msgbuf()), msg))
+                continue
+            for msg in self.reader.parse(data):
+                if type(msg) is self.raw_frame:  # an id the loop does not read: log only
+                    out.append((rx_ns, msg.frame, None))
+                elif msg.get_type() != "BAD_DATA":
                     out.append((rx_ns, bytes(msg.get_msgbuf()), msg))
 
     def wait_for(self, kind: str, timeout_s: float, every: Any = None) -> Any:
@@ -116,7 +140,7 @@ class _Gcs:
                 every()
                 next_every = time.monotonic() + 0.2
             for _rx, _raw, msg in self.drain():
-                if msg.get_type() == kind:
+                if msg is not None and msg.get_type() == kind:
                     return msg
             time.sleep(0.002)
         return None
@@ -144,9 +168,12 @@ def _state_from_odometry(msg: Any, t0_us: int) -> Any:
     )
 
 
-def fly_realtime(rate_hz: int, duration_s: float, pace: str = "deadline") -> dict[str, Any]:
+def fly_realtime(
+    rate_hz: int, duration_s: float, pace: str = "deadline", lean: bool = True
+) -> dict[str, Any]:
     """One real-time flight of `duration_s` at `rate_hz` against a fresh `sitl-plant`, paced
-    by the deadline or by the telemetry."""
+    by the deadline or by the telemetry; `lean`: the product's wire path and a batched log
+    (one hand-over a cycle), else the path before issue 18 (see `_Gcs`)."""
     laws = require("gcs.laws", "make_law")
     vm = require("gcs.vehicle_model", "load_controller_model")
     codec = require("gcs.link.codec", "encode_attitude_target")
@@ -172,8 +199,10 @@ def fly_realtime(rate_hz: int, duration_s: float, pace: str = "deadline") -> dic
         spawned(cmd, ready=READY, ready_timeout_s=30.0),
         tempfile.TemporaryDirectory(prefix="flatsmc-bench-") as tmp,
     ):
-        g = _Gcs(port)
-        writer = flightlog.FlightLogWriter(Path(tmp) / "loop.mcap") if flightlog else None
+        g = _Gcs(port, lean)
+        writer = None
+        if flightlog:
+            writer = flightlog.FlightLogWriter(Path(tmp) / "loop.mcap", batched=lean)
         try:
             hb = g.wait_for("HEARTBEAT", 15.0, every=g.heartbeat)
             if hb is None:
@@ -239,7 +268,7 @@ def _loop(
         for rx_ns, raw, msg in frames:
             if writer is not None:
                 writer.mavlink("in", rx_ns, raw, msg)
-            if msg.get_type() == "ODOMETRY":
+            if msg is not None and msg.get_type() == "ODOMETRY":
                 latest = (rx_ns, msg)
         if latest is None:
             continue
@@ -252,13 +281,22 @@ def _loop(
         law_state = step.law_state
         sp = step.setpoint
         thrust = min(max(thrust_map.norm_from_force(float(sp.thrust_n)), 0.0), 1.0)
-        msg = codec.encode_attitude_target(
-            g.mav, 1, 1, int(state.t_s * 1e3), sp.q_ned_frd, sp.omega_ff_frd_rad_s, thrust
-        )
-        raw = g.send(msg)
+        t_ms = int(state.t_s * 1e3)
+        if g.packer is not None:  # validated arguments into the preallocated frame
+            args = codec.attitude_target_args(1, 1, t_ms, sp.q_ned_frd, sp.omega_ff_frd_rad_s,
+                                              thrust)  # fmt: skip
+            raw = g.send_raw(g.packer.pack(g.mav, args))
+        else:
+            msg = codec.encode_attitude_target(
+                g.mav, 1, 1, t_ms, sp.q_ned_frd, sp.omega_ff_frd_rad_s, thrust
+            )
+            raw = g.send(msg)
         tx_ns = time.time_ns()
         if writer is not None:
-            writer.mavlink("out", tx_ns, raw, msg)
+            if g.packer is not None:
+                writer.mavlink_built("out", tx_ns, raw, g.packer.cls, args)
+            else:
+                writer.mavlink("out", tx_ns, raw, msg)
             writer.controller_step(
                 tx_ns,
                 flightlog.ControllerStepRecord(
@@ -266,6 +304,7 @@ def _loop(
                     step.diagnostics, late, time.perf_counter() - wake,
                 ),
             )  # fmt: skip
+            writer.handoff()  # (not batched: nothing to hand over)
         done = time.perf_counter()
         sent += 1
         if measuring:
@@ -308,7 +347,7 @@ def _wait_frames(g: _Gcs, paced: bool, deadline: float) -> tuple[float, float, l
     while True:
         got = g.drain()
         frames.extend(got)
-        if any(msg.get_type() == "ODOMETRY" for _, _, msg in got):
+        if any(msg is not None and msg.get_type() == "ODOMETRY" for _, _, msg in got):
             return time.perf_counter(), 0.0, frames
         left = deadline - time.perf_counter()
         if left <= 0:

@@ -21,6 +21,8 @@ PARSE_ATT = "mavlink.parse_attitude"
 PARSE_ODOM = "mavlink.parse_odometry"
 LINK_SEND = "mavlink.link_encode_validated_set_attitude_target"
 LINK_POLL = "mavlink.link_poll_odometry"
+LINK_SEND_OBJECT = "mavlink.link_encode_validated_set_attitude_target_object"
+WIRE_PARSE_ODOM = "mavlink.wire_parse_odometry"
 
 
 def odometry_frame(vehicle: object) -> bytes:
@@ -85,31 +87,44 @@ def bench_mavlink(ctx: Context) -> Mapping[str, Measurement]:
 
 
 def bench_link(ctx: Context) -> Mapping[str, Measurement | str]:
-    """The project's own send and receive paths (gcs.link): validated encode + pack of
-    SET_ATTITUDE_TARGET, and one `MavlinkLink.poll` of an ODOMETRY datagram (parse_buffer with
-    robust parsing, accounting, dispatch) over an in-memory transport."""
-    codec = require("gcs.link.codec", "encode_attitude_target")
+    """The project's own send and receive paths (gcs.link): the flight's validated
+    SET_ATTITUDE_TARGET (arguments packed into the preallocated frame) and the message-object
+    path before it; one `MavlinkLink.poll` of an ODOMETRY datagram as the flight port sets the
+    link up (`read_ids`: the lean reader, accounting, dispatch) over an in-memory transport;
+    and the reader alone (`flightdefs.wire_parse.FrameReader.parse`)."""
+    codec = require("gcs.link.codec", "encode_attitude_target", "attitude_target_args",
+                    "AttitudeTargetPacker")  # fmt: skip
     repeats = ctx.pick(30, 5)
     out: dict[str, Measurement | str] = {}
     vehicle, gcs = mavlink_pair()
     q = [0.999, 0.01, -0.02, 0.03]
     q = [x / sum(v * v for v in q) ** 0.5 for x in q]
+    packer = codec.AttitudeTargetPacker(gcs)
 
     def send() -> bytes:
+        args = codec.attitude_target_args(1, 1, 123456, q, [0.0, 0.0, 0.1], 0.52)
+        frame: bytes = packer.pack(gcs, args)
+        return frame
+
+    def send_object() -> bytes:
         msg = codec.encode_attitude_target(gcs, 1, 1, 123456, q, [0.0, 0.0, 0.1], 0.52)
         frame: bytes = msg.pack(gcs)
         return frame
 
-    send()
+    if send() != send_object():
+        raise RuntimeError("the packed SET_ATTITUDE_TARGET differs from pymavlink's")
     out[LINK_SEND] = Measurement(scale(time_calls(send, repeats=repeats), 1e6))
+    out[LINK_SEND_OBJECT] = Measurement(scale(time_calls(send_object, repeats=repeats), 1e6))
     try:
-        conn = require("gcs.link.connection", "MavlinkLink")
+        conn = require("gcs.link.connection", "MavlinkLink", "LINK_READ_IDS")
         transport = require("gcs.link.transport", "MockTransport")
+        wire = require("flightdefs.wire_parse", "FrameReader")
     except Skip as exc:
-        out[LINK_POLL] = str(exc)
+        out[LINK_POLL] = out[WIRE_PARSE_ODOM] = str(exc)
         return out
     mock = transport.MockTransport()
     link = conn.MavlinkLink(mock)
+    link.set_read_ids(conn.LINK_READ_IDS)
     frame = odometry_frame(vehicle)
 
     def poll() -> object:
@@ -119,6 +134,11 @@ def bench_link(ctx: Context) -> Mapping[str, Measurement | str]:
     if not poll():
         raise RuntimeError("MavlinkLink.poll did not return the ODOMETRY it was given")
     out[LINK_POLL] = Measurement(scale(time_calls(poll, repeats=repeats), 1e6))
+    reader = wire.FrameReader(mavlink_pair()[1], conn.LINK_READ_IDS, raw_others=True)
+    out[WIRE_PARSE_ODOM] = Measurement(
+        scale(time_calls(lambda: reader.parse(frame), repeats=repeats), 1e6),
+        {"frame_bytes": len(frame)},
+    )
     return out
 
 
@@ -141,13 +161,27 @@ BENCHES = [
                 LINK_SEND,
                 "us",
                 limit=PARSE,
-                description="gcs.link.codec validated SET_ATTITUDE_TARGET encode + pack",
+                description="validated SET_ATTITUDE_TARGET arguments + the preallocated "
+                "frame (gcs.link.codec AttitudeTargetPacker), the flight's send path",
+            ),
+            RowSpec(
+                LINK_SEND_OBJECT,
+                "us",
+                limit=PARSE,
+                description="the same as a pymavlink message object + pack (before issue 18)",
             ),
             RowSpec(
                 LINK_POLL,
                 "us",
                 limit=PARSE,
-                description="gcs.link MavlinkLink.poll of one ODOMETRY datagram (in-memory)",
+                description="gcs.link MavlinkLink.poll of one ODOMETRY datagram (in-memory), "
+                "read ids as the flight port sets them",
+            ),
+            RowSpec(
+                WIRE_PARSE_ODOM,
+                "us",
+                limit=PARSE,
+                description="flightdefs.wire_parse FrameReader.parse of one ODOMETRY datagram",
             ),
         ),
         bench_link,

@@ -27,6 +27,7 @@ import base64
 import contextlib
 import json
 import math
+import queue
 import sys
 import threading
 import time
@@ -134,7 +135,7 @@ class FlightLogWriter:
         self._decoder: Any = None  # writer thread: pymavlink parser of frames passed undecoded
         self._closed = False
         self._close_lock = threading.Lock()
-        self._wake = threading.Event()
+        self._wake: queue.SimpleQueue[None] = queue.SimpleQueue()  # a token wakes the writer
         self.dropped = 0
         self.error: str | None = None
         self.messages_written = 0
@@ -187,7 +188,7 @@ class FlightLogWriter:
         if batch:
             self._batch = []
             self._queue.append(batch)
-            self._wake.set()
+            self._wake.put(None)  # (C-level: a third of an Event.set on the loop thread)
 
     def metadata(
         self, name: str, data: Mapping[str, str], *, wait_s: float = METADATA_WAIT_S
@@ -282,7 +283,7 @@ class FlightLogWriter:
             self.handoff()
             self._closed = True
         atexit.unregister(self.close)
-        self._wake.set()
+        self._wake.put(None)
         self._thread.join()
 
     def __enter__(self) -> FlightLogWriter:
@@ -311,8 +312,8 @@ class FlightLogWriter:
                     last_flush = now
                 if stopping:
                     break
-                self._wake.wait(min(_DRAIN_PERIOD_S, self._flush_interval_s))
-                self._wake.clear()  # (a close in between is seen at the next turn)
+                with contextlib.suppress(queue.Empty):
+                    self._wake.get(timeout=min(_DRAIN_PERIOD_S, self._flush_interval_s))
             if self.dropped or self.bad_items:
                 self._do_event(
                     self._last_t_ns,
