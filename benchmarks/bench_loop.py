@@ -666,3 +666,40 @@ BENCHES = [
         bench_lockstep,
     ),
 ]
+
+
+def lean_pairs(rate_hz: int, duration_s: float, pairs: int, pace: str) -> dict[str, Any]:
+    """Interleaved before/after flights of the lean wire path (`fly_realtime(lean=...)`, the
+    order alternating per pair): per mode, each run's cycle p50/p99 (us), latency p50 (ms)
+    and CPU %, and their medians over the runs."""
+    runs: dict[str, list[dict[str, float]]] = {"before": [], "after": []}
+    for k in range(pairs):
+        for mode in ("before", "after") if k % 2 == 0 else ("after", "before"):
+            r = fly_realtime(rate_hz, duration_s, pace, lean=mode == "after")
+            cyc, lat = np.asarray(r["cycle_us"]), np.asarray(r["latency_ms"])
+            runs[mode].append({
+                "cycle_p50_us": float(np.percentile(cyc, 50)),
+                "cycle_p99_us": float(np.percentile(cyc, 99)),
+                "latency_p50_ms": float(np.percentile(lat, 50)),
+                "cpu_pct": float(r["cpu_pct"]),
+            })  # fmt: skip
+    medians = {mode: {key: float(np.median([run[key] for run in rows])) for key in rows[0]}
+               for mode, rows in runs.items()}  # fmt: skip
+    return {"rate_hz": rate_hz, "run_s": duration_s, "pace": pace, "runs": runs,
+            "medians": medians, "load_avg": os.getloadavg()}  # fmt: skip
+
+
+if __name__ == "__main__":
+    import argparse
+
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.bench_loop",
+        description="interleaved before/after pairs of the lean wire path (issue 18); prints "
+        "one JSON object. Example: python -m benchmarks.bench_loop --pairs 4 --pace telemetry",
+    )
+    parser.add_argument("--rate", type=int, default=PACED_RATE_HZ, help="loop rate, Hz")
+    parser.add_argument("--seconds", type=float, default=3.0, help="measured s per flight")
+    parser.add_argument("--pairs", type=int, default=4, help="before/after pairs")
+    parser.add_argument("--pace", choices=("deadline", "telemetry"), default="deadline")
+    a = parser.parse_args()
+    print(json.dumps(lean_pairs(a.rate, a.seconds, a.pairs, a.pace), indent=1))
