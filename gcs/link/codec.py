@@ -27,7 +27,15 @@ def _floats(name: str, values: Sequence[float] | np.ndarray[Any, Any], n: int) -
     """`values` as n plain floats, all finite; SetpointError otherwise.
 
     Plain-float checks (math.isfinite) instead of numpy reductions: this runs once per control
-    step, and a numpy reduction costs microseconds for three or four numbers."""
+    step, and a numpy reduction costs microseconds for three or four numbers. What the laws
+    pass (a float64 vector, a list of floats) takes the short way, with the same result."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.shape == (n,):
+        fast: list[float] = values.tolist()
+        if all(map(math.isfinite, fast)):
+            return fast
+    elif (type(values) is list and len(values) == n
+          and all(type(v) is float and math.isfinite(v) for v in values)):  # fmt: skip
+        return list(values)
     try:
         out = values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
     except (TypeError, ValueError):
