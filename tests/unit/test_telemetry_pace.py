@@ -16,16 +16,19 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.autopilot import AutopilotKind
 from gcs.flight import FlightConfig
 from gcs.flight.config import STATE_GAP_INTERVALS
+from gcs.flight.ports import SetpointCommand
 from gcs.flight.pymavlink_port import PymavlinkPort
 from gcs.flightlog import FlightLogWriter
 from gcs.link import FakeClock, MavlinkLink, MockTransport
 from gcs.mission import DEFAULT_MISSION, load_mission
+from gcs.types import AttitudeThrustSetpoint
 
 V = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
 RATE_HZ = 100.0
@@ -132,3 +135,20 @@ def test_the_cli_default_pace_is_the_flight_cores() -> None:
     assert FlightConfig(mission=load_mission(DEFAULT_MISSION), rate_hz=RATE_HZ).pace == (
         DEFAULT_PACE
     )
+
+
+def test_the_hold_repacks_the_flights_setpoint_with_a_new_sequence_number(port: Any) -> None:
+    """The flight's own setpoint (validated arguments, packed into the preallocated frame):
+    the hold sends the same setpoint again in a new frame, and both are logged."""
+    p, transport, _ = port
+    cmd = SetpointCommand(
+        AttitudeThrustSetpoint(np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, 0.1]), 5.0),
+        0.6, None, 0.0,
+    )  # fmt: skip
+    encoded = p.encode_setpoint(cmd)
+    p.send_setpoint(encoded)
+    assert p.hold_setpoint()
+    sent = transport.sent_of_type("SET_ATTITUDE_TARGET")
+    assert len(sent) == 2 and sent[0].to_dict() == sent[1].to_dict()
+    assert sent[0].get_seq() != sent[1].get_seq()
+    assert sent[0].thrust == pytest.approx(0.6) and sent[0].type_mask == 0  # ArduPilot: all rates
