@@ -120,6 +120,8 @@ class Emulator(ServingLoop):
             _shift_cuts(config.downlink, start_ns), config.seed * 2 + 2
         )
         self.personality.param_listeners.append(self._param_changed)
+        if config.lockstep:  # the end-of-tick marker ends its tick's burst (personality order)
+            self.personality.lockstep_marker_id = MSG_ID_SYSTEM_TIME
         self.t_ns = self.sim.t_ns
         self.stats = EndpointStats()
         self._collector = _Collector()

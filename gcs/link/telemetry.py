@@ -13,8 +13,8 @@ newest ATTITUDE_QUATERNION. ArduPilot sends the attitude first (a deferred bucke
 `ap_message` id first, `libraries/GCS_MAVLink/GCS_Common.cpp`
 `next_deferred_bucket_message_to_send`; MSG_ATTITUDE_QUATERNION = 2, MSG_LOCAL_POSITION = 49 in
 `ap_message.h`), so that is the attitude of the same instant; the stamps are not asked to match
-(each message stamps its own `AP_HAL::millis()`). The emulator sends the position first (its
-streams go in the order asked), so there the attitude is the period before's.
+(each message stamps its own `AP_HAL::millis()`). The emulator's ArduPilot sends in that
+order too (`sitl_plant/personality/ardupilot_send_order.py`).
 """
 
 from __future__ import annotations

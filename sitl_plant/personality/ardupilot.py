@@ -44,6 +44,7 @@ from sitl_plant.personality.arducopter_output import (
     TAKEOFF_MODES,
     ArduCopterOutput,
 )
+from sitl_plant.personality.ardupilot_send_order import ArduPilotSendOrder
 from sitl_plant.personality.base import InnerSetpoint, NavState
 from sitl_plant.personality.kinds import Navigator, NavKind, SetpointKind
 from sitl_plant.position_control import PositionTarget
@@ -118,6 +119,25 @@ class ArduPilotPersonality(ArduCopterOutput):
             mav.MAV_DATA_STREAM_EXTRA1: (mav.MAVLINK_MSG_ID_ATTITUDE,),
             mav.MAV_DATA_STREAM_EXTRA3: (mav.MAVLINK_MSG_ID_SYSTEM_TIME,),
         }
+
+    _send_order: ArduPilotSendOrder | None = None
+
+    def _buckets(self) -> ArduPilotSendOrder:
+        if self._send_order is None:  # (streams are set during the base __init__)
+            self._send_order = ArduPilotSendOrder(frozenset({MSG_DEBUG_FLOAT_ARRAY}))
+        return self._send_order
+
+    def on_stream_changed(self, msg_id: int, interval_ns: int) -> None:
+        """ArduPilot's deferred-message buckets follow the streams (ardupilot_send_order.py)."""
+        if interval_ns > 0:
+            self._buckets().set_interval(msg_id, interval_ns)
+        else:
+            self._buckets().remove(msg_id)
+
+    def stream_order(self) -> list[int]:
+        """ArduPilot's order at one instant: HEARTBEAT, then each bucket lowest `ap_message`
+        first (ATTITUDE_QUATERNION before LOCAL_POSITION_NED), the lockstep marker last."""
+        return self._buckets().order(list(self.streams), self.lockstep_marker_id)
 
     def custom_mode(self) -> int:
         return MODE_NUMBERS[self.mode]

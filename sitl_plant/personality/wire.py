@@ -236,12 +236,12 @@ class WireProtocol(Telemetry):
         if not self.streamable(msg_id):
             return self.refuse_message_interval(msg_id)
         if interval_us < 0:
-            self.streams.pop(msg_id, None)
+            self._stop_stream(msg_id)
             return int(mav.MAV_RESULT_ACCEPTED)
         if interval_us == 0:
             default = self.default_streams().get(msg_id, 0.0)
             if default <= 0:
-                self.streams.pop(msg_id, None)
+                self._stop_stream(msg_id)
             else:
                 self._set_stream(msg_id, default)
             return int(mav.MAV_RESULT_ACCEPTED)
@@ -275,7 +275,7 @@ class WireProtocol(Telemetry):
 
     def _set_stream(self, msg_id: int, rate_hz: float) -> None:
         if rate_hz <= 0:
-            self.streams.pop(msg_id, None)
+            self._stop_stream(msg_id)
             return
         interval = max(round(1e9 / rate_hz), MIN_MESSAGE_INTERVAL_US * 1000)
         # Due times on the interval's grid counted from the emulator's start, so lockstep steps
@@ -283,6 +283,21 @@ class WireProtocol(Telemetry):
         since = self.t_ns - self.t_start_ns
         first = self.t_start_ns + (since // interval + 1) * interval
         self.streams[msg_id] = Stream(interval, first)
+        self._emit_order = None
+        self.on_stream_changed(msg_id, interval)
+
+    def _stop_stream(self, msg_id: int) -> None:
+        if self.streams.pop(msg_id, None) is not None:
+            self._emit_order = None
+            self.on_stream_changed(msg_id, 0)
+
+    def on_stream_changed(self, msg_id: int, interval_ns: int) -> None:
+        """A stream was set to `interval_ns` (0: stopped); for a personality's send order."""
+
+    def stream_order(self) -> list[int]:
+        """The order of the streams due at one instant: here the order they were asked in
+        (the PX4 personality's, unchanged; PX4's own order is not modelled)."""
+        return list(self.streams)
 
     def _on_request_data_stream(self, msg: Any) -> None:
         groups = self.ardupilot_stream_groups()
@@ -473,9 +488,17 @@ class WireProtocol(Telemetry):
         )
         return InnerSetpoint(SetpointKind.POSITION, position=target)
 
+    lockstep_marker_id: int | None = None
+    """Lockstep: the stream that ends every tick (SYSTEM_TIME; set by the endpoint)."""
+    _emit_order: list[tuple[int, Stream]] | None = None  # `stream_order`, until a stream changes
+
     def _emit_due(self, t_ns: int) -> None:
+        order = self._emit_order
+        if order is None:
+            streams = self.streams
+            order = self._emit_order = [(i, streams[i]) for i in self.stream_order()]
         fresh = False
-        for msg_id, stream in list(self.streams.items()):
+        for msg_id, stream in order:
             if stream.next_due_ns <= t_ns:
                 if not fresh:
                     self._refresh_measurement()
