@@ -6,16 +6,24 @@ pymavlink packs the payload with the message class's precompiled `struct.Struct`
 then strips trailing zero bytes one at a time in a Python loop (a DEBUG_FLOAT_ARRAY of 13
 values has 180 of them), builds a header object and bytearray copies. Here the strip is
 `bytes.rstrip` and the header one precompiled `struct.pack`; the checksum is pymavlink's own
-(`x25crc` of the same dialect). `tests/unit/test_wire_pack.py` checks every frame of emulator
-flights against pymavlink's own bytes.
+(`x25crc` of the same dialect; its `fastcrc` function called directly when pymavlink has it),
+and each message class's fields are read by one precompiled `operator.attrgetter`.
+`tests/unit/test_wire_pack.py` checks every frame of emulator flights against pymavlink's own
+bytes.
 """
 
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
+from operator import attrgetter
 from typing import Any
 
+from pymavlink.dialects.v20 import common as _dialect
 from pymavlink.dialects.v20.common import x25crc
+
+_MCRF4XX: Callable[[bytes, int], int] | None = getattr(_dialect, "mcrf4xx", None)
+"""fastcrc's CRC-16/MCRF4XX, what pymavlink's `x25crc` calls when it is installed."""
 
 _HEADER = struct.Struct("<BBBBBBBHB")
 _MAGIC_V2 = 253
@@ -24,7 +32,7 @@ _MAGIC_V2 = 253
 class _Plan:
     """How one message class's fields go into its payload struct (wire order)."""
 
-    __slots__ = ("crc_extra", "fields", "msg_id", "unpacker")
+    __slots__ = ("any_expand", "crc_extra", "expands", "fields", "getter", "msg_id", "unpacker")
 
     def __init__(self, cls: Any) -> None:
         types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
@@ -38,6 +46,11 @@ class _Plan:
         self.unpacker = cls.unpacker
         self.msg_id = int(cls.id)
         self.crc_extra = bytes([int(cls.crc_extra)])
+        names = [attr for attr, _ in self.fields]
+        # every field in wire order, as a tuple (attrgetter of one name returns the value)
+        self.getter = attrgetter(*names) if len(names) > 1 else (lambda m: (getattr(m, names[0]),))
+        self.expands = tuple(expand for _, expand in self.fields)
+        self.any_expand = any(self.expands)
 
 
 class FramePacker:
@@ -54,22 +67,29 @@ class FramePacker:
         plan = self._plans.get(cls)
         if plan is None:
             plan = self._plans[cls] = _Plan(cls)
-        values: list[Any] = []
-        for attr, expand in plan.fields:
-            if expand:
-                values.extend(getattr(msg, attr))
-            else:
-                values.append(getattr(msg, attr))
+        got = plan.getter(msg)
+        if plan.any_expand:
+            values: list[Any] = []
+            for value, expand in zip(got, plan.expands, strict=True):
+                if expand:
+                    values.extend(value)
+                else:
+                    values.append(value)
+            got = values
         # MAVLink 2 drops the payload's trailing zero bytes, keeping at least one
-        payload = plan.unpacker.pack(*values).rstrip(b"\0") or b"\0"
+        payload = plan.unpacker.pack(*got).rstrip(b"\0") or b"\0"
         mav = self.mav
         msg_id = plan.msg_id
         header = _HEADER.pack(_MAGIC_V2, len(payload), 0, 0, mav.seq, mav.srcSystem,
                               mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)  # fmt: skip
         body: bytes = header + payload
-        crc = x25crc(body[1:])
-        crc.accumulate(plan.crc_extra)
-        frame = body + int(crc.crc).to_bytes(2, "little")
+        if _MCRF4XX is not None:
+            crc_value = _MCRF4XX(plan.crc_extra, _MCRF4XX(body[1:], 0xFFFF))
+        else:
+            crc = x25crc(body[1:])
+            crc.accumulate(plan.crc_extra)
+            crc_value = crc.crc
+        frame = body + int(crc_value).to_bytes(2, "little")
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(frame)
