@@ -273,13 +273,15 @@ class Emulator(ServingLoop):
     # ---------------------------------------------------------------- time
     def _advance_to(self, target_ns: int) -> None:
         """Integrate to `target_ns`, stopping at every control tick, telemetry and delivery."""
+        sim, personality, uplink, log = self.sim, self.personality, self.uplink, self._log
         while self.t_ns < target_ns:
             nxt = max(min(target_ns, self._next_event_ns()), self.t_ns + 1)
-            self.sim.advance(nxt - self.t_ns)
+            sim.advance(nxt - self.t_ns)
             self.t_ns = nxt
-            self._deliver_uplink()
-            self.personality.on_time(self.t_ns)
-            if self._log is not None and self._log.truth_due(self.sim.t_ns):
+            if uplink.due(nxt):
+                self._deliver_uplink()
+            personality.on_time(nxt)
+            if log is not None and log.truth_due(sim.t_ns):
                 self._log_truth()
             self._flush()
 
@@ -415,7 +417,10 @@ class Emulator(ServingLoop):
         outbox.clear()
 
     def _flush(self) -> None:
-        self._drain_outbox()
+        if self.personality.outbox:
+            self._drain_outbox()
+        if not self.downlink.due(self.t_ns):
+            return
         due = self.downlink.pop_due(self.t_ns)
         if self._transport is None:
             return  # in-process use without a socket: `outgoing` records what was sent

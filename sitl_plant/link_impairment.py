@@ -253,6 +253,11 @@ class ImpairedLink(Generic[T]):
         self._delivered += len(out)
         return out
 
+    def due(self, now_ns: int) -> bool:
+        """Whether `pop_due(now_ns)` would hand out anything."""
+        queue = self._queue
+        return bool(queue) and queue[0][0] <= now_ns
+
     def next_due_ns(self) -> int | None:
         return self._queue[0][0] if self._queue else None
 

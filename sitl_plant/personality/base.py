@@ -378,11 +378,10 @@ class Personality(Navigation):
 
     # ------------------------------------------------------------------ time
     def next_event_ns(self) -> int:
+        """Vehicle ns of the next control tick or stream due time, whichever comes first."""
+        due = self.streams_due_ns()
         nxt = self._next_control_ns
-        for stream in self.streams.values():
-            if stream.interval_ns > 0 and stream.next_due_ns < nxt:
-                nxt = stream.next_due_ns
-        return nxt
+        return due if due < nxt else nxt
 
     def on_time(self, t_ns: int) -> None:
         """The vehicle clock reached `t_ns`: run due control ticks, then due telemetry."""

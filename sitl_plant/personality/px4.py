@@ -534,7 +534,7 @@ class Px4Personality(Personality):
                 v_z_valid=self.est.attitude,
                 v_xy_valid=self.est.local_position,
                 omega_xy_rad_s=math.hypot(float(m.omega_frd_rad_s[0]), float(m.omega_frd_rad_s[1])),
-                specific_force_m_s2=float(np.linalg.norm(m.specific_force_frd_m_s2)),
+                specific_force_m_s2=_norm(m.specific_force_frd_m_s2),
             ),
             self.t_ns * 1e-9,
         )  # fmt: skip
@@ -576,3 +576,9 @@ class Px4Personality(Personality):
             return m.pos_ned_m, m.vel_ned_m_s
         z, vz = float(m.pos_ned_m[2]), float(m.vel_ned_m_s[2])
         return np.array([0.0, 0.0, z]), np.array([0.0, 0.0, vz])
+
+
+def _norm(v: FloatArray) -> float:
+    """|v| exactly as `np.linalg.norm` computes it for a 1-D float vector (the square root of
+    `v.dot(v)`), without its argument handling."""
+    return math.sqrt(float(v.dot(v)))

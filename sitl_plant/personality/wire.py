@@ -284,11 +284,13 @@ class WireProtocol(Telemetry):
         first = self.t_start_ns + (since // interval + 1) * interval
         self.streams[msg_id] = Stream(interval, first)
         self._emit_order = None
+        self._streams_due_ns = -1
         self.on_stream_changed(msg_id, interval)
 
     def _stop_stream(self, msg_id: int) -> None:
         if self.streams.pop(msg_id, None) is not None:
             self._emit_order = None
+            self._streams_due_ns = -1
             self.on_stream_changed(msg_id, 0)
 
     def on_stream_changed(self, msg_id: int, interval_ns: int) -> None:
@@ -491,13 +493,25 @@ class WireProtocol(Telemetry):
     lockstep_marker_id: int | None = None
     """Lockstep: the stream that ends every tick (SYSTEM_TIME; set by the endpoint)."""
     _emit_order: list[tuple[int, Stream]] | None = None  # `stream_order`, until a stream changes
+    _streams_due_ns = -1  # vehicle ns: the earliest stream due time (-1: not known yet)
+
+    def streams_due_ns(self) -> int:
+        """Vehicle ns of the earliest stream due time (a far future without streams)."""
+        due = self._streams_due_ns
+        if due < 0:
+            due = min((s.next_due_ns for s in self.streams.values()), default=_NEVER_NS)
+            self._streams_due_ns = due
+        return due
 
     def _emit_due(self, t_ns: int) -> None:
+        if t_ns < self.streams_due_ns():
+            return  # (a control tick between due times: nothing to send)
         order = self._emit_order
         if order is None:
             streams = self.streams
             order = self._emit_order = [(i, streams[i]) for i in self.stream_order()]
         fresh = False
+        earliest = _NEVER_NS
         for msg_id, stream in order:
             if stream.next_due_ns <= t_ns:
                 if not fresh:
@@ -509,6 +523,12 @@ class WireProtocol(Telemetry):
                 stream.next_due_ns += stream.interval_ns
                 if stream.next_due_ns <= t_ns:  # fell behind: skip, never burst
                     stream.next_due_ns = (t_ns // stream.interval_ns + 1) * stream.interval_ns
+            if stream.next_due_ns < earliest:
+                earliest = stream.next_due_ns
+        self._streams_due_ns = earliest
+
+
+_NEVER_NS = 1 << 62  # vehicle ns: later than any due time
 
 
 def _param_id(raw: Any) -> str:
