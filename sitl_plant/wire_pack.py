@@ -15,7 +15,7 @@ bytes.
 from __future__ import annotations
 
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from operator import attrgetter
 from typing import Any
 
@@ -67,7 +67,7 @@ class FramePacker:
         plan = self._plans.get(cls)
         if plan is None:
             plan = self._plans[cls] = _Plan(cls)
-        got = plan.getter(msg)
+        got: Sequence[Any] = plan.getter(msg)
         if plan.any_expand:
             values: list[Any] = []
             for value, expand in zip(got, plan.expands, strict=True):
