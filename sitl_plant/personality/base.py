@@ -408,8 +408,12 @@ class Personality(Navigation):
         """Sense once per simulator time: control and telemetry at one instant agree. What the
         autopilot senses is its estimator's output (`Estimator.apply`), never the bare truth."""
         if self._meas.t_ns != self.sim.t_ns:
-            flags = self.estimator_flags()
-            self._meas = self.estimator.apply(self.sim.measure(), self.sim.t_ns, flags)
+            estimator = self.estimator
+            if estimator.config.error:
+                flags = self.estimator_flags()
+                self._meas = estimator.apply(self.sim.measure(), self.sim.t_ns, flags)
+            else:  # `apply` hands the measurement back as it is: no flags to compute
+                self._meas = self.sim.measure()
 
     AT_REST_THRUST = 0.02
     """At rest (no vibration) = landed with the collective command at most this (idle)."""
