@@ -378,11 +378,10 @@ class Personality(Navigation):
 
     # ------------------------------------------------------------------ time
     def next_event_ns(self) -> int:
+        """Vehicle ns of the next control tick or stream due time, whichever comes first."""
+        due = self.streams_due_ns()
         nxt = self._next_control_ns
-        for stream in self.streams.values():
-            if stream.interval_ns > 0 and stream.next_due_ns < nxt:
-                nxt = stream.next_due_ns
-        return nxt
+        return due if due < nxt else nxt
 
     def on_time(self, t_ns: int) -> None:
         """The vehicle clock reached `t_ns`: run due control ticks, then due telemetry."""
@@ -409,8 +408,12 @@ class Personality(Navigation):
         """Sense once per simulator time: control and telemetry at one instant agree. What the
         autopilot senses is its estimator's output (`Estimator.apply`), never the bare truth."""
         if self._meas.t_ns != self.sim.t_ns:
-            flags = self.estimator_flags()
-            self._meas = self.estimator.apply(self.sim.measure(), self.sim.t_ns, flags)
+            estimator = self.estimator
+            if estimator.config.error:
+                flags = self.estimator_flags()
+                self._meas = estimator.apply(self.sim.measure(), self.sim.t_ns, flags)
+            else:  # `apply` hands the measurement back as it is: no flags to compute
+                self._meas = self.sim.measure()
 
     AT_REST_THRUST = 0.02
     """At rest (no vibration) = landed with the collective command at most this (idle)."""

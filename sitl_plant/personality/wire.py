@@ -236,12 +236,12 @@ class WireProtocol(Telemetry):
         if not self.streamable(msg_id):
             return self.refuse_message_interval(msg_id)
         if interval_us < 0:
-            self.streams.pop(msg_id, None)
+            self._stop_stream(msg_id)
             return int(mav.MAV_RESULT_ACCEPTED)
         if interval_us == 0:
             default = self.default_streams().get(msg_id, 0.0)
             if default <= 0:
-                self.streams.pop(msg_id, None)
+                self._stop_stream(msg_id)
             else:
                 self._set_stream(msg_id, default)
             return int(mav.MAV_RESULT_ACCEPTED)
@@ -275,7 +275,7 @@ class WireProtocol(Telemetry):
 
     def _set_stream(self, msg_id: int, rate_hz: float) -> None:
         if rate_hz <= 0:
-            self.streams.pop(msg_id, None)
+            self._stop_stream(msg_id)
             return
         interval = max(round(1e9 / rate_hz), MIN_MESSAGE_INTERVAL_US * 1000)
         # Due times on the interval's grid counted from the emulator's start, so lockstep steps
@@ -283,6 +283,23 @@ class WireProtocol(Telemetry):
         since = self.t_ns - self.t_start_ns
         first = self.t_start_ns + (since // interval + 1) * interval
         self.streams[msg_id] = Stream(interval, first)
+        self._emit_order = None
+        self._streams_due_ns = -1
+        self.on_stream_changed(msg_id, interval)
+
+    def _stop_stream(self, msg_id: int) -> None:
+        if self.streams.pop(msg_id, None) is not None:
+            self._emit_order = None
+            self._streams_due_ns = -1
+            self.on_stream_changed(msg_id, 0)
+
+    def on_stream_changed(self, msg_id: int, interval_ns: int) -> None:
+        """A stream was set to `interval_ns` (0: stopped); for a personality's send order."""
+
+    def stream_order(self) -> list[int]:
+        """The order of the streams due at one instant: here the order they were asked in
+        (the PX4 personality's, unchanged; PX4's own order is not modelled)."""
+        return list(self.streams)
 
     def _on_request_data_stream(self, msg: Any) -> None:
         groups = self.ardupilot_stream_groups()
@@ -473,9 +490,29 @@ class WireProtocol(Telemetry):
         )
         return InnerSetpoint(SetpointKind.POSITION, position=target)
 
+    lockstep_marker_id: int | None = None
+    """Lockstep: the stream that ends every tick (SYSTEM_TIME; set by the endpoint)."""
+    _emit_order: list[tuple[int, Stream]] | None = None  # `stream_order`, until a stream changes
+    _streams_due_ns = -1  # vehicle ns: the earliest stream due time (-1: not known yet)
+
+    def streams_due_ns(self) -> int:
+        """Vehicle ns of the earliest stream due time (a far future without streams)."""
+        due = self._streams_due_ns
+        if due < 0:
+            due = min((s.next_due_ns for s in self.streams.values()), default=_NEVER_NS)
+            self._streams_due_ns = due
+        return due
+
     def _emit_due(self, t_ns: int) -> None:
+        if t_ns < self.streams_due_ns():
+            return  # (a control tick between due times: nothing to send)
+        order = self._emit_order
+        if order is None:
+            streams = self.streams
+            order = self._emit_order = [(i, streams[i]) for i in self.stream_order()]
         fresh = False
-        for msg_id, stream in list(self.streams.items()):
+        earliest = _NEVER_NS
+        for msg_id, stream in order:
             if stream.next_due_ns <= t_ns:
                 if not fresh:
                     self._refresh_measurement()
@@ -486,6 +523,12 @@ class WireProtocol(Telemetry):
                 stream.next_due_ns += stream.interval_ns
                 if stream.next_due_ns <= t_ns:  # fell behind: skip, never burst
                     stream.next_due_ns = (t_ns // stream.interval_ns + 1) * stream.interval_ns
+            if stream.next_due_ns < earliest:
+                earliest = stream.next_due_ns
+        self._streams_due_ns = earliest
+
+
+_NEVER_NS = 1 << 62  # vehicle ns: later than any due time
 
 
 def _param_id(raw: Any) -> str:
