@@ -27,11 +27,18 @@ def test_atheris_run_of_every_target(tmp_path: Path) -> None:
     )  # fmt: skip
     assert res.returncode == 0, res.stdout + res.stderr[-3000:]
     reports = {r["target"]: r for r in json.loads(out.read_text())}
-    assert set(reports) == {"gcs-link", "emulator-px4", "emulator-ardupilot", "toml", "mcap"}
+    assert set(reports) == {
+        "gcs-link",
+        "emulator-px4",
+        "emulator-ardupilot",
+        "toml",
+        "mcap",
+        "wire-parse",
+    }
     for name, r in reports.items():
         assert r["ok"] and r["fatal"] is None, (name, r.get("fatal"))
         assert r["engine"] == "atheris" and r["coverage"]["edges"] > 100, (name, r)
         assert r["rss_growth_after_warmup_mib"] <= 64
-    for name in ("gcs-link", "emulator-px4", "emulator-ardupilot"):
+    for name in ("gcs-link", "emulator-px4", "emulator-ardupilot", "wire-parse"):
         r = reports[name]
         assert r["count"] >= 6_000 and r["genuine_checks"] >= 3
