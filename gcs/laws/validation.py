@@ -52,6 +52,12 @@ class Limits:
     """Thrust kept for horizontal control when the vertical demand saturates (PX4's
     MPC_THR_XY_MARG, as a force)."""
 
+    def __post_init__(self) -> None:
+        # validate_attitude_f's tilt shortcut (`_upright_cos`) takes cos of the limit, which
+        # is even: a negative limit would pass every upright setpoint, a NaN one every setpoint
+        if not self.max_tilt_rad >= 0.0:
+            raise ValueError(f"Limits.max_tilt_rad = {self.max_tilt_rad!r}: must be >= 0 (not NaN)")
+
     @staticmethod
     def from_model(
         model: ControllerModel,
@@ -218,6 +224,11 @@ def validate_attitude_f(
     intent: ThrustIntent | None = None,
 ) -> tuple[Quat, Vec3, float, list[str]]:
     """`validate_attitude` on plain floats: (q, omega_ff, thrust, reasons).
+
+    Every input must be a Python float (or int), not a numpy scalar: the finite check on the
+    sum and the squares below may overflow, which numpy scalars report as a RuntimeWarning
+    (an error under the test suite's -W error). `finish_attitude`'s callers, the laws, pass
+    floats (pinned by tests/unit/test_law_records.py); `validate_attitude` converts.
 
     Outside the tilt or thrust bounds the setpoint is rebuilt from `intent` (the law's thrust
     vector and reference heading; None: the one the setpoint implies, `intent_of_attitude_f`)

@@ -134,3 +134,30 @@ def test_finite_components_whose_sum_overflows_are_not_non_finite(limits: Limits
     assert not any("non-finite" in r for r in reasons), reasons
     *_, reasons = validate_attitude_f((1.0, 0.0, 0.0, 0.0), (math.inf, 0, 0), 3.0, limits, LEVEL)
     assert any("non-finite" in r for r in reasons), reasons
+
+
+@pytest.mark.parametrize("bad", [-0.1, -1e-300, -math.inf, math.nan])
+def test_a_negative_or_nan_tilt_limit_is_refused(limits: Limits, bad: float) -> None:
+    """validate_attitude_f skips the acos above cos(limit) (`_upright_cos`); cos is even, so a
+    negative limit would let an upright setpoint through as within it, and a NaN limit would
+    pass every setpoint. `Limits` refuses both where they are built, naming the field."""
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match=r"^Limits\.max_tilt_rad = .*must be >= 0"):
+        replace(limits, max_tilt_rad=bad)
+    with pytest.raises(ValueError, match="max_tilt_rad"):
+        Limits(1.0, 10.0, 5.0, bad, 5.0, np.ones(3))
+
+
+def test_a_zero_tilt_limit_still_clamps_any_tilt(limits: Limits) -> None:
+    """The boundary of what `Limits` accepts: 0 passes only an upright setpoint."""
+    from dataclasses import replace
+
+    from gcs.laws.validation import validate_attitude_f
+
+    lim = replace(limits, max_tilt_rad=0.0)
+    *_, reasons = validate_attitude_f((1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 3.0, lim, LEVEL)
+    assert not any("tilt" in r for r in reasons), reasons
+    q = quat_from_euler(0.01, 0.0, 0.0).tolist()
+    *_, reasons = validate_attitude_f(q, (0.0, 0.0, 0.0), 3.0, lim, LEVEL)
+    assert any("tilt" in r for r in reasons), reasons
