@@ -1,8 +1,11 @@
 """Pieces every law shares: the time step from state times, limits, output validation.
 
-Laws compute on plain floats (numpy per-call overhead on 3-vectors costs more than the maths);
-`floats` converts at entry and `finish_attitude` / `finish_torque` build the public arrays and
-dataclasses once at exit.
+Laws compute on plain floats (numpy per-call overhead on 3-vectors costs more than the maths):
+`law_inputs` (and `floats`) convert at entry, and `finish_attitude` / `finish_torque` build the
+public arrays once at exit (one array per step, the vectors views of it). The per-step records
+(`LawStep`, `LawDiagnostics`, the setpoints, the law states) are built without their frozen
+dataclass `__init__` (`build`, or its body written out item by item); that every field is
+set is pinned by tests/unit/test_law_records.py.
 """
 
 from __future__ import annotations
@@ -167,6 +170,10 @@ class MemorylessLaw:
         return MemorylessState()
 
 
+_NAN4 = (math.nan,) * 4
+"""A memoryless law's sliding surface and v in its diagnostics: none (NaN)."""
+
+
 def finish_memoryless(
     q: Sequence[float],
     omega: Sequence[float],
@@ -183,9 +190,6 @@ def finish_memoryless(
     return finish_attitude(
         q, omega, thrust_n, limits, state, law_state, (*errors, _NAN4, _NAN4), intent
     )
-
-
-_NAN4 = (math.nan,) * 4
 
 
 def _law_step(

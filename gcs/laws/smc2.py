@@ -174,8 +174,7 @@ class Smc2(GainedLaw[Smc2Gains]):
         dt = time_step(law_state.t_s, state.t_s)
         (px, py, pz), (vx, vy, vz), _, rp, rv, ra, jerk = law_inputs(state, ref)
         (rpx, rpy, rpz), (rvx, rvy, rvz), (rax, ray, raz) = rp, rv, ra
-        integral = law_state.integral_ned_m_s
-        ix, iy, iz = integral.tolist() if type(integral) is np.ndarray else floats(integral)
+        ix, iy, iz = floats(law_state.integral_ned_m_s)  # float64 arrays: one tolist
         # Errors e, e' and the (clamped) integral of e, per NED axis.
         ex, ey, ez = px - rpx, py - rpy, pz - rpz
         edx, edy, edz = vx - rvx, vy - rvy, vz - rvz
@@ -287,24 +286,28 @@ class Smc2(GainedLaw[Smc2Gains]):
         self, law_state: Smc2SmoothState, sx: float, sy: float, sz: float, dt: float
     ) -> tuple[_Options, Vec3, Vec3]:
         """`_smooth_reaching` for the low-pass alone (see `_filter_consts`), per axis written
-        out: the same expressions in the same order, so the same bits (law goldens)."""
+        out: the same expressions in the same order, so the same bits (law goldens).
+
+        Twin of `_smooth_reaching`'s filter and "boundary" branches, pinned bit for bit on
+        random inputs by tests/unit/test_law_records.py
+        (`test_filtered_reaching_is_its_smooth_reaching_twin`)."""
         consts = self._filter_consts
         assert consts is not None
-        (fx, fy, fz), (tx, ty, tz), (kx, ky, kz), (ax, ay, az) = consts
+        (fx, fy, fz), (tau_x, tau_y, tau_z), (k_x, k_y, k_z), (alpha_x, alpha_y, alpha_z) = consts
         prev = law_state.surface_filtered
         if prev is not None:
-            px, py, pz = prev.tolist()
+            s0x, s0y, s0z = prev.tolist()  # the previous filtered sliding variable
             two_pi = 2.0 * math.pi
             if fx > 0.0:
-                sx = px + (1.0 - math.exp(-two_pi * fx * dt)) * (sx - px)
+                sx = s0x + (1.0 - math.exp(-two_pi * fx * dt)) * (sx - s0x)
             if fy > 0.0:
-                sy = py + (1.0 - math.exp(-two_pi * fy * dt)) * (sy - py)
+                sy = s0y + (1.0 - math.exp(-two_pi * fy * dt)) * (sy - s0y)
             if fz > 0.0:
-                sz = pz + (1.0 - math.exp(-two_pi * fz * dt)) * (sz - pz)
+                sz = s0z + (1.0 - math.exp(-two_pi * fz * dt)) * (sz - s0z)
         r = (
-            kx * sx + ax * (sx / (abs(sx) + tx)),
-            ky * sy + ay * (sy / (abs(sy) + ty)),
-            kz * sz + az * (sz / (abs(sz) + tz)),
+            k_x * sx + alpha_x * (sx / (abs(sx) + tau_x)),
+            k_y * sy + alpha_y * (sy / (abs(sy) + tau_y)),
+            k_z * sz + alpha_z * (sz / (abs(sz) + tau_z)),
         )
         options = (np.array((sx, sy, sz)), law_state.twist_m_s2, law_state.surface_noise_var)
         return options, (sx, sy, sz), r
@@ -330,7 +333,11 @@ class Smc2(GainedLaw[Smc2Gains]):
         tau_eff = max(tau, kappa sqrt(var)). Super-twisting: v <- clamp(v - k2 sgn(s) dt),
         r = k s + k1 |s|^(1/2) sgn(s) - v; otherwise r = k s + alpha sw(s; tau_eff).
         The option state a step leaves unchanged (the noise variance with a fixed layer, v
-        without super-twisting) is passed on as the same array."""
+        without super-twisting) is passed on as the same array.
+
+        `_filtered_reaching` is the twin of its filter and "boundary" branches for the bundled
+        gains (low-pass, fixed layer), pinned bit for bit on random inputs by
+        tests/unit/test_law_records.py (`test_filtered_reaching_is_its_smooth_reaching_twin`)."""
         g = self.gains
         f_hz, taus, k_lin, alpha, st_k1, st_k2 = self._smooth_consts
         used = list(s)
