@@ -197,8 +197,12 @@ def rk4_step_f(
     omega' = J^-1 (tau - omega x J omega - c_w omega). The position stages are not formed:
     nothing depends on position, so p_end = p + h/6 (v1 + 2 v2 + 2 v3 + v4).
     """
-    # the torque rows unpacked here: 36 tuple subscripts fewer below
-    im, g, ix, iy, iz, k, cw, (a0, a1, a2, a3), (b0, b1, b2, b3), (d0, d1, d2, d3), fm, _ = c
+    # the torque rows (roll x, pitch y, yaw z: N m per N of each rotor) unpacked here: 36
+    # tuple subscripts fewer below
+    im, g, ix, iy, iz, k, cw, tx_row, ty_row, tz_row, fm, _ = c
+    tx0, tx1, tx2, tx3 = tx_row
+    ty0, ty1, ty2, ty3 = ty_row
+    tz0, tz1, tz2, tz3 = tz_row
     c0, c1, c2, c3 = cmd
     c0 = fm if c0 > fm else (0.0 if c0 < 0.0 else c0)
     c1 = fm if c1 > fm else (0.0 if c1 < 0.0 else c1)
@@ -221,17 +225,17 @@ def rk4_step_f(
     )
     # Thrust per unit mass and torque at t0, t0 + h/2, t0 + h.
     Ta = (m0 + m1 + m2 + m3) * im
-    xa = a0 * m0 + a1 * m1 + a2 * m2 + a3 * m3
-    ya = b0 * m0 + b1 * m1 + b2 * m2 + b3 * m3
-    za = d0 * m0 + d1 * m1 + d2 * m2 + d3 * m3
+    xa = tx0 * m0 + tx1 * m1 + tx2 * m2 + tx3 * m3
+    ya = ty0 * m0 + ty1 * m1 + ty2 * m2 + ty3 * m3
+    za = tz0 * m0 + tz1 * m1 + tz2 * m2 + tz3 * m3
     Tb = (h0 + h1 + h2 + h3) * im
-    xb = a0 * h0 + a1 * h1 + a2 * h2 + a3 * h3
-    yb = b0 * h0 + b1 * h1 + b2 * h2 + b3 * h3
-    zb = d0 * h0 + d1 * h1 + d2 * h2 + d3 * h3
+    xb = tx0 * h0 + tx1 * h1 + tx2 * h2 + tx3 * h3
+    yb = ty0 * h0 + ty1 * h1 + ty2 * h2 + ty3 * h3
+    zb = tz0 * h0 + tz1 * h1 + tz2 * h2 + tz3 * h3
     Tc = (e0 + e1 + e2 + e3) * im
-    xc = a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3
-    yc = b0 * e0 + b1 * e1 + b2 * e2 + b3 * e3
-    zc = d0 * e0 + d1 * e1 + d2 * e2 + d3 * e3
+    xc = tx0 * e0 + tx1 * e1 + tx2 * e2 + tx3 * e3
+    yc = ty0 * e0 + ty1 * e1 + ty2 * e2 + ty3 * e3
+    zc = tz0 * e0 + tz1 * e1 + tz2 * e2 + tz3 * e3
     izy, ixz, iyx = iz - iy, ix - iz, iy - ix
 
     pn, pe, pd, vn, ve, vd, qw, qx, qy, qz, p, q, r = s

@@ -126,6 +126,13 @@ class Trajectory(Protocol):
 
     Outside that interval a trajectory holds its end state (zero derivatives), so a controller
     that outlives the plan keeps hovering at the last point.
+
+    Optional, not part of the Protocol (found by `getattr` in `trajectories.transform`):
+    `sample_exact(t_s) -> FlatOutput`, one sample bit-identical to `sample_many([t_s]).at(0)`,
+    and `sample_exact_floats(t_s) -> list[float]`, its 20 values derivative-major (position,
+    velocity, acceleration, jerk, snap; each north, east, down, yaw; `FlatOutput.from_floats`'
+    layout). `sample_exact_floats` must return a NEW list on every call: the wrappers
+    (`Shifted`, `FixedYaw`) write into it.
     """
 
     @property

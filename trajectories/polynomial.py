@@ -165,8 +165,9 @@ class PiecewisePolynomial:
         """One flat output, bit-identical to `sample_many([t_s]).at(0)`.
 
         The same Horner recurrence and divisions as `evaluate_all`, element by element on plain
-        floats (IEEE arithmetic is the same in numpy and Python), so the wrappers that promise
-        `sample_many`'s values (`Shifted`, `FixedYaw`) can sample one point quickly. `sample`
+        floats (IEEE arithmetic is the same in numpy and Python), in `sample_exact_floats`,
+        which the wrappers that promise `sample_many`'s values (`Shifted`, `FixedYaw`) call
+        to adjust the floats before building one `FlatOutput`. `sample`
         evaluates differently (one row-times-matrix product) and agrees with this to ~1e-15
         relative, not to the bit.
         """
@@ -175,7 +176,8 @@ class PiecewisePolynomial:
     def sample_exact_floats(self, t_s: float) -> list[float]:
         """`sample_exact`'s 20 values as a new list of Python floats, derivative-major
         (position, velocity, ..., snap; each north, east, down, yaw): what the wrappers adjust
-        before building the one `FlatOutput` (`FlatOutput.from_floats`)."""
+        in place before building the one `FlatOutput` (`FlatOutput.from_floats`, which
+        ignores slots 15 and 19, the yaw's jerk and snap: here the polynomial's own)."""
         t = float(t_s)
         if not math.isfinite(t):  # NaN/inf: numpy's own rules
             nonfinite: list[float] = self.evaluate_all(np.array([t]))[0].ravel().tolist()

@@ -13,7 +13,12 @@ from trajectories.flat_output import FlatOutput, FlatOutputBatch, FloatArray, Tr
 
 def sample_exact_floats(traj: Trajectory, t_s: float) -> list[float]:
     """`sample_exact(traj, t_s)`'s 20 values as a new list of floats, derivative-major
-    (`FlatOutput.from_floats`' layout), from the trajectory's own float path when it has one."""
+    (`FlatOutput.from_floats`' layout), from the trajectory's own `sample_exact_floats` when it
+    has one (found by `getattr`; see the `Trajectory` Protocol), else from `sample_exact`.
+
+    In the fallback the yaw jerk and snap slots (15 and 19) are 0.0: a `FlatOutput` carries
+    no yaw derivative above the second (`from_floats` ignores those slots either way). The
+    caller owns the list and may change it in place (the wrappers do)."""
     fast = getattr(traj, "sample_exact_floats", None)
     if fast is not None:
         out: list[float] = fast(t_s)

@@ -63,11 +63,12 @@ def shift_reference(ref: FlatOutput, offset_ned_m: np.ndarray[Any, Any], yaw_off
     )
 
 
-def restamp(ref: FlatOutput, t_s: float) -> FlatOutput:
-    """`replace(ref, t_s=t_s)` without the frozen dataclass's per-field `__setattr__` (the
-    hold reference, every step before tracking starts)."""
+def restamp(ref: FlatOutput, t_vehicle_s: float) -> FlatOutput:
+    """`ref` stamped with vehicle time `t_vehicle_s`: `replace(ref, t_s=t_vehicle_s)` without
+    the frozen dataclass's per-field `__setattr__` (the hold reference, every step before
+    tracking starts)."""
     return type(ref).of(
-        t_s,
+        t_vehicle_s,
         ref.pos_ned_m,
         ref.vel_ned_m_s,
         ref.acc_ned_m_s2,
