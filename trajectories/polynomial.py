@@ -190,9 +190,16 @@ class PiecewisePolynomial:
             else min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
         )
         x = (t - knots[i]) / self._dur_list[i]
-        # np.clip(x, 0, 1): min(max(x, 0), 1) with numpy's tie rule (-0.0 becomes 0.0)
-        tau = x if x > 0.0 else 0.0
-        tau = tau if tau < 1.0 else 1.0
+        # np.clip(x, 0, 1) (x is never NaN here), but for -0.0 (t = -0.0 at a knot at +0.0):
+        # numpy 2's clip keeps it and the lanes assume tau >= +0.0 (`_horner_lanes`), so that
+        # one point takes evaluate_all itself (tests/unit/test_clamp_forms.py)
+        if x > 0.0:
+            tau = x if x < 1.0 else 1.0
+        elif x == 0.0 and math.copysign(1.0, x) < 0.0:
+            minus_zero: list[float] = self.evaluate_all(np.array([t]))[0].ravel().tolist()
+            return minus_zero
+        else:
+            tau = 0.0
         lanes = self._lanes[i]
         if lanes is None:
             lanes = self._lanes[i] = _horner_lanes(self._stacked[i], self._t_pow[i])
