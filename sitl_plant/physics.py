@@ -197,12 +197,8 @@ def rk4_step_f(
     omega' = J^-1 (tau - omega x J omega - c_w omega). The position stages are not formed:
     nothing depends on position, so p_end = p + h/6 (v1 + 2 v2 + 2 v3 + v4).
     """
-    # the torque rows (roll x, pitch y, yaw z: N m per N of each rotor) unpacked here: 36
-    # tuple subscripts fewer below
-    im, g, ix, iy, iz, k, cw, tx_row, ty_row, tz_row, fm, _ = c
-    tx0, tx1, tx2, tx3 = tx_row
-    ty0, ty1, ty2, ty3 = ty_row
-    tz0, tz1, tz2, tz3 = tz_row
+    im, g, ix, iy, iz, k, cw, tx_row, ty_row, tz_row, fm, _ = c  # torque x/y/z per rotor N
+    (tx0, tx1, tx2, tx3), (ty0, ty1, ty2, ty3), (tz0, tz1, tz2, tz3) = tx_row, ty_row, tz_row
     c0, c1, c2, c3 = cmd
     c0 = fm if c0 > fm else (0.0 if c0 < 0.0 else c0)
     c1 = fm if c1 > fm else (0.0 if c1 < 0.0 else c1)
