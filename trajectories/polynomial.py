@@ -165,8 +165,9 @@ class PiecewisePolynomial:
         """One flat output, bit-identical to `sample_many([t_s]).at(0)`.
 
         The same Horner recurrence and divisions as `evaluate_all`, element by element on plain
-        floats (IEEE arithmetic is the same in numpy and Python), so the wrappers that promise
-        `sample_many`'s values (`Shifted`, `FixedYaw`) can sample one point quickly. `sample`
+        floats (IEEE arithmetic is the same in numpy and Python), in `sample_exact_floats`,
+        which the wrappers that promise `sample_many`'s values (`Shifted`, `FixedYaw`) call
+        to adjust the floats before building one `FlatOutput`. `sample`
         evaluates differently (one row-times-matrix product) and agrees with this to ~1e-15
         relative, not to the bit.
         """
@@ -175,7 +176,8 @@ class PiecewisePolynomial:
     def sample_exact_floats(self, t_s: float) -> list[float]:
         """`sample_exact`'s 20 values as a new list of Python floats, derivative-major
         (position, velocity, ..., snap; each north, east, down, yaw): what the wrappers adjust
-        before building the one `FlatOutput` (`FlatOutput.from_floats`)."""
+        in place before building the one `FlatOutput` (`FlatOutput.from_floats`, which
+        ignores slots 15 and 19, the yaw's jerk and snap: here the polynomial's own)."""
         t = float(t_s)
         if not math.isfinite(t):  # NaN/inf: numpy's own rules
             nonfinite: list[float] = self.evaluate_all(np.array([t]))[0].ravel().tolist()
@@ -188,9 +190,16 @@ class PiecewisePolynomial:
             else min(max(bisect.bisect_right(knots, t) - 1, 0), len(self._dur_list) - 1)
         )
         x = (t - knots[i]) / self._dur_list[i]
-        # np.clip(x, 0, 1): min(max(x, 0), 1) with numpy's tie rule (-0.0 becomes 0.0)
-        tau = x if x > 0.0 else 0.0
-        tau = tau if tau < 1.0 else 1.0
+        # np.clip(x, 0, 1) (x is never NaN here), but for -0.0 (t = -0.0 at a knot at +0.0):
+        # numpy 2's clip keeps it and the lanes assume tau >= +0.0 (`_horner_lanes`), so that
+        # one point takes evaluate_all itself (tests/unit/test_clamp_forms.py)
+        if x > 0.0:
+            tau = x if x < 1.0 else 1.0
+        elif x == 0.0 and math.copysign(1.0, x) < 0.0:
+            minus_zero: list[float] = self.evaluate_all(np.array([t]))[0].ravel().tolist()
+            return minus_zero
+        else:
+            tau = 0.0
         lanes = self._lanes[i]
         if lanes is None:
             lanes = self._lanes[i] = _horner_lanes(self._stacked[i], self._t_pow[i])
