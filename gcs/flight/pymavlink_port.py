@@ -386,10 +386,16 @@ class PymavlinkPort:
         return lateness_ns / 1e9, msgs
 
     def _drain(self) -> list[Any]:
+        """Everything already queued, without waiting. It stops on a read that found no
+        datagram, not on one that handed out no message: with read ids set, a datagram of ids
+        nobody reads (PX4 sends one message a datagram, its ATTITUDE and HIGHRES_IMU streams
+        among them) gives none, and a newer state may be queued behind it."""
+        link = self.link
         out: list[Any] = []
         while True:
-            got = self.link.poll(0.0)
-            if not got:
+            datagrams_before = link.datagrams_read
+            got = link.poll(0.0)
+            if not got and link.datagrams_read == datagrams_before:
                 return out
             out.extend(got)
 

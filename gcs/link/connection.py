@@ -135,6 +135,9 @@ class MavlinkLink:
         self.read_ids: frozenset[int] | None = None
         self._reader = FrameReader(self.mav, LINK_READ_IDS)
         self.frames_read = 0  # the vehicle's valid frames read (decoded or not): lockstep quiet
+        # transport reads that returned a datagram: a read may hand out no message (only ids
+        # nobody reads, or bad frames) and still not be the end of what is queued
+        self.datagrams_read = 0
         self.target_system = 0
         self.target_component = 0
         self.autopilot_id = MAV_AUTOPILOT_INVALID
@@ -207,6 +210,7 @@ class MavlinkLink:
                     hook()
                 return []
             read_ns = self.now_ns()
+            self.datagrams_read += 1
             pending.extend((m, read_ns) for m in self._reader.parse(data))
         out: list[Any] = []
         while pending:

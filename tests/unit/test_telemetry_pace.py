@@ -107,6 +107,22 @@ def test_a_burst_of_states_wakes_the_loop_once_on_the_newest(port: Any) -> None:
     assert p.tel.updates == before and p.state_missing_ticks == 1
 
 
+def test_a_datagram_of_unread_ids_does_not_end_the_drain(port: Any) -> None:
+    """PX4 sends one message a datagram (`src/modules/mavlink/mavlink_main.cpp`,
+    `Mavlink::send_packet`: one `sendto` a message), its ATTITUDE stream among them. The link
+    reads only the ids it uses, so such a datagram hands out no message; the drain after a
+    state must still read on to the newer state queued behind it, or the step runs on a state
+    one period old."""
+    p, transport, _ = port
+    transport.push(attitude(3000))
+    transport.push(position(3000, north_m=1.0))
+    transport.push(V.attitude_encode(3005, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))  # an id nobody reads
+    transport.push(attitude(3010))
+    transport.push(position(3010, north_m=2.0))
+    assert p.wait_tick() == 0.0
+    assert p.tel.state.t_s == pytest.approx(3.01) and p.tel.state.pos_ned_m[0] == 2.0
+
+
 def test_the_hold_sends_the_newest_setpoint_again(port: Any) -> None:
     p, transport, _ = port
     assert not p.hold_setpoint()  # nothing sent yet: nothing to hold
