@@ -130,8 +130,12 @@ class FlightLogWriter:
         self._display_period_ns = int(1e9 / display_rate_hz) if display_rate_hz > 0 else 0
         self._due_ns: dict[str, int] = {}  # per decimated channel: when the next one is due
         self._queue: deque[Any] = deque()  # items, or lists of items (batches)
-        self.batched = batched  # set by the loop's owner (gcs/flight/pymavlink_port.py)
         self._batch: list[tuple[Any, ...]] = []
+        self._owner: int | None = None  # batched: the thread whose puts go onto `_batch`
+        # the batched backlog in items, two counters each written by one thread only
+        self._items_handed = 0  # owner thread: items handed over in batches
+        self._items_written = 0  # writer thread: items of batches written
+        self.batched = batched  # set by the loop's owner (gcs/flight/pymavlink_port.py)
         self._decoder: Any = None  # writer thread: pymavlink parser of frames passed undecoded
         self._closed = False
         self._close_lock = threading.Lock()
@@ -167,26 +171,50 @@ class FlightLogWriter:
         atexit.register(self.close)
 
     # -- loop-thread API (cheap: one tuple onto a list or deque) -------------------------------
+    @property
+    def batched(self) -> bool:
+        """Batched: the owning thread's calls go onto a list handed over once a cycle."""
+        return self._owner is not None
+
+    @batched.setter
+    def batched(self, on: bool) -> None:
+        # the thread that turns batching on owns the batch (the control loop); the hand-over
+        # list is not locked, so another thread's calls go straight to the deque instead
+        self._owner = threading.get_ident() if on else None
+
     def _put(self, item: tuple[Any, ...]) -> bool:
-        """Queue one item (batched: onto this cycle's list). `max_queue` bounds the hand-overs
-        waiting for the writer thread (and the items of one batch)."""
+        """Queue one item (batched, from the owning thread: onto this cycle's list).
+        `max_queue` bounds the items waiting for the writer thread: queued one by one, or in
+        batches handed over and not yet written plus this cycle's list."""
         if self._closed or self.error is not None:
             return False
-        if len(self._queue) >= self._max_queue or len(self._batch) >= self._max_queue:
+        if self._owner is not None and self._owner == threading.get_ident():
+            batch = self._batch
+            if self._items_handed - self._items_written + len(batch) >= self._max_queue:
+                self.dropped += 1
+                return False
+            batch.append(item)
+            return True
+        if len(self._queue) >= self._max_queue:
             self.dropped += 1
             return False
-        if self.batched:
-            self._batch.append(item)
-        else:
-            self._queue.append(item)
+        self._queue.append(item)
+        if self._owner is not None:
+            self._wake.put(None)  # another thread's item does not wait for the loop's hand-over
         return True
 
     def handoff(self) -> None:
         """Batched: hand this cycle's items to the writer thread in one piece and wake it (the
-        loop calls it once per cycle, before it waits for the vehicle)."""
+        loop calls it once per cycle, before it waits for the vehicle). A no-op on any thread
+        but the owner (its list is the owner's alone)."""
+        if self._owner == threading.get_ident():
+            self._handoff()
+
+    def _handoff(self) -> None:
         batch = self._batch
         if batch:
             self._batch = []
+            self._items_handed += len(batch)
             self._queue.append(batch)
             self._wake.put(None)  # (C-level: a third of an Event.set on the loop thread)
 
@@ -280,7 +308,7 @@ class FlightLogWriter:
         with self._close_lock:
             if self._closed:
                 return
-            self.handoff()
+            self._handoff()  # whichever thread closes: nothing more is added after this
             self._closed = True
         atexit.unregister(self.close)
         self._wake.put(None)
@@ -313,7 +341,10 @@ class FlightLogWriter:
                 if stopping:
                     break
                 with contextlib.suppress(queue.Empty):
-                    self._wake.get(timeout=min(_DRAIN_PERIOD_S, self._flush_interval_s))
+                    if not self._queue:  # a backlog left at the flush goes on at once
+                        self._wake.get(timeout=min(_DRAIN_PERIOD_S, self._flush_interval_s))
+                    while True:  # one pass serves every hand-over so far: no empty passes
+                        self._wake.get_nowait()
             if self.dropped or self.bad_items:
                 self._do_event(
                     self._last_t_ns,
@@ -371,11 +402,13 @@ class FlightLogWriter:
             if type(entry) is list:
                 for k, item in enumerate(entry):
                     self._handle(item)
+                    self._items_written += 1
                     n += 1
                     if n % _YIELD_EVERY == 0:
                         time.sleep(_YIELD_S)  # let a waiting control loop take the GIL
                         if time.monotonic() >= until_s:
-                            q.appendleft(entry[k + 1 :])  # the rest first, next time
+                            if k + 1 < len(entry):
+                                q.appendleft(entry[k + 1 :])  # the rest first, next time
                             return
                 continue
             self._handle(entry)
