@@ -134,13 +134,33 @@ class AttitudeTargetPacker:
     class's struct (`pack_into`), MAVLink 2 trailing-zero truncation, the header with the
     link's sequence number, pymavlink's `x25crc` + CRC_EXTRA. The bytes are pymavlink's own
     for the same arguments (`set_attitude_target_encode(*args).pack(mav)`, unsigned: a signed
-    link signs in its transport, gcs/link/signing.py), without a message object per setpoint."""
+    link signs in its transport, gcs/link/signing.py), without a message object per setpoint.
+
+    Raises ValueError when the dialect's SET_ATTITUDE_TARGET layout is not the one `pack`
+    fills (`PACKED_FORMAT`, the 39-byte MAVLink 2 payload without extensions) or when `mav`
+    itself signs outgoing frames (the packer writes unsigned frames)."""
+
+    PACKED_FORMAT = "<I4fffffBBB"
+    """time_boot_ms, q[4], body roll/pitch/yaw rate, thrust, target sys/comp, type_mask."""
 
     def __init__(self, mav: Any) -> None:
         import importlib
 
         dialect = importlib.import_module(type(mav).__module__)
         self.cls: Any = dialect.MAVLink_set_attitude_target_message
+        fmt = self.cls.unpacker.format
+        if fmt != self.PACKED_FORMAT:
+            packed = self.PACKED_FORMAT
+            raise ValueError(
+                f"{dialect.__name__}: SET_ATTITUDE_TARGET struct format {fmt!r} is not the one "
+                f"AttitudeTargetPacker packs ({packed!r})"
+            )
+        signing = getattr(mav, "signing", None)
+        if signing is not None and getattr(signing, "sign_outgoing", False):
+            raise ValueError(
+                "AttitudeTargetPacker: the pymavlink MAVLink object signs outgoing frames; "
+                "signing is the transport's (gcs/link/signing.py)"
+            )
         self._crc = dialect.x25crc
         self._struct: struct.Struct = self.cls.unpacker
         self._crc_extra = bytes([int(self.cls.crc_extra)])

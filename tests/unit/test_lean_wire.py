@@ -11,9 +11,13 @@ from __future__ import annotations
 import json
 import math
 import random
+import struct
+import sys
+import types
 from pathlib import Path
 from typing import Any
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from gcs.flightlog import FlightLogWriter, read_log
@@ -46,6 +50,36 @@ def test_the_packed_setpoint_is_pymavlinks_frame_byte_for_byte() -> None:
         ref.seq = (ref.seq + 1) % 256
         assert packer.pack(mine, args) == expected
         mine.seq = (mine.seq + 1) % 256
+
+
+def test_the_packer_refuses_a_dialect_whose_layout_it_does_not_pack(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A dialect with SET_ATTITUDE_TARGET's thrust_body extension (float[3]) packs a longer
+    payload: the packer must say so, not send a frame with the wrong layout."""
+    dialect = types.ModuleType("flatsmc_test_dialect")
+
+    class Extended(mavlink2.MAVLink_set_attitude_target_message):  # type: ignore[misc]
+        unpacker = struct.Struct("<I4fffffBBB3f")
+
+    class Mav(mavlink2.MAVLink):  # type: ignore[misc]
+        pass
+
+    Mav.__module__ = dialect.__name__
+    dialect.MAVLink_set_attitude_target_message = Extended  # type: ignore[attr-defined]
+    dialect.x25crc = mavlink2.x25crc  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, dialect.__name__, dialect)
+    with pytest.raises(ValueError, match=r"flatsmc_test_dialect: SET_ATTITUDE_TARGET struct"):
+        AttitudeTargetPacker(Mav(None, 255, 190))
+
+
+def test_the_packer_refuses_a_mav_that_signs_itself() -> None:
+    """The packer writes unsigned frames; signing is the transport's (gcs/link/signing.py)."""
+    mav = mavlink2.MAVLink(None, 255, 190)
+    mav.signing.secret_key = bytes(32)
+    mav.signing.sign_outgoing = True
+    with pytest.raises(ValueError, match="signs outgoing frames"):
+        AttitudeTargetPacker(mav)
 
 
 def _vehicle_frames() -> tuple[bytes, bytes]:
