@@ -1,5 +1,6 @@
-"""One parse per datagram: a MAVLink 2 frame reader for the messages a receiver actually reads,
-with pymavlink's own parser behind it for everything else (issue 18, the lean wire path).
+"""One parse per read (a datagram or a stream chunk): a MAVLink 2 frame reader for the
+messages a receiver actually reads, with pymavlink's own parser behind it for everything else
+(issue 18, the lean wire path).
 
 pymavlink's `MAVLink.parse_buffer` feeds the datagram into its byte buffer, re-slices the buffer
 per frame, copies the CRC input into a new bytearray, and for each frame walks a generic decode
@@ -14,9 +15,10 @@ against pymavlink on random frames).
 
 What stays pymavlink's, byte for byte: a frame that does not start with the MAVLink 2 magic
 (MAVLink 1, garbage: the rest of the datagram goes to pymavlink, which skips garbage as one
-BAD_DATA), a frame cut short by the end of the datagram (pymavlink buffers it for the next
-read, as on a TCP stream; the next datagram then goes to pymavlink whole until that buffer is
-empty), signed frames and any other incompatibility flag, message ids the dialect does not
+BAD_DATA), a frame cut short by the end of a read (pymavlink buffers it; the next read gives
+pymavlink just the bytes that finish it, by pymavlink's own `expected_length`, and the rest
+takes the fast path again, so a byte stream — tcp:, serial — is read as fast as datagrams),
+signed frames and any other incompatibility flag, message ids the dialect does not
 know, a checksum that does not match (pymavlink's BAD_DATA, with its reason) and every id not
 in `fast_ids` unless `raw_others` is set. pymavlink splits a frame exactly where this reader
 does (the length byte, +13 with the signed flag), so handing it one frame at a time gives what
@@ -43,6 +45,7 @@ HEADER_LEN_V2 = 10
 CHECKSUM_LEN = 2
 SIGNATURE_LEN = 13
 IFLAG_SIGNED = 0x01
+_MAGICS = (MAGIC_V2, 0xFE)  # a frame pymavlink can hold partly: MAVLink 2 or 1
 _HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id lo/hi
 
 
@@ -135,12 +138,11 @@ class FrameReader:
         them) and, with `raw_others`, `RawFrame`s; in the order they are on the wire."""
         out: list[Any] = []
         mav = self.mav
-        if len(mav.buf) - mav.buf_index > 0:  # pymavlink holds a partial frame: it continues
-            self._fallback(data, out)
-            return out
         n = len(data)
         view = memoryview(data)
         i = 0
+        if len(mav.buf) - mav.buf_index > 0:  # pymavlink holds a partial frame: it continues
+            i = self._complete(view, out)
         while i < n:
             if data[i] != MAGIC_V2 or n - i < HEADER_LEN_V2 + CHECKSUM_LEN:
                 self._fallback(view[i:], out)
@@ -181,6 +183,37 @@ class FrameReader:
                 self.raw_frames += 1
             i = end
         return out
+
+    def _complete(self, view: memoryview, out: list[Any]) -> int:
+        """Feed pymavlink only the bytes that finish the frame it holds (3 first, so it knows
+        the frame's length, when it holds fewer); returns where the fast path resumes. Not a
+        frame start in its buffer (garbage kept by a non-robust parser): all of it goes."""
+        mav = self.mav
+        n = len(view)
+        i = 0
+        while i < n:
+            held = len(mav.buf) - mav.buf_index
+            if held <= 0:
+                break
+            if mav.buf[mav.buf_index] not in _MAGICS:
+                self._fallback(view[i:], out)
+                return n
+            # pymavlink's own length of the frame it holds (the length byte, +13 signed)
+            need = 3 - held if held < 3 else int(mav.expected_length) - held
+            if need <= 0:
+                self._fallback(view[i:], out)
+                return n
+            try:
+                self._fallback(view[i : i + need], out)
+            except Exception:
+                # a non-robust parser raised: it would have held the rest of the read as well
+                rest = view[i + need :]
+                mav.buf.extend(rest)
+                mav.total_bytes_received += len(rest)
+                self.fallback_bytes += len(rest)
+                raise
+            i += need
+        return min(i, n)
 
     def _decode(self, plan: _Plan, frame: bytes, plen: int, incompat: int, compat: int,
                 seq: int, sysid: int, compid: int, msg_id: int, crc: int) -> Any:  # fmt: skip

@@ -10,10 +10,12 @@ its reason), in the same order, with the same counters on the parser.
 
 from __future__ import annotations
 
+import itertools
 import struct
 from typing import Any
 
 import hypothesis.strategies as st
+import pytest
 from hypothesis import HealthCheck, given, settings
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -180,3 +182,118 @@ def test_a_flight_burst_is_decoded_by_the_reader_not_by_pymavlink() -> None:
     assert got[2].text == "takeoff" and got[0].q == [1.0, 0.0, 0.0, 0.0]
     for a, b in zip(ref.parse_buffer(burst) or [], got, strict=True):
         _same(a, b)
+
+
+@st.composite
+def chunked_streams(draw: Any) -> tuple[bytes, list[int]]:
+    """A byte stream (segments as in `datagrams`) and random cut points: a tcp: or serial
+    read cuts frames anywhere, a header included."""
+    stream = b"".join(draw(st.lists(segments(), min_size=1, max_size=24)))
+    cuts = sorted(draw(st.lists(st.integers(1, max(1, len(stream) - 1)), max_size=12)))
+    return stream, cuts
+
+
+def _chunks(stream: bytes, cuts: list[int]) -> list[bytes]:
+    edges = [0, *cuts, len(stream)]
+    return [stream[a:b] for a, b in itertools.pairwise(edges) if b > a]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(chunked_streams())
+def test_a_stream_cut_anywhere_reads_as_pymavlink_reads_it(case: tuple[bytes, list[int]]) -> None:
+    """The reader finishes a frame pymavlink holds with just the bytes it needs, then goes on
+    by itself: messages, counters and pymavlink's buffer stay pymavlink's on every chunking."""
+    ref, mine = _parsers()
+    reader = FrameReader(mine, LINK_READ_IDS)
+    for data in _chunks(*case):
+        expected = ref.parse_buffer(data) or []
+        got = reader.parse(data)
+        assert len(got) == len(expected), (expected, got)
+        for a, b in zip(expected, got, strict=True):
+            _same(a, b)
+        assert _counters(mine) == _counters(ref)
+        assert bytes(mine.buf[mine.buf_index :]) == bytes(ref.buf[ref.buf_index :])
+
+
+def _fast_stream(rng_seed: int, n_frames: int) -> tuple[bytes, int]:
+    """HEARTBEAT and ODOMETRY frames (ids the flight reads); the longest frame's length."""
+    import random
+
+    rng = random.Random(rng_seed)
+    tx = mavlink2.MAVLink(None, 1, 1)
+    zeros = [0.0] * 21
+    frames = []
+    for k in range(n_frames):
+        if k % 2:
+            m = tx.heartbeat_encode(2, 12, 1, 0, 4)
+        else:
+            m = tx.odometry_encode(k, 1, 12, rng.random(), 2.0, -3.0, [1.0, 0.0, 0.0, 0.0], 0.1,
+                                   0.2, 0.3, 0.0, 0.0, 0.0, zeros, zeros, 0, 0, 0)  # fmt: skip
+        frames.append(bytes(m.pack(tx)))
+        tx.seq = (tx.seq + 1) % 256
+    return b"".join(frames), max(map(len, frames))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32), st.lists(st.integers(0, 200), min_size=1, max_size=20))
+def test_after_a_cut_frame_the_fast_path_runs_again(seed: int, extra: list[int]) -> None:
+    """Before, one frame cut by a read sent every later read to pymavlink (`fast_frames`
+    stopped). Now a cut costs at most the one frame it splits (pymavlink finishes it); every
+    other frame is the reader's, whatever the chunk sizes (here two frames' length or more)."""
+    stream, longest = _fast_stream(seed, 60)
+    cuts, at = [], 0
+    for e in extra:
+        at += 2 * longest + e
+        if at >= len(stream):
+            break
+        cuts.append(at)
+    ref, mine = _parsers()
+    reader = FrameReader(mine, LINK_READ_IDS)
+    chunks = _chunks(stream, cuts)
+    got = [m for data in chunks for m in reader.parse(data)]
+    expected = ref.parse_buffer(stream) or []
+    assert [bytes(m.get_msgbuf()) for m in got] == [bytes(m.get_msgbuf()) for m in expected]
+    assert _counters(mine) == _counters(ref)
+    assert reader.fast_frames >= 60 - len(cuts) > 0
+    assert reader.fallback_bytes < len(cuts) * longest + 1
+
+
+def test_truncated_and_over_long_payloads_take_the_fast_path() -> None:
+    """MAVLink 2 trailing-zero truncation and a payload longer than the dialect's (extension
+    fields it does not have) are decoded by the reader, never handed to pymavlink."""
+    sysid, compid = 1, 1
+    hb_size = mavlink2.MAVLink_heartbeat_message.unpacker.size
+    full = struct.pack("<IBBBBB", 6 << 16, 2, 12, 1, 4, 3)
+    assert len(full) == hb_size
+    truncated = _frame_v2(0, struct.pack("<IBBBBB", 0, 2, 12, 0, 0, 0).rstrip(b"\x00"), 1,
+                          sysid, compid)  # fmt: skip
+    over_long = _frame_v2(0, full + b"\x07\x08\x09", 2, sysid, compid)
+    minimal = _frame_v2(0, b"\x00", 3, sysid, compid)  # all zeros: one byte kept
+    stream = truncated + over_long + minimal
+    ref, mine = _parsers()
+    reader = FrameReader(mine, LINK_READ_IDS)
+    got = reader.parse(stream)
+    assert reader.fallback_bytes == 0 and reader.fast_frames == 3
+    expected = ref.parse_buffer(stream) or []
+    assert len(got) == len(expected) == 3
+    for a, b in zip(expected, got, strict=True):
+        _same(a, b)
+    assert got[0].type == 2 and got[0].custom_mode == 0 and got[1].custom_mode == 6 << 16
+
+
+def test_a_non_robust_parser_raising_on_the_finished_frame_keeps_the_rest_buffered() -> None:
+    """pymavlink (robust_parsing off) raises on a bad checksum with the rest of the read in
+    its buffer; finishing a held frame with just its bytes must leave the same buffer."""
+    tx = mavlink2.MAVLink(None, 1, 1)
+    hb = bytes(tx.heartbeat_encode(2, 12, 1, 0, 4).pack(tx))
+    bad = hb[:-1] + bytes([hb[-1] ^ 0xFF])
+    first, second = bad[:5], bad[5:] + hb
+    ref, mine = mavlink2.MAVLink(None), mavlink2.MAVLink(None)
+    reader = FrameReader(mine, LINK_READ_IDS)
+    assert reader.parse(first) == [] and (ref.parse_buffer(first) or []) == []
+    with pytest.raises(mavlink2.MAVError):
+        ref.parse_buffer(second)
+    with pytest.raises(mavlink2.MAVError):
+        reader.parse(second)
+    assert bytes(mine.buf[mine.buf_index :]) == bytes(ref.buf[ref.buf_index :]) == hb
+    assert _counters(mine) == _counters(ref)
