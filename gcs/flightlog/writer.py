@@ -488,19 +488,10 @@ class FlightLogWriter:
         cid = self._channel(
             sch.TOPIC_MAVLINK_RAW, "flatsmc.MavlinkRaw", lambda: sch.MAVLINK_RAW_SCHEMA
         )
-        self._emit(
-            cid,
-            t_ns,
-            {
-                "direction": direction,
-                "type": mtype,
-                "sysid": sysid,
-                "compid": compid,
-                "seq": seq,
-                "msgid": msgid,
-                "frame_b64": base64.b64encode(raw).decode("ascii"),
-            },
-        )
+        self._emit(cid, t_ns, {
+            "direction": direction, "type": mtype, "sysid": sysid, "compid": compid, "seq": seq,
+            "msgid": msgid, "frame_b64": base64.b64encode(raw).decode("ascii"),
+        })  # fmt: skip
         if msg is None:
             return
         topic = f"{sch.MAVLINK_DECODED_PREFIX}{direction}/{mtype}"
@@ -521,17 +512,11 @@ class FlightLogWriter:
         cid = self._channel(
             sch.TOPIC_TF, "foxglove.FrameTransform", lambda: sch.FRAME_TRANSFORM_SCHEMA
         )
-        self._emit(
-            cid,
-            t_ns,
-            {
-                "timestamp": stamp(t_ns),
-                "parent_frame_id": sch.FRAME_MAP,
-                "child_frame_id": sch.FRAME_NED,
-                "translation": {"x": 0.0, "y": 0.0, "z": 0.0},
-                "rotation": MAP_FROM_NED_XYZW,
-            },
-        )
+        self._emit(cid, t_ns, {
+            "timestamp": stamp(t_ns), "parent_frame_id": sch.FRAME_MAP,
+            "child_frame_id": sch.FRAME_NED, "translation": {"x": 0.0, "y": 0.0, "z": 0.0},
+            "rotation": MAP_FROM_NED_XYZW,
+        })  # fmt: skip
 
     def _do_pose(self, t_ns: int, pos: Any, q: Any) -> None:
         self._static_tf(t_ns)
@@ -541,29 +526,17 @@ class FlightLogWriter:
         cid = self._channel(
             sch.TOPIC_TF, "foxglove.FrameTransform", lambda: sch.FRAME_TRANSFORM_SCHEMA
         )
-        self._emit(
-            cid,
-            t_ns,
-            {
-                "timestamp": stamp_,
-                "parent_frame_id": sch.FRAME_NED,
-                "child_frame_id": sch.FRAME_BODY,
-                "translation": position,
-                "rotation": orientation,
-            },
-        )
+        self._emit(cid, t_ns, {
+            "timestamp": stamp_, "parent_frame_id": sch.FRAME_NED,
+            "child_frame_id": sch.FRAME_BODY, "translation": position, "rotation": orientation,
+        })  # fmt: skip
         pcid = self._channel(
             sch.TOPIC_POSE, "foxglove.PoseInFrame", lambda: sch.POSE_IN_FRAME_SCHEMA
         )
-        self._emit(
-            pcid,
-            t_ns,
-            {
-                "timestamp": stamp_,
-                "frame_id": sch.FRAME_NED,
-                "pose": {"position": position, "orientation": orientation},
-            },
-        )
+        self._emit(pcid, t_ns, {
+            "timestamp": stamp_, "frame_id": sch.FRAME_NED,
+            "pose": {"position": position, "orientation": orientation},
+        })  # fmt: skip
 
     def _do_reference(self, t_ns: int, pos: Any) -> None:
         self._static_tf(t_ns)
@@ -597,18 +570,10 @@ class FlightLogWriter:
 
     def _do_event(self, t_ns: int, level: str, text: str) -> None:
         cid = self._channel(sch.TOPIC_EVENTS, "foxglove.Log", lambda: sch.LOG_SCHEMA)
-        self._emit(
-            cid,
-            t_ns,
-            {
-                "timestamp": stamp(t_ns),
-                "level": sch.LOG_LEVELS.get(level, 0),
-                "message": text,
-                "name": "flatsmc",
-                "file": "",
-                "line": 0,
-            },
-        )
+        self._emit(cid, t_ns, {
+            "timestamp": stamp(t_ns), "level": sch.LOG_LEVELS.get(level, 0), "message": text,
+            "name": "flatsmc", "file": "", "line": 0,
+        })  # fmt: skip
 
     def _do_phase(self, t_ns: int, phase: str) -> None:
         cid = self._channel(sch.TOPIC_PHASE, "flatsmc.Phase", lambda: sch.PHASE_SCHEMA)
