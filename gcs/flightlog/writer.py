@@ -75,6 +75,7 @@ _YIELD_S = 0.0  # wall s of that release (0: a bare release, the waiting thread 
 _STATIC_TF_PERIOD_NS = 1_000_000_000
 _SAFETY_CHUNK_BYTES = 4 * 1024 * 1024
 
+_get_ident = threading.get_ident
 _dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 
 
@@ -188,7 +189,7 @@ class FlightLogWriter:
         batches handed over and not yet written plus this cycle's list."""
         if self._closed or self.error is not None:
             return False
-        if self._owner is not None and self._owner == threading.get_ident():
+        if self._owner == _get_ident():  # (None when not batched)
             batch = self._batch
             if self._items_handed - self._items_written + len(batch) >= self._max_queue:
                 self.dropped += 1
@@ -207,7 +208,7 @@ class FlightLogWriter:
         """Batched: hand this cycle's items to the writer thread in one piece and wake it (the
         loop calls it once per cycle, before it waits for the vehicle). A no-op on any thread
         but the owner (its list is the owner's alone)."""
-        if self._owner == threading.get_ident():
+        if self._owner == _get_ident():
             self._handoff()
 
     def _handoff(self) -> None:
