@@ -5,8 +5,8 @@ messages a receiver actually reads, with pymavlink's own parser behind it for ev
 pymavlink's `MAVLink.parse_buffer` feeds the datagram into its byte buffer, re-slices the buffer
 per frame, copies the CRC input into a new bytearray, and for each frame walks a generic decode
 (signing checks, field re-ordering loops, string stripping) before it builds the message. Here
-a datagram is split with the header's own length, the checksum is pymavlink's `x25crc` of the
-same dialect (fastcrc where installed) over a memoryview plus the message's CRC_EXTRA, and the
+a datagram is split with the header's own length, the checksum is pymavlink's x25
+(`flightdefs/mavlink_frame.py`, fastcrc where installed) over a memoryview plus CRC_EXTRA, and the
 payload is zero-extended (MAVLink 2 trailing-zero truncation) and unpacked with the message
 class's precompiled `struct.Struct`, the fields put in declared order by a table made once per
 class. The message built is the same pymavlink object with the same header, buffer, payload
@@ -40,13 +40,11 @@ import struct
 from collections.abc import Iterable
 from typing import Any, NamedTuple
 
-MAGIC_V2 = 0xFD
-HEADER_LEN_V2 = 10
-CHECKSUM_LEN = 2
+from flightdefs.mavlink_frame import CHECKSUM_LEN, HEADER_LEN_V2, HEADER_V2, MAGIC_V2, frame_crc
+
 SIGNATURE_LEN = 13
 IFLAG_SIGNED = 0x01
 _MAGICS = (MAGIC_V2, 0xFE)  # a frame pymavlink can hold partly: MAVLink 2 or 1
-_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id lo/hi
 
 
 class RawFrame(NamedTuple):
@@ -111,7 +109,6 @@ class FrameReader:
         self.mav = mav
         dialect = importlib.import_module(type(mav).__module__)
         self._dialect = dialect
-        self._crc = dialect.x25crc
         self._header_cls = dialect.MAVLink_header
         self._map: dict[int, Any] = dialect.mavlink_map
         self._plans: dict[int, _Plan] = {}
@@ -147,7 +144,7 @@ class FrameReader:
             if data[i] != MAGIC_V2 or n - i < HEADER_LEN_V2 + CHECKSUM_LEN:
                 self._fallback(view[i:], out)
                 return out
-            _, plen, incompat, compat, seq, sysid, compid, id_lo, id_hi = _HEADER.unpack_from(
+            _, plen, incompat, compat, seq, sysid, compid, id_lo, id_hi = HEADER_V2.unpack_from(
                 data, i
             )
             flen = HEADER_LEN_V2 + plen + CHECKSUM_LEN
@@ -164,10 +161,8 @@ class FrameReader:
                 i = end
                 continue
             plan = self._plan(msg_id)
-            crc = self._crc(view[i + 1 : end - CHECKSUM_LEN])
-            crc.accumulate(plan.crc_extra)
             wire_crc = data[end - 2] | (data[end - 1] << 8)
-            if crc.crc != wire_crc:
+            if frame_crc(view[i + 1 : end - CHECKSUM_LEN], plan.crc_extra) != wire_crc:
                 self._fallback(view[i:end], out)  # pymavlink's BAD_DATA and its reason
                 i = end
                 continue

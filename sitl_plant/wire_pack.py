@@ -5,8 +5,9 @@ fraction of its cost (issue 18: the per-tick telemetry encoding).
 pymavlink packs the payload with the message class's precompiled `struct.Struct` (kept here),
 then strips trailing zero bytes one at a time in a Python loop (a DEBUG_FLOAT_ARRAY of 13
 values has 180 of them), builds a header object and bytearray copies. Here the strip is
-`bytes.rstrip` and the header one precompiled `struct.pack`; the checksum is pymavlink's own
-(`x25crc` of the same dialect; its `fastcrc` function called directly when pymavlink has it),
+`bytes.rstrip` and the header one precompiled `struct.pack`; header layout and checksum are
+the ones the gcs's packer and frame reader use (`flightdefs/mavlink_frame.py`: pymavlink's own
+x25 with fastcrc called directly when pymavlink has it),
 and each message class's fields are read by one precompiled `operator.attrgetter`.
 `tests/unit/test_wire_pack.py` checks every frame of emulator flights against pymavlink's own
 bytes.
@@ -14,19 +15,11 @@ bytes.
 
 from __future__ import annotations
 
-import struct
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from operator import attrgetter
 from typing import Any
 
-from pymavlink.dialects.v20 import common as _dialect
-from pymavlink.dialects.v20.common import x25crc
-
-_MCRF4XX: Callable[[bytes, int], int] | None = getattr(_dialect, "mcrf4xx", None)
-"""fastcrc's CRC-16/MCRF4XX, what pymavlink's `x25crc` calls when it is installed."""
-
-_HEADER = struct.Struct("<BBBBBBBHB")
-_MAGIC_V2 = 253
+from flightdefs.mavlink_frame import HEADER_V2, MAGIC_V2, frame_crc
 
 
 class _Plan:
@@ -80,16 +73,10 @@ class FramePacker:
         payload = plan.unpacker.pack(*got).rstrip(b"\0") or b"\0"
         mav = self.mav
         msg_id = plan.msg_id
-        header = _HEADER.pack(_MAGIC_V2, len(payload), 0, 0, mav.seq, mav.srcSystem,
-                              mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)  # fmt: skip
+        header = HEADER_V2.pack(MAGIC_V2, len(payload), 0, 0, mav.seq, mav.srcSystem,
+                                mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)  # fmt: skip
         body: bytes = header + payload
-        if _MCRF4XX is not None:
-            crc_value = _MCRF4XX(plan.crc_extra, _MCRF4XX(body[1:], 0xFFFF))
-        else:
-            crc = x25crc(body[1:])
-            crc.accumulate(plan.crc_extra)
-            crc_value = crc.crc
-        frame = body + int(crc_value).to_bytes(2, "little")
+        frame = body + frame_crc(body[1:], plan.crc_extra).to_bytes(2, "little")
         mav.seq = (mav.seq + 1) % 256
         mav.total_packets_sent += 1
         mav.total_bytes_sent += len(frame)

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from flightdefs.mavlink_frame import CHECKSUM, HEADER_LEN_V2, HEADER_V2, MAGIC_V2, frame_crc
 from flightdefs.mavlink_ids import IGNORE_PITCH_RATE, IGNORE_ROLL_RATE, IGNORE_YAW_RATE
 
 QUAT_UNIT_TOLERANCE = 1e-3  # ArduPilot's acceptance bound on |q| - 1
@@ -132,9 +133,10 @@ def encode_attitude_target(
 class AttitudeTargetPacker:
     """SET_ATTITUDE_TARGET framed into one preallocated buffer: the payload with the message
     class's struct (`pack_into`), MAVLink 2 trailing-zero truncation, the header with the
-    link's sequence number, pymavlink's `x25crc` + CRC_EXTRA. The bytes are pymavlink's own
-    for the same arguments (`set_attitude_target_encode(*args).pack(mav)`, unsigned: a signed
-    link signs in its transport, gcs/link/signing.py), without a message object per setpoint.
+    link's sequence number, the x25 checksum + CRC_EXTRA (`flightdefs/mavlink_frame.py`). The
+    bytes are pymavlink's own for the same arguments (`set_attitude_target_encode(*args)
+    .pack(mav)`, unsigned: a signed link signs in its transport, gcs/link/signing.py), without
+    a message object per setpoint.
 
     Raises ValueError when the dialect's SET_ATTITUDE_TARGET layout is not the one `pack`
     fills (`PACKED_FORMAT`, the 39-byte MAVLink 2 payload without extensions) or when `mav`
@@ -161,11 +163,10 @@ class AttitudeTargetPacker:
                 "AttitudeTargetPacker: the pymavlink MAVLink object signs outgoing frames; "
                 "signing is the transport's (gcs/link/signing.py)"
             )
-        self._crc = dialect.x25crc
         self._struct: struct.Struct = self.cls.unpacker
         self._crc_extra = bytes([int(self.cls.crc_extra)])
         self._size = self._struct.size
-        self._buf = bytearray(_HEADER_LEN + self._size + 2)
+        self._buf = bytearray(HEADER_LEN_V2 + self._size + CHECKSUM.size)
         self._view = memoryview(self._buf)
         self.msg_id = int(self.cls.id)
 
@@ -174,24 +175,17 @@ class AttitudeTargetPacker:
         increments mav.seq after writing it, as for any frame)."""
         t_ms, sysid, compid, mask, q, roll, pitch, yaw, thrust = args
         buf = self._buf
-        self._struct.pack_into(buf, _HEADER_LEN, t_ms, q[0], q[1], q[2], q[3], roll, pitch, yaw,
+        self._struct.pack_into(buf, HEADER_LEN_V2, t_ms, q[0], q[1], q[2], q[3], roll, pitch, yaw,
                                thrust, sysid, compid, mask)  # fmt: skip
         plen = self._size
-        while plen > 1 and buf[_HEADER_LEN + plen - 1] == 0:
+        while plen > 1 and buf[HEADER_LEN_V2 + plen - 1] == 0:
             plen -= 1  # MAVLink 2 drops the payload's trailing zeros, keeping one byte
         msg_id = self.msg_id
-        _FRAME_HEADER.pack_into(buf, 0, 0xFD, plen, 0, 0, mav.seq, mav.srcSystem,
+        HEADER_V2.pack_into(buf, 0, MAGIC_V2, plen, 0, 0, mav.seq, mav.srcSystem,
                                 mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)  # fmt: skip
-        end = _HEADER_LEN + plen
-        crc = self._crc(self._view[1:end])
-        crc.accumulate(self._crc_extra)
-        _CRC.pack_into(buf, end, crc.crc)
+        end = HEADER_LEN_V2 + plen
+        CHECKSUM.pack_into(buf, end, frame_crc(self._view[1:end], self._crc_extra))
         return bytes(self._view[: end + 2])
-
-
-_HEADER_LEN = 10
-_FRAME_HEADER = struct.Struct("<BBBBBBBHB")
-_CRC = struct.Struct("<H")
 
 
 def validate_actuator_controls(controls: Sequence[float] | np.ndarray[Any, Any]) -> None:
